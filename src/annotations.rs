@@ -1,0 +1,298 @@
+//! Task / motion-mode annotations of episodes, from a CSV (`episode,task[,mode][,mode_scaler]
+//! [,split][,segment_start,segment_end]`) and from the directory convention
+//! `<task>/<mode_a|mode_b>/…`. Sources that disagree are an error, never a guess.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use crate::episode::{Annotation, Mode, Split};
+use crate::error::{Error, Result};
+
+/// One CSV row, as written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CsvRow {
+    pub line: usize,
+    /// `episode` column, as written (relative to the CSV's directory).
+    pub episode: String,
+    pub task: Option<String>,
+    pub mode: Option<Mode>,
+    pub mode_scaler: Option<f64>,
+    pub split: Option<Split>,
+}
+
+/// An annotations CSV, keyed by the canonical path of each episode file.
+#[derive(Debug, Clone)]
+pub struct CsvAnnotations {
+    pub path: PathBuf,
+    pub dir: PathBuf,
+    pub rows: BTreeMap<PathBuf, CsvRow>,
+}
+
+const COLUMNS: [&str; 7] = [
+    "episode",
+    "task",
+    "mode",
+    "mode_scaler",
+    "split",
+    "segment_start",
+    "segment_end",
+];
+
+impl CsvAnnotations {
+    /// Read and check a CSV; every bad row is reported at once.
+    pub fn read(path: &Path) -> Result<Self> {
+        let mut rdr = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .comment(Some(b'#'))
+            .from_path(path)
+            .map_err(|e| Error::input(path, "file", e.to_string()))?;
+        let headers = rdr
+            .headers()
+            .map_err(|e| Error::input(path, "header", e.to_string()))?
+            .clone();
+        let col = |name: &str| headers.iter().position(|h| h == name);
+        for h in headers.iter() {
+            if !COLUMNS.contains(&h) {
+                return Err(Error::input(
+                    path,
+                    format!("column {h:?}"),
+                    format!("unknown column (expected some of: {})", COLUMNS.join(", ")),
+                ));
+            }
+        }
+        let (Some(c_ep), Some(c_task)) = (col("episode"), col("task")) else {
+            return Err(Error::input(
+                path,
+                "header",
+                "needs at least the columns episode,task",
+            ));
+        };
+        let (c_mode, c_s, c_split) = (col("mode"), col("mode_scaler"), col("split"));
+        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let dir = if dir.as_os_str().is_empty() {
+            PathBuf::from(".")
+        } else {
+            dir
+        };
+        let mut rows = BTreeMap::new();
+        let mut problems = Vec::new();
+        for (i, rec) in rdr.records().enumerate() {
+            let line = i + 2;
+            let rec = match rec {
+                Ok(r) => r,
+                Err(e) => {
+                    problems.push(format!("line {line}: {e}"));
+                    continue;
+                }
+            };
+            let get = |c: Option<usize>| c.and_then(|c| rec.get(c)).filter(|s| !s.is_empty());
+            let episode = get(Some(c_ep)).unwrap_or("").to_string();
+            if episode.is_empty() {
+                problems.push(format!("line {line}: empty episode"));
+                continue;
+            }
+            let mode = match get(c_mode) {
+                None => None,
+                Some(m) => {
+                    match Mode::parse(m) {
+                        Some(m) => Some(m),
+                        None => {
+                            problems.push(format!("line {line} ({episode}): mode: unknown mode {m:?} (expected A or B)"));
+                            continue;
+                        }
+                    }
+                }
+            };
+            let mode_scaler = match get(c_s) {
+                None => None,
+                Some(s) => {
+                    match s.parse::<f64>() {
+                        Ok(v) if (0.0..=1.0).contains(&v) => Some(v),
+                        _ => {
+                            problems.push(format!("line {line} ({episode}): mode_scaler: {s:?} is not a number in [0, 1]"));
+                            continue;
+                        }
+                    }
+                }
+            };
+            let split = match get(c_split) {
+                None => None,
+                Some(s) => match Split::parse(s) {
+                    Some(v) => Some(v),
+                    None => {
+                        problems.push(format!(
+                            "line {line} ({episode}): split: {s:?} is not train or valid"
+                        ));
+                        continue;
+                    }
+                },
+            };
+            let file = dir.join(&episode);
+            let key = match file.canonicalize() {
+                Ok(k) => k,
+                Err(_) => {
+                    problems.push(format!(
+                        "line {line}: episode file {} does not exist",
+                        file.display()
+                    ));
+                    continue;
+                }
+            };
+            let row = CsvRow {
+                line,
+                episode: episode.clone(),
+                task: get(Some(c_task)).map(str::to_string),
+                mode,
+                mode_scaler,
+                split,
+            };
+            if let Some(prev) = rows.insert(key, row) {
+                problems.push(format!(
+                    "line {line}: episode {episode} is annotated again (first on line {})",
+                    prev.line
+                ));
+            }
+        }
+        if !problems.is_empty() {
+            return Err(Error::Many {
+                summary: format!(
+                    "{}: {} bad annotation row(s)",
+                    path.display(),
+                    problems.len()
+                ),
+                list: problems,
+            });
+        }
+        Ok(CsvAnnotations {
+            path: path.to_path_buf(),
+            dir,
+            rows,
+        })
+    }
+}
+
+/// `(task, mode)` from the directory convention `<task>/<mode_a|mode_b>/…`, if the path has it.
+pub fn from_directory(path: &Path) -> Option<(String, Mode)> {
+    let comps: Vec<String> = path
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    for i in (1..comps.len().saturating_sub(1)).rev() {
+        if let Some(m) = match comps[i].to_ascii_lowercase().as_str() {
+            "mode_a" => Some(Mode::A),
+            "mode_b" => Some(Mode::B),
+            _ => None,
+        } {
+            return Some((comps[i - 1].clone(), m));
+        }
+    }
+    None
+}
+
+/// Combine what the CSV row and the directory say about one episode.
+/// `Err` carries a one-line description of the problem.
+pub fn resolve(
+    csv: Option<&CsvRow>,
+    dir: Option<(String, Mode)>,
+) -> std::result::Result<Annotation, String> {
+    let (dir_task, dir_mode) = match dir {
+        Some((t, m)) => (Some(t), Some(m)),
+        None => (None, None),
+    };
+    let csv_task = csv.and_then(|r| r.task.clone());
+    let task =
+        match (&csv_task, &dir_task) {
+            (Some(a), Some(b)) if a != b => {
+                return Err(format!(
+                    "task conflict: CSV says {a:?}, directory says {b:?}"
+                ));
+            }
+            (Some(a), _) => a.clone(),
+            (None, Some(b)) => b.clone(),
+            (None, None) => return Err(
+                "no annotation: not in the annotations CSV and not under <task>/<mode_a|mode_b>/"
+                    .into(),
+            ),
+        };
+    let csv_mode = csv.and_then(|r| r.mode);
+    let mode = match (csv_mode, dir_mode) {
+        (Some(a), Some(b)) if a != b => {
+            return Err(format!(
+                "mode conflict: CSV says {}, directory says {}",
+                a.as_str(),
+                b.as_str()
+            ));
+        }
+        (a, b) => a.or(b),
+    };
+    let s = csv.and_then(|r| r.mode_scaler);
+    let (mode, mode_scaler) = match (mode, s) {
+        (Some(m), Some(s)) => {
+            if Mode::from_scaler(s).is_some_and(|implied| implied != m) {
+                return Err(format!(
+                    "mode {} contradicts mode_scaler {s} (s > 0.5 is A, s < 0.5 is B)",
+                    m.as_str()
+                ));
+            }
+            (Some(m), s)
+        }
+        (Some(m), None) => (Some(m), m.default_scaler()),
+        (None, Some(s)) => (Mode::from_scaler(s), s),
+        (None, None) => return Err("neither mode nor mode_scaler is given".into()),
+    };
+    Ok(Annotation {
+        task,
+        mode,
+        mode_scaler,
+        split: csv.and_then(|r| r.split),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(task: Option<&str>, mode: Option<Mode>, s: Option<f64>) -> CsvRow {
+        CsvRow {
+            line: 2,
+            episode: "e.hdf5".into(),
+            task: task.map(str::to_string),
+            mode,
+            mode_scaler: s,
+            split: None,
+        }
+    }
+
+    #[test]
+    fn directory_convention() {
+        let p = Path::new("/x/data/pick/mode_b/sub/episode_3.hdf5");
+        assert_eq!(from_directory(p), Some(("pick".into(), Mode::B)));
+        assert_eq!(from_directory(Path::new("/x/pick/episode_3.hdf5")), None);
+    }
+
+    #[test]
+    fn defaults_and_conflicts() {
+        let a = resolve(None, Some(("pick".into(), Mode::A))).unwrap();
+        assert_eq!((a.mode, a.mode_scaler), (Some(Mode::A), 0.9));
+        let b = resolve(Some(&row(Some("pour"), None, Some(0.2))), None).unwrap();
+        assert_eq!(b.mode, Some(Mode::B));
+        let mid = resolve(Some(&row(Some("pour"), None, Some(0.5))), None).unwrap();
+        assert_eq!(mid.mode, None);
+        assert!(resolve(Some(&row(Some("pour"), Some(Mode::A), Some(0.2))), None).is_err());
+        assert!(
+            resolve(
+                Some(&row(Some("pour"), None, None)),
+                Some(("pick".into(), Mode::A))
+            )
+            .is_err()
+        );
+        assert!(
+            resolve(
+                Some(&row(Some("pick"), Some(Mode::B), None)),
+                Some(("pick".into(), Mode::A))
+            )
+            .is_err()
+        );
+        assert!(resolve(None, None).is_err());
+    }
+}

@@ -1,0 +1,189 @@
+//! Command-line definitions (clap). The doc comments here are the `--help` text.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::commands::ingest::Format;
+use crate::sources::aloha_hdf5::ArmSelect;
+use crate::synth::Compress;
+
+/// Turn robot teleoperation recordings into training-ready datasets for
+/// motion-mode-conditioned imitation learning.
+#[derive(Debug, Parser)]
+#[command(name = "momo-data", version, about, long_about = None, after_help = "\
+Examples:
+  momo-data synth --out recordings --episodes 4
+  momo-data ingest recordings --annotations recordings/annotations.csv --out dataset --image-size 128x128
+  momo-data inspect dataset
+  momo-data validate dataset")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Options every subcommand takes.
+#[derive(Debug, Args, Clone)]
+pub struct Common {
+    /// Print a machine-readable JSON summary on stdout.
+    #[arg(long, global = true)]
+    pub json: bool,
+    /// Worker threads (default: all cores). Outputs are identical for any value.
+    #[arg(long, short = 'j', global = true, value_name = "N")]
+    pub jobs: Option<usize>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Write synthetic ALOHA-format teleoperation recordings and annotations.csv.
+    #[command(after_help = "\
+Examples:
+  momo-data synth --out recordings                        # 6 tasks, paper coverage, 5 episodes per cell
+  momo-data synth --out small --episodes 2 --image-size 48x64 --compress none
+  momo-data synth --out rollouts_s05 --mode-scaler 0.5 --no-images --seed 7")]
+    Synth(SynthArgs),
+    /// Convert recordings into a dataset directory (Robomimic HDF5 + LeRobot v3 + momo.json).
+    #[command(after_help = "\
+Examples:
+  momo-data ingest recordings --out dataset                     # annotations from <task>/<mode_a|mode_b>/ dirs
+  momo-data ingest recordings --annotations recordings/annotations.csv --out dataset --image-size 128x128
+  momo-data ingest ep0.hdf5 ep1.hdf5 --annotations labels.csv --out dataset --formats robomimic --force")]
+    Ingest(IngestArgs),
+    /// Summarize an ALOHA episode, a Robomimic file or a dataset directory.
+    #[command(after_help = "\
+Examples:
+  momo-data inspect recordings/pick/mode_a/episode_0.hdf5
+  momo-data inspect dataset/robomimic.hdf5
+  momo-data inspect dataset --json")]
+    Inspect(InspectArgs),
+    /// Check a dataset directory against its contracts; lists every violation, exit 1 if any.
+    #[command(after_help = "\
+Examples:
+  momo-data validate dataset
+  momo-data validate dataset --json")]
+    Validate(ValidateArgs),
+    /// Write the JSON Schemas generated from the Rust types (maintainers: refresh schemas/).
+    #[command(hide = true)]
+    Schemas(SchemasArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// Output directory (must not exist unless --force).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Comma-separated tasks (default: pick,pour,look,avoid,highfive,push).
+    #[arg(long, value_delimiter = ',')]
+    pub tasks: Option<Vec<String>>,
+    /// Episodes per task–mode cell.
+    #[arg(long, default_value_t = 5)]
+    pub episodes: usize,
+    /// Joint vector width: 7 (one arm) or 14 (two arms, ALOHA layout).
+    #[arg(long, default_value_t = 7)]
+    pub dof: usize,
+    /// Comma-separated camera names.
+    #[arg(long, value_delimiter = ',', default_value = "cam_high,cam_left_wrist")]
+    pub cameras: Vec<String>,
+    /// Image size HxW.
+    #[arg(long, value_name = "HxW", default_value = "480x640", value_parser = parse_size)]
+    pub image_size: (usize, usize),
+    /// Write no images at all.
+    #[arg(long, conflicts_with = "image_size")]
+    pub no_images: bool,
+    /// Image storage: JPEG-compressed (Interbotix default) or raw frames.
+    #[arg(long, value_enum, default_value_t = Compress::Jpeg)]
+    pub compress: Compress,
+    /// Write every task at this motion-mode scaler s in [0, 1] (rollout-style sets).
+    #[arg(long, value_name = "S")]
+    pub mode_scaler: Option<f64>,
+    /// Fixed episode duration in seconds (default: 20 s in Mode A down to 16 s in Mode B).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Random seed; the same seed gives byte-identical files.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Replace an existing output directory.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Debug, Args)]
+pub struct IngestArgs {
+    /// Recording files or directories (searched recursively for .hdf5/.h5).
+    #[arg(required = true, value_name = "INPUT")]
+    pub inputs: Vec<PathBuf>,
+    /// Output dataset directory (must not exist unless --force).
+    #[arg(long, value_name = "DATASET")]
+    pub out: PathBuf,
+    /// Annotations CSV: episode,task[,mode][,mode_scaler][,split] (episode relative to the CSV).
+    #[arg(long, value_name = "CSV")]
+    pub annotations: Option<PathBuf>,
+    /// Frame rate of the recordings.
+    #[arg(long, default_value_t = 50.0)]
+    pub fps: f64,
+    /// Which arm(s) of 14-dof recordings to keep.
+    #[arg(long, value_enum, default_value_t = ArmSelect::Both)]
+    pub arm: ArmSelect,
+    /// Comma-separated cameras to keep (default: all).
+    #[arg(long, value_delimiter = ',')]
+    pub cameras: Option<Vec<String>>,
+    /// Resize images to HxW (area averaging when shrinking).
+    #[arg(long, value_name = "HxW", value_parser = parse_size)]
+    pub image_size: Option<(usize, usize)>,
+    /// Comma-separated output formats.
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "robomimic,lerobot"
+    )]
+    pub formats: Vec<Format>,
+    /// Fraction of each task × mode cell put in the `valid` split.
+    #[arg(long, default_value_t = 0.1)]
+    pub valid_fraction: f64,
+    /// Seed of the validation split.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Also write robomimic `next_obs/` (needed by robomimic's default hdf5_load_next_obs=True).
+    #[arg(long)]
+    pub next_obs: bool,
+    /// Replace an existing output directory.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// An ALOHA episode file, a Robomimic HDF5 file or a dataset directory.
+    pub path: PathBuf,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Debug, Args)]
+pub struct ValidateArgs {
+    /// A dataset directory written by `ingest`.
+    pub dataset: PathBuf,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Debug, Args)]
+pub struct SchemasArgs {
+    /// Directory to write the schemas into.
+    #[arg(long, default_value = "schemas")]
+    pub out: PathBuf,
+    /// Only check that the files there are up to date; exit 1 if not.
+    #[arg(long)]
+    pub check: bool,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+fn parse_size(s: &str) -> Result<(usize, usize), String> {
+    crate::imaging::parse_size(s)
+}

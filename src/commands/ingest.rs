@@ -1,0 +1,429 @@
+//! `momo-data ingest`: recordings + annotations → dataset directory (Robomimic HDF5, LeRobot
+//! v3, `momo.json`). Episodes stream through in small batches: read and encoded in parallel,
+//! written in order, so memory is bounded and bytes do not depend on the thread count.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::annotations::{self, CsvAnnotations};
+use crate::episode::{Annotation, Episode, Mode, Split};
+use crate::error::{Error, IoContext, Result};
+use crate::fsutil::{self, StagedDir};
+use crate::manifest::{Coverage, Embodiment, EpisodeEntry, Manifest, SCHEMA_VERSION, StageRecord};
+use crate::rng::Rng;
+use crate::sinks::Layout;
+use crate::sinks::lerobot::{self, LeRobotWriter, PreparedEpisode};
+use crate::sinks::robomimic::{RobomimicOptions, RobomimicWriter};
+use crate::sources::aloha_hdf5::{self, ARM_JOINTS, ArmSelect, ReadOptions};
+use crate::sources::{self, InputFile};
+
+/// Output formats of `ingest`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    Robomimic,
+    Lerobot,
+}
+
+/// Everything `ingest` needs.
+#[derive(Debug, Clone)]
+pub struct IngestOptions {
+    pub inputs: Vec<PathBuf>,
+    pub out: PathBuf,
+    pub annotations: Option<PathBuf>,
+    pub fps: f64,
+    pub arm: ArmSelect,
+    pub cameras: Option<Vec<String>>,
+    pub image_size: Option<(usize, usize)>,
+    pub formats: Vec<Format>,
+    pub valid_fraction: f64,
+    pub seed: u64,
+    pub next_obs: bool,
+    pub force: bool,
+}
+
+/// What `ingest` wrote (the `--json` summary).
+#[derive(Debug, Clone, Serialize)]
+pub struct IngestSummary {
+    pub out: PathBuf,
+    pub episodes: usize,
+    pub frames: usize,
+    pub tasks: Vec<String>,
+    pub coverage: Coverage,
+    pub formats: Vec<Format>,
+}
+
+/// An input with its annotation, before reading.
+struct Planned {
+    file: InputFile,
+    source: String,
+    annotation: Annotation,
+    split: Split,
+}
+
+fn plan(opts: &IngestOptions) -> Result<Vec<Planned>> {
+    let files = sources::discover(&opts.inputs)?;
+    let csv = opts
+        .annotations
+        .as_deref()
+        .map(CsvAnnotations::read)
+        .transpose()?;
+    let mut planned = Vec::new();
+    let mut problems = Vec::new();
+    for file in files {
+        let canon = file.path.canonicalize().at(&file.path)?;
+        let row = csv.as_ref().and_then(|c| c.rows.get(&canon));
+        let dir = annotations::from_directory(&canon);
+        match annotations::resolve(row, dir) {
+            Ok(annotation) => {
+                let source = match row {
+                    Some(r) => r.episode.trim_start_matches("./").replace('\\', "/"),
+                    None => file.name.clone(),
+                };
+                planned.push(Planned {
+                    file,
+                    source,
+                    split: annotation.split.unwrap_or(Split::Train),
+                    annotation,
+                });
+            }
+            Err(why) => problems.push(format!("{}: {why}", file.path.display())),
+        }
+    }
+    if !problems.is_empty() {
+        return Err(Error::Many {
+            summary: format!("{} episode(s) without a usable annotation", problems.len()),
+            list: problems,
+        });
+    }
+    planned.sort_by(|a, b| a.source.cmp(&b.source));
+    for w in planned.windows(2) {
+        if w[0].source == w[1].source {
+            return Err(Error::Usage(format!(
+                "two inputs are both named {:?} in the dataset",
+                w[0].source
+            )));
+        }
+    }
+    assign_splits(&mut planned, opts.valid_fraction, opts.seed);
+    Ok(planned)
+}
+
+/// Deterministic validation split, stratified by task × mode; explicit CSV splits are kept.
+fn assign_splits(planned: &mut [Planned], fraction: f64, seed: u64) {
+    let mut strata: BTreeMap<(String, Option<Mode>), Vec<usize>> = BTreeMap::new();
+    for (i, p) in planned.iter().enumerate() {
+        if p.annotation.split.is_none() {
+            strata
+                .entry((p.annotation.task.clone(), p.annotation.mode))
+                .or_default()
+                .push(i);
+        }
+    }
+    for ((task, mode), mut idx) in strata {
+        let label = format!(
+            "split/{task}/{}",
+            mode.map(|m| m.as_str()).unwrap_or("none")
+        );
+        Rng::derive(seed, &label).shuffle(&mut idx);
+        let n_valid = (idx.len() as f64 * fraction).round() as usize;
+        for (k, i) in idx.into_iter().enumerate() {
+            planned[i].split = if k < n_valid {
+                Split::Valid
+            } else {
+                Split::Train
+            };
+        }
+    }
+}
+
+fn joint_names(dof: usize, arm: ArmSelect) -> (Vec<String>, Vec<String>) {
+    let side = |s: &str| {
+        ARM_JOINTS
+            .iter()
+            .map(|j| format!("{s}_{j}"))
+            .collect::<Vec<_>>()
+    };
+    match (dof, arm) {
+        (14, ArmSelect::Both) => {
+            let mut v = side("left");
+            v.extend(side("right"));
+            (v, vec!["left".into(), "right".into()])
+        }
+        (14, ArmSelect::Left) => (side("left"), vec!["left".into()]),
+        (14, ArmSelect::Right) => (side("right"), vec!["right".into()]),
+        _ => (
+            ARM_JOINTS.iter().map(|s| s.to_string()).collect(),
+            vec!["single".into()],
+        ),
+    }
+}
+
+fn read_one(p: &Planned, ropts: &ReadOptions) -> Result<Episode> {
+    let sha = fsutil::sha256_file(&p.file.path)?;
+    let mut a = p.annotation.clone();
+    a.split = Some(p.split);
+    aloha_hdf5::read(&p.file.path, ropts, p.source.clone(), sha, a)
+}
+
+type Item = (usize, Episode, Option<PreparedEpisode>);
+
+/// The writers, fed episodes in index order.
+struct Sink {
+    rm: Option<RobomimicWriter>,
+    lr: Option<LeRobotWriter>,
+    entries: Vec<EpisodeEntry>,
+    progress: indicatif::ProgressBar,
+}
+
+impl Sink {
+    fn write(&mut self, items: Vec<Item>, planned: &[Planned]) -> Result<()> {
+        for (idx, ep, prepared) in items {
+            debug_assert_eq!(idx, self.entries.len());
+            if let Some(w) = self.rm.as_mut() {
+                w.write_demo(idx, &ep)?;
+            }
+            if let (Some(w), Some(p)) = (self.lr.as_mut(), prepared) {
+                w.write_episode(p)?;
+            }
+            let a = &ep.annotation;
+            self.entries.push(EpisodeEntry {
+                index: idx,
+                demo_key: format!("demo_{idx}"),
+                source: ep.source.clone(),
+                source_sha256: ep.source_sha256.clone(),
+                task: a.task.clone(),
+                mode: a.mode,
+                mode_scaler: a.mode_scaler,
+                length: ep.len(),
+                split: planned[idx].split,
+            });
+            self.progress.inc(1);
+        }
+        Ok(())
+    }
+}
+
+/// Run `ingest`.
+pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
+    if !(0.0..1.0).contains(&opts.valid_fraction) {
+        return Err(Error::Usage(format!(
+            "--valid-fraction must be in [0, 1), not {}",
+            opts.valid_fraction
+        )));
+    }
+    if !(opts.fps > 0.0 && opts.fps.is_finite()) {
+        return Err(Error::Usage(format!(
+            "--fps must be positive, not {}",
+            opts.fps
+        )));
+    }
+    if opts.formats.is_empty() {
+        return Err(Error::Usage(
+            "--formats needs at least one of robomimic, lerobot".into(),
+        ));
+    }
+    if opts.out.exists() && !opts.force {
+        return Err(Error::Exists {
+            path: opts.out.clone(),
+        });
+    }
+    let planned = plan(opts)?;
+    let staged = StagedDir::begin(&opts.out, opts.force)?;
+    let root = staged.path().to_path_buf();
+    let ropts = ReadOptions {
+        arm: opts.arm,
+        cameras: opts.cameras.clone(),
+        image_size: opts.image_size,
+        frames_per_read: 32,
+    };
+    let want_rm = opts.formats.contains(&Format::Robomimic);
+    let want_lr = opts.formats.contains(&Format::Lerobot);
+    let mut tasks: Vec<String> = planned.iter().map(|p| p.annotation.task.clone()).collect();
+    tasks.sort();
+    tasks.dedup();
+
+    let first = planned
+        .first()
+        .ok_or_else(|| Error::Usage("no episodes to ingest".into()))?;
+    // The first episode fixes what every episode must share (joint count, streams, cameras).
+    let first_ep = read_one(first, &ropts)?;
+    let dof_in = aloha_hdf5::info(&first.file.path)?.dof;
+    let (joint_names, arms) = joint_names(dof_in, opts.arm);
+    let layout = Layout::of(&first_ep, opts.fps, joint_names.clone());
+    let mut sink = Sink {
+        rm: if want_rm {
+            Some(RobomimicWriter::create(
+                &root.join("robomimic.hdf5"),
+                RobomimicOptions {
+                    next_obs: opts.next_obs,
+                    env_name: "momo_aloha".into(),
+                },
+            )?)
+        } else {
+            None
+        },
+        lr: if want_lr {
+            let robot = if dof_in == 14 { "aloha" } else { "aloha_solo" };
+            Some(LeRobotWriter::create(
+                &root.join("lerobot"),
+                layout.clone(),
+                robot,
+                tasks.clone(),
+            )?)
+        } else {
+            None
+        },
+        entries: Vec::with_capacity(planned.len()),
+        progress: crate::progress::bar(planned.len() as u64, "ingest"),
+    };
+
+    // Batches of one episode per worker: read + encode in parallel, then written in order while
+    // the next batch is read, so memory holds two batches and bytes never depend on --jobs.
+    let prepare = |idx: usize, ep: Episode| -> Item {
+        let prepared = want_lr.then(|| {
+            let ti = tasks
+                .iter()
+                .position(|t| *t == ep.annotation.task)
+                .expect("task listed");
+            lerobot::prepare(&layout, &ep, idx, ti)
+        });
+        (idx, ep, prepared)
+    };
+    let width = rayon::current_num_threads().max(1);
+    let process = |from: usize| -> Result<Vec<Item>> {
+        let to = (from + width).min(planned.len());
+        (from..to)
+            .into_par_iter()
+            .map(|idx| {
+                let p = &planned[idx];
+                let ep = read_one(p, &ropts)?;
+                layout.check(&ep, &p.file.path)?;
+                Ok(prepare(idx, ep))
+            })
+            .collect()
+    };
+    let mut pending: Option<Vec<Item>> = Some(vec![prepare(0, first_ep)]);
+    let mut next_from = 1;
+    while let Some(items) = pending.take() {
+        let from = next_from;
+        let (next, written) = rayon::join(
+            || (from < planned.len()).then(|| process(from)),
+            || sink.write(items, &planned),
+        );
+        written?;
+        if let Some(next) = next {
+            let next = next?;
+            next_from += next.len();
+            pending = Some(next);
+        }
+    }
+    let Sink {
+        rm,
+        lr,
+        entries,
+        progress,
+    } = sink;
+    progress.finish_and_clear();
+
+    // Filter keys.
+    let mut masks: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    masks.insert("train".into(), vec![]);
+    masks.insert("valid".into(), vec![]);
+    for e in &entries {
+        let key = e.demo_key.clone();
+        masks
+            .entry(e.split.as_str().into())
+            .or_default()
+            .push(key.clone());
+        masks
+            .entry(format!("task_{}", e.task))
+            .or_default()
+            .push(key.clone());
+        if let Some(m) = e.mode {
+            masks
+                .entry(m.dir_name().into())
+                .or_default()
+                .push(key.clone());
+            masks
+                .entry(format!("{}_{}", e.task, m.dir_name()))
+                .or_default()
+                .push(key);
+        }
+    }
+    if let Some(w) = rm {
+        w.finish(&masks)?;
+    }
+    if let Some(w) = lr {
+        w.finish()?;
+    }
+    let coverage = Coverage::compute(entries.iter().map(|e| (e.task.as_str(), e.mode)));
+    let frames = entries.iter().map(|e| e.length).sum();
+    let mut formats = opts.formats.clone();
+    formats.sort();
+    formats.dedup();
+    let manifest = Manifest {
+        schema_version: SCHEMA_VERSION,
+        tool: "momo-data".into(),
+        tool_version: env!("CARGO_PKG_VERSION").into(),
+        fps: opts.fps,
+        embodiment: Embodiment {
+            robot: "vx300s".into(),
+            arms,
+            dof: joint_names.len(),
+        },
+        keys: layout.keys(),
+        cameras: layout.cameras.clone(),
+        joint_names,
+        formats: formats
+            .iter()
+            .map(|f| {
+                serde_json::to_value(f)
+                    .expect("enum")
+                    .as_str()
+                    .expect("str")
+                    .to_string()
+            })
+            .collect(),
+        episodes: entries,
+        coverage: coverage.clone(),
+        provenance: vec![StageRecord {
+            stage: "ingest".into(),
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+            parameters: serde_json::json!({
+                "fps": opts.fps,
+                "arm": opts.arm,
+                "cameras": opts.cameras,
+                "image_size": opts.image_size.map(|(h, w)| format!("{h}x{w}")),
+                "formats": formats,
+                "valid_fraction": opts.valid_fraction,
+                "seed": opts.seed,
+                "next_obs": opts.next_obs,
+            }),
+            inputs: planned.iter().map(|p| p.source.clone()).collect(),
+        }],
+    };
+    let mpath = root.join("momo.json");
+    std::fs::write(
+        &mpath,
+        serde_json::to_string_pretty(&manifest).expect("json") + "\n",
+    )
+    .at(&mpath)?;
+    let out = staged.commit()?;
+    Ok(IngestSummary {
+        out,
+        episodes: manifest.episodes.len(),
+        frames,
+        tasks,
+        coverage,
+        formats,
+    })
+}
+
+/// Whether `path` is a dataset directory written by `ingest`.
+pub fn is_dataset(path: &Path) -> bool {
+    path.join("momo.json").is_file()
+}

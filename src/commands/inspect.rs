@@ -1,0 +1,225 @@
+//! `momo-data inspect`: a summary of an ALOHA episode, a Robomimic file or a dataset directory
+//! (counts, lengths, keys and shapes, filter keys, coverage), as text or `--json`.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Serialize;
+use serde_json::{Value, json};
+
+use crate::error::{Error, Result};
+use crate::manifest::{Coverage, Manifest};
+use crate::sources::aloha_hdf5;
+
+/// Length statistics over episodes.
+#[derive(Debug, Clone, Serialize)]
+pub struct Lengths {
+    pub mean: f64,
+    pub std: f64,
+    pub min: usize,
+    pub max: usize,
+}
+
+impl Lengths {
+    pub fn of(v: &[usize]) -> Option<Lengths> {
+        if v.is_empty() {
+            return None;
+        }
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<usize>() as f64 / n;
+        let var = v.iter().map(|x| (*x as f64 - mean).powi(2)).sum::<f64>() / n;
+        Some(Lengths {
+            mean,
+            std: var.sqrt(),
+            min: *v.iter().min().expect("non-empty"),
+            max: *v.iter().max().expect("non-empty"),
+        })
+    }
+}
+
+/// Inspect `path`; returns a JSON summary (printed as text unless `--json`).
+pub fn run(path: &Path) -> Result<Value> {
+    if path.is_dir() {
+        if path.join("momo.json").is_file() {
+            return dataset(path);
+        }
+        return Err(Error::input(
+            path,
+            "directory",
+            "not a dataset directory (no momo.json)",
+        ));
+    }
+    if !hdf5_pure::is_hdf5(path).map_err(|e| Error::io(path, e))? {
+        return Err(Error::input(
+            path,
+            "file",
+            "not an HDF5 file or dataset directory",
+        ));
+    }
+    let f = hdf5_pure::File::open_streaming(path)
+        .map_err(|e| Error::input(path, "file", format!("cannot be read as HDF5: {e}")))?;
+    if f.group("data").is_ok() {
+        return robomimic(path, &f);
+    }
+    if f.dataset("observations/qpos").is_ok() {
+        let info = aloha_hdf5::info(path)?;
+        return Ok(json!({"kind": "aloha_episode", "path": path, "episode": info}));
+    }
+    Err(Error::input(
+        path,
+        "file",
+        "neither an ALOHA episode (/observations/qpos) nor a Robomimic file (/data)",
+    ))
+}
+
+fn dataset(path: &Path) -> Result<Value> {
+    let m = Manifest::read(&path.join("momo.json"))?;
+    let lengths: Vec<usize> = m.episodes.iter().map(|e| e.length).collect();
+    let mut splits: BTreeMap<&str, usize> = BTreeMap::new();
+    for e in &m.episodes {
+        *splits.entry(e.split.as_str()).or_default() += 1;
+    }
+    Ok(json!({
+        "kind": "dataset",
+        "path": path,
+        "episodes": m.episodes.len(),
+        "frames": lengths.iter().sum::<usize>(),
+        "length": Lengths::of(&lengths),
+        "fps": m.fps,
+        "embodiment": m.embodiment,
+        "joint_names": m.joint_names,
+        "keys": m.keys,
+        "cameras": m.cameras,
+        "formats": m.formats,
+        "splits": splits,
+        "coverage": m.coverage,
+    }))
+}
+
+fn robomimic(path: &Path, f: &hdf5_pure::File) -> Result<Value> {
+    let data = f
+        .group("data")
+        .map_err(|e| Error::input(path, "/data", e.to_string()))?;
+    let mut demos = data
+        .groups()
+        .map_err(|e| Error::input(path, "/data", e.to_string()))?;
+    demos.sort_by_key(|d| {
+        d.strip_prefix("demo_")
+            .and_then(|n| n.parse::<u64>().ok())
+            .unwrap_or(u64::MAX)
+    });
+    let mut lengths = Vec::new();
+    let mut cells = Vec::new();
+    for d in &demos {
+        let attrs = f
+            .group(&format!("data/{d}"))
+            .and_then(|g| g.attrs())
+            .map_err(|e| Error::input(path, format!("/data/{d}"), e.to_string()))?;
+        lengths.push(
+            attrs
+                .get("num_samples")
+                .and_then(|a| a.as_i64())
+                .unwrap_or(0) as usize,
+        );
+        if let Some(task) = attrs.get("task").and_then(|a| a.as_str()) {
+            let mode = attrs
+                .get("mode")
+                .and_then(|a| a.as_str())
+                .and_then(crate::episode::Mode::parse);
+            cells.push((task.to_string(), mode));
+        }
+    }
+    let mut keys = BTreeMap::new();
+    if let Some(d) = demos.first() {
+        let g = format!("data/{d}");
+        let mut names = f.group(&g).and_then(|g| g.datasets()).unwrap_or_default();
+        for sub in ["obs", "next_obs"] {
+            for k in f
+                .group(&format!("{g}/{sub}"))
+                .and_then(|g| g.datasets())
+                .unwrap_or_default()
+            {
+                names.push(format!("{sub}/{k}"));
+            }
+        }
+        for k in names {
+            if let Ok(ds) = f.dataset(&format!("{g}/{k}")) {
+                keys.insert(k, json!({"shape": ds.shape().unwrap_or_default(), "dtype": format!("{:?}", ds.dtype().ok())}));
+            }
+        }
+    }
+    let mut filter_keys = BTreeMap::new();
+    for k in f
+        .group("mask")
+        .and_then(|g| g.datasets())
+        .unwrap_or_default()
+    {
+        let n = f
+            .dataset(&format!("mask/{k}"))
+            .and_then(|d| d.read_string())
+            .map(|v| v.len())
+            .unwrap_or(0);
+        filter_keys.insert(k, n);
+    }
+    let dattrs = data.attrs().unwrap_or_default();
+    let env_args = dattrs
+        .get("env_args")
+        .and_then(|a| a.as_str())
+        .and_then(|s| serde_json::from_str::<Value>(s).ok());
+    Ok(json!({
+        "kind": "robomimic",
+        "path": path,
+        "demos": demos.len(),
+        "total": dattrs.get("total").and_then(|a| a.as_i64()),
+        "length": Lengths::of(&lengths),
+        "keys": keys,
+        "filter_keys": filter_keys,
+        "env_args": env_args,
+        "coverage": (!cells.is_empty()).then(|| Coverage::compute(cells.iter().map(|(t, m)| (t.as_str(), *m)))),
+    }))
+}
+
+/// Render an inspect summary as indented text.
+pub fn to_text(v: &Value) -> String {
+    fn walk(v: &Value, indent: usize, out: &mut String) {
+        let pad = "  ".repeat(indent);
+        match v {
+            Value::Object(m) => {
+                for (k, x) in m {
+                    match x {
+                        Value::Object(_) => {
+                            out.push_str(&format!("{pad}{k}:\n"));
+                            walk(x, indent + 1, out);
+                        }
+                        Value::Array(a) if a.iter().any(|e| e.is_object()) => {
+                            out.push_str(&format!("{pad}{k}:\n"));
+                            for e in a {
+                                out.push_str(&format!("{pad}  - {}\n", compact(e)));
+                            }
+                        }
+                        _ => out.push_str(&format!("{pad}{k}: {}\n", compact(x))),
+                    }
+                }
+            }
+            other => out.push_str(&format!("{pad}{}\n", compact(other))),
+        }
+    }
+    fn compact(v: &Value) -> String {
+        match v {
+            Value::String(s) => s.clone(),
+            Value::Number(n) => match n.as_f64() {
+                Some(f) if n.is_f64() => format!("{f:.3}"),
+                _ => n.to_string(),
+            },
+            Value::Object(m) => m
+                .iter()
+                .map(|(k, x)| format!("{k}={}", compact(x)))
+                .collect::<Vec<_>>()
+                .join(" "),
+            other => other.to_string(),
+        }
+    }
+    let mut out = String::new();
+    walk(v, 0, &mut out);
+    out
+}

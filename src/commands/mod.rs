@@ -1,0 +1,6 @@
+//! One module per subcommand; each takes typed options and returns a typed summary.
+
+pub mod ingest;
+pub mod inspect;
+pub mod schemas;
+pub mod validate;

@@ -1,0 +1,180 @@
+//! The canonical in-memory episode every source produces and every sink consumes.
+
+use serde::{Deserialize, Serialize};
+
+/// Motion mode of a demonstration: steady (A) or dynamic (B).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    schemars::JsonSchema,
+)]
+pub enum Mode {
+    /// Steady: slow, smooth, a pause before grasping, gripper kept level.
+    A,
+    /// Dynamic: fast peaks, bounce-back or hesitation, changing pitch.
+    B,
+}
+
+impl Mode {
+    /// The default motion-mode scaler of a mode (A ↔ 0.9, B ↔ 0.1).
+    pub fn default_scaler(self) -> f64 {
+        match self {
+            Mode::A => 0.9,
+            Mode::B => 0.1,
+        }
+    }
+
+    /// The mode a scaler implies: s > 0.5 is A, s < 0.5 is B, s = 0.5 neither.
+    pub fn from_scaler(s: f64) -> Option<Mode> {
+        if s > 0.5 {
+            Some(Mode::A)
+        } else if s < 0.5 {
+            Some(Mode::B)
+        } else {
+            None
+        }
+    }
+
+    /// Parse `A`, `B`, `mode_a`, `mode_b` (any case).
+    pub fn parse(s: &str) -> Option<Mode> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "a" | "mode_a" => Some(Mode::A),
+            "b" | "mode_b" => Some(Mode::B),
+            _ => None,
+        }
+    }
+
+    /// `"A"` or `"B"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::A => "A",
+            Mode::B => "B",
+        }
+    }
+
+    /// The directory / filter-key spelling: `mode_a` or `mode_b`.
+    pub fn dir_name(self) -> &'static str {
+        match self {
+            Mode::A => "mode_a",
+            Mode::B => "mode_b",
+        }
+    }
+}
+
+/// Which split an episode belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Split {
+    Train,
+    Valid,
+}
+
+impl Split {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Split::Train => "train",
+            Split::Valid => "valid",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Split> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "train" => Some(Split::Train),
+            "valid" | "val" | "validation" => Some(Split::Valid),
+            _ => None,
+        }
+    }
+}
+
+/// A row-major `rows × cols` float32 matrix (time × joints).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Matrix {
+    pub rows: usize,
+    pub cols: usize,
+    pub data: Vec<f32>,
+}
+
+impl Matrix {
+    pub fn new(rows: usize, cols: usize, data: Vec<f32>) -> Self {
+        debug_assert_eq!(rows * cols, data.len());
+        Matrix { rows, cols, data }
+    }
+    /// Row `t`.
+    pub fn row(&self, t: usize) -> &[f32] {
+        &self.data[t * self.cols..(t + 1) * self.cols]
+    }
+    /// Keep only the columns in `range` (an arm's slice of a bimanual vector).
+    pub fn columns(&self, range: std::ops::Range<usize>) -> Matrix {
+        let cols = range.len();
+        let mut data = Vec::with_capacity(self.rows * cols);
+        for t in 0..self.rows {
+            data.extend_from_slice(&self.row(t)[range.clone()]);
+        }
+        Matrix::new(self.rows, cols, data)
+    }
+}
+
+/// One camera stream of an episode: `frames` holds `len × height × width × 3` uint8, HWC.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Camera {
+    pub name: String,
+    pub height: usize,
+    pub width: usize,
+    pub frames: Vec<u8>,
+}
+
+impl Camera {
+    pub fn frame_bytes(&self) -> usize {
+        self.height * self.width * 3
+    }
+    pub fn frame(&self, t: usize) -> &[u8] {
+        let n = self.frame_bytes();
+        &self.frames[t * n..(t + 1) * n]
+    }
+}
+
+/// What the annotations say about an episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Annotation {
+    pub task: String,
+    pub mode: Option<Mode>,
+    pub mode_scaler: f64,
+    pub split: Option<Split>,
+}
+
+/// One demonstration (or rollout) after reading: time-indexed joint streams and images.
+#[derive(Debug, Clone)]
+pub struct Episode {
+    /// Path as given in the annotations (or relative to the input directory).
+    pub source: String,
+    /// SHA-256 of the source file, hex.
+    pub source_sha256: String,
+    pub annotation: Annotation,
+    /// Follower joint positions (T × J).
+    pub qpos: Matrix,
+    /// Follower joint velocities (T × J), when recorded.
+    pub qvel: Option<Matrix>,
+    /// Follower joint efforts (T × J), when recorded.
+    pub effort: Option<Matrix>,
+    /// Leader joint commands (T × J).
+    pub action: Matrix,
+    /// Camera streams, in the dataset's camera order.
+    pub cameras: Vec<Camera>,
+}
+
+impl Episode {
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.qpos.rows
+    }
+    pub fn is_empty(&self) -> bool {
+        self.qpos.rows == 0
+    }
+}

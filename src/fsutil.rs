@@ -1,0 +1,132 @@
+//! Safe outputs: everything is written under a temporary sibling and renamed into place at the
+//! end, so a failure never leaves a half-written dataset, and nothing is overwritten without
+//! `--force`.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, IoContext, Result};
+
+/// A directory being built: `<parent>/.<name>.tmp-<pid>` until [`StagedDir::commit`].
+/// Dropped without commit, the staging directory is removed.
+#[derive(Debug)]
+pub struct StagedDir {
+    target: PathBuf,
+    staging: PathBuf,
+    force: bool,
+    committed: bool,
+}
+
+impl StagedDir {
+    /// Start building `target`. Fails if it exists and `force` is false.
+    pub fn begin(target: &Path, force: bool) -> Result<Self> {
+        if target.exists() && !force {
+            return Err(Error::Exists {
+                path: target.to_path_buf(),
+            });
+        }
+        let name = target
+            .file_name()
+            .ok_or_else(|| Error::Usage(format!("{}: not a directory name", target.display())))?
+            .to_string_lossy()
+            .into_owned();
+        let parent = match target.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        std::fs::create_dir_all(&parent).at(&parent)?;
+        let staging = parent.join(format!(".{name}.tmp-{}", std::process::id()));
+        if staging.exists() {
+            std::fs::remove_dir_all(&staging).at(&staging)?;
+        }
+        std::fs::create_dir_all(&staging).at(&staging)?;
+        Ok(StagedDir {
+            target: target.to_path_buf(),
+            staging,
+            force,
+            committed: false,
+        })
+    }
+
+    /// Where to write while building.
+    pub fn path(&self) -> &Path {
+        &self.staging
+    }
+
+    /// The final location.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Move the finished directory into place (replacing the old one under `--force`).
+    pub fn commit(mut self) -> Result<PathBuf> {
+        if self.target.exists() {
+            if !self.force {
+                return Err(Error::Exists {
+                    path: self.target.clone(),
+                });
+            }
+            let old = self.staging.with_extension("old");
+            std::fs::rename(&self.target, &old).at(&self.target)?;
+            std::fs::rename(&self.staging, &self.target).at(&self.target)?;
+            let _ = if old.is_dir() {
+                std::fs::remove_dir_all(&old)
+            } else {
+                std::fs::remove_file(&old)
+            };
+        } else {
+            std::fs::rename(&self.staging, &self.target).at(&self.target)?;
+        }
+        self.committed = true;
+        Ok(self.target.clone())
+    }
+}
+
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.staging);
+        }
+    }
+}
+
+/// Write `bytes` to `path` atomically (temporary file in the same directory, then rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = tmp_sibling(path);
+    std::fs::write(&tmp, bytes).at(&tmp)?;
+    std::fs::rename(&tmp, path).at(path)
+}
+
+/// `<dir>/.<name>.tmp-<pid>` next to `path`.
+pub fn tmp_sibling(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// Hex SHA-256 of a file, streamed.
+pub fn sha256_file(path: &Path) -> Result<String> {
+    use sha2::{Digest, Sha256};
+    use std::io::Read;
+    let mut f = std::fs::File::open(path).at(path)?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = f.read(&mut buf).at(path)?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// A path as a forward-slash string relative to `base` (or as given, if not under it).
+pub fn relative_str(path: &Path, base: &Path) -> String {
+    let rel = path.strip_prefix(base).unwrap_or(path);
+    rel.components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect::<Vec<_>>()
+        .join("/")
+}

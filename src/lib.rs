@@ -1,0 +1,42 @@
+//! momo-data: robot teleoperation recordings → training-ready datasets for
+//! motion-mode-conditioned imitation learning.
+//!
+//! The data flows forward: a *source* (`sources::aloha_hdf5`) reads one recording into the
+//! canonical [`episode::Episode`]; *sinks* (`sinks::robomimic`, `sinks::lerobot`) write episodes
+//! one at a time; `commands::*` wire them together for each subcommand.
+//!
+//! ```no_run
+//! use momo_data::{commands::ingest, sources::aloha_hdf5::ArmSelect, synth};
+//! # fn main() -> Result<(), momo_data::error::Error> {
+//! let rec = synth::run(&synth::SynthOptions {
+//!     out: "recordings".into(), tasks: None, episodes: 2, dof: 7,
+//!     cameras: vec!["cam_high".into()], image_size: Some((48, 64)),
+//!     compress: synth::Compress::Jpeg, mode_scaler: None, duration_s: None, seed: 0, force: true,
+//! })?;
+//! let ds = ingest::run(&ingest::IngestOptions {
+//!     inputs: vec![rec.out.clone()], out: "dataset".into(), annotations: Some(rec.annotations),
+//!     fps: 50.0, arm: ArmSelect::Both, cameras: None, image_size: None,
+//!     formats: vec![ingest::Format::Robomimic, ingest::Format::Lerobot],
+//!     valid_fraction: 0.1, seed: 0, next_obs: false, force: true,
+//! })?;
+//! println!("{} episodes, {} frames", ds.episodes, ds.frames);
+//! # Ok(()) }
+//! ```
+
+// Numeric kernels index several arrays in lockstep; iterator rewrites read worse there.
+#![allow(clippy::needless_range_loop)]
+
+pub mod annotations;
+pub mod cli;
+pub mod commands;
+pub mod episode;
+pub mod error;
+pub mod features;
+pub mod fsutil;
+pub mod imaging;
+pub mod manifest;
+pub mod progress;
+pub mod rng;
+pub mod sinks;
+pub mod sources;
+pub mod synth;

@@ -1,0 +1,151 @@
+//! The `momo-data` binary: parse arguments, run the command, map the outcome to an exit code
+//! (0 ok, 1 error, 2 usage). This is the only place that decides exit codes.
+
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::Parser;
+use momo_data::cli::{Cli, Command, Common};
+use momo_data::commands::{ingest, inspect, schemas, validate};
+use momo_data::synth;
+
+/// What a command wants printed.
+enum Outcome {
+    Ok(String, serde_json::Value),
+    /// Ran, but found problems (validate): exit 1 after printing.
+    Failed(String, serde_json::Value),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let common = match &cli.command {
+        Command::Synth(a) => a.common.clone(),
+        Command::Ingest(a) => a.common.clone(),
+        Command::Inspect(a) => a.common.clone(),
+        Command::Validate(a) => a.common.clone(),
+        Command::Schemas(a) => a.common.clone(),
+    };
+    match run(cli.command, &common) {
+        Ok(Outcome::Ok(text, json)) => {
+            print_outcome(&common, &text, &json);
+            ExitCode::SUCCESS
+        }
+        Ok(Outcome::Failed(text, json)) => {
+            print_outcome(&common, &text, &json);
+            ExitCode::from(1)
+        }
+        Err(e) => {
+            let usage = e.chain().any(|c| {
+                c.downcast_ref::<momo_data::error::Error>()
+                    .is_some_and(|e| e.is_usage())
+            });
+            eprintln!("momo-data: error: {e:#}");
+            ExitCode::from(if usage { 2 } else { 1 })
+        }
+    }
+}
+
+fn print_outcome(common: &Common, text: &str, json: &serde_json::Value) {
+    if common.json {
+        println!("{}", serde_json::to_string_pretty(json).expect("json"));
+    } else if !text.is_empty() {
+        print!("{text}");
+    }
+}
+
+fn run(command: Command, common: &Common) -> anyhow::Result<Outcome> {
+    if let Some(n) = common.jobs {
+        if n == 0 {
+            return Err(momo_data::error::Error::Usage("--jobs must be at least 1".into()).into());
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("starting the worker threads")?;
+    }
+    Ok(match command {
+        Command::Synth(a) => {
+            let opts = synth::SynthOptions {
+                out: a.out,
+                tasks: a.tasks,
+                episodes: a.episodes,
+                dof: a.dof,
+                cameras: a.cameras,
+                image_size: (!a.no_images).then_some(a.image_size),
+                compress: a.compress,
+                mode_scaler: a.mode_scaler,
+                duration_s: a.duration,
+                seed: a.seed,
+                force: a.force,
+            };
+            let s = synth::run(&opts).context("synth")?;
+            let text = format!(
+                "wrote {} episodes ({} frames) to {}\nannotations: {}\n",
+                s.episodes.len(),
+                s.episodes.iter().map(|e| e.frames).sum::<usize>(),
+                s.out.display(),
+                s.annotations.display()
+            );
+            Outcome::Ok(text, serde_json::to_value(&s)?)
+        }
+        Command::Ingest(a) => {
+            let opts = ingest::IngestOptions {
+                inputs: a.inputs,
+                out: a.out,
+                annotations: a.annotations,
+                fps: a.fps,
+                arm: a.arm,
+                cameras: a.cameras,
+                image_size: a.image_size,
+                formats: a.formats,
+                valid_fraction: a.valid_fraction,
+                seed: a.seed,
+                next_obs: a.next_obs,
+                force: a.force,
+            };
+            let started = std::time::Instant::now();
+            let s = ingest::run(&opts).context("ingest")?;
+            let mut text = format!(
+                "ingested {} episodes ({} frames, {} tasks) into {} in {:.1} s\n",
+                s.episodes,
+                s.frames,
+                s.tasks.len(),
+                s.out.display(),
+                started.elapsed().as_secs_f64()
+            );
+            for (task, cells) in &s.coverage.matrix {
+                let cells: Vec<String> = cells.iter().map(|(m, n)| format!("{m}: {n}")).collect();
+                text.push_str(&format!("  {task:<10} {}\n", cells.join(", ")));
+            }
+            Outcome::Ok(text, serde_json::to_value(&s)?)
+        }
+        Command::Inspect(a) => {
+            let v = inspect::run(&a.path).context("inspect")?;
+            Outcome::Ok(inspect::to_text(&v), v)
+        }
+        Command::Validate(a) => {
+            let r = validate::run(&a.dataset).context("validate")?;
+            let json = serde_json::to_value(&r)?;
+            if r.ok() {
+                Outcome::Ok(
+                    format!("{}: ok ({})\n", a.dataset.display(), r.checked.join(", ")),
+                    json,
+                )
+            } else {
+                let mut text = format!(
+                    "{}: {} violation(s)\n",
+                    a.dataset.display(),
+                    r.violations.len()
+                );
+                for v in &r.violations {
+                    text.push_str(&format!("  - {v}\n"));
+                }
+                Outcome::Failed(text, json)
+            }
+        }
+        Command::Schemas(a) => {
+            schemas::run(&a.out, a.check).context("schemas")?;
+            Outcome::Ok(String::new(), serde_json::json!({"ok": true}))
+        }
+    })
+}

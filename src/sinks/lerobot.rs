@@ -1,0 +1,539 @@
+//! Writer of the LeRobot v3.0 dataset layout (`reference/formats.md` §3): `meta/info.json`,
+//! `meta/tasks.parquet`, `meta/episodes/…parquet`, `meta/stats.json` and the per-frame
+//! `data/chunk-XXX/file-YYY.parquet`, images embedded as PNG (`image` features).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::builder::{
+    BinaryBuilder, Float64Builder, Int64Builder, ListBuilder, StringBuilder,
+};
+use arrow_array::{
+    Array, ArrayRef, FixedSizeListArray, Float32Array, Int64Array, RecordBatch, StringArray,
+    StructArray,
+};
+use arrow_buffer::NullBuffer;
+use arrow_schema::{DataType, Field, Fields, Schema, SchemaRef};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+use serde_json::{Value, json};
+
+use super::Layout;
+use super::stats::{self, FeatureStats};
+use crate::episode::{Episode, Matrix};
+use crate::error::{Error, IoContext, Result};
+use crate::imaging;
+
+/// LeRobot's `CODEBASE_VERSION`.
+pub const CODEBASE_VERSION: &str = "v3.0";
+/// Files per chunk directory (`DEFAULT_CHUNK_SIZE`).
+pub const CHUNKS_SIZE: usize = 1000;
+/// A data file is closed once it reaches this size (`DEFAULT_DATA_FILE_SIZE_IN_MB`).
+pub const DATA_FILE_SIZE_MB: usize = 100;
+
+const DATA_PATH: &str = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet";
+
+fn data_path(chunk: usize, file: usize) -> String {
+    format!("data/chunk-{chunk:03}/file-{file:03}.parquet")
+}
+
+/// The per-frame vector features and the episode stream each comes from.
+fn vector_features(layout: &Layout) -> Vec<&'static str> {
+    let mut v = vec!["observation.state", "action"];
+    if layout.has_qvel {
+        v.push("observation.velocity");
+    }
+    if layout.has_effort {
+        v.push("observation.effort");
+    }
+    v
+}
+
+fn stream<'a>(ep: &'a Episode, feature: &str) -> &'a Matrix {
+    match feature {
+        "observation.state" => &ep.qpos,
+        "action" => &ep.action,
+        "observation.velocity" => ep.qvel.as_ref().expect("layout checked"),
+        "observation.effort" => ep.effort.as_ref().expect("layout checked"),
+        _ => unreachable!("unknown vector feature {feature}"),
+    }
+}
+
+fn image_key(cam: &str) -> String {
+    format!("observation.images.{cam}")
+}
+
+fn image_struct_fields() -> Fields {
+    Fields::from(vec![
+        Field::new("bytes", DataType::Binary, true),
+        Field::new("path", DataType::Utf8, true),
+    ])
+}
+
+/// The Arrow schema of the data files.
+pub fn data_schema(layout: &Layout) -> SchemaRef {
+    let dof = layout.joint_names.len() as i32;
+    let mut fields = Vec::new();
+    for f in vector_features(layout) {
+        fields.push(Field::new(
+            f,
+            DataType::FixedSizeList(Arc::new(Field::new("item", DataType::Float32, true)), dof),
+            true,
+        ));
+    }
+    for c in &layout.cameras {
+        fields.push(Field::new(
+            image_key(&c.name),
+            DataType::Struct(image_struct_fields()),
+            true,
+        ));
+    }
+    fields.push(Field::new(
+        "observation.mode_scaler",
+        DataType::Float32,
+        true,
+    ));
+    fields.push(Field::new("timestamp", DataType::Float32, true));
+    for k in ["frame_index", "episode_index", "index", "task_index"] {
+        fields.push(Field::new(k, DataType::Int64, true));
+    }
+    Arc::new(Schema::new(fields))
+}
+
+/// The `features` object of `info.json`.
+pub fn info_features(layout: &Layout) -> Value {
+    let mut m = serde_json::Map::new();
+    for f in vector_features(layout) {
+        m.insert(f.into(), json!({"dtype": "float32", "shape": [layout.joint_names.len()], "names": layout.joint_names}));
+    }
+    for c in &layout.cameras {
+        m.insert(image_key(&c.name), json!({
+            "dtype": "image", "shape": [c.height, c.width, 3], "names": ["height", "width", "channels"]
+        }));
+    }
+    m.insert(
+        "observation.mode_scaler".into(),
+        json!({"dtype": "float32", "shape": [1], "names": null}),
+    );
+    m.insert(
+        "timestamp".into(),
+        json!({"dtype": "float32", "shape": [1], "names": null}),
+    );
+    for k in ["frame_index", "episode_index", "index", "task_index"] {
+        m.insert(
+            k.into(),
+            json!({"dtype": "int64", "shape": [1], "names": null}),
+        );
+    }
+    Value::Object(m)
+}
+
+/// One episode turned into data-file columns (all but `index`) and statistics. This is the
+/// CPU-heavy part (PNG encoding), done in parallel before the sequential write.
+pub struct PreparedEpisode {
+    pub episode_index: usize,
+    pub task: String,
+    pub length: usize,
+    columns: Vec<ArrayRef>,
+    stats: Vec<(String, FeatureStats)>,
+}
+
+fn fixed_list(m: &Matrix) -> ArrayRef {
+    let values = Arc::new(Float32Array::from(m.data.clone()));
+    Arc::new(FixedSizeListArray::new(
+        Arc::new(Field::new("item", DataType::Float32, true)),
+        m.cols as i32,
+        values,
+        None,
+    ))
+}
+
+fn column_stats(values: impl Iterator<Item = f64>, n: usize) -> FeatureStats {
+    let data: Vec<f32> = values.map(|v| v as f32).collect();
+    stats::matrix_stats(&Matrix::new(n, 1, data))
+}
+
+/// Prepare `ep` as LeRobot episode `episode_index` with task index `task_index`.
+pub fn prepare(
+    layout: &Layout,
+    ep: &Episode,
+    episode_index: usize,
+    task_index: usize,
+) -> PreparedEpisode {
+    let n = ep.len();
+    let mut columns: Vec<ArrayRef> = Vec::new();
+    let mut st = Vec::new();
+    for f in vector_features(layout) {
+        let m = stream(ep, f);
+        columns.push(fixed_list(m));
+        st.push((f.to_string(), stats::matrix_stats(m)));
+    }
+    for cam in &ep.cameras {
+        let mut bytes = BinaryBuilder::with_capacity(n, n * cam.frame_bytes() / 2);
+        for t in 0..n {
+            bytes.append_value(imaging::encode_png(cam.frame(t), cam.height, cam.width));
+        }
+        let paths = StringArray::new_null(n);
+        columns.push(Arc::new(StructArray::new(
+            image_struct_fields(),
+            vec![Arc::new(bytes.finish()) as ArrayRef, Arc::new(paths)],
+            None::<NullBuffer>,
+        )));
+        st.push((image_key(&cam.name), stats::image_stats(cam, n)));
+    }
+    let s = ep.annotation.mode_scaler as f32;
+    columns.push(Arc::new(Float32Array::from(vec![s; n])));
+    st.push((
+        "observation.mode_scaler".into(),
+        column_stats(std::iter::repeat_n(s as f64, n), n),
+    ));
+    let ts: Vec<f32> = (0..n).map(|t| (t as f64 / layout.fps) as f32).collect();
+    st.push((
+        "timestamp".into(),
+        column_stats(ts.iter().map(|v| *v as f64), n),
+    ));
+    columns.push(Arc::new(Float32Array::from(ts)));
+    columns.push(Arc::new(Int64Array::from_iter_values(0..n as i64)));
+    st.push((
+        "frame_index".into(),
+        column_stats((0..n).map(|v| v as f64), n),
+    ));
+    columns.push(Arc::new(Int64Array::from(vec![episode_index as i64; n])));
+    st.push((
+        "episode_index".into(),
+        column_stats(std::iter::repeat_n(episode_index as f64, n), n),
+    ));
+    columns.push(Arc::new(Int64Array::from(vec![task_index as i64; n])));
+    st.push((
+        "task_index".into(),
+        column_stats(std::iter::repeat_n(task_index as f64, n), n),
+    ));
+    PreparedEpisode {
+        episode_index,
+        task: ep.annotation.task.clone(),
+        length: n,
+        columns,
+        stats: st,
+    }
+}
+
+struct OpenData {
+    writer: ArrowWriter<File>,
+    path: PathBuf,
+    chunk: usize,
+    file: usize,
+}
+
+struct EpisodeRow {
+    episode_index: usize,
+    task: String,
+    length: usize,
+    chunk: usize,
+    file: usize,
+    from: u64,
+    to: u64,
+    stats: Vec<(String, FeatureStats)>,
+}
+
+/// Writes a LeRobot dataset episode by episode.
+pub struct LeRobotWriter {
+    root: PathBuf,
+    layout: Layout,
+    robot_type: String,
+    tasks: Vec<String>,
+    schema: SchemaRef,
+    data: Option<OpenData>,
+    next: (usize, usize),
+    index: u64,
+    rows: Vec<EpisodeRow>,
+}
+
+fn props() -> WriterProperties {
+    WriterProperties::builder()
+        .set_compression(Compression::SNAPPY)
+        .set_dictionary_enabled(true)
+        .set_created_by(format!("momo-data {}", env!("CARGO_PKG_VERSION")))
+        .build()
+}
+
+fn pq_err(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::input(path, "parquet", format!("writing failed: {e}"))
+}
+
+fn write_table(path: &Path, batch: &RecordBatch) -> Result<()> {
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent).at(parent)?;
+    }
+    let f = File::create(path).at(path)?;
+    let mut w =
+        ArrowWriter::try_new(f, batch.schema(), Some(props())).map_err(|e| pq_err(path, e))?;
+    w.write(batch).map_err(|e| pq_err(path, e))?;
+    w.close().map_err(|e| pq_err(path, e))?;
+    Ok(())
+}
+
+impl LeRobotWriter {
+    /// Start a dataset under `root` (the `lerobot/` directory). `tasks` is the sorted task list;
+    /// a task's index is its position.
+    pub fn create(
+        root: &Path,
+        layout: Layout,
+        robot_type: &str,
+        tasks: Vec<String>,
+    ) -> Result<Self> {
+        std::fs::create_dir_all(root.join("meta")).at(root)?;
+        let schema = data_schema(&layout);
+        Ok(LeRobotWriter {
+            root: root.to_path_buf(),
+            layout,
+            robot_type: robot_type.into(),
+            tasks,
+            schema,
+            data: None,
+            next: (0, 0),
+            index: 0,
+            rows: Vec::new(),
+        })
+    }
+
+    /// The index of `task`.
+    pub fn task_index(&self, task: &str) -> usize {
+        self.tasks
+            .iter()
+            .position(|t| t == task)
+            .expect("tasks are known up front")
+    }
+
+    fn open_data(&mut self) -> Result<&mut OpenData> {
+        if self.data.is_none() {
+            let (chunk, file) = self.next;
+            let path = self.root.join(data_path(chunk, file));
+            std::fs::create_dir_all(path.parent().expect("has parent")).at(&path)?;
+            let f = File::create(&path).at(&path)?;
+            let writer = ArrowWriter::try_new(f, self.schema.clone(), Some(props()))
+                .map_err(|e| pq_err(&path, e))?;
+            self.next = if file + 1 >= CHUNKS_SIZE {
+                (chunk + 1, 0)
+            } else {
+                (chunk, file + 1)
+            };
+            self.data = Some(OpenData {
+                writer,
+                path,
+                chunk,
+                file,
+            });
+        }
+        Ok(self.data.as_mut().expect("just opened"))
+    }
+
+    fn close_data(&mut self) -> Result<()> {
+        if let Some(d) = self.data.take() {
+            d.writer.close().map_err(|e| pq_err(&d.path, e))?;
+        }
+        Ok(())
+    }
+
+    /// Append a prepared episode (one row group) to the current data file.
+    pub fn write_episode(&mut self, ep: PreparedEpisode) -> Result<()> {
+        let from = self.index;
+        let to = from + ep.length as u64;
+        let mut columns = ep.columns;
+        let at = self.schema.index_of("index").expect("schema has index");
+        columns.insert(
+            at,
+            Arc::new(Int64Array::from_iter_values(from as i64..to as i64)),
+        );
+        let mut st = ep.stats;
+        st.push((
+            "index".into(),
+            column_stats((from..to).map(|v| v as f64), ep.length),
+        ));
+        let schema = self.schema.clone();
+        let d = self.open_data()?;
+        let batch = RecordBatch::try_new(schema, columns).map_err(|e| pq_err(&d.path, e))?;
+        d.writer.write(&batch).map_err(|e| pq_err(&d.path, e))?;
+        d.writer.flush().map_err(|e| pq_err(&d.path, e))?;
+        let (chunk, file) = (d.chunk, d.file);
+        let full = d.writer.bytes_written() >= DATA_FILE_SIZE_MB * 1024 * 1024;
+        self.rows.push(EpisodeRow {
+            episode_index: ep.episode_index,
+            task: ep.task,
+            length: ep.length,
+            chunk,
+            file,
+            from,
+            to,
+            stats: st,
+        });
+        self.index = to;
+        if full {
+            self.close_data()?;
+        }
+        Ok(())
+    }
+
+    /// Close the data file and write the metadata files.
+    pub fn finish(mut self) -> Result<()> {
+        self.close_data()?;
+        let meta = self.root.join("meta");
+        self.write_tasks(&meta.join("tasks.parquet"))?;
+        self.write_episodes(&meta.join("episodes/chunk-000/file-000.parquet"))?;
+
+        // Dataset statistics: aggregate the per-episode ones, feature by feature.
+        let mut per_feature: BTreeMap<String, Vec<FeatureStats>> = BTreeMap::new();
+        for r in &self.rows {
+            for (k, s) in &r.stats {
+                per_feature.entry(k.clone()).or_default().push(s.clone());
+            }
+        }
+        let mut stats_json = serde_json::Map::new();
+        for (k, parts) in &per_feature {
+            if let Some(agg) = stats::aggregate(parts) {
+                stats_json.insert(k.clone(), agg.to_json());
+            }
+        }
+        let p = meta.join("stats.json");
+        std::fs::write(
+            &p,
+            serde_json::to_string_pretty(&Value::Object(stats_json)).expect("json"),
+        )
+        .at(&p)?;
+
+        let total_frames: usize = self.rows.iter().map(|r| r.length).sum();
+        let info = json!({
+            "codebase_version": CODEBASE_VERSION,
+            "robot_type": self.robot_type,
+            "total_episodes": self.rows.len(),
+            "total_frames": total_frames,
+            "total_tasks": self.tasks.len(),
+            "chunks_size": CHUNKS_SIZE,
+            "data_files_size_in_mb": DATA_FILE_SIZE_MB,
+            "video_files_size_in_mb": 200,
+            "fps": self.layout.fps.round() as i64,
+            "splits": {"train": format!("0:{}", self.rows.len())},
+            "data_path": DATA_PATH,
+            "video_path": null,
+            "features": info_features(&self.layout),
+        });
+        let p = meta.join("info.json");
+        std::fs::write(
+            &p,
+            serde_json::to_string_pretty(&info).expect("json") + "\n",
+        )
+        .at(&p)?;
+        Ok(())
+    }
+
+    fn write_tasks(&self, path: &Path) -> Result<()> {
+        // A pandas DataFrame indexed by `task`, as LeRobot's `write_tasks` saves it: the index is
+        // restored from the "pandas" schema metadata.
+        let pandas = json!({
+            "index_columns": ["task"],
+            "column_indexes": [{"name": null, "field_name": null, "pandas_type": "unicode", "numpy_type": "object", "metadata": {"encoding": "UTF-8"}}],
+            "columns": [
+                {"name": "task_index", "field_name": "task_index", "pandas_type": "int64", "numpy_type": "int64", "metadata": null},
+                {"name": "task", "field_name": "task", "pandas_type": "unicode", "numpy_type": "object", "metadata": null}
+            ],
+            "creator": {"library": "momo-data", "version": env!("CARGO_PKG_VERSION")},
+            "pandas_version": "2.2.0"
+        });
+        let schema = Schema::new_with_metadata(
+            vec![
+                Field::new("task_index", DataType::Int64, true),
+                Field::new("task", DataType::Utf8, true),
+            ],
+            std::collections::HashMap::from([("pandas".to_string(), pandas.to_string())]),
+        );
+        let batch = RecordBatch::try_new(
+            Arc::new(schema),
+            vec![
+                Arc::new(Int64Array::from_iter_values(0..self.tasks.len() as i64)),
+                Arc::new(StringArray::from(self.tasks.clone())),
+            ],
+        )
+        .map_err(|e| pq_err(path, e))?;
+        write_table(path, &batch)
+    }
+
+    fn write_episodes(&self, path: &Path) -> Result<()> {
+        let int = |f: &dyn Fn(&EpisodeRow) -> i64| -> ArrayRef {
+            Arc::new(Int64Array::from_iter_values(self.rows.iter().map(f)))
+        };
+        let mut fields = vec![Field::new("episode_index", DataType::Int64, true)];
+        let mut cols: Vec<ArrayRef> = vec![int(&|r| r.episode_index as i64)];
+        let mut tasks = ListBuilder::new(StringBuilder::new());
+        for r in &self.rows {
+            tasks.values().append_value(&r.task);
+            tasks.append(true);
+        }
+        let tasks = tasks.finish();
+        fields.push(Field::new("tasks", tasks.data_type().clone(), true));
+        cols.push(Arc::new(tasks));
+        type IntColumn<'a> = (&'a str, &'a dyn Fn(&EpisodeRow) -> i64);
+        let ints: [IntColumn; 8] = [
+            ("length", &|r| r.length as i64),
+            ("data/chunk_index", &|r| r.chunk as i64),
+            ("data/file_index", &|r| r.file as i64),
+            ("dataset_from_index", &|r| r.from as i64),
+            ("dataset_to_index", &|r| r.to as i64),
+            ("meta/episodes/chunk_index", &|_| 0),
+            ("meta/episodes/file_index", &|_| 0),
+            ("task_index", &|r| self.task_index(&r.task) as i64),
+        ];
+        for (name, f) in ints {
+            fields.push(Field::new(name, DataType::Int64, true));
+            cols.push(int(f));
+        }
+        // Flattened per-episode statistics of the non-image features: `stats/<feature>/<stat>`.
+        if let Some(first) = self.rows.first() {
+            for (fi, (feature, fs)) in first.stats.iter().enumerate() {
+                if fs.image {
+                    continue;
+                }
+                type StatColumn = (String, Box<dyn Fn(&FeatureStats) -> Vec<f64>>);
+                let mut stat_cols: Vec<StatColumn> = vec![
+                    ("min".into(), Box::new(|s| s.min.clone())),
+                    ("max".into(), Box::new(|s| s.max.clone())),
+                    ("mean".into(), Box::new(|s| s.mean.clone())),
+                    ("std".into(), Box::new(|s| s.std.clone())),
+                ];
+                for (qi, (_, qn)) in stats::QUANTILES.iter().enumerate() {
+                    stat_cols.push((qn.to_string(), Box::new(move |s| s.quantiles[qi].clone())));
+                }
+                for (sname, get) in stat_cols {
+                    let mut b = ListBuilder::new(Float64Builder::new());
+                    for r in &self.rows {
+                        b.values().append_slice(&get(&r.stats[fi].1));
+                        b.append(true);
+                    }
+                    let a = b.finish();
+                    fields.push(Field::new(
+                        format!("stats/{feature}/{sname}"),
+                        a.data_type().clone(),
+                        true,
+                    ));
+                    cols.push(Arc::new(a));
+                }
+                let mut b = ListBuilder::new(Int64Builder::new());
+                for r in &self.rows {
+                    b.values().append_value(r.stats[fi].1.count as i64);
+                    b.append(true);
+                }
+                let a = b.finish();
+                fields.push(Field::new(
+                    format!("stats/{feature}/count"),
+                    a.data_type().clone(),
+                    true,
+                ));
+                cols.push(Arc::new(a));
+            }
+        }
+        let batch = RecordBatch::try_new(Arc::new(Schema::new(fields)), cols)
+            .map_err(|e| pq_err(path, e))?;
+        write_table(path, &batch)
+    }
+}

@@ -1,0 +1,212 @@
+//! Writer of the Robomimic HDF5 layout (`reference/formats.md` §1): `data/demo_N` groups with
+//! actions, obs, rewards, dones and MoMo attributes; `mask/` filter keys; `data` attrs `total`
+//! and `env_args`. One commit per demo, so memory holds one episode, not the dataset.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use hdf5_pure::{AttrValue, File, FileAccessProperties, FileCreateProperties, SyncPolicy};
+
+use crate::episode::{Episode, Matrix};
+use crate::error::{Error, Result};
+
+/// Options of the Robomimic file.
+#[derive(Debug, Clone)]
+pub struct RobomimicOptions {
+    /// Also write `next_obs/<key>` (obs shifted by one frame, last repeated), which robomimic's
+    /// default config (`hdf5_load_next_obs=True`) reads.
+    pub next_obs: bool,
+    /// `env_name` recorded in `data.attrs["env_args"]`.
+    pub env_name: String,
+}
+
+/// An open Robomimic file being written demo by demo.
+pub struct RobomimicWriter {
+    path: PathBuf,
+    file: File,
+    opts: RobomimicOptions,
+    total: u64,
+    demos: usize,
+}
+
+fn err(path: &Path, field: &str, e: hdf5_pure::Error) -> Error {
+    Error::input(path, field, format!("writing failed: {e}"))
+}
+
+fn matrix_ds(b: &mut hdf5_pure::DatasetBuilder, m: &Matrix) {
+    b.with_f32_data(&m.data)
+        .with_shape(&[m.rows as u64, m.cols as u64]);
+}
+
+fn shifted(m: &Matrix) -> Matrix {
+    let mut data = m.data[m.cols.min(m.data.len())..].to_vec();
+    if m.rows > 0 {
+        data.extend_from_slice(m.row(m.rows - 1));
+    }
+    Matrix::new(m.rows, m.cols, data)
+}
+
+impl RobomimicWriter {
+    /// Create the file at `path` (which must not exist: callers write into a staging dir).
+    pub fn create(path: &Path, opts: RobomimicOptions) -> Result<Self> {
+        let access = FileAccessProperties::new().with_sync_policy(SyncPolicy::OnClose);
+        let file = File::create_with_options(path, FileCreateProperties::new(), access)
+            .map_err(|e| err(path, "file", e))?;
+        file.root()
+            .create_group("data")
+            .map_err(|e| err(path, "/data", e))?;
+        file.commit().map_err(|e| err(path, "/data", e))?;
+        Ok(RobomimicWriter {
+            path: path.to_path_buf(),
+            file,
+            opts,
+            total: 0,
+            demos: 0,
+        })
+    }
+
+    /// Append `ep` as `data/demo_<index>`.
+    pub fn write_demo(&mut self, index: usize, ep: &Episode) -> Result<()> {
+        let key = format!("data/demo_{index}");
+        let n = ep.len();
+        let a = &ep.annotation;
+        let next_obs = self.opts.next_obs;
+        let p = &self.path;
+        let mut obs: Vec<(String, &Matrix)> = vec![("qpos".into(), &ep.qpos)];
+        if let Some(v) = &ep.qvel {
+            obs.push(("qvel".into(), v));
+        }
+        if let Some(e) = &ep.effort {
+            obs.push(("effort".into(), e));
+        }
+        let rewards = vec![0f32; n];
+        let mut dones = vec![0i64; n];
+        if let Some(last) = dones.last_mut() {
+            *last = 1;
+        }
+        // next_obs is obs one frame later, the last frame repeated.
+        let next_frames: Vec<Vec<u8>> = if next_obs {
+            ep.cameras
+                .iter()
+                .map(|cam| {
+                    let fb = cam.frame_bytes();
+                    let mut v = cam.frames[fb.min(cam.frames.len())..].to_vec();
+                    if n > 0 {
+                        v.extend_from_slice(cam.frame(n - 1));
+                    }
+                    v
+                })
+                .collect()
+        } else {
+            vec![]
+        };
+        let next_mats: Vec<Matrix> = if next_obs {
+            obs.iter().map(|(_, m)| shifted(m)).collect()
+        } else {
+            vec![]
+        };
+        self.file
+            .root()
+            .create_group_with(&key, |g| {
+                g.set_attr("num_samples", AttrValue::I64(n as i64));
+                g.set_attr("task", AttrValue::VarLenString(a.task.clone()));
+                g.set_attr(
+                    "mode",
+                    AttrValue::VarLenString(a.mode.map(|m| m.as_str()).unwrap_or("").to_string()),
+                );
+                g.set_attr("mode_scaler", AttrValue::F64(a.mode_scaler));
+                g.set_attr("source", AttrValue::VarLenString(ep.source.clone()));
+                g.create_dataset("actions", |b| matrix_ds(b, &ep.action));
+                g.create_dataset("rewards", |b| {
+                    b.with_f32_data(&rewards);
+                });
+                g.create_dataset("dones", |b| {
+                    b.with_i64_data(&dones);
+                });
+                let image = |b: &mut hdf5_pure::DatasetBuilder,
+                             cam: &crate::episode::Camera,
+                             frames: &[u8]| {
+                    let (h, w) = (cam.height as u64, cam.width as u64);
+                    b.with_u8_data(frames)
+                        .with_shape(&[n as u64, h, w, 3])
+                        .with_chunks(&[1, h, w, 3]);
+                };
+                g.create_group_with("obs", |o| {
+                    for (name, m) in &obs {
+                        o.create_dataset(name, |b| matrix_ds(b, m));
+                    }
+                    for cam in &ep.cameras {
+                        o.create_dataset(&format!("{}_image", cam.name), |b| {
+                            image(b, cam, &cam.frames)
+                        });
+                    }
+                });
+                if next_obs {
+                    g.create_group_with("next_obs", |o| {
+                        for ((name, _), m) in obs.iter().zip(&next_mats) {
+                            o.create_dataset(name, |b| matrix_ds(b, m));
+                        }
+                        for (cam, frames) in ep.cameras.iter().zip(&next_frames) {
+                            o.create_dataset(&format!("{}_image", cam.name), |b| {
+                                image(b, cam, frames)
+                            });
+                        }
+                    });
+                }
+            })
+            .map_err(|e| err(p, &key, e))?;
+        self.file.commit().map_err(|e| err(p, &key, e))?;
+        self.total += n as u64;
+        self.demos += 1;
+        Ok(())
+    }
+
+    /// Write `mask/` filter keys and `data` attrs, then close the file.
+    pub fn finish(self, masks: &BTreeMap<String, Vec<String>>) -> Result<()> {
+        let p = &self.path;
+        let data = self.file.group("data").map_err(|e| err(p, "/data", e))?;
+        data.set_attr("total", AttrValue::I64(self.total as i64))
+            .map_err(|e| err(p, "/data.attrs[total]", e))?;
+        let env_args = serde_json::json!({
+            "env_name": self.opts.env_name,
+            "type": 2,
+            "env_kwargs": {},
+        });
+        data.set_attr(
+            "env_args",
+            AttrValue::VarLenString(serde_json::to_string_pretty(&env_args).expect("json")),
+        )
+        .map_err(|e| err(p, "/data.attrs[env_args]", e))?;
+        if !masks.is_empty() {
+            let mask = self
+                .file
+                .root()
+                .create_group("mask")
+                .map_err(|e| err(p, "/mask", e))?;
+            for (name, demos) in masks {
+                let refs: Vec<&str> = demos.iter().map(String::as_str).collect();
+                let field = format!("/mask/{name}");
+                // Fixed-length byte strings ('S<maxlen>'), as robomimic's mask writer makes them.
+                let mut failure = None;
+                mask.create_dataset(name, |b| {
+                    if refs.is_empty() {
+                        // An empty filter key still needs a string type; S1 of shape (0,).
+                        if let Err(e) = b.with_ascii_strings_sized(&[], 1) {
+                            failure = Some(e.to_string());
+                        }
+                        b.with_shape(&[0]);
+                    } else if let Err(e) = b.with_ascii_strings(&refs) {
+                        failure = Some(e.to_string());
+                    }
+                })
+                .map_err(|e| err(p, &field, e))?;
+                if let Some(f) = failure {
+                    return Err(Error::input(p, &field, f));
+                }
+            }
+        }
+        self.file.commit().map_err(|e| err(p, "/mask", e))?;
+        self.file.close().map_err(|e| err(p, "file", e))?;
+        Ok(())
+    }
+}

@@ -1,0 +1,396 @@
+//! Reader of ALOHA / ACT episode files (`episode_<i>.hdf5`, `reference/formats.md` §2): raw and
+//! JPEG-compressed images, 7 or 14 dof. Declines anything that is not such a file, quickly.
+
+use std::path::Path;
+
+use hdf5_pure::{DType, File};
+use serde::Serialize;
+
+use crate::episode::{Annotation, Camera, Episode, Matrix};
+use crate::error::{Error, H5Context, Result};
+use crate::imaging::{self, Resizer};
+
+/// Which arm(s) of a bimanual recording to keep.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ArmSelect {
+    Left,
+    Right,
+    Both,
+}
+
+/// ALOHA joint names of one arm, in vector order.
+pub const ARM_JOINTS: [&str; 7] = [
+    "waist",
+    "shoulder",
+    "elbow",
+    "forearm_roll",
+    "wrist_angle",
+    "wrist_rotate",
+    "gripper",
+];
+
+/// How to read episodes.
+#[derive(Debug, Clone)]
+pub struct ReadOptions {
+    pub arm: ArmSelect,
+    /// Cameras to keep, in order; `None` = every camera in the file (name order).
+    pub cameras: Option<Vec<String>>,
+    /// Resize images to `(height, width)`.
+    pub image_size: Option<(usize, usize)>,
+    /// Frames decoded per HDF5 read (bounds memory; one chunk row per frame in ALOHA files).
+    pub frames_per_read: usize,
+}
+
+/// One camera as stored.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CameraInfo {
+    pub name: String,
+    pub compressed: bool,
+    /// Stored shape: `[T, H, W, 3]` raw, `[T, padded_bytes]` compressed.
+    pub shape: Vec<u64>,
+}
+
+/// The structure of an episode file, read without loading its data.
+#[derive(Debug, Clone, Serialize)]
+pub struct AlohaInfo {
+    pub frames: usize,
+    pub dof: usize,
+    pub has_qvel: bool,
+    pub has_effort: bool,
+    pub sim: Option<bool>,
+    pub compress: Option<bool>,
+    pub cameras: Vec<CameraInfo>,
+}
+
+/// Whether `path` looks like an ALOHA episode (an HDF5 file with `/observations/qpos` and
+/// `/action`). Cheap: reads the signature and the root group only.
+pub fn probe(path: &Path) -> bool {
+    if !hdf5_pure::is_hdf5(path).unwrap_or(false) {
+        return false;
+    }
+    match File::open_streaming(path) {
+        Ok(f) => f.dataset("observations/qpos").is_ok() && f.dataset("action").is_ok(),
+        Err(_) => false,
+    }
+}
+
+fn open(path: &Path) -> Result<File> {
+    match hdf5_pure::is_hdf5(path) {
+        Ok(true) => {}
+        Ok(false) => {
+            return Err(Error::input(
+                path,
+                "file",
+                "not an HDF5 file (no HDF5 signature)",
+            ));
+        }
+        Err(e) => return Err(Error::io(path, e)),
+    }
+    File::open_streaming(path).map_err(|e| {
+        Error::input(
+            path,
+            "file",
+            format!("cannot be read as HDF5 (truncated or corrupt?): {e}"),
+        )
+    })
+}
+
+fn bool_attr(v: &hdf5_pure::AttrValue) -> Option<bool> {
+    v.as_i64()
+        .map(|x| x != 0)
+        .or_else(|| v.as_u64().map(|x| x != 0))
+}
+
+/// Read the structure of an episode file.
+pub fn info(path: &Path) -> Result<AlohaInfo> {
+    let f = open(path)?;
+    let qpos = f
+        .dataset("observations/qpos")
+        .map_err(|_| Error::input(path, "/observations/qpos", "missing dataset"))?;
+    let shape = qpos.shape().h5(path, "/observations/qpos")?;
+    if shape.len() != 2 {
+        return Err(Error::input(
+            path,
+            "/observations/qpos",
+            format!("expected a (T, dof) array, found shape {shape:?}"),
+        ));
+    }
+    let (frames, dof) = (shape[0] as usize, shape[1] as usize);
+    let attrs = f.root().attrs().h5(path, "/ (attributes)")?;
+    let mut cameras = Vec::new();
+    if let Ok(g) = f.group("observations/images") {
+        let mut names = g.datasets().h5(path, "/observations/images")?;
+        names.sort();
+        for name in names {
+            let field = format!("/observations/images/{name}");
+            let ds = f.dataset(&field[1..]).h5(path, &field)?;
+            let shape = ds.shape().h5(path, &field)?;
+            let compressed = match shape.len() {
+                2 => true,
+                4 if shape[3] == 3 => false,
+                _ => {
+                    return Err(Error::input(
+                        path,
+                        &field,
+                        format!(
+                            "expected (T, H, W, 3) raw or (T, bytes) JPEG frames, found shape {shape:?}"
+                        ),
+                    ));
+                }
+            };
+            cameras.push(CameraInfo {
+                name,
+                compressed,
+                shape,
+            });
+        }
+    }
+    Ok(AlohaInfo {
+        frames,
+        dof,
+        has_qvel: f.dataset("observations/qvel").is_ok(),
+        has_effort: f.dataset("observations/effort").is_ok(),
+        sim: attrs.get("sim").and_then(bool_attr),
+        compress: attrs.get("compress").and_then(bool_attr),
+        cameras,
+    })
+}
+
+/// Read a `(T, dof)` float dataset, checking shape and finiteness.
+fn read_matrix(f: &File, path: &Path, name: &str, frames: usize, dof: usize) -> Result<Matrix> {
+    let field = format!("/{name}");
+    let ds = f
+        .dataset(name)
+        .map_err(|_| Error::input(path, &field, "missing dataset"))?;
+    let shape = ds.shape().h5(path, &field)?;
+    if shape.len() != 2 {
+        return Err(Error::input(
+            path,
+            &field,
+            format!("expected a 2-D (T, {dof}) array, found shape {shape:?}"),
+        ));
+    }
+    if shape[1] as usize != dof {
+        return Err(Error::input(
+            path,
+            &field,
+            format!(
+                "width {} does not match /observations/qpos width {dof}",
+                shape[1]
+            ),
+        ));
+    }
+    if shape[0] as usize != frames {
+        return Err(Error::input(
+            path,
+            &field,
+            format!(
+                "has {} frames but /observations/qpos has {frames}",
+                shape[0]
+            ),
+        ));
+    }
+    match ds.dtype().h5(path, &field)? {
+        DType::F32 | DType::F64 => {}
+        other => {
+            return Err(Error::input(
+                path,
+                &field,
+                format!("expected floating-point values, found {other:?}"),
+            ));
+        }
+    }
+    let data = ds.read_f32().h5(path, &field)?;
+    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        return Err(Error::input(
+            path,
+            &field,
+            format!(
+                "non-finite value {} at frame {}, joint {}",
+                data[i],
+                i / dof,
+                i % dof
+            ),
+        ));
+    }
+    Ok(Matrix::new(frames, dof, data))
+}
+
+/// Read one episode: joints (arm-selected), and the chosen cameras decoded and resized.
+pub fn read(
+    path: &Path,
+    opts: &ReadOptions,
+    source: String,
+    sha256: String,
+    annotation: Annotation,
+) -> Result<Episode> {
+    let inf = info(path)?;
+    let f = open(path)?;
+    let (frames, dof) = (inf.frames, inf.dof);
+    if dof != 7 && dof != 14 {
+        return Err(Error::input(
+            path,
+            "/observations/qpos",
+            format!("width {dof} is neither 7 (one arm) nor 14 (two arms)"),
+        ));
+    }
+    if frames == 0 {
+        return Err(Error::input(path, "/observations/qpos", "has no frames"));
+    }
+    let cols = match (dof, opts.arm) {
+        (14, ArmSelect::Left) => 0..7,
+        (14, ArmSelect::Right) => 7..14,
+        (14, ArmSelect::Both) => 0..14,
+        (7, ArmSelect::Both) | (7, ArmSelect::Left) | (7, ArmSelect::Right) => 0..7,
+        _ => unreachable!("dof checked above"),
+    };
+    let sel = |m: Matrix| {
+        if cols.len() == dof {
+            m
+        } else {
+            m.columns(cols.clone())
+        }
+    };
+    let qpos = sel(read_matrix(&f, path, "observations/qpos", frames, dof)?);
+    let action = sel(read_matrix(&f, path, "action", frames, dof)?);
+    let qvel = if inf.has_qvel {
+        Some(sel(read_matrix(
+            &f,
+            path,
+            "observations/qvel",
+            frames,
+            dof,
+        )?))
+    } else {
+        None
+    };
+    let effort = if inf.has_effort {
+        Some(sel(read_matrix(
+            &f,
+            path,
+            "observations/effort",
+            frames,
+            dof,
+        )?))
+    } else {
+        None
+    };
+
+    let wanted: Vec<&CameraInfo> = match &opts.cameras {
+        None => inf.cameras.iter().collect(),
+        Some(names) => names
+            .iter()
+            .map(|n| {
+                inf.cameras.iter().find(|c| &c.name == n).ok_or_else(|| {
+                    let have: Vec<&str> = inf.cameras.iter().map(|c| c.name.as_str()).collect();
+                    Error::input(
+                        path,
+                        format!("/observations/images/{n}"),
+                        format!(
+                            "camera not in this episode (it has: {})",
+                            if have.is_empty() {
+                                "none".to_string()
+                            } else {
+                                have.join(", ")
+                            }
+                        ),
+                    )
+                })
+            })
+            .collect::<Result<_>>()?,
+    };
+    let mut cameras = Vec::with_capacity(wanted.len());
+    for cam in wanted {
+        cameras.push(read_camera(&f, path, cam, frames, opts)?);
+    }
+    Ok(Episode {
+        source,
+        source_sha256: sha256,
+        annotation,
+        qpos,
+        qvel,
+        effort,
+        action,
+        cameras,
+    })
+}
+
+fn read_camera(
+    f: &File,
+    path: &Path,
+    cam: &CameraInfo,
+    frames: usize,
+    opts: &ReadOptions,
+) -> Result<Camera> {
+    let field = format!("/observations/images/{}", cam.name);
+    if cam.shape[0] as usize != frames {
+        return Err(Error::input(
+            path,
+            &field,
+            format!(
+                "has {} frames but /observations/qpos has {frames}",
+                cam.shape[0]
+            ),
+        ));
+    }
+    let ds = f.dataset(&field[1..]).h5(path, &field)?;
+    if ds.dtype().h5(path, &field)? != DType::U8 {
+        return Err(Error::input(path, &field, "expected uint8 image data"));
+    }
+    let step = opts.frames_per_read.max(1);
+    let mut out: Vec<u8> = Vec::new();
+    let mut resizer: Option<(usize, usize, Resizer)> = None;
+    let mut dst = (0, 0);
+    let mut push = |t: usize, h: usize, w: usize, px: &[u8], out: &mut Vec<u8>| -> Result<()> {
+        let r = match &resizer {
+            Some((rh, rw, r)) if *rh == h && *rw == w => r,
+            Some((rh, rw, _)) => {
+                return Err(Error::input(
+                    path,
+                    &field,
+                    format!("frame {t} is {h}x{w} but earlier frames are {rh}x{rw}"),
+                ));
+            }
+            None => {
+                dst = opts.image_size.unwrap_or((h, w));
+                out.reserve_exact(frames * dst.0 * dst.1 * 3);
+                resizer = Some((h, w, Resizer::new((h, w), dst)));
+                &resizer.as_ref().expect("just set").2
+            }
+        };
+        r.resize_into(px, out);
+        Ok(())
+    };
+    let mut start = 0;
+    while start < frames {
+        let count = step.min(frames - start);
+        let raw = ds.read_raw_rows(start as u64, count as u64).h5(
+            path,
+            &format!("{field} (frames {start}..{})", start + count),
+        )?;
+        if cam.compressed {
+            let stride = cam.shape[1] as usize;
+            for k in 0..count {
+                let t = start + k;
+                let buf = &raw[k * stride..(k + 1) * stride];
+                let (h, w, px) = imaging::decode_jpeg(buf)
+                    .map_err(|e| Error::input(path, &field, format!("frame {t}: {e}")))?;
+                push(t, h, w, &px, &mut out)?;
+            }
+        } else {
+            let (h, w) = (cam.shape[1] as usize, cam.shape[2] as usize);
+            let n = h * w * 3;
+            for k in 0..count {
+                push(start + k, h, w, &raw[k * n..(k + 1) * n], &mut out)?;
+            }
+        }
+        start += count;
+    }
+    Ok(Camera {
+        name: cam.name.clone(),
+        height: dst.0,
+        width: dst.1,
+        frames: out,
+    })
+}

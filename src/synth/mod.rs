@@ -1,0 +1,357 @@
+//! The synthetic teleoperation generator behind `momo-data synth`: ALOHA-format episode files
+//! (raw or JPEG-compressed images, 7 or 14 dof) with the motion-mode signature, plus
+//! `annotations.csv`. Deterministic per seed; used by samples, tests, benchmarks and the demo.
+
+pub mod motion;
+pub mod render;
+
+use std::path::{Path, PathBuf};
+
+use hdf5_pure::{AttrValue, FileBuilder};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::episode::Mode;
+use crate::error::{Error, IoContext, Result};
+use crate::fsutil::StagedDir;
+use crate::imaging;
+use crate::rng::Rng;
+use motion::{ArmMotion, FPS, Scene};
+use render::{FrameState, Renderer, View};
+
+/// The paper's task × mode coverage: four tasks in both modes, highfive only in A, push only in B.
+pub const DEFAULT_COVERAGE: [(&str, &[Mode]); 6] = [
+    ("pick", &[Mode::A, Mode::B]),
+    ("pour", &[Mode::A, Mode::B]),
+    ("look", &[Mode::A, Mode::B]),
+    ("avoid", &[Mode::A, Mode::B]),
+    ("highfive", &[Mode::A]),
+    ("push", &[Mode::B]),
+];
+
+/// Image compression of the written episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Compress {
+    /// JPEG frames zero-padded to a common length, with `/compress_len` (Interbotix default).
+    Jpeg,
+    /// Raw `(T, H, W, 3)` uint8 frames.
+    None,
+}
+
+/// Everything `synth` needs.
+#[derive(Debug, Clone)]
+pub struct SynthOptions {
+    pub out: PathBuf,
+    /// Tasks to write (default: the six of the paper).
+    pub tasks: Option<Vec<String>>,
+    /// Episodes per task–mode cell.
+    pub episodes: usize,
+    /// 7 (one arm) or 14 (two arms).
+    pub dof: usize,
+    pub cameras: Vec<String>,
+    /// `None` means no images at all.
+    pub image_size: Option<(usize, usize)>,
+    pub compress: Compress,
+    /// Write every task at this scaler instead of the A/B coverage (rollout-like sets).
+    pub mode_scaler: Option<f64>,
+    /// Fixed episode duration in seconds (default: 16 s for Mode B to 20 s for Mode A, jittered).
+    pub duration_s: Option<f64>,
+    pub seed: u64,
+    pub force: bool,
+}
+
+/// One written episode, for the summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct SynthEpisode {
+    pub episode: String,
+    pub task: String,
+    pub mode: Option<Mode>,
+    pub mode_scaler: f64,
+    pub frames: usize,
+}
+
+/// What `synth` wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct SynthSummary {
+    pub out: PathBuf,
+    pub episodes: Vec<SynthEpisode>,
+    pub annotations: PathBuf,
+    pub dof: usize,
+    pub cameras: Vec<String>,
+    pub compress: Compress,
+}
+
+/// One planned episode.
+struct Plan {
+    rel: String,
+    task: String,
+    mode: Option<Mode>,
+    s: f64,
+    seed_label: String,
+}
+
+fn plan(opts: &SynthOptions) -> Result<Vec<Plan>> {
+    let known: Vec<&str> = DEFAULT_COVERAGE.iter().map(|(t, _)| *t).collect();
+    let tasks: Vec<String> = match &opts.tasks {
+        Some(t) => t.clone(),
+        None => known.iter().map(|s| s.to_string()).collect(),
+    };
+    for t in &tasks {
+        if t.is_empty() || t.contains(['/', '\\', ',']) {
+            return Err(Error::Usage(format!("--tasks: {t:?} is not a task name")));
+        }
+    }
+    let mut plans = Vec::new();
+    for task in &tasks {
+        let cells: Vec<(Option<Mode>, f64, String)> = match opts.mode_scaler {
+            Some(s) => vec![(Mode::from_scaler(s), s, format!("s_{s:.2}"))],
+            None => {
+                let modes: &[Mode] = DEFAULT_COVERAGE
+                    .iter()
+                    .find(|(t, _)| t == task)
+                    .map(|(_, m)| *m)
+                    .unwrap_or(&[Mode::A, Mode::B]);
+                modes
+                    .iter()
+                    .map(|m| (Some(*m), m.default_scaler(), m.dir_name().to_string()))
+                    .collect()
+            }
+        };
+        for (mode, s, dir) in cells {
+            for i in 0..opts.episodes {
+                plans.push(Plan {
+                    rel: format!("{task}/{dir}/episode_{i}.hdf5"),
+                    task: task.clone(),
+                    mode,
+                    s,
+                    seed_label: format!("{task}/{dir}/{i}"),
+                });
+            }
+        }
+    }
+    Ok(plans)
+}
+
+/// Run `synth`.
+pub fn run(opts: &SynthOptions) -> Result<SynthSummary> {
+    if opts.dof != 7 && opts.dof != 14 {
+        return Err(Error::Usage(format!(
+            "--dof must be 7 or 14, not {}",
+            opts.dof
+        )));
+    }
+    if let Some(s) = opts.mode_scaler.filter(|s| !(0.0..=1.0).contains(s)) {
+        return Err(Error::Usage(format!(
+            "--mode-scaler must be in [0, 1], not {s}"
+        )));
+    }
+    if opts.episodes == 0 {
+        return Err(Error::Usage("--episodes must be at least 1".into()));
+    }
+    let plans = plan(opts)?;
+    let staged = StagedDir::begin(&opts.out, opts.force)?;
+    let root = staged.path().to_path_buf();
+    let progress = crate::progress::bar(plans.len() as u64, "synth");
+    let written: Vec<SynthEpisode> = plans
+        .par_iter()
+        .map(|p| {
+            let path = root.join(&p.rel);
+            let frames = write_episode(opts, p, &path)?;
+            progress.inc(1);
+            Ok(SynthEpisode {
+                episode: p.rel.clone(),
+                task: p.task.clone(),
+                mode: p.mode,
+                mode_scaler: p.s,
+                frames,
+            })
+        })
+        .collect::<Result<_>>()?;
+    progress.finish_and_clear();
+
+    let mut csv = String::from("episode,task,mode,mode_scaler\n");
+    for e in &written {
+        let mode = e.mode.map(|m| m.as_str()).unwrap_or("");
+        csv.push_str(&format!(
+            "{},{},{},{}\n",
+            e.episode, e.task, mode, e.mode_scaler
+        ));
+    }
+    let ann = root.join("annotations.csv");
+    std::fs::write(&ann, csv).at(&ann)?;
+    let out = staged.commit()?;
+    Ok(SynthSummary {
+        annotations: out.join("annotations.csv"),
+        out,
+        episodes: written,
+        dof: opts.dof,
+        cameras: if opts.image_size.is_some() {
+            opts.cameras.clone()
+        } else {
+            vec![]
+        },
+        compress: opts.compress,
+    })
+}
+
+/// Generate one episode and write it in the ALOHA layout; returns its frame count.
+fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
+    let mut rng = Rng::derive(opts.seed, &p.seed_label);
+    let alpha = ((p.s - 0.1) / 0.8).clamp(0.0, 1.0);
+    let scene = Scene {
+        object_yaw: rng.range(-0.15, 0.15),
+        reach: rng.range(-0.08, 0.08),
+    };
+    let mut arm = motion::generate(&p.task, alpha, scene, &mut rng);
+    if let Some(d) = opts.duration_s {
+        arm = retime(&arm, (d * FPS).round().max(2.0) as usize);
+    }
+    let n = arm.leader.len();
+    let arms: Vec<ArmMotion> = if opts.dof == 14 {
+        vec![arm, motion::resting(n, &mut rng)]
+    } else {
+        vec![arm]
+    };
+    let j = opts.dof;
+    let pack = |get: &dyn Fn(&ArmMotion, usize) -> [f64; 7]| -> Vec<f32> {
+        let mut v = Vec::with_capacity(n * j);
+        for f in 0..n {
+            for a in &arms {
+                v.extend(get(a, f).iter().map(|x| *x as f32));
+            }
+        }
+        v
+    };
+    let qpos = pack(&|a, f| a.follower[f]);
+    let qvel = pack(&|a, f| a.velocity[f]);
+    let effort = pack(&|a, f| a.effort[f]);
+    let action = pack(&|a, f| a.leader[f]);
+
+    let mut fb = FileBuilder::new();
+    fb.set_attr("sim", AttrValue::I8(0));
+    fb.set_attr(
+        "compress",
+        AttrValue::I8((opts.compress == Compress::Jpeg) as i8),
+    );
+    let mut obs = fb.create_group("observations");
+    let shape = [n as u64, j as u64];
+    obs.create_dataset("qpos")
+        .with_f32_data(&qpos)
+        .with_shape(&shape);
+    obs.create_dataset("qvel")
+        .with_f32_data(&qvel)
+        .with_shape(&shape);
+    obs.create_dataset("effort")
+        .with_f32_data(&effort)
+        .with_shape(&shape);
+
+    let mut compress_len: Vec<f32> = Vec::new();
+    if let Some((h, w)) = opts.image_size {
+        let mut images = obs.create_group("images");
+        // Object position: on the table until grasped, then carried, then left where released.
+        let r = 0.40 + 0.5 * scene.reach;
+        let mut object = [r * scene.object_yaw.cos(), r * scene.object_yaw.sin(), 0.02];
+        let states: Vec<FrameState> = (0..n)
+            .map(|f| {
+                let ee = render::ee_pose(&arms[0].follower[f]);
+                let held = arms[0].held[f];
+                if held {
+                    object = [ee.pos[0], ee.pos[1], (ee.pos[2] - 0.04).max(0.02)];
+                }
+                FrameState { ee, object, held }
+            })
+            .collect();
+        let mut jpegs: Vec<Vec<Vec<u8>>> = Vec::new();
+        for (ci, cam) in opts.cameras.iter().enumerate() {
+            let view = View::for_camera(cam, opts.dof == 14);
+            let mut renderer =
+                Renderer::new(view, h, w, &p.task, opts.seed ^ ((ci as u64 + 1) << 32));
+            match opts.compress {
+                Compress::None => {
+                    let mut frames = Vec::with_capacity(n * h * w * 3);
+                    for s in &states {
+                        renderer.render(s, &mut frames);
+                    }
+                    images
+                        .create_dataset(cam)
+                        .with_u8_data(&frames)
+                        .with_shape(&[n as u64, h as u64, w as u64, 3])
+                        .with_chunks(&[1, h as u64, w as u64, 3]);
+                }
+                Compress::Jpeg => {
+                    let mut frame = Vec::with_capacity(h * w * 3);
+                    let mut encoded = Vec::with_capacity(n);
+                    for s in &states {
+                        frame.clear();
+                        renderer.render(s, &mut frame);
+                        encoded.push(imaging::encode_jpeg(
+                            &frame,
+                            h,
+                            w,
+                            imaging::ALOHA_JPEG_QUALITY,
+                        ));
+                    }
+                    jpegs.push(encoded);
+                }
+            }
+        }
+        if opts.compress == Compress::Jpeg {
+            let padded = jpegs.iter().flatten().map(Vec::len).max().unwrap_or(0);
+            for (cam, encoded) in opts.cameras.iter().zip(&jpegs) {
+                let mut buf = vec![0u8; n * padded];
+                for (f, e) in encoded.iter().enumerate() {
+                    buf[f * padded..f * padded + e.len()].copy_from_slice(e);
+                    compress_len.push(e.len() as f32);
+                }
+                images
+                    .create_dataset(cam)
+                    .with_u8_data(&buf)
+                    .with_shape(&[n as u64, padded as u64])
+                    .with_chunks(&[1, padded as u64]);
+            }
+        }
+        obs.add_group(images.finish());
+    }
+    fb.add_group(obs.finish());
+    fb.create_dataset("action")
+        .with_f32_data(&action)
+        .with_shape(&shape);
+    if !compress_len.is_empty() {
+        fb.create_dataset("compress_len")
+            .with_f32_data(&compress_len)
+            .with_shape(&[opts.cameras.len() as u64, n as u64]);
+    }
+    let parent = path.parent().expect("episode paths have a parent");
+    std::fs::create_dir_all(parent).at(parent)?;
+    fb.write(path)
+        .map_err(|e| Error::input(path, "write", e.to_string()))?;
+    Ok(n)
+}
+
+/// Resample a motion to exactly `n` frames (linear in time), for fixed-length sets.
+fn retime(m: &ArmMotion, n: usize) -> ArmMotion {
+    let src = m.leader.len();
+    let at = |v: &Vec<[f64; 7]>, f: usize| -> [f64; 7] {
+        let x = f as f64 * (src - 1) as f64 / (n - 1) as f64;
+        let i = (x.floor() as usize).min(src - 2);
+        let t = x - i as f64;
+        let mut o = [0.0; 7];
+        for j in 0..7 {
+            o[j] = v[i][j] * (1.0 - t) + v[i + 1][j] * t;
+        }
+        o
+    };
+    let ratio = (src - 1) as f64 / (n - 1) as f64;
+    ArmMotion {
+        leader: (0..n).map(|f| at(&m.leader, f)).collect(),
+        follower: (0..n).map(|f| at(&m.follower, f)).collect(),
+        velocity: (0..n)
+            .map(|f| at(&m.velocity, f).map(|v| v * ratio))
+            .collect(),
+        effort: (0..n).map(|f| at(&m.effort, f)).collect(),
+        held: (0..n)
+            .map(|f| m.held[((f as f64 * ratio).round() as usize).min(src - 1)])
+            .collect(),
+    }
+}

@@ -1,0 +1,468 @@
+//! Joint-space motion of one synthetic demonstration: task waypoints, mode-dependent timing
+//! (steady A ↔ dynamic B, interpolated by the motion-mode scaler), leader/follower tracking.
+
+use crate::features::kinematics::{VX300S_LIMITS, VX300S_VEL_LIMIT};
+use crate::rng::Rng;
+
+/// Frames per second of the synthetic recorder (ALOHA's `DT = 0.02`).
+pub const FPS: f64 = 50.0;
+
+/// ALOHA `START_ARM_POSE` arm joints.
+pub const START_ARM: [f64; 6] = [0.0, -0.96, 1.16, 0.0, -0.3, 0.0];
+
+/// Approach pitch (rad, positive down) that Mode A holds throughout: "gripper kept level".
+const PITCH_A: f64 = 0.12;
+
+/// One task waypoint: where the arm goes and what happens there.
+#[derive(Debug, Clone, Copy)]
+struct Wp {
+    waist: f64,
+    shoulder: f64,
+    elbow: f64,
+    roll: f64,
+    rotate: f64,
+    /// Leader gripper command, normalized (0 closed, 1 open).
+    grip: f64,
+    /// Approach pitch in Mode B at this waypoint (Mode A holds `PITCH_A`).
+    pitch_b: f64,
+    /// Pause after reaching the waypoint, seconds, in Mode A and in Mode B.
+    dwell_a: f64,
+    dwell_b: f64,
+    /// After reaching: the object is now held (Some(true)) or released (Some(false)).
+    grasp: Option<bool>,
+    /// Mode B hesitates (goes part way, backs off, resumes) on the way here.
+    hesitate: bool,
+}
+
+fn wp(waist: f64, shoulder: f64, elbow: f64, grip: f64, pitch_b: f64) -> Wp {
+    Wp {
+        waist,
+        shoulder,
+        elbow,
+        roll: 0.0,
+        rotate: 0.0,
+        grip,
+        pitch_b,
+        dwell_a: 0.3,
+        dwell_b: 0.05,
+        grasp: None,
+        hesitate: false,
+    }
+}
+
+impl Wp {
+    fn dwell(mut self, a: f64, b: f64) -> Self {
+        self.dwell_a = a;
+        self.dwell_b = b;
+        self
+    }
+    fn grasp(mut self, held: bool) -> Self {
+        self.grasp = Some(held);
+        self
+    }
+    fn hesitate(mut self) -> Self {
+        self.hesitate = true;
+        self
+    }
+    fn rotate(mut self, r: f64) -> Self {
+        self.rotate = r;
+        self
+    }
+}
+
+/// Per-episode scene randomization: where the object is.
+#[derive(Debug, Clone, Copy)]
+pub struct Scene {
+    /// Waist angle that points at the object (rad).
+    pub object_yaw: f64,
+    /// Shoulder offset that reaches the object (rad); the object's distance jitter.
+    pub reach: f64,
+}
+
+/// The waypoint list of a task (the start pose is implied at both ends).
+fn task_waypoints(task: &str, sc: Scene) -> Vec<Wp> {
+    let (y, r) = (sc.object_yaw, sc.reach);
+    match task {
+        "pick" => vec![
+            wp(y, -0.35 + r, 0.75, 1.0, 0.55).dwell(1.0, 0.0).hesitate(),
+            wp(y, 0.05 + r, 0.55, 1.0, 0.95).dwell(0.4, 0.0),
+            wp(y, 0.05 + r, 0.55, 0.12, 0.95)
+                .grasp(true)
+                .dwell(0.3, 0.05),
+            wp(y, -0.45, 0.80, 0.12, 0.2),
+            wp(y + 0.6, 0.0 + r, 0.60, 0.12, 0.8).dwell(0.6, 0.0),
+            wp(y + 0.6, 0.0 + r, 0.60, 1.0, 0.8).grasp(false),
+            wp(y + 0.6, -0.45, 0.80, 1.0, 0.3),
+        ],
+        "pour" => vec![
+            wp(y, -0.30 + r, 0.70, 1.0, 0.5).dwell(1.0, 0.0).hesitate(),
+            wp(y, 0.0 + r, 0.55, 1.0, 0.7),
+            wp(y, 0.0 + r, 0.55, 0.3, 0.7).grasp(true),
+            wp(y, -0.50, 0.75, 0.3, 0.1),
+            wp(y - 0.5, -0.30, 0.60, 0.3, 0.3).dwell(0.5, 0.0),
+            wp(y - 0.5, -0.30, 0.60, 0.3, 0.6)
+                .rotate(1.9)
+                .dwell(0.8, 0.2),
+            wp(y - 0.5, -0.30, 0.60, 0.3, 0.3),
+            wp(y, 0.0 + r, 0.55, 0.3, 0.8).dwell(0.4, 0.0),
+            wp(y, 0.0 + r, 0.55, 1.0, 0.8).grasp(false),
+            wp(y, -0.45, 0.80, 1.0, 0.2),
+        ],
+        "look" => vec![
+            wp(y, -0.70 + r, 0.60, 0.1, 0.6).dwell(0.8, 0.0),
+            wp(y + 0.45, -0.70 + r, 0.60, 0.1, 0.9)
+                .dwell(0.8, 0.1)
+                .hesitate(),
+            wp(y - 0.45, -0.70 + r, 0.60, 0.1, 0.3).dwell(0.8, 0.1),
+            wp(y, -0.60 + r, 0.55, 0.1, 0.8).dwell(1.0, 0.2),
+        ],
+        "avoid" => vec![
+            wp(y + 0.35, -0.80, 0.50, 1.0, 0.1),
+            wp(y, -0.60, 0.30, 1.0, 0.4).hesitate(),
+            wp(y - 0.7, 0.0 + r, 0.55, 1.0, 0.9).dwell(1.0, 0.0),
+            wp(y - 0.7, 0.0 + r, 0.55, 0.2, 0.9).grasp(true),
+            wp(y - 0.7, -0.50, 0.70, 0.2, 0.3),
+            wp(y, -0.60, 0.30, 0.2, 0.5),
+        ],
+        "highfive" => vec![
+            wp(y, -0.90, 0.20, 1.0, -0.3).dwell(0.6, 0.0),
+            wp(y, -0.45 + r, -0.10, 1.0, -0.5)
+                .dwell(0.5, 0.0)
+                .hesitate(),
+            wp(y, -0.90, 0.20, 1.0, -0.2).dwell(0.4, 0.0),
+        ],
+        "push" => vec![
+            wp(y + 0.4, -0.10 + r, 0.70, 0.1, 0.8).dwell(0.8, 0.0),
+            wp(y + 0.4, 0.15 + r, 0.50, 0.1, 1.0).hesitate(),
+            wp(y - 0.3, 0.20 + r, 0.45, 0.1, 1.0).dwell(0.3, 0.0),
+            wp(y - 0.3, -0.40, 0.80, 0.1, 0.4),
+        ],
+        _ => vec![wp(y, -0.3 + r, 0.6, 0.5, 0.5).dwell(1.0, 0.0)],
+    }
+}
+
+/// Minimum-jerk profile on [0, 1].
+fn min_jerk(t: f64) -> f64 {
+    let t = t.clamp(0.0, 1.0);
+    t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+}
+
+/// The generated streams of one episode, at [`FPS`], for one arm.
+#[derive(Debug, Clone)]
+pub struct ArmMotion {
+    /// Leader (commanded) arm joints + normalized gripper, per frame.
+    pub leader: Vec<[f64; 7]>,
+    /// Follower (measured) arm joints + normalized gripper position, per frame.
+    pub follower: Vec<[f64; 7]>,
+    /// Follower velocities (rad/s; gripper normalized per s).
+    pub velocity: Vec<[f64; 7]>,
+    /// Follower efforts (N·m-like units; gripper load).
+    pub effort: Vec<[f64; 7]>,
+    /// Whether the object is held at each frame.
+    pub held: Vec<bool>,
+}
+
+/// Generate the arm motion for `task` with A-ness `alpha` (1 = Mode A, 0 = Mode B).
+pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotion {
+    let alpha = alpha.clamp(0.0, 1.0);
+    let b = 1.0 - alpha;
+    let start = Wp {
+        waist: START_ARM[0],
+        shoulder: START_ARM[1],
+        elbow: START_ARM[2],
+        roll: 0.0,
+        rotate: 0.0,
+        grip: 0.1,
+        pitch_b: -0.1,
+        dwell_a: 0.6,
+        dwell_b: 0.3,
+        grasp: None,
+        hesitate: false,
+    };
+    let mut wps = vec![start];
+    wps.extend(task_waypoints(task, scene));
+    wps.push(Wp {
+        dwell_a: 0.8,
+        dwell_b: 0.6,
+        ..start
+    });
+
+    // Pose of a waypoint as 6 arm joints + gripper; wrist_angle realizes the pitch.
+    let pose = |w: &Wp| -> [f64; 7] {
+        let pitch = alpha * PITCH_A + b * w.pitch_b;
+        let wrist = pitch - w.shoulder - w.elbow;
+        [
+            w.waist, w.shoulder, w.elbow, w.roll, wrist, w.rotate, w.grip,
+        ]
+    };
+
+    // Time budget: 16 s (Mode B) .. 20 s (Mode A), jittered.
+    let total_s = 16.0 + 4.0 * alpha + rng.range(-0.4, 0.4);
+    let n = (total_s * FPS).round() as usize;
+    let dwells: Vec<f64> = wps
+        .iter()
+        .map(|w| alpha * w.dwell_a + b * w.dwell_b)
+        .collect();
+    let moves: Vec<f64> = wps
+        .windows(2)
+        .map(|p| {
+            let (a, c) = (pose(&p[0]), pose(&p[1]));
+            let d = (0..6).map(|j| (a[j] - c[j]).abs()).fold(0.0, f64::max);
+            0.35 + d + 0.3 * (a[6] - c[6]).abs()
+        })
+        .collect();
+    let dwell_total: f64 = dwells.iter().sum();
+    let move_total: f64 = moves.iter().sum();
+    let scale = ((total_s - dwell_total).max(total_s * 0.3)) / move_total;
+
+    // Piecewise schedule: (t0, duration, from, to, hesitate) for moves; holds in between.
+    struct Seg {
+        t0: f64,
+        dur: f64,
+        from: [f64; 7],
+        to: [f64; 7],
+        hesitate: bool,
+    }
+    let mut segs = Vec::new();
+    let mut t = dwells[0];
+    for i in 0..wps.len() - 1 {
+        let dur = moves[i] * scale;
+        segs.push(Seg {
+            t0: t,
+            dur,
+            from: pose(&wps[i]),
+            to: pose(&wps[i + 1]),
+            hesitate: wps[i + 1].hesitate,
+        });
+        t += dur + dwells[i + 1];
+    }
+    // Mode B reaches each goal at half the segment time, then bounces back.
+    let reach_frac = alpha + b * 0.5;
+    let bounce_amp = 0.10 * b;
+    let hesitate_amp = 0.22 * b;
+    let bounce_hz = 2.2;
+
+    let mut leader = Vec::with_capacity(n);
+    let mut held_now = false;
+    let mut held = Vec::with_capacity(n);
+    let mut next_event = 0usize;
+    for f in 0..n {
+        let time = f as f64 / FPS;
+        // Base position: the segment we are in (or the hold after it).
+        let mut q = pose(&wps[0]);
+        for s in &segs {
+            if time < s.t0 {
+                break;
+            }
+            let tau = ((time - s.t0) / s.dur).clamp(0.0, 1.0);
+            let p = alpha * min_jerk(tau) + b * min_jerk(tau / reach_frac.max(1e-6));
+            for j in 0..7 {
+                q[j] = s.from[j] + (s.to[j] - s.from[j]) * p;
+            }
+            if s.hesitate && tau < 1.0 {
+                let h = (std::f64::consts::PI * tau).sin().powi(2) * hesitate_amp;
+                for j in 0..6 {
+                    q[j] -= (s.to[j] - s.from[j])
+                        * h
+                        * (tau * 2.0 * std::f64::consts::PI).sin().max(0.0);
+                }
+            }
+        }
+        // Bounce-back after each Mode B arrival (decaying, summed over past arrivals).
+        if bounce_amp > 0.0 {
+            for s in &segs {
+                let t_reach = s.t0 + s.dur * reach_frac;
+                if time > t_reach {
+                    let dt = time - t_reach;
+                    let k = bounce_amp
+                        * (-3.5 * dt).exp()
+                        * (2.0 * std::f64::consts::PI * bounce_hz * dt).sin();
+                    for j in 0..6 {
+                        q[j] += (s.to[j] - s.from[j]) * k;
+                    }
+                }
+            }
+        }
+        // Grasp events fire once the arm has arrived at the waypoint that declares them.
+        while next_event < segs.len() && time >= segs[next_event].t0 + segs[next_event].dur {
+            if let Some(g) = wps[next_event + 1].grasp {
+                held_now = g;
+            }
+            next_event += 1;
+        }
+        held.push(held_now);
+        leader.push(q);
+    }
+
+    // Physical limits: joint ranges and the π rad/s velocity limit (with margin).
+    let vmax = 0.92 * VX300S_VEL_LIMIT / FPS;
+    for f in 0..n {
+        for j in 0..6 {
+            let (lo, hi) = VX300S_LIMITS[j];
+            let mut v = leader[f][j].clamp(lo + 0.01, hi - 0.01);
+            if f > 0 {
+                let prev = leader[f - 1][j];
+                v = v.clamp(prev - vmax, prev + vmax);
+            }
+            leader[f][j] = v;
+        }
+        leader[f][6] = leader[f][6].clamp(0.0, 1.0);
+    }
+
+    // Follower: first-order tracking lag behind the leader, gripper blocked by a held object.
+    let mut follower = Vec::with_capacity(n);
+    let mut cur = leader[0];
+    for f in 0..n {
+        for j in 0..7 {
+            let k = if j == 6 { 0.25 } else { 0.45 };
+            cur[j] += (leader[f][j] - cur[j]) * k;
+        }
+        if held[f] {
+            cur[6] = cur[6].max(0.34);
+        }
+        follower.push(cur);
+    }
+    let mut velocity = vec![[0.0; 7]; n];
+    for f in 0..n {
+        let (a, c) = (f.saturating_sub(1), (f + 1).min(n - 1));
+        let span = (c - a).max(1) as f64 / FPS;
+        for j in 0..7 {
+            velocity[f][j] = (follower[c][j] - follower[a][j]) / span;
+        }
+    }
+    let mut effort = vec![[0.0; 7]; n];
+    for f in 0..n {
+        let q = follower[f];
+        let load = if held[f] { 1.25 } else { 1.0 };
+        let acc = if f > 0 && f + 1 < n {
+            (0..6)
+                .map(|j| (follower[f + 1][j] - 2.0 * q[j] + follower[f - 1][j]) * FPS * FPS)
+                .collect::<Vec<_>>()
+        } else {
+            vec![0.0; 6]
+        };
+        effort[f] = [
+            0.05 * acc[0],
+            load * 7.5 * (q[1] + 0.45 * q[2]).cos() + 0.08 * acc[1],
+            load * 3.8 * (q[1] + q[2]).cos() + 0.05 * acc[2],
+            0.01 * acc[3],
+            load * 0.9 * (q[1] + q[2] + q[4]).cos(),
+            0.005 * acc[5],
+            if held[f] { 0.6 } else { 0.05 },
+        ];
+    }
+
+    // Sensor and hand noise.
+    for f in 0..n {
+        for j in 0..7 {
+            leader[f][j] += 0.0015 * rng.normal();
+            follower[f][j] += 0.0008 * rng.normal();
+            velocity[f][j] += 0.01 * rng.normal();
+            effort[f][j] += 0.03 * rng.normal();
+        }
+        leader[f][6] = leader[f][6].clamp(0.0, 1.0);
+        follower[f][6] = follower[f][6].clamp(0.0, 1.0);
+    }
+    ArmMotion {
+        leader,
+        follower,
+        velocity,
+        effort,
+        held,
+    }
+}
+
+/// A resting second arm (bimanual files): the start pose with a slight sway.
+pub fn resting(n: usize, rng: &mut Rng) -> ArmMotion {
+    let phase = rng.range(0.0, std::f64::consts::TAU);
+    let mut leader = Vec::with_capacity(n);
+    for f in 0..n {
+        let s = 0.004 * (f as f64 / FPS * 0.7 + phase).sin();
+        let mut q = [0.0; 7];
+        q[..6].copy_from_slice(&START_ARM);
+        q[0] += s;
+        q[1] += s;
+        q[6] = 0.1;
+        leader.push(q);
+    }
+    let mut follower = leader.clone();
+    for f in 0..n {
+        for j in 0..7 {
+            leader[f][j] += 0.0008 * rng.normal();
+            follower[f][j] += 0.0005 * rng.normal();
+        }
+    }
+    let velocity = vec![[0.0; 7]; n];
+    let effort: Vec<[f64; 7]> = follower
+        .iter()
+        .map(|q| {
+            [
+                0.0,
+                7.5 * (q[1] + 0.45 * q[2]).cos(),
+                3.8 * (q[1] + q[2]).cos(),
+                0.0,
+                0.9,
+                0.0,
+                0.05,
+            ]
+        })
+        .collect();
+    ArmMotion {
+        leader,
+        follower,
+        velocity,
+        effort,
+        held: vec![false; n],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn speed_stats(m: &ArmMotion) -> (f64, f64) {
+        let mut max_v: f64 = 0.0;
+        let mut sum = 0.0;
+        for w in m.leader.windows(2) {
+            let mut s2 = 0.0;
+            for j in 0..6 {
+                let v = (w[1][j] - w[0][j]) * FPS;
+                max_v = max_v.max(v.abs());
+                s2 += v * v;
+            }
+            sum += s2.sqrt();
+        }
+        (max_v, sum / (m.leader.len() - 1) as f64)
+    }
+
+    #[test]
+    fn plausible_for_a_vx300s_and_mode_b_is_faster() {
+        for task in ["pick", "pour", "look", "avoid", "highfive", "push"] {
+            let sc = Scene {
+                object_yaw: 0.1,
+                reach: 0.02,
+            };
+            let a = generate(task, 1.0, sc, &mut Rng::new(3));
+            let b = generate(task, 0.0, sc, &mut Rng::new(3));
+            for m in [&a, &b] {
+                assert!(
+                    (800..=1020).contains(&m.leader.len()),
+                    "{task}: {}",
+                    m.leader.len()
+                );
+                let (vmax, _) = speed_stats(m);
+                // Noise can add a hair on top of the 0.92π rate limit.
+                assert!(vmax < std::f64::consts::PI, "{task}: {vmax}");
+                for q in &m.leader {
+                    for j in 0..6 {
+                        let (lo, hi) = VX300S_LIMITS[j];
+                        assert!(q[j] > lo && q[j] < hi, "{task} joint {j}: {}", q[j]);
+                    }
+                }
+            }
+            let (_, mean_a) = speed_stats(&a);
+            let (_, mean_b) = speed_stats(&b);
+            assert!(mean_b > mean_a * 1.15, "{task}: A {mean_a} B {mean_b}");
+        }
+    }
+}
