@@ -129,7 +129,9 @@ fn assign_splits(planned: &mut [Planned], fraction: f64, seed: u64) {
             mode.map(|m| m.as_str()).unwrap_or("none")
         );
         Rng::derive(seed, &label).shuffle(&mut idx);
-        let n_valid = (idx.len() as f64 * fraction).round() as usize;
+        // Never the whole cell: a task–mode pair with one demo must stay in training coverage.
+        let n_valid =
+            ((idx.len() as f64 * fraction).round() as usize).min(idx.len().saturating_sub(1));
         for (k, i) in idx.into_iter().enumerate() {
             planned[i].split = if k < n_valid {
                 Split::Valid

@@ -87,13 +87,37 @@ fn open(path: &Path) -> Result<File> {
         }
         Err(e) => return Err(Error::io(path, e)),
     }
-    File::open_streaming(path).map_err(|e| {
+    let f = File::open_streaming(path).map_err(|e| {
         Error::input(
             path,
             "file",
             format!("cannot be read as HDF5 (truncated or corrupt?): {e}"),
         )
-    })
+    })?;
+    // A file cut short still has a valid superblock; its end-of-file address says how long it
+    // was written, so a short file is reported as truncated rather than as missing datasets.
+    let written = f.superblock().eof_address;
+    let actual = std::fs::metadata(path)
+        .map_err(|e| Error::io(path, e))?
+        .len();
+    if written > actual {
+        return Err(Error::input(
+            path,
+            "file",
+            format!("truncated: {actual} bytes on disk but the HDF5 superblock records {written}"),
+        ));
+    }
+    Ok(f)
+}
+
+/// "missing dataset" when the name resolves to nothing, the reader's own words otherwise.
+fn lookup_error(path: &Path, field: &str, e: hdf5_pure::Error) -> Error {
+    let text = e.to_string();
+    if text.contains("not found") {
+        Error::input(path, field, "missing dataset")
+    } else {
+        Error::input(path, field, format!("unreadable: {text}"))
+    }
 }
 
 fn bool_attr(v: &hdf5_pure::AttrValue) -> Option<bool> {
@@ -107,7 +131,7 @@ pub fn info(path: &Path) -> Result<AlohaInfo> {
     let f = open(path)?;
     let qpos = f
         .dataset("observations/qpos")
-        .map_err(|_| Error::input(path, "/observations/qpos", "missing dataset"))?;
+        .map_err(|e| lookup_error(path, "/observations/qpos", e))?;
     let shape = qpos.shape().h5(path, "/observations/qpos")?;
     if shape.len() != 2 {
         return Err(Error::input(
@@ -160,9 +184,7 @@ pub fn info(path: &Path) -> Result<AlohaInfo> {
 /// Read a `(T, dof)` float dataset, checking shape and finiteness.
 fn read_matrix(f: &File, path: &Path, name: &str, frames: usize, dof: usize) -> Result<Matrix> {
     let field = format!("/{name}");
-    let ds = f
-        .dataset(name)
-        .map_err(|_| Error::input(path, &field, "missing dataset"))?;
+    let ds = f.dataset(name).map_err(|e| lookup_error(path, &field, e))?;
     let shape = ds.shape().h5(path, &field)?;
     if shape.len() != 2 {
         return Err(Error::input(

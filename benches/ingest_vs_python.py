@@ -1,0 +1,85 @@
+"""Benchmark: `momo-data ingest` against the Python converter a user would write instead, on the
+same synthetic input, side by side in one run. Reports wall time and peak RSS (whole process
+tree, sampled every 20 ms).
+
+    python benches/ingest_vs_python.py [--work bench-work] [--episodes 20] [--flat 10,40]
+
+Input: JPEG-compressed 7-dof ALOHA episodes, 900 frames, two 480x640 cameras (momo-data synth);
+output: Robomimic with 128x128 images + LeRobot.
+"""
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = ROOT / "target" / "release" / "momo-data"
+
+
+def measure(cmd):
+    t0 = time.perf_counter()
+    p = psutil.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    peak = 0
+    while p.poll() is None:
+        try:
+            procs = [p] + p.children(recursive=True)
+            peak = max(peak, sum(x.memory_info().rss for x in procs))
+        except psutil.Error:
+            pass
+        time.sleep(0.02)
+    wall = time.perf_counter() - t0
+    if p.returncode != 0:
+        sys.exit(f"{cmd} failed: {p.stderr.read().decode()}")
+    return wall, peak / 2**20
+
+
+def recordings(work, n):
+    d = work / f"rec{n}"
+    if not d.exists():
+        half = n // 2
+        subprocess.run([BIN, "synth", "--out", d, "--tasks", "pick", "--episodes", str(half),
+                        "--duration", "18", "--image-size", "480x640", "--seed", "5"], check=True,
+                       stdout=subprocess.DEVNULL)
+    return d
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--work", type=Path, default=ROOT / "bench-work")
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--flat", default="10,40", help="episode counts for the memory-flatness check")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count())
+    args = ap.parse_args()
+    args.work.mkdir(parents=True, exist_ok=True)
+    rows = []
+    n = args.episodes
+    rec = recordings(args.work, n)
+    out = args.work / "out_momo"
+    shutil.rmtree(out, ignore_errors=True)
+    mt, mm = measure([BIN, "ingest", rec, "--out", out, "--image-size", "128x128", "--jobs", str(args.jobs)])
+    pout = args.work / "out_python"
+    shutil.rmtree(pout, ignore_errors=True)
+    pt, pm = measure([sys.executable, ROOT / "benches" / "python_converter.py", rec, pout, "--image-size", "128x128"])
+    rows.append((f"{n} episodes: momo-data ingest --jobs {args.jobs}", mt, mm))
+    rows.append((f"{n} episodes: Python h5py+OpenCV+pyarrow converter", pt, pm))
+    for k in [int(x) for x in args.flat.split(",") if x]:
+        r = recordings(args.work, k)
+        o = args.work / f"out_flat{k}"
+        shutil.rmtree(o, ignore_errors=True)
+        t, m = measure([BIN, "ingest", r, "--out", o, "--image-size", "128x128", "--jobs", str(args.jobs)])
+        rows.append((f"{k} episodes: momo-data ingest --jobs {args.jobs}", t, m))
+    print("| run | wall s | peak RSS MiB |")
+    print("|---|---:|---:|")
+    for name, t, m in rows:
+        print(f"| {name} | {t:.1f} | {m:.0f} |")
+    print(f"\nspeed-up vs Python: {pt / mt:.2f}x; decoded 480x640x3 episode = {900 * 2 * 480 * 640 * 3 / 2**20:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()

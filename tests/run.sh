@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# The test command: Rust unit + integration tests, then the Python interop tests against the
+# real readers and writers (h5py, robomimic, pyarrow, polars, pandas, OpenCV, jsonschema).
+# Creates the Python venv (.venv, or $MOMO_VENV) on first use.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv="${MOMO_VENV:-.venv}"
+req=tests/python/requirements.txt
+stamp="$venv/.momo-requirements"
+if [ ! -x "$venv/bin/python" ] || ! cmp -s "$req" "$stamp"; then
+  echo "== setting up $venv (Python test peers)"
+  python3 -m venv "$venv"
+  "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$req"
+  # robomimic without its dependencies (torch, …): the tests give it a torch stand-in, see
+  # tests/python/torch_stub/torch/__init__.py.
+  "$venv/bin/pip" install --quiet --disable-pip-version-check --no-deps robomimic==0.3.0
+  cp "$req" "$stamp"
+fi
+echo "== cargo test"
+cargo test --release
+echo "== python interop tests"
+MOMO_BIN="$PWD/target/release/momo-data" "$venv/bin/python" -m pytest -q tests/python
