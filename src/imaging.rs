@@ -10,24 +10,42 @@ use zune_jpeg::JpegDecoder;
 /// JPEG quality ALOHA's recorders use (`cv2.IMWRITE_JPEG_QUALITY, 50`).
 pub const ALOHA_JPEG_QUALITY: u8 = 50;
 
-/// Decode one JPEG frame into an HWC 3-channel buffer in the *same channel order the recorder
-/// handed to `cv2.imencode`* (OpenCV treats arrays as BGR, so `cv2.imdecode` returns the array
-/// as recorded; we do the same). Trailing zero padding after the EOI marker is ignored.
+/// Decode one JPEG frame into an HWC buffer in standard **RGB** order (the decoder's SIMD path).
+/// ALOHA recorders hand arrays to `cv2.imencode`, which takes them as BGR, so the array *as
+/// recorded* is this buffer with channels 0 and 2 swapped: `cv2.imdecode` returns that, and so
+/// does the ALOHA reader (it swaps while resampling, see [`Resizer::with_swap`]).
+/// Trailing zero padding after the EOI marker is ignored.
 pub fn decode_jpeg(buf: &[u8]) -> Result<(usize, usize, Vec<u8>), String> {
-    let options = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::BGR);
+    let mut out = Vec::new();
+    let (h, w) = decode_jpeg_into(buf, &mut out)?;
+    Ok((h, w, out))
+}
+
+/// `(height, width)` from a JPEG's frame header, without decoding it.
+pub fn jpeg_size(buf: &[u8]) -> Result<(usize, usize), String> {
+    let mut dec = JpegDecoder::new(ZCursor::new(buf));
+    dec.decode_headers()
+        .map_err(|e| format!("JPEG header unreadable: {e:?}"))?;
+    let info = dec.info().ok_or("JPEG has no frame header")?;
+    Ok((info.height as usize, info.width as usize))
+}
+
+/// [`decode_jpeg`] into a reusable buffer (resized to fit); returns `(height, width)`.
+pub fn decode_jpeg_into(buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize), String> {
+    let options = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::RGB);
     let mut dec = JpegDecoder::new_with_options(ZCursor::new(buf), options);
-    let out = dec
-        .decode()
+    dec.decode_headers()
         .map_err(|e| format!("JPEG decode failed: {e:?}"))?;
     let info = dec.info().ok_or("JPEG has no frame header")?;
     let (w, h) = (info.width as usize, info.height as usize);
-    if out.len() != w * h * 3 {
-        return Err(format!(
-            "JPEG decoded to {} bytes, expected {h}x{w}x3",
-            out.len()
-        ));
+    let size = dec.output_buffer_size().ok_or("JPEG has no frame header")?;
+    if size != w * h * 3 {
+        return Err(format!("JPEG decodes to {size} bytes, expected {h}x{w}x3"));
     }
-    Ok((h, w, out))
+    out.resize(size, 0);
+    dec.decode_into(out)
+        .map_err(|e| format!("JPEG decode failed: {e:?}"))?;
+    Ok((h, w))
 }
 
 /// Encode an HWC 3-channel frame the way `cv2.imencode('.jpg', img, [QUALITY, q])` does:
@@ -58,103 +76,156 @@ pub fn encode_png(frame: &[u8], height: usize, width: usize) -> Vec<u8> {
     out
 }
 
-/// Precomputed source spans and weights for one axis of an area resample.
+/// Fixed-point scale of the per-axis weights: each output's weights sum to exactly this.
+const WEIGHT_ONE: u32 = 256;
+
+/// Precomputed source spans and fixed-point weights for one axis of a resample, flattened.
 struct AxisWeights {
-    /// For each output index: (first source index, weights for consecutive sources).
-    taps: Vec<(usize, Vec<f32>)>,
+    /// Per output index: first source index, number of taps, offset into `weights`.
+    taps: Vec<(usize, usize, usize)>,
+    weights: Vec<u16>,
 }
 
 impl AxisWeights {
     /// Area (box) weights when shrinking, like OpenCV's INTER_AREA; linear when enlarging.
+    /// Weights are quantized to 1/256 and each output's weights sum to exactly 256, so a
+    /// constant image stays constant and the two passes fit 16- and 32-bit integers.
     fn new(src: usize, dst: usize) -> Self {
         let scale = src as f64 / dst as f64;
         let mut taps = Vec::with_capacity(dst);
+        let mut weights = Vec::new();
         for o in 0..dst {
+            let mut w: Vec<f64> = Vec::new();
+            let first;
             if scale >= 1.0 {
                 let lo = o as f64 * scale;
                 let hi = lo + scale;
-                let first = lo.floor() as usize;
+                first = lo.floor() as usize;
                 let last = (hi.ceil() as usize).min(src);
-                let w: Vec<f32> = (first..last)
-                    .map(|i| {
-                        let a = (i as f64).max(lo);
-                        let b = ((i + 1) as f64).min(hi);
-                        ((b - a).max(0.0) / scale) as f32
-                    })
-                    .collect();
-                taps.push((first, w));
+                for i in first..last {
+                    let a = (i as f64).max(lo);
+                    let b = ((i + 1) as f64).min(hi);
+                    w.push((b - a).max(0.0) / scale);
+                }
             } else {
                 let x = ((o as f64 + 0.5) * scale - 0.5).clamp(0.0, (src - 1) as f64);
-                let i = x.floor() as usize;
-                let f = (x - i as f64) as f32;
-                if i + 1 < src {
-                    taps.push((i, vec![1.0 - f, f]));
-                } else {
-                    taps.push((i, vec![1.0]));
+                first = x.floor() as usize;
+                let f = x - first as f64;
+                w.push(1.0 - f);
+                if first + 1 < src {
+                    w.push(f);
                 }
             }
+            let mut q: Vec<u16> = w
+                .iter()
+                .map(|v| (v * WEIGHT_ONE as f64).round() as u16)
+                .collect();
+            // Put the rounding remainder on the largest tap so the weights sum to WEIGHT_ONE.
+            let sum: i32 = q.iter().map(|v| *v as i32).sum();
+            let big = (0..q.len()).max_by_key(|i| q[*i]).unwrap_or(0);
+            q[big] = (q[big] as i32 + WEIGHT_ONE as i32 - sum) as u16;
+            taps.push((first, q.len(), weights.len()));
+            weights.extend(q);
         }
-        AxisWeights { taps }
+        AxisWeights { taps, weights }
     }
 }
 
-/// A reusable resampler from one `h × w` size to another (3 channels, HWC, uint8).
+/// A reusable resampler from one `h × w` size to another (3 channels, HWC, uint8) that can
+/// also swap the first and third channel on the way (RGB ↔ BGR) at no extra cost.
 pub struct Resizer {
     src: (usize, usize),
     dst: (usize, usize),
     rows: AxisWeights,
     cols: AxisWeights,
+    swap_rb: bool,
+    scratch: Vec<u16>,
 }
 
 impl Resizer {
     pub fn new(src: (usize, usize), dst: (usize, usize)) -> Self {
+        Self::with_swap(src, dst, false)
+    }
+
+    /// A resampler that also swaps channels 0 and 2.
+    pub fn with_swap(src: (usize, usize), dst: (usize, usize), swap_rb: bool) -> Self {
         Resizer {
             src,
             dst,
             rows: AxisWeights::new(src.0, dst.0),
             cols: AxisWeights::new(src.1, dst.1),
+            swap_rb,
+            scratch: Vec::new(),
         }
-    }
-
-    /// Whether this resampler changes anything.
-    pub fn is_identity(&self) -> bool {
-        self.src == self.dst
     }
 
     /// Resample `frame` (src size) and append the result (dst size) to `out`.
-    pub fn resize_into(&self, frame: &[u8], out: &mut Vec<u8>) {
-        if self.is_identity() {
-            out.extend_from_slice(frame);
+    pub fn resize_into(&mut self, frame: &[u8], out: &mut Vec<u8>) {
+        let (sh, sw) = self.src;
+        let (dh, dw) = self.dst;
+        debug_assert_eq!(frame.len(), sh * sw * 3);
+        let (c0, c2) = if self.swap_rb { (2, 0) } else { (0, 2) };
+        if self.src == self.dst {
+            out.reserve(frame.len());
+            for px in frame.chunks_exact(3) {
+                out.extend_from_slice(&[px[c0], px[1], px[c2]]);
+            }
             return;
         }
-        let (sh, sw) = self.src;
-        let (_, dw) = self.dst;
-        debug_assert_eq!(frame.len(), sh * sw * 3);
-        // Horizontal pass into f32 rows, then vertical pass; separable and exact per axis.
-        let mut tmp = vec![0f32; sh * dw * 3];
-        for y in 0..sh {
-            let src_row = &frame[y * sw * 3..(y + 1) * sw * 3];
-            let dst_row = &mut tmp[y * dw * 3..(y + 1) * dw * 3];
-            for (o, (first, w)) in self.cols.taps.iter().enumerate() {
-                let mut acc = [0f32; 3];
-                for (k, wk) in w.iter().enumerate() {
-                    let p = &src_row[(first + k) * 3..(first + k) * 3 + 3];
-                    acc[0] += wk * p[0] as f32;
-                    acc[1] += wk * p[1] as f32;
-                    acc[2] += wk * p[2] as f32;
+        // Vertical pass first over whole rows (16-bit lanes: 255 × 256 fits), then the
+        // horizontal pass per output row in 32 bits; rounding once at the end.
+        let row_len = sw * 3;
+        self.scratch.clear();
+        self.scratch.resize(row_len, 0);
+        out.reserve(dh * dw * 3);
+        for &(first, n, at) in &self.rows.taps {
+            let acc = &mut self.scratch[..];
+            let weights = &self.rows.weights[at..at + n];
+            let rows = &frame[first * row_len..(first + n) * row_len];
+            vertical_pass(acc, weights, rows, row_len);
+            for &(cfirst, cn, cat) in &self.cols.taps {
+                let mut px = [0u32; 3];
+                for k in 0..cn {
+                    let w = self.cols.weights[cat + k] as u32;
+                    let s = &acc[(cfirst + k) * 3..(cfirst + k) * 3 + 3];
+                    px[0] += w * s[0] as u32;
+                    px[1] += w * s[1] as u32;
+                    px[2] += w * s[2] as u32;
                 }
-                dst_row[o * 3..o * 3 + 3].copy_from_slice(&acc);
+                let q = |v: u32| ((v + (1 << 15)) >> 16).min(255) as u8;
+                out.extend_from_slice(&[q(px[c0]), q(px[1]), q(px[c2])]);
             }
         }
-        for (first, w) in &self.rows.taps {
-            let mut acc = vec![0f32; dw * 3];
-            for (k, wk) in w.iter().enumerate() {
-                let row = &tmp[(first + k) * dw * 3..(first + k + 1) * dw * 3];
-                for (a, v) in acc.iter_mut().zip(row) {
-                    *a += wk * v;
-                }
-            }
-            out.extend(acc.iter().map(|v| v.round().clamp(0.0, 255.0) as u8));
+    }
+}
+
+/// `acc[i] = Σ_k weights[k] · rows[k][i]` in 16-bit lanes. Integer math, so the AVX2 build of
+/// the same loop gives bit-identical results to the baseline one.
+fn vertical_pass(acc: &mut [u16], weights: &[u16], rows: &[u8], row_len: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { vertical_pass_avx2(acc, weights, rows, row_len) };
+            return;
+        }
+    }
+    vertical_pass_generic(acc, weights, rows, row_len)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn vertical_pass_avx2(acc: &mut [u16], weights: &[u16], rows: &[u8], row_len: usize) {
+    vertical_pass_generic(acc, weights, rows, row_len)
+}
+
+#[inline(always)]
+fn vertical_pass_generic(acc: &mut [u16], weights: &[u16], rows: &[u8], row_len: usize) {
+    acc.fill(0);
+    for (k, &w) in weights.iter().enumerate() {
+        let row = &rows[k * row_len..(k + 1) * row_len];
+        for (a, v) in acc.iter_mut().zip(row) {
+            *a = a.wrapping_add(w.wrapping_mul(*v as u16));
         }
     }
 }
@@ -208,8 +279,10 @@ mod tests {
         let jpg = encode_jpeg(&img, h, w, 90);
         let mut padded = jpg.clone();
         padded.extend(std::iter::repeat_n(0u8, 37)); // ALOHA zero-pads every frame
-        let (dh, dw, back) = decode_jpeg(&padded).unwrap();
+        let (dh, dw, rgb) = decode_jpeg(&padded).unwrap();
         assert_eq!((dh, dw), (h, w));
+        let mut back = Vec::new();
+        Resizer::with_swap((h, w), (h, w), true).resize_into(&rgb, &mut back);
         for (a, b) in img.iter().zip(&back) {
             assert!((*a as i32 - *b as i32).abs() <= 4, "{a} vs {b}");
         }

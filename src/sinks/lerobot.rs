@@ -19,6 +19,7 @@ use arrow_schema::{DataType, Field, Fields, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
+use rayon::prelude::*;
 use serde_json::{Value, json};
 
 use super::Layout;
@@ -172,9 +173,13 @@ pub fn prepare(
         st.push((f.to_string(), stats::matrix_stats(m)));
     }
     for cam in &ep.cameras {
-        let mut bytes = BinaryBuilder::with_capacity(n, n * cam.frame_bytes() / 2);
-        for t in 0..n {
-            bytes.append_value(imaging::encode_png(cam.frame(t), cam.height, cam.width));
+        let pngs: Vec<Vec<u8>> = (0..n)
+            .into_par_iter()
+            .map(|t| imaging::encode_png(cam.frame(t), cam.height, cam.width))
+            .collect();
+        let mut bytes = BinaryBuilder::with_capacity(n, pngs.iter().map(Vec::len).sum());
+        for p in &pngs {
+            bytes.append_value(p);
         }
         let paths = StringArray::new_null(n);
         columns.push(Arc::new(StructArray::new(

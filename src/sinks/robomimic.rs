@@ -127,9 +127,8 @@ impl RobomimicWriter {
                              cam: &crate::episode::Camera,
                              frames: &[u8]| {
                     let (h, w) = (cam.height as u64, cam.width as u64);
-                    b.with_u8_data(frames)
-                        .with_shape(&[n as u64, h, w, 3])
-                        .with_chunks(&[1, h, w, 3]);
+                    // Contiguous: written whole, read back in any hyperslab by h5py.
+                    b.with_u8_data(frames).with_shape(&[n as u64, h, w, 3]);
                 };
                 g.create_group_with("obs", |o| {
                     for (name, m) in &obs {

@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use hdf5_pure::{DType, File};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::episode::{Annotation, Camera, Episode, Matrix};
@@ -361,51 +362,61 @@ fn read_camera(
         return Err(Error::input(path, &field, "expected uint8 image data"));
     }
     let step = opts.frames_per_read.max(1);
-    let mut out: Vec<u8> = Vec::new();
-    let mut resizer: Option<(usize, usize, Resizer)> = None;
-    let mut dst = (0, 0);
-    let mut push = |t: usize, h: usize, w: usize, px: &[u8], out: &mut Vec<u8>| -> Result<()> {
-        let r = match &resizer {
-            Some((rh, rw, r)) if *rh == h && *rw == w => r,
-            Some((rh, rw, _)) => {
-                return Err(Error::input(
-                    path,
-                    &field,
-                    format!("frame {t} is {h}x{w} but earlier frames are {rh}x{rw}"),
-                ));
-            }
-            None => {
-                dst = opts.image_size.unwrap_or((h, w));
-                out.reserve_exact(frames * dst.0 * dst.1 * 3);
-                resizer = Some((h, w, Resizer::new((h, w), dst)));
-                &resizer.as_ref().expect("just set").2
-            }
-        };
-        r.resize_into(px, out);
-        Ok(())
+    let stride = cam.shape[1..].iter().product::<u64>() as usize;
+    let read_block = |start: usize, count: usize| {
+        ds.read_raw_rows(start as u64, count as u64).h5(
+            path,
+            &format!("{field} (frames {start}..{})", start + count),
+        )
     };
+    // Source frame size: from the shape (raw) or the first frame's JPEG header.
+    let src = if cam.compressed {
+        let first = read_block(0, 1)?;
+        imaging::jpeg_size(&first)
+            .map_err(|e| Error::input(path, &field, format!("frame 0: {e}")))?
+    } else {
+        (cam.shape[1] as usize, cam.shape[2] as usize)
+    };
+    let dst = opts.image_size.unwrap_or(src);
+    let mut out: Vec<u8> = Vec::with_capacity(frames * dst.0 * dst.1 * 3);
     let mut start = 0;
     while start < frames {
         let count = step.min(frames - start);
-        let raw = ds.read_raw_rows(start as u64, count as u64).h5(
-            path,
-            &format!("{field} (frames {start}..{})", start + count),
-        )?;
-        if cam.compressed {
-            let stride = cam.shape[1] as usize;
-            for k in 0..count {
-                let t = start + k;
-                let buf = &raw[k * stride..(k + 1) * stride];
-                let (h, w, px) = imaging::decode_jpeg(buf)
-                    .map_err(|e| Error::input(path, &field, format!("frame {t}: {e}")))?;
-                push(t, h, w, &px, &mut out)?;
-            }
-        } else {
-            let (h, w) = (cam.shape[1] as usize, cam.shape[2] as usize);
-            let n = h * w * 3;
-            for k in 0..count {
-                push(start + k, h, w, &raw[k * n..(k + 1) * n], &mut out)?;
-            }
+        let raw = read_block(start, count)?;
+        // Frames decode and resample in parallel; collected in order, so bytes never depend
+        // on the thread count.
+        let block: Vec<Result<Vec<u8>>> = (0..count)
+            .into_par_iter()
+            .map_init(
+                || (Resizer::with_swap(src, dst, cam.compressed), Vec::new()),
+                |(resizer, decoded), k| {
+                    let t = start + k;
+                    let buf = &raw[k * stride..(k + 1) * stride];
+                    let px: &[u8] = if cam.compressed {
+                        let hw = imaging::decode_jpeg_into(buf, decoded)
+                            .map_err(|e| Error::input(path, &field, format!("frame {t}: {e}")))?;
+                        if hw != src {
+                            return Err(Error::input(
+                                path,
+                                &field,
+                                format!(
+                                    "frame {t} is {}x{} but frame 0 is {}x{}",
+                                    hw.0, hw.1, src.0, src.1
+                                ),
+                            ));
+                        }
+                        decoded
+                    } else {
+                        buf
+                    };
+                    let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
+                    resizer.resize_into(px, &mut o);
+                    Ok(o)
+                },
+            )
+            .collect();
+        for f in block {
+            out.extend_from_slice(&f?);
         }
         start += count;
     }
