@@ -424,8 +424,3 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
         formats,
     })
 }
-
-/// Whether `path` is a dataset directory written by `ingest`.
-pub fn is_dataset(path: &Path) -> bool {
-    path.join("momo.json").is_file()
-}
