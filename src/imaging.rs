@@ -183,17 +183,23 @@ impl Resizer {
             let weights = &self.rows.weights[at..at + n];
             let rows = &frame[first * row_len..(first + n) * row_len];
             vertical_pass(acc, weights, rows, row_len);
-            for &(cfirst, cn, cat) in &self.cols.taps {
+            let base = out.len();
+            out.resize(base + dw * 3, 0);
+            let dst_row = &mut out[base..];
+            for (&(cfirst, cn, cat), o) in self.cols.taps.iter().zip(dst_row.chunks_exact_mut(3)) {
+                let src = &acc[cfirst * 3..(cfirst + cn) * 3];
+                let ws = &self.cols.weights[cat..cat + cn];
                 let mut px = [0u32; 3];
-                for k in 0..cn {
-                    let w = self.cols.weights[cat + k] as u32;
-                    let s = &acc[(cfirst + k) * 3..(cfirst + k) * 3 + 3];
+                for (s, &w) in src.chunks_exact(3).zip(ws) {
+                    let w = w as u32;
                     px[0] += w * s[0] as u32;
                     px[1] += w * s[1] as u32;
                     px[2] += w * s[2] as u32;
                 }
                 let q = |v: u32| ((v + (1 << 15)) >> 16).min(255) as u8;
-                out.extend_from_slice(&[q(px[c0]), q(px[1]), q(px[c2])]);
+                o[0] = q(px[c0]);
+                o[1] = q(px[1]);
+                o[2] = q(px[c2]);
             }
         }
     }

@@ -3,7 +3,7 @@
 //! written in order, so memory is bounded and bytes do not depend on the thread count.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use rayon::prelude::*;
 use serde::Serialize;
