@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 use crate::commands::ingest::Format;
+use crate::features::DctNorm;
+use crate::pairing::Strategy;
 use crate::sources::aloha_hdf5::ArmSelect;
 use crate::synth::Compress;
 
@@ -49,6 +51,20 @@ Examples:
   momo-data ingest recordings --annotations recordings/annotations.csv --out dataset --image-size 128x128
   momo-data ingest ep0.hdf5 ep1.hdf5 --annotations labels.csv --out dataset --formats robomimic --force")]
     Ingest(IngestArgs),
+    /// Chunk index, DCT features of joint deltas and motion metrics → DATASET/features/.
+    #[command(after_help = "\
+Examples:
+  momo-data features dataset                         # T=100, stride 10, 16 DCT coefficients (paper)
+  momo-data features dataset --dct-norm ortho --no-pad --force
+  momo-data features dataset --chunk 50 --stride 5 --dct-coeffs 8 --json")]
+    Features(FeaturesArgs),
+    /// Same-task, opposite-mode swap donors for every chunk → DATASET/features/swap_pairs.parquet.
+    #[command(after_help = "\
+Examples:
+  momo-data pair-swaps dataset                       # DTW matching, one donor per chunk
+  momo-data pair-swaps dataset --strategy phase --donors 3 --force
+  momo-data pair-swaps dataset --band 0.2 --seed 7 --json")]
+    PairSwaps(PairSwapsArgs),
     /// Summarize an ALOHA episode, a Robomimic file or a dataset directory.
     #[command(after_help = "\
 Examples:
@@ -150,6 +166,61 @@ pub struct IngestArgs {
     #[arg(long)]
     pub next_obs: bool,
     /// Replace an existing output directory.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Debug, Args)]
+pub struct FeaturesArgs {
+    /// A dataset directory written by `ingest`.
+    pub dataset: PathBuf,
+    /// Frames per chunk (T).
+    #[arg(long, default_value_t = 100)]
+    pub chunk: usize,
+    /// Frames between chunk starts.
+    #[arg(long, default_value_t = 10)]
+    pub stride: usize,
+    /// DCT coefficients kept per joint (C ≤ T − 1).
+    #[arg(long, default_value_t = 16)]
+    pub dct_coeffs: usize,
+    /// Coefficient scaling: `paper` (eq. 1, scipy dct / 2) or `ortho` (scipy norm="ortho").
+    #[arg(long, value_enum, default_value_t = DctNorm::Paper)]
+    pub dct_norm: DctNorm,
+    /// Chunks running past the end repeat the last frame, like robomimic's pad_seq_length (default).
+    #[arg(long, overrides_with = "no_pad")]
+    pub pad: bool,
+    /// Only full chunks.
+    #[arg(long)]
+    pub no_pad: bool,
+    /// Joint speed (rad/s) below which a step counts as a pause.
+    #[arg(long, default_value_t = 0.05)]
+    pub pause_threshold: f64,
+    /// Replace existing features (and the swap pairs built on them).
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Debug, Args)]
+pub struct PairSwapsArgs {
+    /// A dataset directory with `features/` (run `momo-data features` first).
+    pub dataset: PathBuf,
+    /// How donors are matched in task progress.
+    #[arg(long, value_enum, default_value_t = Strategy::Dtw)]
+    pub strategy: Strategy,
+    /// Donors per base chunk, from distinct donor episodes.
+    #[arg(long, default_value_t = 1)]
+    pub donors: usize,
+    /// Sakoe–Chiba band of the DTW, as a fraction of the longer episode.
+    #[arg(long, default_value_t = 0.1)]
+    pub band: f64,
+    /// Seed of the donor-episode sample.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Replace existing swap pairs.
     #[arg(long)]
     pub force: bool,
     #[command(flatten)]

@@ -35,6 +35,7 @@ pub mod features;
 pub mod fsutil;
 pub mod imaging;
 pub mod manifest;
+pub mod pairing;
 pub mod progress;
 pub mod rng;
 pub mod sinks;

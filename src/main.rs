@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::Parser;
 use momo_data::cli::{Cli, Command, Common};
-use momo_data::commands::{ingest, inspect, schemas, validate};
+use momo_data::commands::{features, ingest, inspect, pair_swaps, schemas, validate};
 use momo_data::synth;
 
 /// What a command wants printed.
@@ -21,6 +21,8 @@ fn main() -> ExitCode {
     let common = match &cli.command {
         Command::Synth(a) => a.common.clone(),
         Command::Ingest(a) => a.common.clone(),
+        Command::Features(a) => a.common.clone(),
+        Command::PairSwaps(a) => a.common.clone(),
         Command::Inspect(a) => a.common.clone(),
         Command::Validate(a) => a.common.clone(),
         Command::Schemas(a) => a.common.clone(),
@@ -116,6 +118,48 @@ fn run(command: Command, common: &Common) -> anyhow::Result<Outcome> {
             for (task, cells) in &s.coverage.matrix {
                 let cells: Vec<String> = cells.iter().map(|(m, n)| format!("{m}: {n}")).collect();
                 text.push_str(&format!("  {task:<10} {}\n", cells.join(", ")));
+            }
+            Outcome::Ok(text, serde_json::to_value(&s)?)
+        }
+        Command::Features(a) => {
+            let p = momo_data::features::ChunkParams {
+                chunk: a.chunk,
+                stride: a.stride,
+                dct_coeffs: a.dct_coeffs,
+                dct_norm: a.dct_norm,
+                pad: !a.no_pad,
+                fps: 50.0, // replaced by the dataset's fps
+                pause_threshold: a.pause_threshold,
+            };
+            let s = features::run(&a.dataset, p, a.force).context("features")?;
+            let text = format!(
+                "{} chunks from {} episodes → {}\n",
+                s.chunks,
+                s.episodes,
+                a.dataset.join("features").display()
+            );
+            Outcome::Ok(text, serde_json::to_value(&s)?)
+        }
+        Command::PairSwaps(a) => {
+            let p = pair_swaps::PairParams {
+                strategy: a.strategy,
+                donors: a.donors,
+                band: a.band,
+                seed: a.seed,
+            };
+            let s = pair_swaps::run(&a.dataset, p, a.force).context("pair-swaps")?;
+            let mut text = format!("{} swap pairs ({})\n", s.pairs, a.strategy.as_str());
+            for (t, tp) in &s.per_task {
+                text.push_str(&format!(
+                    "  {t:<10} {} pairs, mean cost {:.4}\n",
+                    tp.pairs, tp.mean_cost
+                ));
+            }
+            for (t, m) in &s.transfer_targets {
+                text.push_str(&format!(
+                    "  {t:<10} single-mode: transfer target Mode {}\n",
+                    m.as_str()
+                ));
             }
             Outcome::Ok(text, serde_json::to_value(&s)?)
         }

@@ -1,6 +1,8 @@
 //! One module per subcommand; each takes typed options and returns a typed summary.
 
+pub mod features;
 pub mod ingest;
 pub mod inspect;
+pub mod pair_swaps;
 pub mod schemas;
 pub mod validate;

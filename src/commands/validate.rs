@@ -55,6 +55,10 @@ pub fn run(dataset: &Path) -> Result<Report> {
         r.checked.push("lerobot/".into());
         check_lerobot(&manifest, &dataset.join("lerobot"), &mut r.violations);
     }
+    if dataset.join("features/chunks.parquet").is_file() {
+        r.checked.push("features/".into());
+        check_features(&manifest, &dataset.join("features"), &mut r.violations);
+    }
     Ok(r)
 }
 
@@ -470,5 +474,99 @@ fn check_lerobot(m: &Manifest, root: &Path, v: &mut Vec<String>) {
             }
         }
         None => v.push(format!("{}: missing or not JSON", sp.display())),
+    }
+}
+
+fn str_col(b: &RecordBatch, name: &str) -> Option<arrow_array::StringArray> {
+    b.column_by_name(name)?
+        .as_any()
+        .downcast_ref::<arrow_array::StringArray>()
+        .cloned()
+}
+
+fn check_features(m: &Manifest, dir: &Path, v: &mut Vec<String>) {
+    let cp = dir.join("chunks.parquet");
+    let Some(chunks) = read_batches(&cp, v) else {
+        return;
+    };
+    if let Some(b) = chunks.first() {
+        for problem in super::schemas::check_table("chunks.table.json", &b.schema()) {
+            v.push(format!("{}: {problem}", cp.display()));
+        }
+    }
+    // chunk_id → (episode, task, mode)
+    let mut info: BTreeMap<i64, (i64, String, Option<String>)> = BTreeMap::new();
+    let mut expect = 0i64;
+    for b in &chunks {
+        let (Some(ids), Some(eps), Some(tasks), Some(modes)) = (
+            int_col(b, "chunk_id"),
+            int_col(b, "episode_index"),
+            str_col(b, "task"),
+            str_col(b, "mode"),
+        ) else {
+            return;
+        };
+        for r in 0..b.num_rows() {
+            if ids.value(r) != expect {
+                v.push(format!(
+                    "{}: chunk_id {} breaks the sequence (expected {expect})",
+                    cp.display(),
+                    ids.value(r)
+                ));
+                return;
+            }
+            expect += 1;
+            let e = eps.value(r);
+            match m.episodes.get(e as usize) {
+                Some(me) if me.task == tasks.value(r) => {}
+                _ => v.push(format!(
+                    "{}: chunk {}: episode {e} / task {:?} not as in momo.json",
+                    cp.display(),
+                    ids.value(r),
+                    tasks.value(r)
+                )),
+            }
+            let mode = (!modes.is_null(r)).then(|| modes.value(r).to_string());
+            info.insert(ids.value(r), (e, tasks.value(r).to_string(), mode));
+        }
+    }
+    let pp = dir.join("swap_pairs.parquet");
+    if !pp.is_file() {
+        return;
+    }
+    let Some(pairs) = read_batches(&pp, v) else {
+        return;
+    };
+    if let Some(b) = pairs.first() {
+        for problem in super::schemas::check_table("swap_pairs.table.json", &b.schema()) {
+            v.push(format!("{}: {problem}", pp.display()));
+        }
+    }
+    let mut bad = 0usize;
+    for b in &pairs {
+        let (Some(base), Some(donor)) = (int_col(b, "base_chunk"), int_col(b, "donor_chunk"))
+        else {
+            return;
+        };
+        for r in 0..b.num_rows() {
+            let ok = match (info.get(&base.value(r)), info.get(&donor.value(r))) {
+                (Some((_, tb, Some(mb))), Some((_, td, Some(md)))) => tb == td && mb != md,
+                _ => false,
+            };
+            if !ok {
+                bad += 1;
+                if bad <= 5 {
+                    v.push(format!(
+                        "{}: pair {} → {}: not two known chunks of the same task in opposite modes",
+                        pp.display(),
+                        base.value(r),
+                        donor.value(r)
+                    ));
+                }
+            }
+        }
+    }
+    if bad > 5 {
+        v.push(format!("{}: {} more bad pairs", pp.display(), bad - 5));
     }
 }

@@ -1,4 +1,170 @@
-//! Per-chunk and per-episode features. For now: vx300s kinematics, shared by the synthetic
-//! generator (rendering) and, later, the motion metrics.
+//! Per-chunk features for tokenizer training: the chunk index (T frames every `stride`, padded
+//! like robomimic's `pad_seq_length`), DCT-II of joint deltas, and motion metrics; plus the
+//! vx300s kinematics they rest on. Pure numerics: no I/O here.
 
+pub mod dct;
 pub mod kinematics;
+pub mod metrics;
+
+use crate::error::{Error, Result};
+pub use dct::{DctNorm, DeltaDct};
+pub use metrics::{MetricParams, Metrics, metrics};
+
+/// How chunks are cut and described.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct ChunkParams {
+    /// Frames per chunk (T).
+    pub chunk: usize,
+    /// Frames between chunk starts.
+    pub stride: usize,
+    /// DCT coefficients kept per joint (C ≤ T − 1).
+    pub dct_coeffs: usize,
+    pub dct_norm: DctNorm,
+    /// Chunks running past the end repeat the last frame (else only full chunks).
+    pub pad: bool,
+    pub fps: f64,
+    /// Joint speed (rad/s) below which a step is a pause.
+    pub pause_threshold: f64,
+}
+
+impl ChunkParams {
+    /// Check the parameters; every problem is a usage error naming the flag.
+    pub fn check(&self) -> Result<()> {
+        if self.stride == 0 {
+            return Err(Error::Usage("--stride must be at least 1".into()));
+        }
+        if self.chunk < 4 {
+            return Err(Error::Usage(format!(
+                "--chunk must be at least 4 frames, not {}",
+                self.chunk
+            )));
+        }
+        if self.dct_coeffs == 0 || self.dct_coeffs > self.chunk - 1 {
+            return Err(Error::Usage(format!(
+                "--dct-coeffs must be in 1..={} (T − 1 deltas of a {}-frame chunk), not {}",
+                self.chunk - 1,
+                self.chunk,
+                self.dct_coeffs
+            )));
+        }
+        Ok(())
+    }
+
+    /// Start frames of the chunks of an episode of `len` frames.
+    pub fn starts(&self, len: usize) -> Vec<usize> {
+        if self.pad {
+            (0..len).step_by(self.stride).collect()
+        } else if len >= self.chunk {
+            (0..=len - self.chunk).step_by(self.stride).collect()
+        } else {
+            vec![]
+        }
+    }
+}
+
+/// The `chunk × joints` window of `actions` (row-major, `len × joints`) starting at `start`,
+/// as f64, with frames past the end repeating the last one. Returns the number padded.
+pub fn window(
+    actions: &[f32],
+    joints: usize,
+    start: usize,
+    chunk: usize,
+    out: &mut Vec<f64>,
+) -> usize {
+    let len = actions.len() / joints;
+    out.clear();
+    let mut padded = 0;
+    for t in start..start + chunk {
+        let src = t.min(len - 1);
+        if t >= len {
+            padded += 1;
+        }
+        out.extend(
+            actions[src * joints..(src + 1) * joints]
+                .iter()
+                .map(|v| *v as f64),
+        );
+    }
+    padded
+}
+
+/// Everything computed for one chunk.
+#[derive(Debug, Clone)]
+pub struct ChunkFeatures {
+    pub start: usize,
+    pub padded: usize,
+    /// `dct_coeffs × joints`, row-major.
+    pub dct: Vec<f64>,
+    pub metrics: Metrics,
+}
+
+/// Features of every chunk of one episode (`actions` row-major `len × joints`, joints ≥ 6).
+pub fn episode_chunks(
+    actions: &[f32],
+    joints: usize,
+    p: &ChunkParams,
+    dct: &mut DeltaDct,
+) -> Vec<ChunkFeatures> {
+    let mut buf = Vec::with_capacity(p.chunk * joints);
+    let mp = MetricParams {
+        fps: p.fps,
+        pause_threshold: p.pause_threshold,
+    };
+    p.starts(actions.len() / joints)
+        .into_iter()
+        .map(|start| {
+            let padded = window(actions, joints, start, p.chunk, &mut buf);
+            let mut d = Vec::with_capacity(p.dct_coeffs * joints);
+            dct.features(&buf, joints, &mut d);
+            ChunkFeatures {
+                start,
+                padded,
+                dct: d,
+                metrics: metrics(&buf, joints, mp),
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(pad: bool) -> ChunkParams {
+        ChunkParams {
+            chunk: 100,
+            stride: 10,
+            dct_coeffs: 16,
+            dct_norm: DctNorm::Paper,
+            pad,
+            fps: 50.0,
+            pause_threshold: 0.05,
+        }
+    }
+
+    #[test]
+    fn starts_pad_and_no_pad() {
+        assert_eq!(params(true).starts(25), vec![0, 10, 20]);
+        assert_eq!(params(false).starts(25), Vec::<usize>::new());
+        assert_eq!(params(false).starts(120), vec![0, 10, 20]);
+        assert_eq!(params(true).starts(120).len(), 12);
+    }
+
+    #[test]
+    fn bad_parameters_are_usage_errors() {
+        let mut p = params(true);
+        p.stride = 0;
+        assert!(p.check().unwrap_err().is_usage());
+        let mut p = params(true);
+        p.dct_coeffs = 100;
+        assert!(p.check().unwrap_err().is_usage());
+    }
+
+    #[test]
+    fn window_repeats_the_last_frame() {
+        let a: Vec<f32> = (0..6).map(|v| v as f32).collect(); // 3 frames × 2 joints
+        let mut w = Vec::new();
+        assert_eq!(window(&a, 2, 1, 4, &mut w), 2);
+        assert_eq!(w, vec![2.0, 3.0, 4.0, 5.0, 4.0, 5.0, 4.0, 5.0]);
+    }
+}

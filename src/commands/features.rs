@@ -1,0 +1,374 @@
+//! `momo-data features`: the chunk index, DCT features of joint deltas and motion metrics of a
+//! dataset → `features/chunks.parquet` (one row per chunk) and `features/features.hdf5` (the
+//! same chunks as arrays for trainers).
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::{
+    ArrayRef, FixedSizeListArray, Float64Array, Int64Array, RecordBatch, StringArray,
+};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use hdf5_pure::{AttrValue, FileBuilder};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::error::{Error, IoContext, Result};
+use crate::features::{ChunkFeatures, ChunkParams, DeltaDct, episode_chunks};
+use crate::fsutil::StagedDir;
+use crate::manifest::{EpisodeEntry, Manifest, StageRecord};
+
+/// The motion-metric columns of `chunks.parquet`, in order.
+pub const METRIC_COLUMNS: [&str; 8] = [
+    "speed_mean",
+    "accel_mean",
+    "jerk_mean",
+    "pause_fraction",
+    "path_length",
+    "pitch_mean",
+    "pitch_end",
+    "ee_speed_mean",
+];
+
+/// What `features` wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct FeaturesSummary {
+    pub dataset: PathBuf,
+    pub chunks: usize,
+    pub episodes: usize,
+    pub skipped_episodes: Vec<usize>,
+    pub params: ChunkParams,
+}
+
+/// Arrow schema of `features/chunks.parquet`.
+pub fn chunks_schema(dct_len: i32) -> SchemaRef {
+    let mut fields = vec![
+        Field::new("chunk_id", DataType::Int64, false),
+        Field::new("episode_index", DataType::Int64, false),
+        Field::new("start_frame", DataType::Int64, false),
+        Field::new("padded_frames", DataType::Int64, false),
+        Field::new("phase", DataType::Float64, false),
+        Field::new("task", DataType::Utf8, false),
+        Field::new("mode", DataType::Utf8, true),
+        Field::new("mode_scaler", DataType::Float64, false),
+        Field::new("split", DataType::Utf8, false),
+        Field::new(
+            "dct",
+            DataType::FixedSizeList(
+                Arc::new(Field::new("item", DataType::Float64, false)),
+                dct_len,
+            ),
+            false,
+        ),
+    ];
+    for m in METRIC_COLUMNS {
+        fields.push(Field::new(m, DataType::Float64, false));
+    }
+    Arc::new(Schema::new(fields))
+}
+
+/// Read one demo's `actions` (row-major, `len × joints`) from the Robomimic file.
+pub fn read_actions(
+    f: &hdf5_pure::File,
+    path: &Path,
+    e: &EpisodeEntry,
+) -> Result<(Vec<f32>, usize)> {
+    let field = format!("/data/{}/actions", e.demo_key);
+    let ds = f
+        .dataset(&field[1..])
+        .map_err(|err| Error::input(path, &field, format!("missing or unreadable: {err}")))?;
+    let shape = ds
+        .shape()
+        .map_err(|err| Error::input(path, &field, err.to_string()))?;
+    if shape.len() != 2 || shape[0] == 0 {
+        return Err(Error::input(
+            path,
+            &field,
+            format!("expected a non-empty (T, J) array, found shape {shape:?}"),
+        ));
+    }
+    if shape[1] < 6 {
+        return Err(Error::input(
+            path,
+            &field,
+            format!(
+                "{} joints; the motion metrics need the six arm joints",
+                shape[1]
+            ),
+        ));
+    }
+    let data = ds
+        .read_f32()
+        .map_err(|err| Error::input(path, &field, err.to_string()))?;
+    Ok((data, shape[1] as usize))
+}
+
+/// Open a dataset's manifest and Robomimic file.
+pub fn open_dataset(dataset: &Path) -> Result<(Manifest, hdf5_pure::File, PathBuf)> {
+    let manifest = Manifest::read(&dataset.join("momo.json"))?;
+    let rm = dataset.join("robomimic.hdf5");
+    if !rm.is_file() {
+        return Err(Error::input(
+            &rm,
+            "file",
+            "missing: features reads the Robomimic file (ingest with --formats robomimic)",
+        ));
+    }
+    let f = hdf5_pure::File::open_streaming(&rm)
+        .map_err(|e| Error::input(&rm, "file", e.to_string()))?;
+    Ok((manifest, f, rm))
+}
+
+/// Replace (or add) the provenance record of `stage` and rewrite `momo.json` atomically.
+pub fn record_stage(dataset: &Path, mut manifest: Manifest, record: StageRecord) -> Result<()> {
+    manifest.provenance.retain(|r| r.stage != record.stage);
+    manifest.provenance.push(record);
+    let path = dataset.join("momo.json");
+    crate::fsutil::write_atomic(
+        &path,
+        (serde_json::to_string_pretty(&manifest).expect("json") + "\n").as_bytes(),
+    )
+}
+
+fn props() -> WriterProperties {
+    WriterProperties::builder()
+        .set_compression(Compression::SNAPPY)
+        .set_created_by(format!("momo-data {}", env!("CARGO_PKG_VERSION")))
+        .build()
+}
+
+/// Run `features` on `dataset`.
+pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummary> {
+    p.check()?;
+    let (manifest, f, rm) = open_dataset(dataset)?;
+    let p = ChunkParams {
+        fps: manifest.fps,
+        ..p
+    };
+    let out_dir = dataset.join("features");
+    let staged = StagedDir::begin(&out_dir, force)?;
+    let joints = manifest.joint_names.len();
+    let dct_len = (p.dct_coeffs * joints) as i32;
+    let schema = chunks_schema(dct_len);
+    let pq_path = staged.path().join("chunks.parquet");
+    let file = File::create(&pq_path).at(&pq_path)?;
+    let pq_err =
+        |e: parquet::errors::ParquetError| Error::input(&pq_path, "parquet", e.to_string());
+    let mut writer = ArrowWriter::try_new(file, schema.clone(), Some(props())).map_err(pq_err)?;
+
+    let mut tasks: Vec<String> = manifest.episodes.iter().map(|e| e.task.clone()).collect();
+    tasks.sort();
+    tasks.dedup();
+    // Arrays for features.hdf5 (trainers want them whole: N × T × J).
+    let mut h_actions: Vec<f32> = Vec::new();
+    let mut h_dct: Vec<f32> = Vec::new();
+    let mut h_ids: Vec<i64> = Vec::new();
+    let mut h_eps: Vec<i64> = Vec::new();
+    let mut h_start: Vec<i64> = Vec::new();
+    let mut h_task: Vec<i64> = Vec::new();
+    let mut h_s: Vec<f64> = Vec::new();
+    let mut next_id: i64 = 0;
+    let mut skipped = Vec::new();
+    let progress = crate::progress::bar(manifest.episodes.len() as u64, "features");
+    // A fixed batch: row groups (and so the bytes) must not depend on the thread count.
+    let batch = 32;
+    for group in manifest.episodes.chunks(batch) {
+        // Read in order (one file handle), compute in parallel, write in order.
+        let actions: Vec<(Vec<f32>, usize)> = group
+            .iter()
+            .map(|e| read_actions(&f, &rm, e))
+            .collect::<Result<_>>()?;
+        for (e, (_, j)) in group.iter().zip(&actions) {
+            if *j != joints {
+                return Err(Error::input(
+                    &rm,
+                    format!("/data/{}/actions", e.demo_key),
+                    format!("{j} joints but momo.json lists {joints}"),
+                ));
+            }
+        }
+        let feats: Vec<Vec<ChunkFeatures>> = actions
+            .par_iter()
+            .map_init(
+                || DeltaDct::new(p.chunk, p.dct_coeffs, p.dct_norm),
+                |dct, (a, j)| episode_chunks(a, *j, &p, dct),
+            )
+            .collect();
+        let mut cols = ColumnBuffers::default();
+        for ((e, (a, _)), chunks) in group.iter().zip(&actions).zip(&feats) {
+            progress.inc(1);
+            if chunks.is_empty() {
+                skipped.push(e.index);
+                continue;
+            }
+            let len = a.len() / joints;
+            let ti = tasks
+                .iter()
+                .position(|t| *t == e.task)
+                .expect("task listed") as i64;
+            let mut buf = Vec::new();
+            for c in chunks {
+                cols.push(next_id, e, c, len);
+                crate::features::window(a, joints, c.start, p.chunk, &mut buf);
+                h_actions.extend(buf.iter().map(|v| *v as f32));
+                h_dct.extend(c.dct.iter().map(|v| *v as f32));
+                h_ids.push(next_id);
+                h_eps.push(e.index as i64);
+                h_start.push(c.start as i64);
+                h_task.push(ti);
+                h_s.push(e.mode_scaler);
+                next_id += 1;
+            }
+        }
+        if cols.ids.is_empty() {
+            continue;
+        }
+        let batch = cols
+            .finish(schema.clone(), dct_len)
+            .map_err(|e| Error::input(&pq_path, "arrow", e.to_string()))?;
+        writer.write(&batch).map_err(pq_err)?;
+    }
+    progress.finish_and_clear();
+    if next_id == 0 {
+        return Err(Error::Usage(format!(
+            "no chunks: every episode is shorter than --chunk {} and --no-pad was given",
+            p.chunk
+        )));
+    }
+    writer.close().map_err(pq_err)?;
+
+    let n = next_id as u64;
+    let mut fb = FileBuilder::new();
+    fb.set_attr("chunk", AttrValue::I64(p.chunk as i64));
+    fb.set_attr("stride", AttrValue::I64(p.stride as i64));
+    fb.set_attr("dct_coeffs", AttrValue::I64(p.dct_coeffs as i64));
+    fb.set_attr(
+        "dct_norm",
+        AttrValue::VarLenString(format!("{:?}", p.dct_norm).to_lowercase()),
+    );
+    fb.set_attr("fps", AttrValue::F64(p.fps));
+    fb.set_attr("pad", AttrValue::I64(p.pad as i64));
+    fb.set_attr("tasks", AttrValue::VarLenStringArray(tasks.clone()));
+    fb.set_attr(
+        "joint_names",
+        AttrValue::VarLenStringArray(manifest.joint_names.clone()),
+    );
+    fb.create_dataset("actions")
+        .with_f32_data(&h_actions)
+        .with_shape(&[n, p.chunk as u64, joints as u64]);
+    fb.create_dataset("dct").with_f32_data(&h_dct).with_shape(&[
+        n,
+        p.dct_coeffs as u64,
+        joints as u64,
+    ]);
+    fb.create_dataset("chunk_id").with_i64_data(&h_ids);
+    fb.create_dataset("episode_index").with_i64_data(&h_eps);
+    fb.create_dataset("start_frame").with_i64_data(&h_start);
+    fb.create_dataset("task_index").with_i64_data(&h_task);
+    fb.create_dataset("mode_scaler").with_f64_data(&h_s);
+    let hp = staged.path().join("features.hdf5");
+    fb.write(&hp)
+        .map_err(|e| Error::input(&hp, "write", e.to_string()))?;
+    drop((h_actions, h_dct));
+    staged.commit()?;
+
+    let summary = FeaturesSummary {
+        dataset: dataset.to_path_buf(),
+        chunks: next_id as usize,
+        episodes: manifest.episodes.len() - skipped.len(),
+        skipped_episodes: skipped,
+        params: p,
+    };
+    record_stage(
+        dataset,
+        manifest,
+        StageRecord {
+            stage: "features".into(),
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+            parameters: serde_json::to_value(p).expect("json"),
+            inputs: vec!["robomimic.hdf5".into()],
+        },
+    )?;
+    Ok(summary)
+}
+
+#[derive(Default)]
+struct ColumnBuffers {
+    ids: Vec<i64>,
+    eps: Vec<i64>,
+    starts: Vec<i64>,
+    padded: Vec<i64>,
+    phase: Vec<f64>,
+    task: Vec<String>,
+    mode: Vec<Option<&'static str>>,
+    s: Vec<f64>,
+    split: Vec<&'static str>,
+    dct: Vec<f64>,
+    metrics: [Vec<f64>; 8],
+}
+
+impl ColumnBuffers {
+    fn push(&mut self, id: i64, e: &EpisodeEntry, c: &ChunkFeatures, len: usize) {
+        self.ids.push(id);
+        self.eps.push(e.index as i64);
+        self.starts.push(c.start as i64);
+        self.padded.push(c.padded as i64);
+        self.phase.push(if len > 1 {
+            c.start as f64 / (len - 1) as f64
+        } else {
+            0.0
+        });
+        self.task.push(e.task.clone());
+        self.mode.push(e.mode.map(|m| m.as_str()));
+        self.s.push(e.mode_scaler);
+        self.split.push(e.split.as_str());
+        self.dct.extend_from_slice(&c.dct);
+        let m = &c.metrics;
+        let vals = [
+            m.speed_mean,
+            m.accel_mean,
+            m.jerk_mean,
+            m.pause_fraction,
+            m.path_length,
+            m.pitch_mean,
+            m.pitch_end,
+            m.ee_speed_mean,
+        ];
+        for (col, v) in self.metrics.iter_mut().zip(vals) {
+            col.push(v);
+        }
+    }
+
+    fn finish(
+        self,
+        schema: SchemaRef,
+        dct_len: i32,
+    ) -> std::result::Result<RecordBatch, arrow_schema::ArrowError> {
+        let dct = FixedSizeListArray::try_new(
+            Arc::new(Field::new("item", DataType::Float64, false)),
+            dct_len,
+            Arc::new(Float64Array::from(self.dct)),
+            None,
+        )?;
+        let mut cols: Vec<ArrayRef> = vec![
+            Arc::new(Int64Array::from(self.ids)),
+            Arc::new(Int64Array::from(self.eps)),
+            Arc::new(Int64Array::from(self.starts)),
+            Arc::new(Int64Array::from(self.padded)),
+            Arc::new(Float64Array::from(self.phase)),
+            Arc::new(StringArray::from(self.task)),
+            Arc::new(StringArray::from(self.mode)),
+            Arc::new(Float64Array::from(self.s)),
+            Arc::new(StringArray::from(self.split)),
+            Arc::new(dct),
+        ];
+        for m in self.metrics {
+            cols.push(Arc::new(Float64Array::from(m)));
+        }
+        RecordBatch::try_new(schema, cols)
+    }
+}

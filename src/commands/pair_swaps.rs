@@ -1,0 +1,440 @@
+//! `momo-data pair-swaps`: for every chunk (the base), K donor chunks from episodes of the same
+//! task in the opposite mode, matched in task progress → `features/swap_pairs.parquet` and
+//! `swap_pairs/*` arrays in `features/features.hdf5`.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::{ArrowWriter, ProjectionMask};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::features::{open_dataset, read_actions, record_stage};
+use crate::episode::Mode;
+use crate::error::{Error, IoContext, Result};
+use crate::manifest::{Coverage, StageRecord};
+use crate::pairing::{Strategy, chunk_cost, dtw_map, nearest_phase, nearest_start};
+use crate::rng::Rng;
+
+/// Parameters of `pair-swaps`.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct PairParams {
+    pub strategy: Strategy,
+    /// Donors per base chunk (from distinct donor episodes).
+    pub donors: usize,
+    /// Sakoe–Chiba band, as a fraction of the longer episode (dtw).
+    pub band: f64,
+    pub seed: u64,
+}
+
+/// Cost distribution.
+#[derive(Debug, Clone, Serialize)]
+pub struct CostStats {
+    pub min: f64,
+    pub median: f64,
+    pub mean: f64,
+    pub max: f64,
+}
+
+impl CostStats {
+    fn of(v: &mut [f64]) -> Option<CostStats> {
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let median = if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            (v[n / 2 - 1] + v[n / 2]) / 2.0
+        };
+        Some(CostStats {
+            min: v[0],
+            median,
+            mean: v.iter().sum::<f64>() / n as f64,
+            max: v[n - 1],
+        })
+    }
+}
+
+/// What `pair-swaps` wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct PairSummary {
+    pub dataset: PathBuf,
+    pub params: PairParams,
+    pub pairs: usize,
+    pub per_task: BTreeMap<String, TaskPairs>,
+    pub cost: Option<CostStats>,
+    /// Tasks demonstrated in one mode only: no swap pairs; the other mode is a transfer target.
+    pub transfer_targets: BTreeMap<String, Mode>,
+    /// DTW alignments computed (episode pairs), for the cost statement in BENCHMARKS.md.
+    pub dtw_alignments: usize,
+}
+
+/// Pairs of one task.
+#[derive(Debug, Clone, Serialize)]
+pub struct TaskPairs {
+    pub pairs: usize,
+    pub mean_cost: f64,
+}
+
+/// One chunk as listed in `chunks.parquet`.
+#[derive(Debug, Clone)]
+struct ChunkRef {
+    id: i64,
+    start: usize,
+}
+
+/// Chunks of one episode, sorted by start.
+#[derive(Debug, Clone)]
+struct EpisodeChunks {
+    episode: usize,
+    len: usize,
+    mode: Mode,
+    chunks: Vec<ChunkRef>,
+    starts: Vec<usize>,
+}
+
+/// One output row.
+#[derive(Debug, Clone)]
+struct Pair {
+    base: i64,
+    donor: i64,
+    base_episode: usize,
+    donor_episode: usize,
+    base_phase: f64,
+    donor_phase: f64,
+    cost: f64,
+    rank: usize,
+}
+
+/// Arrow schema of `features/swap_pairs.parquet`.
+pub fn pairs_schema() -> SchemaRef {
+    Arc::new(Schema::new(vec![
+        Field::new("base_chunk", DataType::Int64, false),
+        Field::new("donor_chunk", DataType::Int64, false),
+        Field::new("task", DataType::Utf8, false),
+        Field::new("base_mode", DataType::Utf8, false),
+        Field::new("donor_mode", DataType::Utf8, false),
+        Field::new("base_episode", DataType::Int64, false),
+        Field::new("donor_episode", DataType::Int64, false),
+        Field::new("base_phase", DataType::Float64, false),
+        Field::new("donor_phase", DataType::Float64, false),
+        Field::new("cost", DataType::Float64, false),
+        Field::new("rank", DataType::Int64, false),
+        Field::new("strategy", DataType::Utf8, false),
+    ]))
+}
+
+fn read_chunks(path: &Path) -> Result<Vec<(i64, usize, usize)>> {
+    let err = |e: String| Error::input(path, "parquet", e);
+    let f = File::open(path).at(path)?;
+    let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| err(e.to_string()))?;
+    let names = ["chunk_id", "episode_index", "start_frame"];
+    let idx: Vec<usize> = names
+        .iter()
+        .map(|n| {
+            b.schema().index_of(n).map_err(|_| {
+                Error::input(
+                    path,
+                    format!("column {n}"),
+                    "missing (re-run `momo-data features`)",
+                )
+            })
+        })
+        .collect::<Result<_>>()?;
+    let mask = ProjectionMask::roots(b.parquet_schema(), idx);
+    let reader = b
+        .with_projection(mask)
+        .build()
+        .map_err(|e| err(e.to_string()))?;
+    let mut out = Vec::new();
+    for batch in reader {
+        let batch = batch.map_err(|e| err(e.to_string()))?;
+        let col = |n: &str| -> Result<Int64Array> {
+            batch
+                .column_by_name(n)
+                .and_then(|c| c.as_any().downcast_ref::<Int64Array>().cloned())
+                .ok_or_else(|| Error::input(path, format!("column {n}"), "not int64"))
+        };
+        let (ids, eps, starts) = (col("chunk_id")?, col("episode_index")?, col("start_frame")?);
+        for r in 0..batch.num_rows() {
+            out.push((
+                ids.value(r),
+                eps.value(r) as usize,
+                starts.value(r) as usize,
+            ));
+        }
+    }
+    Ok(out)
+}
+
+/// Run `pair-swaps` on `dataset` (after `features`).
+pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
+    if p.donors == 0 {
+        return Err(Error::Usage("--donors must be at least 1".into()));
+    }
+    if !(p.band > 0.0 && p.band <= 1.0) {
+        return Err(Error::Usage(format!(
+            "--band must be in (0, 1], not {}",
+            p.band
+        )));
+    }
+    let (manifest, rm_file, rm_path) = open_dataset(dataset)?;
+    let fdir = dataset.join("features");
+    let chunks_path = fdir.join("chunks.parquet");
+    if !chunks_path.is_file() {
+        return Err(Error::input(
+            &chunks_path,
+            "file",
+            "missing: run `momo-data features` first",
+        ));
+    }
+    let out_path = fdir.join("swap_pairs.parquet");
+    if out_path.exists() && !force {
+        return Err(Error::Exists { path: out_path });
+    }
+    let chunk_len = manifest
+        .provenance
+        .iter()
+        .find(|r| r.stage == "features")
+        .and_then(|r| r.parameters.get("chunk"))
+        .and_then(|c| c.as_u64())
+        .ok_or_else(|| {
+            Error::input(
+                dataset.join("momo.json"),
+                "provenance[features].parameters.chunk",
+                "missing: run `momo-data features` first",
+            )
+        })? as usize;
+
+    // Chunks per episode.
+    let mut per_episode: BTreeMap<usize, Vec<ChunkRef>> = BTreeMap::new();
+    for (id, ep, start) in read_chunks(&chunks_path)? {
+        per_episode
+            .entry(ep)
+            .or_default()
+            .push(ChunkRef { id, start });
+    }
+    let coverage = Coverage::compute(manifest.episodes.iter().map(|e| (e.task.as_str(), e.mode)));
+    let joints = manifest.joint_names.len();
+    let mut all: Vec<(String, Vec<Pair>)> = Vec::new();
+    let mut dtw_alignments = 0usize;
+    let progress = crate::progress::bar(coverage.both_modes.len() as u64, "pairing");
+    for task in &coverage.both_modes {
+        // This task's moded episodes with chunks, and their actions (one task in memory at a time).
+        let mut eps: Vec<EpisodeChunks> = Vec::new();
+        let mut actions: BTreeMap<usize, Vec<f32>> = BTreeMap::new();
+        for e in manifest.episodes.iter().filter(|e| &e.task == task) {
+            let (Some(mode), Some(chunks)) = (e.mode, per_episode.get(&e.index)) else {
+                continue;
+            };
+            let mut chunks = chunks.clone();
+            chunks.sort_by_key(|c| c.start);
+            let (a, _) = read_actions(&rm_file, &rm_path, e)?;
+            actions.insert(e.index, a);
+            eps.push(EpisodeChunks {
+                episode: e.index,
+                len: e.length,
+                mode,
+                starts: chunks.iter().map(|c| c.start).collect(),
+                chunks,
+            });
+        }
+        let by_mode =
+            |m: Mode| -> Vec<&EpisodeChunks> { eps.iter().filter(|e| e.mode == m).collect() };
+        let (mode_a, mode_b) = (by_mode(Mode::A), by_mode(Mode::B));
+        let results: Vec<(Vec<Pair>, usize)> = eps
+            .par_iter()
+            .map(|base| {
+                let donors_pool = if base.mode == Mode::A {
+                    &mode_b
+                } else {
+                    &mode_a
+                };
+                // The donor episodes: a seeded sample, the same for both strategies.
+                let mut pool: Vec<&EpisodeChunks> = donors_pool.clone();
+                Rng::derive(p.seed, &format!("donors/{}", base.episode)).shuffle(&mut pool);
+                pool.truncate(p.donors);
+                let ba = &actions[&base.episode];
+                let mut pairs = Vec::new();
+                let mut aligned = 0;
+                for (rank, donor) in pool.iter().enumerate() {
+                    let da = &actions[&donor.episode];
+                    let map = match p.strategy {
+                        Strategy::Phase => None,
+                        Strategy::Dtw => {
+                            let a64: Vec<f64> = ba.iter().map(|v| *v as f64).collect();
+                            let d64: Vec<f64> = da.iter().map(|v| *v as f64).collect();
+                            aligned += 1;
+                            Some(dtw_map(&a64, &d64, joints, p.band).0)
+                        }
+                    };
+                    for c in &base.chunks {
+                        let phase = c.start as f64 / (base.len.max(2) - 1) as f64;
+                        let k = match &map {
+                            None => nearest_phase(&donor.starts, donor.len, phase),
+                            Some(map) => {
+                                let centre = (c.start + chunk_len / 2).min(base.len - 1);
+                                let j = map[centre] as f64 - (chunk_len / 2) as f64;
+                                nearest_start(&donor.starts, j)
+                            }
+                        };
+                        let d = &donor.chunks[k];
+                        pairs.push(Pair {
+                            base: c.id,
+                            donor: d.id,
+                            base_episode: base.episode,
+                            donor_episode: donor.episode,
+                            base_phase: phase,
+                            donor_phase: d.start as f64 / (donor.len.max(2) - 1) as f64,
+                            cost: chunk_cost(ba, c.start, da, d.start, chunk_len, joints),
+                            rank,
+                        });
+                    }
+                }
+                (pairs, aligned)
+            })
+            .collect();
+        let mut pairs = Vec::new();
+        for (p, a) in results {
+            pairs.extend(p);
+            dtw_alignments += a;
+        }
+        pairs.sort_by_key(|x| (x.base, x.rank));
+        all.push((task.clone(), pairs));
+        progress.inc(1);
+    }
+    progress.finish_and_clear();
+
+    // Write the table (one row group per task) and the index arrays.
+    let tmp = crate::fsutil::tmp_sibling(&out_path);
+    let file = File::create(&tmp).at(&tmp)?;
+    let pq_err =
+        |e: parquet::errors::ParquetError| Error::input(&out_path, "parquet", e.to_string());
+    let schema = pairs_schema();
+    let props = parquet::file::properties::WriterProperties::builder()
+        .set_compression(parquet::basic::Compression::SNAPPY)
+        .set_created_by(format!("momo-data {}", env!("CARGO_PKG_VERSION")))
+        .build();
+    let mut w = ArrowWriter::try_new(file, schema.clone(), Some(props)).map_err(pq_err)?;
+    let mode_of: BTreeMap<usize, Mode> = manifest
+        .episodes
+        .iter()
+        .filter_map(|e| e.mode.map(|m| (e.index, m)))
+        .collect();
+    let mut per_task = BTreeMap::new();
+    let mut costs = Vec::new();
+    let (mut h_base, mut h_donor, mut h_cost) = (Vec::new(), Vec::new(), Vec::new());
+    for (task, pairs) in &all {
+        if pairs.is_empty() {
+            continue;
+        }
+        let n = pairs.len();
+        let modes = |ep: &dyn Fn(&Pair) -> usize| -> ArrayRef {
+            Arc::new(StringArray::from_iter_values(
+                pairs.iter().map(|x| mode_of[&ep(x)].as_str()),
+            ))
+        };
+        let cols: Vec<ArrayRef> = vec![
+            Arc::new(Int64Array::from_iter_values(pairs.iter().map(|x| x.base))),
+            Arc::new(Int64Array::from_iter_values(pairs.iter().map(|x| x.donor))),
+            Arc::new(StringArray::from(vec![task.as_str(); n])),
+            modes(&|x| x.base_episode),
+            modes(&|x| x.donor_episode),
+            Arc::new(Int64Array::from_iter_values(
+                pairs.iter().map(|x| x.base_episode as i64),
+            )),
+            Arc::new(Int64Array::from_iter_values(
+                pairs.iter().map(|x| x.donor_episode as i64),
+            )),
+            Arc::new(Float64Array::from_iter_values(
+                pairs.iter().map(|x| x.base_phase),
+            )),
+            Arc::new(Float64Array::from_iter_values(
+                pairs.iter().map(|x| x.donor_phase),
+            )),
+            Arc::new(Float64Array::from_iter_values(pairs.iter().map(|x| x.cost))),
+            Arc::new(Int64Array::from_iter_values(
+                pairs.iter().map(|x| x.rank as i64),
+            )),
+            Arc::new(StringArray::from(vec![p.strategy.as_str(); n])),
+        ];
+        let batch = RecordBatch::try_new(schema.clone(), cols)
+            .map_err(|e| Error::input(&out_path, "arrow", e.to_string()))?;
+        w.write(&batch).map_err(pq_err)?;
+        let tc: Vec<f64> = pairs.iter().map(|x| x.cost).collect();
+        per_task.insert(
+            task.clone(),
+            TaskPairs {
+                pairs: n,
+                mean_cost: tc.iter().sum::<f64>() / n as f64,
+            },
+        );
+        costs.extend(tc);
+        h_base.extend(pairs.iter().map(|x| x.base));
+        h_donor.extend(pairs.iter().map(|x| x.donor));
+        h_cost.extend(pairs.iter().map(|x| x.cost));
+    }
+    w.close().map_err(pq_err)?;
+    write_hdf5_pairs(&fdir.join("features.hdf5"), &h_base, &h_donor, &h_cost)?;
+    std::fs::rename(&tmp, &out_path).at(&out_path)?;
+
+    let summary = PairSummary {
+        dataset: dataset.to_path_buf(),
+        params: p,
+        pairs: costs.len(),
+        per_task,
+        cost: CostStats::of(&mut costs),
+        transfer_targets: coverage
+            .single_mode
+            .iter()
+            .map(|(t, m)| (t.clone(), if *m == Mode::A { Mode::B } else { Mode::A }))
+            .collect(),
+        dtw_alignments,
+    };
+    record_stage(
+        dataset,
+        manifest,
+        StageRecord {
+            stage: "pair-swaps".into(),
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+            parameters: serde_json::to_value(p).expect("json"),
+            inputs: vec!["features/chunks.parquet".into(), "robomimic.hdf5".into()],
+        },
+    )?;
+    Ok(summary)
+}
+
+/// Replace `swap_pairs/{base_chunk,donor_chunk,cost}` in `features.hdf5`.
+fn write_hdf5_pairs(path: &Path, base: &[i64], donor: &[i64], cost: &[f64]) -> Result<()> {
+    let err = |field: &str, e: hdf5_pure::Error| {
+        Error::input(path, field, format!("writing failed: {e}"))
+    };
+    let f = hdf5_pure::File::open_rw(path).map_err(|e| err("file", e))?;
+    let root = f.root();
+    if f.group("swap_pairs").is_ok() {
+        root.delete("swap_pairs")
+            .map_err(|e| err("/swap_pairs", e))?;
+    }
+    root.create_group_with("swap_pairs", |g| {
+        g.create_dataset("base_chunk", |b| {
+            b.with_i64_data(base);
+        });
+        g.create_dataset("donor_chunk", |b| {
+            b.with_i64_data(donor);
+        });
+        g.create_dataset("cost", |b| {
+            b.with_f64_data(cost);
+        });
+    })
+    .map_err(|e| err("/swap_pairs", e))?;
+    f.commit().map_err(|e| err("/swap_pairs", e))?;
+    f.close().map_err(|e| err("file", e))?;
+    Ok(())
+}

@@ -1,0 +1,133 @@
+//! Motion metrics of a joint trajectory — the paper's evaluation axes (joint speed, joint
+//! acceleration, approach pitch) plus jerk, pauses, path length and end-effector speed. One
+//! implementation serves `features` (per chunk) and the report (per episode or segment).
+
+use serde::Serialize;
+
+use super::kinematics::vx300s_fk;
+
+/// Metrics of one trajectory of the six arm joints.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Mean over steps of ‖Δq‖₂ · fps (rad/s).
+    pub speed_mean: f64,
+    /// Mean of ‖q_{t+1} − 2q_t + q_{t−1}‖₂ · fps² (rad/s²).
+    pub accel_mean: f64,
+    /// Mean of ‖third difference‖₂ · fps³ (rad/s³).
+    pub jerk_mean: f64,
+    /// Fraction of steps with ‖Δq‖₂ · fps below the pause threshold.
+    pub pause_fraction: f64,
+    /// Σ ‖Δq‖₂ (rad).
+    pub path_length: f64,
+    /// Mean approach pitch (degrees, positive = gripper pointing down).
+    pub pitch_mean: f64,
+    /// Approach pitch at the last frame (degrees).
+    pub pitch_end: f64,
+    /// Mean end-effector speed (m/s).
+    pub ee_speed_mean: f64,
+}
+
+/// Parameters of [`metrics`].
+#[derive(Debug, Clone, Copy)]
+pub struct MetricParams {
+    pub fps: f64,
+    /// Joint-speed threshold (rad/s) under which a step counts as a pause.
+    pub pause_threshold: f64,
+}
+
+fn norm6(a: &[f64], b: &[f64]) -> f64 {
+    (0..6).map(|j| (a[j] - b[j]).powi(2)).sum::<f64>().sqrt()
+}
+
+/// Metrics of `q`, a row-major `n × stride` trajectory whose first six columns are the arm
+/// joints (`stride` ≥ 6). Needs n ≥ 2; accel needs n ≥ 3, jerk n ≥ 4 (else 0).
+pub fn metrics(q: &[f64], stride: usize, p: MetricParams) -> Metrics {
+    debug_assert!(stride >= 6);
+    let n = q.len() / stride;
+    let row = |t: usize| &q[t * stride..t * stride + 6];
+    let fps = p.fps;
+    let mut speed_sum = 0.0;
+    let mut pauses = 0usize;
+    for t in 0..n.saturating_sub(1) {
+        let s = norm6(row(t + 1), row(t));
+        speed_sum += s;
+        if s * fps < p.pause_threshold {
+            pauses += 1;
+        }
+    }
+    let steps = n.saturating_sub(1);
+    let mut accel_sum = 0.0;
+    for t in 1..n.saturating_sub(1) {
+        let (a, b, c) = (row(t - 1), row(t), row(t + 1));
+        accel_sum += (0..6)
+            .map(|j| (c[j] - 2.0 * b[j] + a[j]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+    }
+    let mut jerk_sum = 0.0;
+    for t in 0..n.saturating_sub(3) {
+        let (a, b, c, d) = (row(t), row(t + 1), row(t + 2), row(t + 3));
+        jerk_sum += (0..6)
+            .map(|j| (d[j] - 3.0 * c[j] + 3.0 * b[j] - a[j]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+    }
+    let mut pitch_sum = 0.0;
+    let mut pitch_end = 0.0;
+    let mut ee_sum = 0.0;
+    let mut prev: Option<[f64; 3]> = None;
+    for t in 0..n {
+        let r = row(t);
+        let pose = vx300s_fk(&[r[0], r[1], r[2], r[3], r[4], r[5]]);
+        let pitch = pose.pitch().to_degrees();
+        pitch_sum += pitch;
+        pitch_end = pitch;
+        if let Some(pp) = prev {
+            ee_sum += (0..3)
+                .map(|i| (pose.pos[i] - pp[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+        }
+        prev = Some(pose.pos);
+    }
+    let mean = |sum: f64, k: usize| if k == 0 { 0.0 } else { sum / k as f64 };
+    Metrics {
+        speed_mean: mean(speed_sum, steps) * fps,
+        accel_mean: mean(accel_sum, n.saturating_sub(2)) * fps * fps,
+        jerk_mean: mean(jerk_sum, n.saturating_sub(3)) * fps * fps * fps,
+        pause_fraction: mean(pauses as f64, steps),
+        path_length: speed_sum,
+        pitch_mean: mean(pitch_sum, n),
+        pitch_end,
+        ee_speed_mean: mean(ee_sum, steps) * fps,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn constant_velocity_line() {
+        // Waist turning at 0.5 rad/s, everything else still: speed 0.5, no accel, no pauses.
+        let fps = 50.0;
+        let q: Vec<f64> = (0..20)
+            .flat_map(|t| [0.5 * t as f64 / fps, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+            .collect();
+        let m = metrics(
+            &q,
+            7,
+            MetricParams {
+                fps,
+                pause_threshold: 0.05,
+            },
+        );
+        assert!((m.speed_mean - 0.5).abs() < 1e-12);
+        assert!(m.accel_mean.abs() < 1e-9 && m.jerk_mean.abs() < 1e-6);
+        assert_eq!(m.pause_fraction, 0.0);
+        assert!((m.path_length - 0.5 * 19.0 / fps).abs() < 1e-12);
+        assert!(m.pitch_mean.abs() < 1e-9);
+        // The end effector sits 0.536494 m from the waist axis.
+        assert!((m.ee_speed_mean - 0.5 * 0.536494).abs() < 1e-4);
+    }
+}
