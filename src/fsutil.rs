@@ -3,8 +3,28 @@
 //! `--force`.
 
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use crate::error::{Error, IoContext, Result};
+
+/// Staging directories of this process that are not committed yet, so an interrupt (Ctrl-C,
+/// SIGTERM) can remove them before exiting: see [`remove_uncommitted`].
+static IN_FLIGHT: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// Remove every uncommitted staging directory (called from the binary's signal handler).
+pub fn remove_uncommitted() {
+    let dirs = std::mem::take(&mut *IN_FLIGHT.lock().unwrap_or_else(|e| e.into_inner()));
+    for d in dirs {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+fn forget(path: &Path) {
+    IN_FLIGHT
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .retain(|p| p != path);
+}
 
 /// A directory being built: `<parent>/.<name>.tmp-<pid>` until [`StagedDir::commit`].
 /// Dropped without commit, the staging directory is removed.
@@ -39,6 +59,10 @@ impl StagedDir {
             std::fs::remove_dir_all(&staging).at(&staging)?;
         }
         std::fs::create_dir_all(&staging).at(&staging)?;
+        IN_FLIGHT
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(staging.clone());
         Ok(StagedDir {
             target: target.to_path_buf(),
             staging,
@@ -77,6 +101,7 @@ impl StagedDir {
             std::fs::rename(&self.staging, &self.target).at(&self.target)?;
         }
         self.committed = true;
+        forget(&self.staging);
         Ok(self.target.clone())
     }
 }
@@ -85,6 +110,7 @@ impl Drop for StagedDir {
     fn drop(&mut self) {
         if !self.committed {
             let _ = std::fs::remove_dir_all(&self.staging);
+            forget(&self.staging);
         }
     }
 }

@@ -17,6 +17,12 @@ enum Outcome {
 }
 
 fn main() -> ExitCode {
+    // An interrupt removes what was being built: nothing half-written is left behind.
+    let _ = ctrlc::set_handler(|| {
+        momo_data::fsutil::remove_uncommitted();
+        eprintln!("momo-data: interrupted; partial outputs removed");
+        std::process::exit(130);
+    });
     let cli = Cli::parse();
     let common = match &cli.command {
         Command::Synth(a) => a.common.clone(),

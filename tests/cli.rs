@@ -243,3 +243,44 @@ fn inspect_reports_every_kind_of_path() {
     let text = String::from_utf8_lossy(&ok(&["inspect", rm.to_str().unwrap()]).stdout).into_owned();
     assert!(text.contains("filter_keys"), "{text}");
 }
+
+#[test]
+fn an_interrupt_leaves_nothing_behind() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("rec");
+    let mut child = bin()
+        .args([
+            "synth",
+            "--out",
+            out.to_str().unwrap(),
+            "--episodes",
+            "20",
+            "--jobs",
+            "1",
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait until the staging directory exists, then interrupt.
+    let staged = || {
+        std::fs::read_dir(tmp.path()).unwrap().any(|e| {
+            e.unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with(".rec.tmp")
+        })
+    };
+    let t0 = std::time::Instant::now();
+    while !staged() && t0.elapsed().as_secs() < 20 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(staged(), "synth never started writing");
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130));
+    assert!(!out.exists() && !staged(), "partial output left behind");
+}

@@ -135,7 +135,13 @@ pub fn record_stage(dataset: &Path, mut manifest: Manifest, record: StageRecord)
 }
 
 fn props() -> WriterProperties {
+    // Dictionary encoding only where values repeat (the string columns): on float columns it
+    // costs time and falls back to plain anyway.
     WriterProperties::builder()
+        .set_dictionary_enabled(false)
+        .set_column_dictionary_enabled("task".into(), true)
+        .set_column_dictionary_enabled("mode".into(), true)
+        .set_column_dictionary_enabled("split".into(), true)
         .set_compression(Compression::SNAPPY)
         .set_created_by(format!("momo-data {}", env!("CARGO_PKG_VERSION")))
         .build()
@@ -175,7 +181,7 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
     let mut skipped = Vec::new();
     let progress = crate::progress::bar(manifest.episodes.len() as u64, "features");
     // A fixed batch: row groups (and so the bytes) must not depend on the thread count.
-    let batch = 32;
+    let batch = 256;
     for group in manifest.episodes.chunks(batch) {
         // Read in order (one file handle), compute in parallel, write in order.
         let actions: Vec<(Vec<f32>, usize)> = group
@@ -257,14 +263,17 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
         "joint_names",
         AttrValue::VarLenStringArray(manifest.joint_names.clone()),
     );
+    // Hand each array to the builder and free ours at once: the peak is one array twice.
     fb.create_dataset("actions")
         .with_f32_data(&h_actions)
         .with_shape(&[n, p.chunk as u64, joints as u64]);
+    drop(h_actions);
     fb.create_dataset("dct").with_f32_data(&h_dct).with_shape(&[
         n,
         p.dct_coeffs as u64,
         joints as u64,
     ]);
+    drop(h_dct);
     fb.create_dataset("chunk_id").with_i64_data(&h_ids);
     fb.create_dataset("episode_index").with_i64_data(&h_eps);
     fb.create_dataset("start_frame").with_i64_data(&h_start);
@@ -273,7 +282,6 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
     let hp = staged.path().join("features.hdf5");
     fb.write(&hp)
         .map_err(|e| Error::input(&hp, "write", e.to_string()))?;
-    drop((h_actions, h_dct));
     staged.commit()?;
 
     let summary = FeaturesSummary {

@@ -39,11 +39,33 @@ fn norm6(a: &[f64], b: &[f64]) -> f64 {
     (0..6).map(|j| (a[j] - b[j]).powi(2)).sum::<f64>().sqrt()
 }
 
+/// End-effector pitch (degrees) and position of every frame of `q` (row-major, `stride` ≥ 6).
+pub fn ee_poses(q: &[f64], stride: usize) -> Vec<(f64, [f64; 3])> {
+    q.chunks_exact(stride)
+        .map(|r| {
+            let pose = vx300s_fk(&[r[0], r[1], r[2], r[3], r[4], r[5]]);
+            (pose.pitch().to_degrees(), pose.pos)
+        })
+        .collect()
+}
+
 /// Metrics of `q`, a row-major `n × stride` trajectory whose first six columns are the arm
 /// joints (`stride` ≥ 6). Needs n ≥ 2; accel needs n ≥ 3, jerk n ≥ 4 (else 0).
 pub fn metrics(q: &[f64], stride: usize, p: MetricParams) -> Metrics {
+    metrics_with_poses(q, stride, p, &ee_poses(q, stride))
+}
+
+/// [`metrics`] with the frames' end-effector poses precomputed (`poses[t]` for row t), so
+/// overlapping chunks of one episode evaluate the kinematics once per frame.
+pub fn metrics_with_poses(
+    q: &[f64],
+    stride: usize,
+    p: MetricParams,
+    poses: &[(f64, [f64; 3])],
+) -> Metrics {
     debug_assert!(stride >= 6);
     let n = q.len() / stride;
+    debug_assert_eq!(poses.len(), n);
     let row = |t: usize| &q[t * stride..t * stride + 6];
     let fps = p.fps;
     let mut speed_sum = 0.0;
@@ -76,19 +98,13 @@ pub fn metrics(q: &[f64], stride: usize, p: MetricParams) -> Metrics {
     let mut pitch_end = 0.0;
     let mut ee_sum = 0.0;
     let mut prev: Option<[f64; 3]> = None;
-    for t in 0..n {
-        let r = row(t);
-        let pose = vx300s_fk(&[r[0], r[1], r[2], r[3], r[4], r[5]]);
-        let pitch = pose.pitch().to_degrees();
+    for &(pitch, pos) in poses {
         pitch_sum += pitch;
         pitch_end = pitch;
         if let Some(pp) = prev {
-            ee_sum += (0..3)
-                .map(|i| (pose.pos[i] - pp[i]).powi(2))
-                .sum::<f64>()
-                .sqrt();
+            ee_sum += (0..3).map(|i| (pos[i] - pp[i]).powi(2)).sum::<f64>().sqrt();
         }
-        prev = Some(pose.pos);
+        prev = Some(pos);
     }
     let mean = |sum: f64, k: usize| if k == 0 { 0.0 } else { sum / k as f64 };
     Metrics {

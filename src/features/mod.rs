@@ -8,7 +8,7 @@ pub mod metrics;
 
 use crate::error::{Error, Result};
 pub use dct::{DctNorm, DeltaDct};
-pub use metrics::{MetricParams, Metrics, metrics};
+pub use metrics::{MetricParams, Metrics, ee_poses, metrics, metrics_with_poses};
 
 /// How chunks are cut and described.
 #[derive(Debug, Clone, Copy, serde::Serialize)]
@@ -110,17 +110,24 @@ pub fn episode_chunks(
         fps: p.fps,
         pause_threshold: p.pause_threshold,
     };
-    p.starts(actions.len() / joints)
+    let len = actions.len() / joints;
+    // Kinematics once per frame (chunks overlap T / stride times); padded frames reuse the last.
+    let q64: Vec<f64> = actions.iter().map(|v| *v as f64).collect();
+    let poses = ee_poses(&q64, joints);
+    let mut window_poses = Vec::with_capacity(p.chunk);
+    p.starts(len)
         .into_iter()
         .map(|start| {
             let padded = window(actions, joints, start, p.chunk, &mut buf);
+            window_poses.clear();
+            window_poses.extend((start..start + p.chunk).map(|t| poses[t.min(len - 1)]));
             let mut d = Vec::with_capacity(p.dct_coeffs * joints);
             dct.features(&buf, joints, &mut d);
             ChunkFeatures {
                 start,
                 padded,
                 dct: d,
-                metrics: metrics(&buf, joints, mp),
+                metrics: metrics_with_poses(&buf, joints, mp, &window_poses),
             }
         })
         .collect()

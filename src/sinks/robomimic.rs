@@ -20,14 +20,24 @@ pub struct RobomimicOptions {
     pub env_name: String,
 }
 
-/// An open Robomimic file being written demo by demo.
+/// An open Robomimic file being written demo by demo (committed in batches of bounded size).
 pub struct RobomimicWriter {
     path: PathBuf,
     file: File,
     opts: RobomimicOptions,
     total: u64,
     demos: usize,
+    /// Bytes and demos staged since the last commit.
+    staged_bytes: usize,
+    staged_demos: usize,
 }
+
+/// Commit once this much array data is staged. Every commit re-reads and rewrites `/data`'s
+/// link list, so committing each demo of a large dataset costs O(demos²); batching keeps that
+/// small while bounding what is held in memory.
+const COMMIT_BYTES: usize = 64 << 20;
+/// ... or once this many demos are staged.
+const COMMIT_DEMOS: usize = 256;
 
 fn err(path: &Path, field: &str, e: hdf5_pure::Error) -> Error {
     Error::input(path, field, format!("writing failed: {e}"))
@@ -62,6 +72,8 @@ impl RobomimicWriter {
             opts,
             total: 0,
             demos: 0,
+            staged_bytes: 0,
+            staged_demos: 0,
         })
     }
 
@@ -154,7 +166,15 @@ impl RobomimicWriter {
                 }
             })
             .map_err(|e| err(p, &key, e))?;
-        self.file.commit().map_err(|e| err(p, &key, e))?;
+        let image_bytes: usize = ep.cameras.iter().map(|c| c.frames.len()).sum();
+        let low_dim = (2 + obs.len()) * n * ep.qpos.cols * 4;
+        self.staged_bytes += (image_bytes + low_dim) * if next_obs { 2 } else { 1 };
+        self.staged_demos += 1;
+        if self.staged_bytes >= COMMIT_BYTES || self.staged_demos >= COMMIT_DEMOS {
+            self.file.commit().map_err(|e| err(p, &key, e))?;
+            self.staged_bytes = 0;
+            self.staged_demos = 0;
+        }
         self.total += n as u64;
         self.demos += 1;
         Ok(())
