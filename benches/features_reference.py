@@ -63,13 +63,19 @@ def main():
         hd = h.create_dataset("dct", (0, C, J), maxshape=(None, C, J), dtype="f4", chunks=(256, C, J))
         for b0 in range(0, len(episodes), 256):
             batch = episodes[b0:b0 + 256]
-            wins, ids, eps, starts, phases = [], [], [], [], []
+            wins, ids, eps, starts, phases, pitches, positions = [], [], [], [], [], [], []
             for e in batch:
                 a = f[f"data/{e['demo_key']}/actions"][:].astype(np.float64)
                 n = len(a)
                 st = np.arange(0, n, STRIDE)
                 idx = np.minimum(st[:, None] + np.arange(T)[None, :], n - 1)
                 wins.append(a[idx])
+                # Kinematics once per frame, then gathered into the windows.
+                poses = fk_batch(a[:, :6])
+                R = poses[:, :3, :3]
+                pitch = np.degrees(np.arctan2(-R[:, 2, 0], np.hypot(R[:, 0, 0], R[:, 1, 0])))
+                pitches.append(pitch[idx])
+                positions.append(poses[:, :3, 3][idx])
                 eps += [e["index"]] * len(st)
                 starts += list(st)
                 phases += list(st / (n - 1))
@@ -83,10 +89,8 @@ def main():
             d1 = np.linalg.norm(np.diff(arm, axis=1), axis=2)
             d2 = np.linalg.norm(np.diff(arm, n=2, axis=1), axis=2)
             d3 = np.linalg.norm(np.diff(arm, n=3, axis=1), axis=2)
-            poses = fk_batch(arm.reshape(-1, 6)).reshape(len(w), T, 4, 4)
-            R = poses[..., :3, :3]
-            pitch = np.degrees(np.arctan2(-R[..., 2, 0], np.hypot(R[..., 0, 0], R[..., 1, 0])))
-            pos = poses[..., :3, 3]
+            pitch = np.concatenate(pitches)
+            pos = np.concatenate(positions)
             ee = np.linalg.norm(np.diff(pos, axis=1), axis=2)
             cols = {
                 "chunk_id": pa.array(ids, pa.int64()), "episode_index": pa.array(eps, pa.int64()),

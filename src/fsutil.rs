@@ -156,3 +156,11 @@ pub fn relative_str(path: &Path, base: &Path) -> String {
         .collect::<Vec<_>>()
         .join("/")
 }
+
+/// Open an HDF5 file for bounded-memory reading with a metadata cache: a Robomimic file holds
+/// thousands of `demo_N` links, and without the cache every lookup re-reads them from disk.
+pub fn open_hdf5_streaming(path: &Path) -> std::result::Result<hdf5_pure::File, hdf5_pure::Error> {
+    let access = hdf5_pure::FileAccessProperties::new()
+        .with_metadata_cache(hdf5_pure::MetadataCacheConfig::new(64 << 20));
+    hdf5_pure::File::open_streaming_with_options(path, access)
+}

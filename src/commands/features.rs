@@ -71,44 +71,76 @@ pub fn chunks_schema(dct_len: i32) -> SchemaRef {
     Arc::new(Schema::new(fields))
 }
 
-/// Read one demo's `actions` (row-major, `len × joints`) from the Robomimic file.
-pub fn read_actions(
-    f: &hdf5_pure::File,
-    path: &Path,
-    e: &EpisodeEntry,
-) -> Result<(Vec<f32>, usize)> {
-    let field = format!("/data/{}/actions", e.demo_key);
-    let ds = f
-        .dataset(&field[1..])
-        .map_err(|err| Error::input(path, &field, format!("missing or unreadable: {err}")))?;
-    let shape = ds
-        .shape()
-        .map_err(|err| Error::input(path, &field, err.to_string()))?;
-    if shape.len() != 2 || shape[0] == 0 {
-        return Err(Error::input(
-            path,
-            &field,
-            format!("expected a non-empty (T, J) array, found shape {shape:?}"),
-        ));
-    }
-    if shape[1] < 6 {
-        return Err(Error::input(
-            path,
-            &field,
-            format!(
-                "{} joints; the motion metrics need the six arm joints",
-                shape[1]
-            ),
-        ));
-    }
-    let data = ds
-        .read_f32()
-        .map_err(|err| Error::input(path, &field, err.to_string()))?;
-    Ok((data, shape[1] as usize))
+/// The demos of a Robomimic file, each group resolved once: looking `data/demo_N` up by name
+/// scans `/data`'s whole link list, which for thousands of demos makes per-demo lookups
+/// quadratic.
+pub struct Demos {
+    path: PathBuf,
+    groups: std::collections::HashMap<String, hdf5_pure::Group>,
 }
 
-/// Open a dataset's manifest and Robomimic file.
-pub fn open_dataset(dataset: &Path) -> Result<(Manifest, hdf5_pure::File, PathBuf)> {
+impl Demos {
+    /// Index the `data/demo_*` groups of the Robomimic file at `path`.
+    pub fn open(path: &Path) -> Result<Demos> {
+        let f = crate::fsutil::open_hdf5_streaming(path)
+            .map_err(|e| Error::input(path, "file", e.to_string()))?;
+        let data = f
+            .group("data")
+            .map_err(|e| Error::input(path, "/data", format!("missing or unreadable: {e}")))?;
+        let groups = data
+            .iter_groups()
+            .map_err(|e| Error::input(path, "/data", e.to_string()))?
+            .collect();
+        Ok(Demos {
+            path: path.to_path_buf(),
+            groups,
+        })
+    }
+
+    /// Read one demo's `actions` (row-major, `len × joints`).
+    pub fn read_actions(&self, e: &EpisodeEntry) -> Result<(Vec<f32>, usize)> {
+        let path = &self.path;
+        let field = format!("/data/{}/actions", e.demo_key);
+        let ds = self
+            .groups
+            .get(&e.demo_key)
+            .ok_or_else(|| Error::input(path, format!("/data/{}", e.demo_key), "missing group"))?
+            .dataset("actions")
+            .map_err(|err| Error::input(path, &field, format!("missing or unreadable: {err}")))?;
+        let shape = ds
+            .shape()
+            .map_err(|err| Error::input(path, &field, err.to_string()))?;
+        if shape.len() != 2 || shape[0] == 0 {
+            return Err(Error::input(
+                path,
+                &field,
+                format!("expected a non-empty (T, J) array, found shape {shape:?}"),
+            ));
+        }
+        if shape[1] < 6 {
+            return Err(Error::input(
+                path,
+                &field,
+                format!(
+                    "{} joints; the motion metrics need the six arm joints",
+                    shape[1]
+                ),
+            ));
+        }
+        let data = ds
+            .read_f32()
+            .map_err(|err| Error::input(path, &field, err.to_string()))?;
+        Ok((data, shape[1] as usize))
+    }
+
+    /// The Robomimic file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+/// Open a dataset's manifest and the demos of its Robomimic file.
+pub fn open_dataset(dataset: &Path) -> Result<(Manifest, Demos)> {
     let manifest = Manifest::read(&dataset.join("momo.json"))?;
     let rm = dataset.join("robomimic.hdf5");
     if !rm.is_file() {
@@ -118,9 +150,7 @@ pub fn open_dataset(dataset: &Path) -> Result<(Manifest, hdf5_pure::File, PathBu
             "missing: features reads the Robomimic file (ingest with --formats robomimic)",
         ));
     }
-    let f = hdf5_pure::File::open_streaming(&rm)
-        .map_err(|e| Error::input(&rm, "file", e.to_string()))?;
-    Ok((manifest, f, rm))
+    Ok((manifest, Demos::open(&rm)?))
 }
 
 /// Replace (or add) the provenance record of `stage` and rewrite `momo.json` atomically.
@@ -150,7 +180,8 @@ fn props() -> WriterProperties {
 /// Run `features` on `dataset`.
 pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummary> {
     p.check()?;
-    let (manifest, f, rm) = open_dataset(dataset)?;
+    let (manifest, demos) = open_dataset(dataset)?;
+    let rm = demos.path().to_path_buf();
     let p = ChunkParams {
         fps: manifest.fps,
         ..p
@@ -186,7 +217,7 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
         // Read in order (one file handle), compute in parallel, write in order.
         let actions: Vec<(Vec<f32>, usize)> = group
             .iter()
-            .map(|e| read_actions(&f, &rm, e))
+            .map(|e| demos.read_actions(e))
             .collect::<Result<_>>()?;
         for (e, (_, j)) in group.iter().zip(&actions) {
             if *j != joints {

@@ -56,7 +56,7 @@ pub fn run(path: &Path) -> Result<Value> {
             "not an HDF5 file or dataset directory",
         ));
     }
-    let f = hdf5_pure::File::open_streaming(path)
+    let f = crate::fsutil::open_hdf5_streaming(path)
         .map_err(|e| Error::input(path, "file", format!("cannot be read as HDF5: {e}")))?;
     if f.group("data").is_ok() {
         return robomimic(path, &f);
@@ -100,9 +100,12 @@ fn robomimic(path: &Path, f: &hdf5_pure::File) -> Result<Value> {
     let data = f
         .group("data")
         .map_err(|e| Error::input(path, "/data", e.to_string()))?;
-    let mut demos = data
-        .groups()
-        .map_err(|e| Error::input(path, "/data", e.to_string()))?;
+    // Resolve every demo group in one pass (name lookups scan the whole link list).
+    let groups: BTreeMap<String, hdf5_pure::Group> = data
+        .iter_groups()
+        .map_err(|e| Error::input(path, "/data", e.to_string()))?
+        .collect();
+    let mut demos: Vec<String> = groups.keys().cloned().collect();
     demos.sort_by_key(|d| {
         d.strip_prefix("demo_")
             .and_then(|n| n.parse::<u64>().ok())
@@ -111,9 +114,8 @@ fn robomimic(path: &Path, f: &hdf5_pure::File) -> Result<Value> {
     let mut lengths = Vec::new();
     let mut cells = Vec::new();
     for d in &demos {
-        let attrs = f
-            .group(&format!("data/{d}"))
-            .and_then(|g| g.attrs())
+        let attrs = groups[d]
+            .attrs()
             .map_err(|e| Error::input(path, format!("/data/{d}"), e.to_string()))?;
         lengths.push(
             attrs

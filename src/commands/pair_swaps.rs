@@ -14,7 +14,7 @@ use parquet::arrow::{ArrowWriter, ProjectionMask};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::features::{open_dataset, read_actions, record_stage};
+use super::features::{open_dataset, record_stage};
 use crate::episode::Mode;
 use crate::error::{Error, IoContext, Result};
 use crate::manifest::{Coverage, StageRecord};
@@ -185,7 +185,7 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
             p.band
         )));
     }
-    let (manifest, rm_file, rm_path) = open_dataset(dataset)?;
+    let (manifest, demos) = open_dataset(dataset)?;
     let fdir = dataset.join("features");
     let chunks_path = fdir.join("chunks.parquet");
     if !chunks_path.is_file() {
@@ -236,7 +236,7 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
             };
             let mut chunks = chunks.clone();
             chunks.sort_by_key(|c| c.start);
-            let (a, _) = read_actions(&rm_file, &rm_path, e)?;
+            let (a, _) = demos.read_actions(e)?;
             actions.insert(e.index, a);
             eps.push(EpisodeChunks {
                 episode: e.index,

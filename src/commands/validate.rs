@@ -107,7 +107,7 @@ fn check_manifest(m: &Manifest, path: &Path, v: &mut Vec<String>) {
 
 fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) {
     let p = path.display().to_string();
-    let f = match hdf5_pure::File::open_streaming(path) {
+    let f = match crate::fsutil::open_hdf5_streaming(path) {
         Ok(f) => f,
         Err(e) => {
             v.push(format!("{p}: cannot be opened: {e}"));
@@ -118,7 +118,15 @@ fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) {
         v.push(format!("{p}: /data: missing group"));
         return;
     };
-    let demos: BTreeSet<String> = data.groups().unwrap_or_default().into_iter().collect();
+    // Resolve every demo group in one pass (name lookups scan the whole link list).
+    let groups: BTreeMap<String, hdf5_pure::Group> = match data.iter_groups() {
+        Ok(it) => it.collect(),
+        Err(e) => {
+            v.push(format!("{p}: /data: unreadable: {e}"));
+            return;
+        }
+    };
+    let demos: BTreeSet<String> = groups.keys().cloned().collect();
     for d in &demos {
         if d.strip_prefix("demo_")
             .and_then(|n| n.parse::<u64>().ok())
@@ -136,7 +144,7 @@ fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) {
             v.push(format!("{p}: /data/{key}: missing (listed in momo.json)"));
             continue;
         }
-        let g = f.group(&format!("data/{key}")).expect("listed");
+        let g = &groups[key];
         let attrs = g.attrs().unwrap_or_default();
         match attrs.get("num_samples").and_then(|a| a.as_i64()) {
             Some(n) if n as usize == e.length => total += n,
@@ -175,7 +183,7 @@ fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) {
         keys.push(("dones".into(), vec![]));
         for (k, shape) in keys {
             let field = format!("/data/{key}/{k}");
-            match f.dataset(&field[1..]).and_then(|d| d.shape()) {
+            match g.dataset(&k).and_then(|d| d.shape()) {
                 Ok(s) => {
                     let s: Vec<usize> = s.iter().map(|x| *x as usize).collect();
                     if s.first() != Some(&e.length) || s[1..] != shape[..] {
