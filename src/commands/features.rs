@@ -200,9 +200,15 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
     let mut tasks: Vec<String> = manifest.episodes.iter().map(|e| e.task.clone()).collect();
     tasks.sort();
     tasks.dedup();
-    // Arrays for features.hdf5 (trainers want them whole: N × T × J).
-    let mut h_actions: Vec<f32> = Vec::new();
-    let mut h_dct: Vec<f32> = Vec::new();
+    // Arrays for features.hdf5 (trainers want them whole: N × T × J), kept as little-endian
+    // bytes sized up front so the HDF5 builder takes them without a copy.
+    let expected: usize = manifest
+        .episodes
+        .iter()
+        .map(|e| p.starts(e.length).len())
+        .sum();
+    let mut h_actions: Vec<u8> = Vec::with_capacity(expected * p.chunk * joints * 4);
+    let mut h_dct: Vec<u8> = Vec::with_capacity(expected * p.dct_coeffs * joints * 4);
     let mut h_ids: Vec<i64> = Vec::new();
     let mut h_eps: Vec<i64> = Vec::new();
     let mut h_start: Vec<i64> = Vec::new();
@@ -213,8 +219,8 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
     let progress = crate::progress::bar(manifest.episodes.len() as u64, "features");
     // A fixed batch: row groups (and so the bytes) must not depend on the thread count.
     let batch = 256;
-    for group in manifest.episodes.chunks(batch) {
-        // Read in order (one file handle), compute in parallel, write in order.
+    // Compute one batch of episodes (read in order, chunks in parallel) into a record batch.
+    let mut compute = |group: &[EpisodeEntry]| -> Result<Option<RecordBatch>> {
         let actions: Vec<(Vec<f32>, usize)> = group
             .iter()
             .map(|e| demos.read_actions(e))
@@ -251,8 +257,8 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
             for c in chunks {
                 cols.push(next_id, e, c, len);
                 crate::features::window(a, joints, c.start, p.chunk, &mut buf);
-                h_actions.extend(buf.iter().map(|v| *v as f32));
-                h_dct.extend(c.dct.iter().map(|v| *v as f32));
+                h_actions.extend(buf.iter().flat_map(|v| (*v as f32).to_le_bytes()));
+                h_dct.extend(c.dct.iter().flat_map(|v| (*v as f32).to_le_bytes()));
                 h_ids.push(next_id);
                 h_eps.push(e.index as i64);
                 h_start.push(c.start as i64);
@@ -262,12 +268,28 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
             }
         }
         if cols.ids.is_empty() {
-            continue;
+            return Ok(None);
         }
-        let batch = cols
-            .finish(schema.clone(), dct_len)
-            .map_err(|e| Error::input(&pq_path, "arrow", e.to_string()))?;
-        writer.write(&batch).map_err(pq_err)?;
+        cols.finish(schema.clone(), dct_len)
+            .map(Some)
+            .map_err(|e| Error::input(&pq_path, "arrow", e.to_string()))
+    };
+    // Batch k is encoded and written while batch k + 1 is computed.
+    let mut pending: Option<RecordBatch> = None;
+    let groups: Vec<&[EpisodeEntry]> = manifest.episodes.chunks(batch).collect();
+    for k in 0..=groups.len() {
+        let to_write = pending.take();
+        let (next, written) = rayon::join(
+            || groups.get(k).map(|g| compute(g)),
+            || match to_write {
+                Some(b) => writer.write(&b).map_err(pq_err),
+                None => Ok(()),
+            },
+        );
+        written?;
+        if let Some(next) = next {
+            pending = next?;
+        }
     }
     progress.finish_and_clear();
     if next_id == 0 {
@@ -294,17 +316,13 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
         "joint_names",
         AttrValue::VarLenStringArray(manifest.joint_names.clone()),
     );
-    // Hand each array to the builder and free ours at once: the peak is one array twice.
+    let f32_type = hdf5_pure::make_f32_type;
     fb.create_dataset("actions")
-        .with_f32_data(&h_actions)
+        .with_raw_data(f32_type(), h_actions, n * (p.chunk * joints) as u64)
         .with_shape(&[n, p.chunk as u64, joints as u64]);
-    drop(h_actions);
-    fb.create_dataset("dct").with_f32_data(&h_dct).with_shape(&[
-        n,
-        p.dct_coeffs as u64,
-        joints as u64,
-    ]);
-    drop(h_dct);
+    fb.create_dataset("dct")
+        .with_raw_data(f32_type(), h_dct, n * (p.dct_coeffs * joints) as u64)
+        .with_shape(&[n, p.dct_coeffs as u64, joints as u64]);
     fb.create_dataset("chunk_id").with_i64_data(&h_ids);
     fb.create_dataset("episode_index").with_i64_data(&h_eps);
     fb.create_dataset("start_frame").with_i64_data(&h_start);
