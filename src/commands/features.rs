@@ -12,7 +12,6 @@ use arrow_array::{
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use hdf5_pure::{AttrValue, FileBuilder};
 use parquet::arrow::ArrowWriter;
-use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -165,16 +164,7 @@ pub fn record_stage(dataset: &Path, mut manifest: Manifest, record: StageRecord)
 }
 
 fn props() -> WriterProperties {
-    // Dictionary encoding only where values repeat (the string columns): on float columns it
-    // costs time and falls back to plain anyway.
-    WriterProperties::builder()
-        .set_dictionary_enabled(false)
-        .set_column_dictionary_enabled("task".into(), true)
-        .set_column_dictionary_enabled("mode".into(), true)
-        .set_column_dictionary_enabled("split".into(), true)
-        .set_compression(Compression::SNAPPY)
-        .set_created_by(format!("momo-data {}", env!("CARGO_PKG_VERSION")))
-        .build()
+    crate::sinks::parquet_properties(Some(&["task", "mode", "split"]))
 }
 
 /// Run `features` on `dataset`.

@@ -318,10 +318,8 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
     let pq_err =
         |e: parquet::errors::ParquetError| Error::input(&out_path, "parquet", e.to_string());
     let schema = pairs_schema();
-    let props = parquet::file::properties::WriterProperties::builder()
-        .set_compression(parquet::basic::Compression::SNAPPY)
-        .set_created_by(format!("momo-data {}", env!("CARGO_PKG_VERSION")))
-        .build();
+    let props =
+        crate::sinks::parquet_properties(Some(&["task", "base_mode", "donor_mode", "strategy"]));
     let mut w = ArrowWriter::try_new(file, schema.clone(), Some(props)).map_err(pq_err)?;
     let mode_of: BTreeMap<usize, Mode> = manifest
         .episodes

@@ -17,7 +17,6 @@ use arrow_array::{
 use arrow_buffer::NullBuffer;
 use arrow_schema::{DataType, Field, Fields, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
-use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
 use rayon::prelude::*;
 use serde_json::{Value, json};
@@ -257,11 +256,7 @@ pub struct LeRobotWriter {
 }
 
 fn props() -> WriterProperties {
-    WriterProperties::builder()
-        .set_compression(Compression::SNAPPY)
-        .set_dictionary_enabled(true)
-        .set_created_by(format!("momo-data {}", env!("CARGO_PKG_VERSION")))
-        .build()
+    super::parquet_properties(None)
 }
 
 fn pq_err(path: &Path, e: impl std::fmt::Display) -> Error {

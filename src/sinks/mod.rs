@@ -6,6 +6,22 @@ pub mod robomimic;
 pub mod stats;
 
 use crate::episode::Episode;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+
+/// Properties of every Parquet file momo-data writes: snappy (as LeRobot writes), our
+/// `created_by`, and dictionary encoding on `dictionary` columns only, or on all with `None`
+/// (LeRobot's choice). On float columns a dictionary costs time and falls back to plain anyway.
+pub fn parquet_properties(dictionary: Option<&[&str]>) -> WriterProperties {
+    let mut b = WriterProperties::builder()
+        .set_compression(Compression::SNAPPY)
+        .set_created_by(format!("momo-data {}", env!("CARGO_PKG_VERSION")))
+        .set_dictionary_enabled(dictionary.is_none());
+    for c in dictionary.unwrap_or_default() {
+        b = b.set_column_dictionary_enabled((*c).into(), true);
+    }
+    b.build()
+}
 use crate::error::{Error, Result};
 use crate::manifest::{CameraEntry, KeyInfo};
 use std::path::Path;
