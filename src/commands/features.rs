@@ -10,7 +10,7 @@ use arrow_array::{
     ArrayRef, FixedSizeListArray, Float64Array, Int64Array, RecordBatch, StringArray,
 };
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
-use hdf5_pure::{AttrValue, FileBuilder};
+use hdf5_pure::{AttrValue, MaxExtent};
 use parquet::arrow::ArrowWriter;
 use parquet::file::properties::WriterProperties;
 use rayon::prelude::*;
@@ -164,7 +164,7 @@ pub fn record_stage(dataset: &Path, mut manifest: Manifest, record: StageRecord)
 }
 
 fn props() -> WriterProperties {
-    crate::sinks::parquet_properties(Some(&["task", "mode", "split"]))
+    crate::sinks::parquet_properties_with(Some(&["task", "mode", "split"]), &["dct.list.item"])
 }
 
 /// Run `features` on `dataset`.
@@ -190,27 +190,21 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
     let mut tasks: Vec<String> = manifest.episodes.iter().map(|e| e.task.clone()).collect();
     tasks.sort();
     tasks.dedup();
-    // Arrays for features.hdf5 (trainers want them whole: N × T × J), kept as little-endian
-    // bytes sized up front so the HDF5 builder takes them without a copy.
-    let expected: usize = manifest
-        .episodes
-        .iter()
-        .map(|e| p.starts(e.length).len())
-        .sum();
-    let mut h_actions: Vec<u8> = Vec::with_capacity(expected * p.chunk * joints * 4);
-    let mut h_dct: Vec<u8> = Vec::with_capacity(expected * p.dct_coeffs * joints * 4);
-    let mut h_ids: Vec<i64> = Vec::new();
-    let mut h_eps: Vec<i64> = Vec::new();
-    let mut h_start: Vec<i64> = Vec::new();
-    let mut h_task: Vec<i64> = Vec::new();
-    let mut h_s: Vec<f64> = Vec::new();
+    // features.hdf5 grows batch by batch (appendable datasets), so memory holds one batch.
+    let mut arrays = ChunkArrays::create(
+        &staged.path().join("features.hdf5"),
+        &p,
+        joints,
+        &tasks,
+        &manifest.joint_names,
+    )?;
     let mut next_id: i64 = 0;
     let mut skipped = Vec::new();
     let progress = crate::progress::bar(manifest.episodes.len() as u64, "features");
     // A fixed batch: row groups (and so the bytes) must not depend on the thread count.
     let batch = 256;
     // Compute one batch of episodes (read in order, chunks in parallel) into a record batch.
-    let mut compute = |group: &[EpisodeEntry]| -> Result<Option<RecordBatch>> {
+    let mut compute = |group: &[EpisodeEntry]| -> Result<Option<(RecordBatch, ArraysBatch)>> {
         let actions: Vec<(Vec<f32>, usize)> = group
             .iter()
             .map(|e| demos.read_actions(e))
@@ -232,6 +226,7 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
             )
             .collect();
         let mut cols = ColumnBuffers::default();
+        let mut arr = ArraysBatch::default();
         for ((e, (a, _)), chunks) in group.iter().zip(&actions).zip(&feats) {
             progress.inc(1);
             if chunks.is_empty() {
@@ -247,32 +242,40 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
             for c in chunks {
                 cols.push(next_id, e, c, len);
                 crate::features::window(a, joints, c.start, p.chunk, &mut buf);
-                h_actions.extend(buf.iter().flat_map(|v| (*v as f32).to_le_bytes()));
-                h_dct.extend(c.dct.iter().flat_map(|v| (*v as f32).to_le_bytes()));
-                h_ids.push(next_id);
-                h_eps.push(e.index as i64);
-                h_start.push(c.start as i64);
-                h_task.push(ti);
-                h_s.push(e.mode_scaler);
+                arr.actions
+                    .extend(buf.iter().flat_map(|v| (*v as f32).to_le_bytes()));
+                arr.dct
+                    .extend(c.dct.iter().flat_map(|v| (*v as f32).to_le_bytes()));
+                arr.ids.push(next_id);
+                arr.episodes.push(e.index as i64);
+                arr.starts.push(c.start as i64);
+                arr.tasks.push(ti);
+                arr.scalers.push(e.mode_scaler);
                 next_id += 1;
             }
         }
         if cols.ids.is_empty() {
             return Ok(None);
         }
-        cols.finish(schema.clone(), dct_len)
-            .map(Some)
-            .map_err(|e| Error::input(&pq_path, "arrow", e.to_string()))
+        let batch = cols
+            .finish(schema.clone(), dct_len)
+            .map_err(|e| Error::input(&pq_path, "arrow", e.to_string()))?;
+        Ok(Some((batch, arr)))
     };
     // Batch k is encoded and written while batch k + 1 is computed.
-    let mut pending: Option<RecordBatch> = None;
+    let mut pending: Option<(RecordBatch, ArraysBatch)> = None;
     let groups: Vec<&[EpisodeEntry]> = manifest.episodes.chunks(batch).collect();
     for k in 0..=groups.len() {
         let to_write = pending.take();
         let (next, written) = rayon::join(
             || groups.get(k).map(|g| compute(g)),
             || match to_write {
-                Some(b) => writer.write(&b).map_err(pq_err),
+                Some((b, arr)) => {
+                    // One row group per batch: the writer holds no more than a batch.
+                    writer.write(&b).map_err(pq_err)?;
+                    writer.flush().map_err(pq_err)?;
+                    arrays.append(&arr)
+                }
                 None => Ok(()),
             },
         );
@@ -290,37 +293,7 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
     }
     writer.close().map_err(pq_err)?;
 
-    let n = next_id as u64;
-    let mut fb = FileBuilder::new();
-    fb.set_attr("chunk", AttrValue::I64(p.chunk as i64));
-    fb.set_attr("stride", AttrValue::I64(p.stride as i64));
-    fb.set_attr("dct_coeffs", AttrValue::I64(p.dct_coeffs as i64));
-    fb.set_attr(
-        "dct_norm",
-        AttrValue::VarLenString(format!("{:?}", p.dct_norm).to_lowercase()),
-    );
-    fb.set_attr("fps", AttrValue::F64(p.fps));
-    fb.set_attr("pad", AttrValue::I64(p.pad as i64));
-    fb.set_attr("tasks", AttrValue::VarLenStringArray(tasks.clone()));
-    fb.set_attr(
-        "joint_names",
-        AttrValue::VarLenStringArray(manifest.joint_names.clone()),
-    );
-    let f32_type = hdf5_pure::make_f32_type;
-    fb.create_dataset("actions")
-        .with_raw_data(f32_type(), h_actions, n * (p.chunk * joints) as u64)
-        .with_shape(&[n, p.chunk as u64, joints as u64]);
-    fb.create_dataset("dct")
-        .with_raw_data(f32_type(), h_dct, n * (p.dct_coeffs * joints) as u64)
-        .with_shape(&[n, p.dct_coeffs as u64, joints as u64]);
-    fb.create_dataset("chunk_id").with_i64_data(&h_ids);
-    fb.create_dataset("episode_index").with_i64_data(&h_eps);
-    fb.create_dataset("start_frame").with_i64_data(&h_start);
-    fb.create_dataset("task_index").with_i64_data(&h_task);
-    fb.create_dataset("mode_scaler").with_f64_data(&h_s);
-    let hp = staged.path().join("features.hdf5");
-    fb.write(&hp)
-        .map_err(|e| Error::input(&hp, "write", e.to_string()))?;
+    arrays.close()?;
     staged.commit()?;
 
     let summary = FeaturesSummary {
@@ -417,5 +390,141 @@ impl ColumnBuffers {
             cols.push(Arc::new(Float64Array::from(m)));
         }
         RecordBatch::try_new(schema, cols)
+    }
+}
+
+/// One batch of chunk arrays for `features.hdf5`, little-endian bytes for the array-typed ones.
+#[derive(Default)]
+struct ArraysBatch {
+    actions: Vec<u8>,
+    dct: Vec<u8>,
+    ids: Vec<i64>,
+    episodes: Vec<i64>,
+    starts: Vec<i64>,
+    tasks: Vec<i64>,
+    scalers: Vec<f64>,
+}
+
+/// `features.hdf5`, written as it goes. `actions` and `dct` are one-dimensional datasets of
+/// HDF5 array elements (float32[T][J], float32[C][J]): appendable batch by batch, and read by
+/// h5py as N × T × J and N × C × J arrays (`ds[:]`, `ds[i:j]`), with `ds.shape == (N,)` and
+/// `ds.dtype.shape == (T, J)`.
+struct ChunkArrays {
+    path: PathBuf,
+    file: hdf5_pure::File,
+    sets: Vec<hdf5_pure::Dataset>,
+}
+
+impl ChunkArrays {
+    fn create(
+        path: &Path,
+        p: &ChunkParams,
+        joints: usize,
+        tasks: &[String],
+        joint_names: &[String],
+    ) -> Result<Self> {
+        let err = |field: &str, e: hdf5_pure::Error| {
+            Error::input(path, field, format!("writing failed: {e}"))
+        };
+        let access =
+            hdf5_pure::FileAccessProperties::new().with_sync_policy(hdf5_pure::SyncPolicy::OnClose);
+        let file = hdf5_pure::File::create_with_options(
+            path,
+            hdf5_pure::FileCreateProperties::new(),
+            access,
+        )
+        .map_err(|e| err("file", e))?;
+        let root = file.root();
+        let attrs = [
+            ("chunk", AttrValue::I64(p.chunk as i64)),
+            ("stride", AttrValue::I64(p.stride as i64)),
+            ("dct_coeffs", AttrValue::I64(p.dct_coeffs as i64)),
+            (
+                "dct_norm",
+                AttrValue::VarLenString(format!("{:?}", p.dct_norm).to_lowercase()),
+            ),
+            ("fps", AttrValue::F64(p.fps)),
+            ("pad", AttrValue::I64(p.pad as i64)),
+            ("tasks", AttrValue::VarLenStringArray(tasks.to_vec())),
+            (
+                "joint_names",
+                AttrValue::VarLenStringArray(joint_names.to_vec()),
+            ),
+        ];
+        for (name, v) in attrs {
+            root.set_attr(name, v)
+                .map_err(|e| err(&format!("/.attrs[{name}]"), e))?;
+        }
+        let f32t = hdf5_pure::make_f32_type;
+        let unlimited = [MaxExtent::Unlimited];
+        let mut sets = Vec::new();
+        let arrays: [(&str, [u32; 2], u64); 2] = [
+            ("actions", [p.chunk as u32, joints as u32], 64),
+            ("dct", [p.dct_coeffs as u32, joints as u32], 512),
+        ];
+        for (name, dims, chunk) in arrays {
+            sets.push(
+                root.create_dataset(name, |b| {
+                    b.with_array_data(f32t(), &dims, vec![], 0)
+                        .with_shape(&[0])
+                        .with_maxshape(&unlimited)
+                        .with_chunks(&[chunk]);
+                })
+                .map_err(|e| err(name, e))?,
+            );
+        }
+        for name in ["chunk_id", "episode_index", "start_frame", "task_index"] {
+            sets.push(
+                root.create_dataset(name, |b| {
+                    b.with_i64_data(&[])
+                        .with_shape(&[0])
+                        .with_maxshape(&unlimited)
+                        .with_chunks(&[4096]);
+                })
+                .map_err(|e| err(name, e))?,
+            );
+        }
+        sets.push(
+            root.create_dataset("mode_scaler", |b| {
+                b.with_f64_data(&[])
+                    .with_shape(&[0])
+                    .with_maxshape(&unlimited)
+                    .with_chunks(&[4096]);
+            })
+            .map_err(|e| err("mode_scaler", e))?,
+        );
+        file.commit().map_err(|e| err("file", e))?;
+        Ok(ChunkArrays {
+            path: path.to_path_buf(),
+            file,
+            sets,
+        })
+    }
+
+    fn append(&mut self, b: &ArraysBatch) -> Result<()> {
+        if b.ids.is_empty() {
+            return Ok(());
+        }
+        let path = self.path.clone();
+        let err =
+            |e: hdf5_pure::Error| Error::input(&path, "append", format!("writing failed: {e}"));
+        let [actions, dct, ids, eps, starts, tasks, scalers] = &mut self.sets[..] else {
+            unreachable!("seven datasets are created")
+        };
+        actions.append_raw(&b.actions).map_err(err)?;
+        dct.append_raw(&b.dct).map_err(err)?;
+        ids.append(&b.ids).map_err(err)?;
+        eps.append(&b.episodes).map_err(err)?;
+        starts.append(&b.starts).map_err(err)?;
+        tasks.append(&b.tasks).map_err(err)?;
+        scalers.append(&b.scalers).map_err(err)?;
+        Ok(())
+    }
+
+    fn close(self) -> Result<()> {
+        drop(self.sets);
+        self.file
+            .close()
+            .map_err(|e| Error::input(&self.path, "file", format!("closing failed: {e}")))
     }
 }
