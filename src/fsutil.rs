@@ -7,19 +7,32 @@ use std::sync::Mutex;
 
 use crate::error::{Error, IoContext, Result};
 
-/// Staging directories of this process that are not committed yet, so an interrupt (Ctrl-C,
-/// SIGTERM) can remove them before exiting: see [`remove_uncommitted`].
+/// Staging directories and temporary files of this process that are not committed yet, so an
+/// interrupt (Ctrl-C, SIGTERM) can remove them before exiting: see [`remove_uncommitted`].
 static IN_FLIGHT: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 
-/// Remove every uncommitted staging directory (called from the binary's signal handler).
+/// Remove every uncommitted staging path (called from the binary's signal handler).
 pub fn remove_uncommitted() {
-    let dirs = std::mem::take(&mut *IN_FLIGHT.lock().unwrap_or_else(|e| e.into_inner()));
-    for d in dirs {
-        let _ = std::fs::remove_dir_all(d);
+    let paths = std::mem::take(&mut *IN_FLIGHT.lock().unwrap_or_else(|e| e.into_inner()));
+    for p in paths {
+        let _ = if p.is_dir() {
+            std::fs::remove_dir_all(p)
+        } else {
+            std::fs::remove_file(p)
+        };
     }
 }
 
-fn forget(path: &Path) {
+/// Register a temporary path to be removed if the process is interrupted before [`forget`].
+pub fn track(path: &Path) {
+    IN_FLIGHT
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push(path.to_path_buf());
+}
+
+/// The temporary path was renamed into place (or removed): an interrupt must leave it alone.
+pub fn forget(path: &Path) {
     IN_FLIGHT
         .lock()
         .unwrap_or_else(|e| e.into_inner())
@@ -118,8 +131,15 @@ impl Drop for StagedDir {
 /// Write `bytes` to `path` atomically (temporary file in the same directory, then rename).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = tmp_sibling(path);
-    std::fs::write(&tmp, bytes).at(&tmp)?;
-    std::fs::rename(&tmp, path).at(path)
+    track(&tmp);
+    let done = std::fs::write(&tmp, bytes)
+        .at(&tmp)
+        .and_then(|()| std::fs::rename(&tmp, path).at(path));
+    if done.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    forget(&tmp);
+    done
 }
 
 /// `<dir>/.<name>.tmp-<pid>` next to `path`.
@@ -163,4 +183,43 @@ pub fn open_hdf5_streaming(path: &Path) -> std::result::Result<hdf5_pure::File, 
     let access = hdf5_pure::FileAccessProperties::new()
         .with_metadata_cache(hdf5_pure::MetadataCacheConfig::new(64 << 20));
     hdf5_pure::File::open_streaming_with_options(path, access)
+}
+
+/// A temporary file next to its destination: removed on drop (and on interrupt) unless
+/// [`TempPath::persist`] renamed it into place.
+#[derive(Debug)]
+pub struct TempPath {
+    tmp: PathBuf,
+    done: bool,
+}
+
+impl TempPath {
+    /// A temporary sibling of `dest`.
+    pub fn for_dest(dest: &Path) -> Self {
+        let tmp = tmp_sibling(dest);
+        track(&tmp);
+        TempPath { tmp, done: false }
+    }
+
+    /// Where to write.
+    pub fn path(&self) -> &Path {
+        &self.tmp
+    }
+
+    /// Rename into place.
+    pub fn persist(mut self, dest: &Path) -> Result<()> {
+        std::fs::rename(&self.tmp, dest).at(dest)?;
+        self.done = true;
+        forget(&self.tmp);
+        Ok(())
+    }
+}
+
+impl Drop for TempPath {
+    fn drop(&mut self) {
+        if !self.done {
+            let _ = std::fs::remove_file(&self.tmp);
+            forget(&self.tmp);
+        }
+    }
 }

@@ -313,8 +313,8 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
     progress.finish_and_clear();
 
     // Write the table (one row group per task) and the index arrays.
-    let tmp = crate::fsutil::tmp_sibling(&out_path);
-    let file = File::create(&tmp).at(&tmp)?;
+    let tmp = crate::fsutil::TempPath::for_dest(&out_path);
+    let file = File::create(tmp.path()).at(tmp.path())?;
     let pq_err =
         |e: parquet::errors::ParquetError| Error::input(&out_path, "parquet", e.to_string());
     let schema = pairs_schema();
@@ -381,7 +381,7 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
     }
     w.close().map_err(pq_err)?;
     write_hdf5_pairs(&fdir.join("features.hdf5"), &h_base, &h_donor, &h_cost)?;
-    std::fs::rename(&tmp, &out_path).at(&out_path)?;
+    tmp.persist(&out_path)?;
 
     let summary = PairSummary {
         dataset: dataset.to_path_buf(),

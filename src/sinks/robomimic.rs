@@ -1,6 +1,7 @@
 //! Writer of the Robomimic HDF5 layout (`reference/formats.md` §1): `data/demo_N` groups with
 //! actions, obs, rewards, dones and MoMo attributes; `mask/` filter keys; `data` attrs `total`
-//! and `env_args`. One commit per demo, so memory holds one episode, not the dataset.
+//! and `env_args`. Demos are committed in batches of bounded size, so memory holds a few
+//! episodes, not the dataset.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
