@@ -89,11 +89,6 @@ impl StagedDir {
         &self.staging
     }
 
-    /// The final location.
-    pub fn target(&self) -> &Path {
-        &self.target
-    }
-
     /// Move the finished directory into place (replacing the old one under `--force`).
     pub fn commit(mut self) -> Result<PathBuf> {
         if self.target.exists() {

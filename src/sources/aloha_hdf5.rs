@@ -64,18 +64,6 @@ pub struct AlohaInfo {
     pub cameras: Vec<CameraInfo>,
 }
 
-/// Whether `path` looks like an ALOHA episode (an HDF5 file with `/observations/qpos` and
-/// `/action`). Cheap: reads the signature and the root group only.
-pub fn probe(path: &Path) -> bool {
-    if !hdf5_pure::is_hdf5(path).unwrap_or(false) {
-        return false;
-    }
-    match File::open_streaming(path) {
-        Ok(f) => f.dataset("observations/qpos").is_ok() && f.dataset("action").is_ok(),
-        Err(_) => false,
-    }
-}
-
 fn open(path: &Path) -> Result<File> {
     match hdf5_pure::is_hdf5(path) {
         Ok(true) => {}
@@ -129,7 +117,11 @@ fn bool_attr(v: &hdf5_pure::AttrValue) -> Option<bool> {
 
 /// Read the structure of an episode file.
 pub fn info(path: &Path) -> Result<AlohaInfo> {
-    let f = open(path)?;
+    info_of(&open(path)?, path)
+}
+
+/// The structure of the already opened episode file `f` (read from `path`).
+fn info_of(f: &File, path: &Path) -> Result<AlohaInfo> {
     let qpos = f
         .dataset("observations/qpos")
         .map_err(|e| lookup_error(path, "/observations/qpos", e))?;
@@ -248,8 +240,8 @@ pub fn read(
     sha256: String,
     annotation: Annotation,
 ) -> Result<Episode> {
-    let inf = info(path)?;
     let f = open(path)?;
+    let inf = info_of(&f, path)?;
     let (frames, dof) = (inf.frames, inf.dof);
     if dof != 7 && dof != 14 {
         return Err(Error::input(
