@@ -18,6 +18,8 @@ pub struct CsvRow {
     pub mode: Option<Mode>,
     pub mode_scaler: Option<f64>,
     pub split: Option<Split>,
+    /// `[segment_start, segment_end)` in frames, when both columns are given.
+    pub segment: Option<(usize, usize)>,
 }
 
 /// An annotations CSV, keyed by the canonical path of each episode file.
@@ -41,15 +43,7 @@ const COLUMNS: [&str; 7] = [
 impl CsvAnnotations {
     /// Read and check a CSV; every bad row is reported at once.
     pub fn read(path: &Path) -> Result<Self> {
-        let mut rdr = csv::ReaderBuilder::new()
-            .trim(csv::Trim::All)
-            .comment(Some(b'#'))
-            .from_path(path)
-            .map_err(|e| Error::input(path, "file", e.to_string()))?;
-        let headers = rdr
-            .headers()
-            .map_err(|e| Error::input(path, "header", e.to_string()))?
-            .clone();
+        let (mut rdr, headers) = open_csv(path)?;
         let col = |name: &str| headers.iter().position(|h| h == name);
         for h in headers.iter() {
             if !COLUMNS.contains(&h) {
@@ -68,6 +62,7 @@ impl CsvAnnotations {
             ));
         };
         let (c_mode, c_s, c_split) = (col("mode"), col("mode_scaler"), col("split"));
+        let (c_seg0, c_seg1) = (col("segment_start"), col("segment_end"));
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         let dir = if dir.as_os_str().is_empty() {
             PathBuf::from(".")
@@ -127,6 +122,13 @@ impl CsvAnnotations {
                     }
                 },
             };
+            let segment = match parse_segment(get(c_seg0), get(c_seg1)) {
+                Ok(seg) => seg,
+                Err(why) => {
+                    problems.push(format!("line {line} ({episode}): {why}"));
+                    continue;
+                }
+            };
             let file = dir.join(&episode);
             let key = match file.canonicalize() {
                 Ok(k) => k,
@@ -145,6 +147,7 @@ impl CsvAnnotations {
                 mode,
                 mode_scaler,
                 split,
+                segment,
             };
             if let Some(prev) = rows.insert(key, row) {
                 problems.push(format!(
@@ -168,6 +171,44 @@ impl CsvAnnotations {
             dir,
             rows,
         })
+    }
+}
+
+/// Open a CSV the way every momo-data CSV is read: cells trimmed, `#` lines are comments.
+pub fn open_csv(path: &Path) -> Result<(csv::Reader<std::fs::File>, csv::StringRecord)> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_path(path)
+        .map_err(|e| Error::input(path, "file", e.to_string()))?;
+    let headers = rdr
+        .headers()
+        .map_err(|e| Error::input(path, "header", e.to_string()))?
+        .clone();
+    Ok((rdr, headers))
+}
+
+/// A `[start, end)` frame range from the `segment_start` / `segment_end` cells (both or neither).
+pub fn parse_segment(
+    start: Option<&str>,
+    end: Option<&str>,
+) -> std::result::Result<Option<(usize, usize)>, String> {
+    match (start, end) {
+        (None, None) => Ok(None),
+        (Some(a), Some(b)) => {
+            let (Ok(a), Ok(b)) = (a.parse::<usize>(), b.parse::<usize>()) else {
+                return Err(format!(
+                    "segment_start/segment_end: {a:?}, {b:?} are not frame numbers"
+                ));
+            };
+            if a >= b {
+                return Err(format!(
+                    "segment_start {a} is not before segment_end {b} (the range is [start, end))"
+                ));
+            }
+            Ok(Some((a, b)))
+        }
+        _ => Err("segment_start and segment_end must be given together".into()),
     }
 }
 
@@ -245,6 +286,7 @@ pub fn resolve(
         mode,
         mode_scaler,
         split: csv.and_then(|r| r.split),
+        segment: csv.and_then(|r| r.segment),
     })
 }
 
@@ -260,6 +302,7 @@ mod tests {
             mode,
             mode_scaler: s,
             split: None,
+            segment: None,
         }
     }
 

@@ -42,7 +42,7 @@ pub enum Command {
 Examples:
   momo-data synth --out recordings                        # 6 tasks, paper coverage, 5 episodes per cell
   momo-data synth --out small --episodes 2 --image-size 48x64 --compress none
-  momo-data synth --out rollouts_s05 --mode-scaler 0.5 --no-images --seed 7")]
+  momo-data synth --out rollouts --mode-scaler 0.1,0.5,0.9 --no-images --seed 7")]
     Synth(SynthArgs),
     /// Convert recordings into a dataset directory (Robomimic HDF5 + LeRobot v3 + momo.json).
     #[command(after_help = "\
@@ -65,6 +65,22 @@ Examples:
   momo-data pair-swaps dataset --strategy phase --donors 3 --force
   momo-data pair-swaps dataset --band 0.2 --seed 7 --json")]
     PairSwaps(PairSwapsArgs),
+    /// Evaluation report of rollouts: per-(task, s) metrics, Spearman table, transfer cells,
+    /// latent PCA maps, ratings and trajectories → DIR/index.html, report.md, report.json.
+    #[command(after_help = "\
+Examples:
+  momo-data report rollouts_ds --out report                       # metrics, Spearman, trajectories
+  momo-data report rollouts_ds --train dataset --out report        # + transfer cells from the training coverage
+  momo-data report rollouts_ds --train dataset --latents run/latents.parquet \\
+      --ratings ratings.csv --out report --force
+  momo-data report rollouts_ds --out report --formats json --json
+
+Rollouts are an ingested dataset (annotations: episode,task,mode_scaler[,segment_start,segment_end]).
+Ratings CSV: rater,rollout,style_adhesion,task_completion (0-10; rollout as in the annotations).
+Segments CSV: episode,segment_start,segment_end (frames, [start, end); several rows per episode).
+Latents Parquet: id, source (train|rollout), task, mode_scaler, z_sp and/or z_te (float lists);
+layout in schemas/latents.table.json.")]
+    Report(ReportArgs),
     /// Summarize an ALOHA episode, a Robomimic file or a dataset directory.
     #[command(after_help = "\
 Examples:
@@ -81,6 +97,9 @@ Examples:
     /// Write the JSON Schemas generated from the Rust types (maintainers: refresh schemas/).
     #[command(hide = true)]
     Schemas(SchemasArgs),
+    /// Run the report's statistics on JSON input (tests: `stats spearman CASES.json`).
+    #[command(hide = true)]
+    Stats(StatsArgs),
 }
 
 #[derive(Debug, Args)]
@@ -109,9 +128,10 @@ pub struct SynthArgs {
     /// Image storage: JPEG-compressed (Interbotix default) or raw frames.
     #[arg(long, value_enum, default_value_t = Compress::Jpeg)]
     pub compress: Compress,
-    /// Write every task at this motion-mode scaler s in [0, 1] (rollout-style sets).
-    #[arg(long, value_name = "S")]
-    pub mode_scaler: Option<f64>,
+    /// Write every task at each of these motion-mode scalers s in [0, 1] (rollout-style sets,
+    /// e.g. 0.1,0.5,0.9) instead of the paper's task × mode coverage.
+    #[arg(long, value_name = "S", value_delimiter = ',')]
+    pub mode_scaler: Vec<f64>,
     /// Fixed episode duration in seconds (default: 20 s in Mode A down to 16 s in Mode B).
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
@@ -223,6 +243,59 @@ pub struct PairSwapsArgs {
     /// Replace existing swap pairs.
     #[arg(long)]
     pub force: bool,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The ingested rollouts to evaluate (a dataset directory).
+    pub eval_dataset: PathBuf,
+    /// Output directory (must not exist unless --force).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// The training dataset (directory or its momo.json): its coverage marks transfer cells.
+    #[arg(long, value_name = "DATASET")]
+    pub train: Option<PathBuf>,
+    /// Latents Parquet file(s) from the trainer; PCA per stream, fitted on the train rows.
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    pub latents: Vec<PathBuf>,
+    /// Human ratings CSV: rater,rollout,style_adhesion,task_completion.
+    #[arg(long, value_name = "CSV")]
+    pub ratings: Option<PathBuf>,
+    /// Evaluation segments CSV: episode,segment_start,segment_end (overrides the annotations').
+    #[arg(long, value_name = "CSV")]
+    pub segments: Option<PathBuf>,
+    /// Renderings to write.
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "html,md,json"
+    )]
+    pub formats: Vec<crate::commands::report::Format>,
+    /// PCA solver: exact up to 1000 features (or rows), randomized above, unless forced.
+    #[arg(long, value_enum, default_value_t = crate::analysis::pca::Solver::Auto)]
+    pub pca_solver: crate::analysis::pca::Solver,
+    /// Seed of the randomized PCA's starting subspace.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Joint speed (rad/s) below which a step counts as a pause.
+    #[arg(long, default_value_t = 0.05)]
+    pub pause_threshold: f64,
+    /// Replace an existing output directory.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Debug, Args)]
+pub struct StatsArgs {
+    /// `spearman`.
+    pub what: String,
+    /// A JSON array of {"x": [...], "y": [...]}.
+    pub input: PathBuf,
     #[command(flatten)]
     pub common: Common,
 }

@@ -11,7 +11,7 @@
 //! let rec = synth::run(&synth::SynthOptions {
 //!     out: "recordings".into(), tasks: None, episodes: 2, dof: 7,
 //!     cameras: vec!["cam_high".into()], image_size: Some((48, 64)),
-//!     compress: synth::Compress::Jpeg, mode_scaler: None, duration_s: None, seed: 0, force: true,
+//!     compress: synth::Compress::Jpeg, mode_scaler: vec![], duration_s: None, seed: 0, force: true,
 //! })?;
 //! let ds = ingest::run(&ingest::IngestOptions {
 //!     inputs: vec![rec.out.clone()], out: "dataset".into(), annotations: Some(rec.annotations),
@@ -22,10 +22,16 @@
 //! println!("{} episodes, {} frames", ds.episodes, ds.frames);
 //! # Ok(()) }
 //! ```
+//!
+//! Later stages: `commands::features` (chunks, DCT, motion metrics), `commands::pair_swaps`
+//! (swap donors), `commands::report` (the evaluation report: `report` holds its model and
+//! renderers, `analysis` the numerics — Spearman, PCA, mean ± SEM — checked against scipy and
+//! sklearn).
 
 // Numeric kernels index several arrays in lockstep; iterator rewrites read worse there.
 #![allow(clippy::needless_range_loop)]
 
+pub mod analysis;
 pub mod annotations;
 pub mod cli;
 pub mod commands;
@@ -37,6 +43,7 @@ pub mod imaging;
 pub mod manifest;
 pub mod pairing;
 pub mod progress;
+pub mod report;
 pub mod rng;
 pub mod sinks;
 pub mod sources;

@@ -6,7 +6,9 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::Parser;
 use momo_data::cli::{Cli, Command, Common};
-use momo_data::commands::{features, ingest, inspect, pair_swaps, schemas, validate};
+use momo_data::commands::{
+    features, ingest, inspect, pair_swaps, report, schemas, stats, validate,
+};
 use momo_data::synth;
 
 /// What a command wants printed.
@@ -30,6 +32,8 @@ fn main() -> ExitCode {
         Command::Features(a) => a.common.clone(),
         Command::PairSwaps(a) => a.common.clone(),
         Command::Inspect(a) => a.common.clone(),
+        Command::Report(a) => a.common.clone(),
+        Command::Stats(a) => a.common.clone(),
         Command::Validate(a) => a.common.clone(),
         Command::Schemas(a) => a.common.clone(),
     };
@@ -168,6 +172,51 @@ fn run(command: Command, common: &Common) -> anyhow::Result<Outcome> {
                 ));
             }
             Outcome::Ok(text, serde_json::to_value(&s)?)
+        }
+        Command::Report(a) => {
+            let opts = report::ReportOptions {
+                eval: a.eval_dataset,
+                out: a.out,
+                train: a.train,
+                latents: a.latents,
+                ratings: a.ratings,
+                segments: a.segments,
+                formats: a.formats,
+                pca_solver: a.pca_solver,
+                seed: a.seed,
+                pause_threshold: a.pause_threshold,
+                force: a.force,
+            };
+            let s = report::run(&opts).context("report")?;
+            let mut text = format!(
+                "{} segments in {} cells ({} transfer) → {}\n",
+                s.segments,
+                s.cells,
+                s.transfer_cells.len(),
+                s.out.display()
+            );
+            for r in &s.spearman {
+                text.push_str(&format!(
+                    "  {:<10} {:<11} rho {:>7.3}  p {:.2e}  n {}\n",
+                    r.task, r.metric, r.stat.rho, r.stat.p, r.stat.n
+                ));
+            }
+            for n in &s.notes {
+                text.push_str(&format!("note: {n}\n"));
+            }
+            Outcome::Ok(text, serde_json::to_value(&s)?)
+        }
+        Command::Stats(a) => {
+            if a.what != "spearman" {
+                return Err(momo_data::error::Error::Usage(format!(
+                    "stats: unknown statistic {:?} (expected spearman)",
+                    a.what
+                ))
+                .into());
+            }
+            let r = stats::spearman_cases(&a.input).context("stats")?;
+            let v = serde_json::to_value(&r)?;
+            Outcome::Ok(serde_json::to_string(&v)? + "\n", v)
         }
         Command::Inspect(a) => {
             let v = inspect::run(&a.path).context("inspect")?;

@@ -94,6 +94,9 @@ pub struct EpisodeEntry {
     /// Frames.
     pub length: usize,
     pub split: Split,
+    /// `[start, end)` frames the report evaluates (from the annotations); absent = all.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub segment: Option<[usize; 2]>,
 }
 
 /// Which task × mode cells have demonstrations.

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The test command: Rust unit + integration tests, then the Python interop tests against the
-# real readers and writers (h5py, robomimic, pyarrow, polars, pandas, OpenCV, jsonschema).
+# real readers and writers (h5py, robomimic, pyarrow, polars, pandas, OpenCV, jsonschema) and
+# reference numerics (scipy, scikit-learn). The report's rendering test uses Debian's chromium
+# when installed (required when MOMO_REQUIRE_BROWSER=1, as in CI; skipped otherwise).
 # Creates the Python venv (.venv, or $MOMO_VENV) on first use.
 set -euo pipefail
 cd "$(dirname "$0")/.."

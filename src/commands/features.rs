@@ -98,13 +98,19 @@ impl Demos {
 
     /// Read one demo's `actions` (row-major, `len × joints`).
     pub fn read_actions(&self, e: &EpisodeEntry) -> Result<(Vec<f32>, usize)> {
+        self.read_matrix(e, "actions")
+    }
+
+    /// Read one demo's `(T, J)` array at `rel` (`actions`, `obs/qpos`, …), row-major, with
+    /// at least the six arm joints per row.
+    pub fn read_matrix(&self, e: &EpisodeEntry, rel: &str) -> Result<(Vec<f32>, usize)> {
         let path = &self.path;
-        let field = format!("/data/{}/actions", e.demo_key);
+        let field = format!("/data/{}/{rel}", e.demo_key);
         let ds = self
             .groups
             .get(&e.demo_key)
             .ok_or_else(|| Error::input(path, format!("/data/{}", e.demo_key), "missing group"))?
-            .dataset("actions")
+            .dataset(rel)
             .map_err(|err| Error::input(path, &field, format!("missing or unreadable: {err}")))?;
         let shape = ds
             .shape()

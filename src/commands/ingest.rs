@@ -168,7 +168,20 @@ fn read_one(p: &Planned, ropts: &ReadOptions) -> Result<Episode> {
     let sha = fsutil::sha256_file(&p.file.path)?;
     let mut a = p.annotation.clone();
     a.split = Some(p.split);
-    aloha_hdf5::read(&p.file.path, ropts, p.source.clone(), sha, a)
+    let ep = aloha_hdf5::read(&p.file.path, ropts, p.source.clone(), sha, a)?;
+    if let Some((_, end)) = ep.annotation.segment
+        && end > ep.len()
+    {
+        return Err(crate::error::Error::input(
+            &p.file.path,
+            "segment_end",
+            format!(
+                "segment ends at frame {end}, past the episode's {} frames",
+                ep.len()
+            ),
+        ));
+    }
+    Ok(ep)
 }
 
 type Item = (usize, Episode, Option<PreparedEpisode>);
@@ -202,6 +215,7 @@ impl Sink {
                 mode_scaler: a.mode_scaler,
                 length: ep.len(),
                 split: planned[idx].split,
+                segment: a.segment.map(|(s, e)| [s, e]),
             });
             self.progress.inc(1);
         }

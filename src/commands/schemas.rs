@@ -25,6 +25,14 @@ pub fn all() -> Vec<(&'static str, serde_json::Value)> {
                 &super::pair_swaps::pairs_schema(),
             ),
         ),
+        (
+            "latents.table.json",
+            table(
+                "latents Parquet (report --latents)",
+                "One row per encoded chunk or rollout, written by the trainer. id, source (train | rollout), task and mode_scaler are required, and at least one of z_sp / z_te; every vector of a stream has the same width. Lists may also be large_list or fixed_size_list, floats float32 or float64, strings large_string or string_view; episode_index, chunk_id, codes_sp, codes_te are optional.",
+                &crate::report::latents::schema(),
+            ),
+        ),
     ]
 }
 

@@ -147,6 +147,8 @@ pub struct Annotation {
     pub mode: Option<Mode>,
     pub mode_scaler: f64,
     pub split: Option<Split>,
+    /// The evaluated `[start, end)` frame range of a rollout, if not the whole episode.
+    pub segment: Option<(usize, usize)>,
 }
 
 /// One demonstration (or rollout) after reading: time-indexed joint streams and images.

@@ -54,7 +54,8 @@ pub struct SynthOptions {
     pub image_size: Option<(usize, usize)>,
     pub compress: Compress,
     /// Write every task at this scaler instead of the A/B coverage (rollout-like sets).
-    pub mode_scaler: Option<f64>,
+    /// Rollout-style sets: every task at each of these scalers (empty: the paper's coverage).
+    pub mode_scaler: Vec<f64>,
     /// Fixed episode duration in seconds (default: 16 s for Mode B to 20 s for Mode A, jittered).
     pub duration_s: Option<f64>,
     pub seed: u64,
@@ -104,9 +105,13 @@ fn plan(opts: &SynthOptions) -> Result<Vec<Plan>> {
     }
     let mut plans = Vec::new();
     for task in &tasks {
-        let cells: Vec<(Option<Mode>, f64, String)> = match opts.mode_scaler {
-            Some(s) => vec![(Mode::from_scaler(s), s, format!("s_{s:.2}"))],
-            None => {
+        let cells: Vec<(Option<Mode>, f64, String)> = match opts.mode_scaler.is_empty() {
+            false => opts
+                .mode_scaler
+                .iter()
+                .map(|s| (Mode::from_scaler(*s), *s, format!("s_{s:.2}")))
+                .collect(),
+            true => {
                 let modes: &[Mode] = DEFAULT_COVERAGE
                     .iter()
                     .find(|(t, _)| t == task)
@@ -141,7 +146,7 @@ pub fn run(opts: &SynthOptions) -> Result<SynthSummary> {
             opts.dof
         )));
     }
-    if let Some(s) = opts.mode_scaler.filter(|s| !(0.0..=1.0).contains(s)) {
+    if let Some(s) = opts.mode_scaler.iter().find(|s| !(0.0..=1.0).contains(*s)) {
         return Err(Error::Usage(format!(
             "--mode-scaler must be in [0, 1], not {s}"
         )));
