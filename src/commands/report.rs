@@ -485,10 +485,14 @@ fn build_figures(
             )?,
         ));
         if p.n_rollout > 0 {
+            // the background is a density: an evenly strided subset is enough, per panel
+            let n_train = p.points.iter().filter(|q| q.source == "train").count();
+            let step = n_train.div_ceil(OVERLAY_BACKGROUND_POINTS).max(1);
             let background: Vec<Point> = p
                 .points
                 .iter()
                 .filter(|q| q.source == "train")
+                .step_by(step)
                 .map(|q| Point {
                     x: q.pc1,
                     y: q.pc2,
@@ -536,7 +540,7 @@ fn build_figures(
                             p.stream
                         ),
                         format!(
-                            "Grey: all training latents; coloured by s: the task's rollouts.{sub}"
+                            "Grey: the training latents (at most {OVERLAY_BACKGROUND_POINTS}, evenly strided); coloured by s: the task's rollouts."
                         ),
                         &overlay,
                     )?,
@@ -601,7 +605,10 @@ fn build_figures(
                     .filter(|g| &g.task == task && g.mode_scaler == *s)
                     .map(|g| {
                         let p = &g.ee_path;
+                        // speeds at the full rate, drawn at most TRAJECTORY_POINTS per path
+                        let step = p.len().div_ceil(TRAJECTORY_POINTS).max(1);
                         (0..p.len())
+                            .step_by(step)
                             .map(|t| {
                                 let (a, b) = if t == 0 {
                                     (0, 1.min(p.len() - 1))
@@ -635,6 +642,11 @@ fn build_figures(
     }
     Ok(figs)
 }
+
+/// Training points drawn behind each task's rollouts in the overlay panels.
+const OVERLAY_BACKGROUND_POINTS: usize = 3000;
+/// Points drawn per end-effector path.
+const TRAJECTORY_POINTS: usize = 300;
 
 const RGBA_GREY: plotters::style::RGBColor = plotters::style::RGBColor(190, 190, 190);
 
