@@ -236,6 +236,66 @@ pub fn resolve(
     csv: Option<&CsvRow>,
     dir: Option<(String, Mode)>,
 ) -> std::result::Result<Annotation, String> {
+    resolve_with_metadata(csv, dir, None)
+}
+
+/// [`resolve`] with a third source: the recording's own `momo` metadata record (MCAP). Any
+/// two sources that disagree on task, mode or s are an error.
+pub fn resolve_with_metadata(
+    csv: Option<&CsvRow>,
+    dir: Option<(String, Mode)>,
+    meta: Option<&crate::sources::mcap::MetaAnnotation>,
+) -> std::result::Result<Annotation, String> {
+    let mut csv_owned = csv.cloned();
+    if let Some(m) = meta {
+        let row = csv_owned.get_or_insert_with(|| CsvRow {
+            line: 0,
+            episode: String::new(),
+            task: None,
+            mode: None,
+            mode_scaler: None,
+            split: None,
+            segment: None,
+        });
+        let from = |r: &CsvRow| {
+            if r.line == 0 {
+                "the momo metadata".to_string()
+            } else {
+                "CSV".to_string()
+            }
+        };
+        match (&row.task, &m.task) {
+            (Some(a), Some(b)) if a != b => {
+                return Err(format!(
+                    "task conflict: {} says {a:?}, the MCAP metadata record momo says {b:?}",
+                    from(row)
+                ));
+            }
+            (None, Some(b)) => row.task = Some(b.clone()),
+            _ => {}
+        }
+        match (row.mode, m.mode) {
+            (Some(a), Some(b)) if a != b => {
+                return Err(format!(
+                    "mode conflict: CSV says {}, the MCAP metadata record momo says {}",
+                    a.as_str(),
+                    b.as_str()
+                ));
+            }
+            (None, Some(b)) => row.mode = Some(b),
+            _ => {}
+        }
+        match (row.mode_scaler, m.mode_scaler) {
+            (Some(a), Some(b)) if a != b => {
+                return Err(format!(
+                    "mode_scaler conflict: CSV says {a}, the MCAP metadata record momo says {b}"
+                ));
+            }
+            (None, Some(b)) => row.mode_scaler = Some(b),
+            _ => {}
+        }
+    }
+    let csv = csv_owned.as_ref();
     let (dir_task, dir_mode) = match dir {
         Some((t, m)) => (Some(t), Some(m)),
         None => (None, None),

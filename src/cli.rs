@@ -42,14 +42,17 @@ pub enum Command {
 Examples:
   momo-data synth --out recordings                        # 6 tasks, paper coverage, 5 episodes per cell
   momo-data synth --out small --episodes 2 --image-size 48x64 --compress none
-  momo-data synth --out rollouts --mode-scaler 0.1,0.5,0.9 --no-images --seed 7")]
+  momo-data synth --out rollouts --mode-scaler 0.1,0.5,0.9 --no-images --seed 7
+  momo-data synth --out bags --format mcap --episodes 2 --image-size 120x160")]
     Synth(SynthArgs),
     /// Convert recordings into a dataset directory (Robomimic HDF5 + LeRobot v3 + momo.json).
     #[command(after_help = "\
 Examples:
   momo-data ingest recordings --out dataset                     # annotations from <task>/<mode_a|mode_b>/ dirs
   momo-data ingest recordings --annotations recordings/annotations.csv --out dataset --image-size 128x128
-  momo-data ingest ep0.hdf5 ep1.hdf5 --annotations labels.csv --out dataset --formats robomimic --force")]
+  momo-data ingest ep0.hdf5 ep1.hdf5 --annotations labels.csv --out dataset --formats robomimic --force
+  momo-data ingest bags/ --out dataset --fps 50 --max-gap 0.2          # ROS 2 MCAP, annotations from the momo metadata
+  momo-data ingest run.mcap --annotations a.csv --out ds --topic camera.cam_high=/front/image_raw/compressed")]
     Ingest(IngestArgs),
     /// Chunk index, DCT features of joint deltas and motion metrics → DATASET/features/.
     #[command(after_help = "\
@@ -128,6 +131,10 @@ pub struct SynthArgs {
     /// Image storage: JPEG-compressed (Interbotix default) or raw frames.
     #[arg(long, value_enum, default_value_t = Compress::Jpeg)]
     pub compress: Compress,
+    /// Recording format: ALOHA episode HDF5, or ROS 2 MCAP (JointState at 100 Hz with jittered
+    /// stamps, cameras at 30 Hz as Image or CompressedImage, a `momo` metadata record).
+    #[arg(long, value_enum, default_value_t = crate::synth::RecordingFormat::Aloha)]
+    pub format: crate::synth::RecordingFormat,
     /// Write every task at each of these motion-mode scalers s in [0, 1] (rollout-style sets,
     /// e.g. 0.1,0.5,0.9) instead of the paper's task × mode coverage.
     #[arg(long, value_name = "S", value_delimiter = ',')]
@@ -185,6 +192,14 @@ pub struct IngestArgs {
     /// Also write robomimic `next_obs/` (needed by robomimic's default hdf5_load_next_obs=True).
     #[arg(long)]
     pub next_obs: bool,
+    /// MCAP: a required topic silent for longer than this many seconds inside the episode is
+    /// an error (never bridged by interpolation).
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.25)]
+    pub max_gap: f64,
+    /// MCAP: map a topic to a role, ROLE=TOPIC; roles follower_left, follower_right,
+    /// leader_left, leader_right, camera.<name> (default: the ALOHA ROS 2 topic names).
+    #[arg(long = "topic", value_name = "ROLE=TOPIC", value_parser = parse_topic)]
+    pub topics: Vec<(String, String)>,
     /// Replace an existing output directory.
     #[arg(long)]
     pub force: bool,
@@ -245,6 +260,18 @@ pub struct PairSwapsArgs {
     pub force: bool,
     #[command(flatten)]
     pub common: Common,
+}
+
+fn parse_topic(s: &str) -> Result<(String, String), String> {
+    let (role, topic) = s
+        .split_once('=')
+        .ok_or_else(|| format!("{s:?} is not ROLE=TOPIC"))?;
+    if crate::sources::mcap::Role::parse(role).is_none() {
+        return Err(format!(
+            "unknown role {role:?} (follower_left, follower_right, leader_left, leader_right, camera.<name>)"
+        ));
+    }
+    Ok((role.to_string(), topic.to_string()))
 }
 
 #[derive(Debug, Args)]

@@ -51,10 +51,20 @@ pub fn decode_jpeg_into(buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize),
 /// Encode an HWC 3-channel frame the way `cv2.imencode('.jpg', img, [QUALITY, q])` does:
 /// the array is taken as BGR, 4:2:0 chroma subsampling. Deterministic bytes.
 pub fn encode_jpeg(frame: &[u8], height: usize, width: usize, quality: u8) -> Vec<u8> {
+    encode_jpeg_as(frame, height, width, quality, ColorType::Bgr)
+}
+
+/// Encode an HWC RGB frame as a standard JPEG (what a ROS `CompressedImage` carries: decoders
+/// return the RGB pixels), 4:2:0. Deterministic bytes.
+pub fn encode_jpeg_rgb(frame: &[u8], height: usize, width: usize, quality: u8) -> Vec<u8> {
+    encode_jpeg_as(frame, height, width, quality, ColorType::Rgb)
+}
+
+fn encode_jpeg_as(frame: &[u8], height: usize, width: usize, quality: u8, c: ColorType) -> Vec<u8> {
     let mut out = Vec::with_capacity(height * width / 4);
     let mut enc = Encoder::new(&mut out, quality);
     enc.set_sampling_factor(SamplingFactor::F_2_2);
-    enc.encode(frame, width as u16, height as u16, ColorType::Bgr)
+    enc.encode(frame, width as u16, height as u16, c)
         .expect("in-memory JPEG encoding of a well-formed frame cannot fail");
     out
 }

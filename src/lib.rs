@@ -11,13 +11,15 @@
 //! let rec = synth::run(&synth::SynthOptions {
 //!     out: "recordings".into(), tasks: None, episodes: 2, dof: 7,
 //!     cameras: vec!["cam_high".into()], image_size: Some((48, 64)),
-//!     compress: synth::Compress::Jpeg, mode_scaler: vec![], duration_s: None, seed: 0, force: true,
+//!     compress: synth::Compress::Jpeg, mode_scaler: vec![], duration_s: None, seed: 0,
+//!     format: synth::RecordingFormat::Aloha, force: true,
 //! })?;
 //! let ds = ingest::run(&ingest::IngestOptions {
 //!     inputs: vec![rec.out.clone()], out: "dataset".into(), annotations: Some(rec.annotations),
 //!     fps: 50.0, arm: ArmSelect::Both, cameras: None, image_size: None,
 //!     formats: vec![ingest::Format::Robomimic, ingest::Format::Lerobot],
-//!     valid_fraction: 0.1, seed: 0, next_obs: false, force: true,
+//!     valid_fraction: 0.1, seed: 0, next_obs: false, max_gap: 0.25,
+//!     topics: Default::default(), force: true,
 //! })?;
 //! println!("{} episodes, {} frames", ds.episodes, ds.frames);
 //! # Ok(()) }

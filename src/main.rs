@@ -88,6 +88,7 @@ fn run(command: Command, common: &Common) -> anyhow::Result<Outcome> {
                 mode_scaler: a.mode_scaler,
                 duration_s: a.duration,
                 seed: a.seed,
+                format: a.format,
                 force: a.force,
             };
             let s = synth::run(&opts).context("synth")?;
@@ -113,6 +114,8 @@ fn run(command: Command, common: &Common) -> anyhow::Result<Outcome> {
                 valid_fraction: a.valid_fraction,
                 seed: a.seed,
                 next_obs: a.next_obs,
+                max_gap: a.max_gap,
+                topics: a.topics.into_iter().collect(),
                 force: a.force,
             };
             let started = std::time::Instant::now();

@@ -42,6 +42,10 @@ pub struct IngestOptions {
     pub valid_fraction: f64,
     pub seed: u64,
     pub next_obs: bool,
+    /// MCAP inputs: a required topic silent for longer than this (s) is an error.
+    pub max_gap: f64,
+    /// MCAP inputs: role → topic overrides (`follower_left`, `leader_right`, `camera.<name>`).
+    pub topics: BTreeMap<String, String>,
     pub force: bool,
 }
 
@@ -77,7 +81,18 @@ fn plan(opts: &IngestOptions) -> Result<Vec<Planned>> {
         let canon = file.path.canonicalize().at(&file.path)?;
         let row = csv.as_ref().and_then(|c| c.rows.get(&canon));
         let dir = annotations::from_directory(&canon);
-        match annotations::resolve(row, dir) {
+        let meta = if sources::is_mcap(&file.path) {
+            match sources::mcap::meta_annotation(&file.path) {
+                Ok(m) => m,
+                Err(e) => {
+                    problems.push(e.to_string());
+                    continue;
+                }
+            }
+        } else {
+            None
+        };
+        match annotations::resolve_with_metadata(row, dir, meta.as_ref()) {
             Ok(annotation) => {
                 let source = match row {
                     Some(r) => r.episode.trim_start_matches("./").replace('\\', "/"),
@@ -164,11 +179,19 @@ fn joint_names(dof: usize, arm: ArmSelect) -> (Vec<String>, Vec<String>) {
     }
 }
 
-fn read_one(p: &Planned, ropts: &ReadOptions) -> Result<Episode> {
+fn read_one(
+    p: &Planned,
+    ropts: &ReadOptions,
+    mopts: &sources::mcap::McapOptions,
+) -> Result<Episode> {
     let sha = fsutil::sha256_file(&p.file.path)?;
     let mut a = p.annotation.clone();
     a.split = Some(p.split);
-    let ep = aloha_hdf5::read(&p.file.path, ropts, p.source.clone(), sha, a)?;
+    let ep = if sources::is_mcap(&p.file.path) {
+        sources::mcap::read(&p.file.path, ropts, mopts, p.source.clone(), sha, a)?
+    } else {
+        aloha_hdf5::read(&p.file.path, ropts, p.source.clone(), sha, a)?
+    };
     if let Some((_, end)) = ep.annotation.segment
         && end > ep.len()
     {
@@ -216,6 +239,7 @@ impl Sink {
                 length: ep.len(),
                 split: planned[idx].split,
                 segment: a.segment.map(|(s, e)| [s, e]),
+                recording: ep.recording.clone(),
             });
             self.progress.inc(1);
         }
@@ -256,6 +280,11 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
         image_size: opts.image_size,
         frames_per_read: 32,
     };
+    let mopts = sources::mcap::McapOptions {
+        fps: opts.fps,
+        max_gap: opts.max_gap,
+        topics: opts.topics.clone(),
+    };
     let want_rm = opts.formats.contains(&Format::Robomimic);
     let want_lr = opts.formats.contains(&Format::Lerobot);
     let mut tasks: Vec<String> = planned.iter().map(|p| p.annotation.task.clone()).collect();
@@ -266,8 +295,13 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
         .first()
         .ok_or_else(|| Error::Usage("no episodes to ingest".into()))?;
     // The first episode fixes what every episode must share (joint count, streams, cameras).
-    let first_ep = read_one(first, &ropts)?;
-    let dof_in = aloha_hdf5::info(&first.file.path)?.dof;
+    let first_ep = read_one(first, &ropts, &mopts)?;
+    let dof_in = match &first_ep.recording {
+        // MCAP: arms come from topics; an explicit --arm names the side even for one arm
+        Some(_) if first_ep.qpos.cols == 14 || opts.arm != ArmSelect::Both => 14,
+        Some(_) => 7,
+        None => aloha_hdf5::info(&first.file.path)?.dof,
+    };
     let (joint_names, arms) = joint_names(dof_in, opts.arm);
     let layout = Layout::of(&first_ep, opts.fps, joint_names.clone());
     let mut sink = Sink {
@@ -316,7 +350,7 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
             .into_par_iter()
             .map(|idx| {
                 let p = &planned[idx];
-                let ep = read_one(p, &ropts)?;
+                let ep = read_one(p, &ropts, &mopts)?;
                 layout.check(&ep, &p.file.path)?;
                 Ok(prepare(idx, ep))
             })

@@ -49,6 +49,10 @@ pub fn run(path: &Path) -> Result<Value> {
             "not a dataset directory (no momo.json)",
         ));
     }
+    if crate::sources::is_mcap(path) {
+        let info = crate::sources::mcap::info(path)?;
+        return Ok(json!({"kind": "mcap", "path": path, "recording": info}));
+    }
     if !hdf5_pure::is_hdf5(path).map_err(|e| Error::io(path, e))? {
         return Err(Error::input(
             path,

@@ -169,6 +169,8 @@ pub struct Episode {
     pub action: Matrix,
     /// Camera streams, in the dataset's camera order.
     pub cameras: Vec<Camera>,
+    /// How a timestamped recording was resampled (MCAP); `None` for frame-indexed files.
+    pub recording: Option<crate::manifest::RecordingInfo>,
 }
 
 impl Episode {

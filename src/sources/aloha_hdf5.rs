@@ -328,6 +328,7 @@ pub fn read(
         effort,
         action,
         cameras,
+        recording: None,
     })
 }
 

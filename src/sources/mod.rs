@@ -1,6 +1,7 @@
 //! Readers of recordings, one module per format, and the discovery of input files.
 
 pub mod aloha_hdf5;
+pub mod mcap;
 
 use std::path::{Path, PathBuf};
 
@@ -16,7 +17,7 @@ pub struct InputFile {
 }
 
 /// File endings taken as recordings when walking a directory.
-const RECORDING_EXTENSIONS: [&str; 2] = ["hdf5", "h5"];
+const RECORDING_EXTENSIONS: [&str; 3] = ["hdf5", "h5", "mcap"];
 
 fn is_recording(p: &Path) -> bool {
     p.extension()
@@ -50,6 +51,13 @@ fn walk(dir: &Path, root: &Path, out: &mut Vec<InputFile>) -> Result<()> {
     Ok(())
 }
 
+/// Whether a file is an MCAP recording (by its ending).
+pub fn is_mcap(p: &Path) -> bool {
+    p.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+}
+
 /// Expand inputs (files, or directories walked recursively) into recording files, sorted by
 /// name so that `demo_N` numbering is stable.
 pub fn discover(inputs: &[PathBuf]) -> Result<Vec<InputFile>> {
@@ -63,7 +71,7 @@ pub fn discover(inputs: &[PathBuf]) -> Result<Vec<InputFile>> {
                 return Err(Error::input(
                     input,
                     "directory",
-                    "contains no .hdf5 / .h5 recordings",
+                    "contains no .hdf5 / .h5 / .mcap recordings",
                 ));
             }
         } else {

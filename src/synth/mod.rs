@@ -2,6 +2,7 @@
 //! (raw or JPEG-compressed images, 7 or 14 dof) with the motion-mode signature, plus
 //! `annotations.csv`. Deterministic per seed; used by samples, tests, benchmarks and the demo.
 
+mod mcap_writer;
 pub mod motion;
 pub mod render;
 
@@ -39,6 +40,16 @@ pub enum Compress {
     None,
 }
 
+/// File format of the written recordings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RecordingFormat {
+    /// ALOHA / ACT episode HDF5 (`episode_<i>.hdf5`).
+    Aloha,
+    /// ROS 2 MCAP (`episode_<i>.mcap`): joint states at 100 Hz, cameras at 30 Hz.
+    Mcap,
+}
+
 /// Everything `synth` needs.
 #[derive(Debug, Clone)]
 pub struct SynthOptions {
@@ -59,6 +70,7 @@ pub struct SynthOptions {
     /// Fixed episode duration in seconds (default: 16 s for Mode B to 20 s for Mode A, jittered).
     pub duration_s: Option<f64>,
     pub seed: u64,
+    pub format: RecordingFormat,
     pub force: bool,
 }
 
@@ -126,7 +138,13 @@ fn plan(opts: &SynthOptions) -> Result<Vec<Plan>> {
         for (mode, s, dir) in cells {
             for i in 0..opts.episodes {
                 plans.push(Plan {
-                    rel: format!("{task}/{dir}/episode_{i}.hdf5"),
+                    rel: format!(
+                        "{task}/{dir}/episode_{i}.{}",
+                        match opts.format {
+                            RecordingFormat::Aloha => "hdf5",
+                            RecordingFormat::Mcap => "mcap",
+                        }
+                    ),
                     task: task.clone(),
                     mode,
                     s,
@@ -162,7 +180,10 @@ pub fn run(opts: &SynthOptions) -> Result<SynthSummary> {
         .par_iter()
         .map(|p| {
             let path = root.join(&p.rel);
-            let frames = write_episode(opts, p, &path)?;
+            let frames = match opts.format {
+                RecordingFormat::Aloha => write_episode(opts, p, &path)?,
+                RecordingFormat::Mcap => mcap_writer::write_episode(opts, p, &path)?,
+            };
             progress.inc(1);
             Ok(SynthEpisode {
                 episode: p.rel.clone(),
@@ -200,8 +221,15 @@ pub fn run(opts: &SynthOptions) -> Result<SynthSummary> {
     })
 }
 
-/// Generate one episode and write it in the ALOHA layout; returns its frame count.
-fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
+/// One generated episode: the arm motions (first arm active, a resting second arm for
+/// 14 dof) and the scene state of every frame for the renderer.
+struct Generated {
+    pub arms: Vec<ArmMotion>,
+    pub n: usize,
+    pub states: Vec<FrameState>,
+}
+
+fn generate(opts: &SynthOptions, p: &Plan) -> Generated {
     let mut rng = Rng::derive(opts.seed, &p.seed_label);
     let alpha = ((p.s - 0.1) / 0.8).clamp(0.0, 1.0);
     let scene = Scene {
@@ -218,6 +246,25 @@ fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
     } else {
         vec![arm]
     };
+    // Object position: on the table until grasped, then carried, then left where released.
+    let r = 0.40 + 0.5 * scene.reach;
+    let mut object = [r * scene.object_yaw.cos(), r * scene.object_yaw.sin(), 0.02];
+    let states: Vec<FrameState> = (0..n)
+        .map(|f| {
+            let ee = render::ee_pose(&arms[0].follower[f]);
+            let held = arms[0].held[f];
+            if held {
+                object = [ee.pos[0], ee.pos[1], (ee.pos[2] - 0.04).max(0.02)];
+            }
+            FrameState { ee, object, held }
+        })
+        .collect();
+    Generated { arms, n, states }
+}
+
+/// Generate one episode and write it in the ALOHA layout; returns its frame count.
+fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
+    let Generated { arms, n, states } = generate(opts, p);
     let j = opts.dof;
     let pack = |get: &dyn Fn(&ArmMotion, usize) -> [f64; 7]| -> Vec<f32> {
         let mut v = Vec::with_capacity(n * j);
@@ -254,19 +301,6 @@ fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
     let mut compress_len: Vec<f32> = Vec::new();
     if let Some((h, w)) = opts.image_size {
         let mut images = obs.create_group("images");
-        // Object position: on the table until grasped, then carried, then left where released.
-        let r = 0.40 + 0.5 * scene.reach;
-        let mut object = [r * scene.object_yaw.cos(), r * scene.object_yaw.sin(), 0.02];
-        let states: Vec<FrameState> = (0..n)
-            .map(|f| {
-                let ee = render::ee_pose(&arms[0].follower[f]);
-                let held = arms[0].held[f];
-                if held {
-                    object = [ee.pos[0], ee.pos[1], (ee.pos[2] - 0.04).max(0.02)];
-                }
-                FrameState { ee, object, held }
-            })
-            .collect();
         let mut jpegs: Vec<Vec<Vec<u8>>> = Vec::new();
         for (ci, cam) in opts.cameras.iter().enumerate() {
             let view = View::for_camera(cam, opts.dof == 14);

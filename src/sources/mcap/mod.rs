@@ -1,0 +1,837 @@
+//! Reader of ROS 2 MCAP recordings (`ros2 bag record -s mcap`, `reference/formats.md` §4):
+//! raw extraction (messages decoded by the dynamic CDR decoder from the `ros2msg` schemas the
+//! file carries) kept apart from the semantic mapping (which topic is which arm or camera,
+//! joints taken by name, ALOHA gripper normalization) and from the resampling onto the
+//! dataset's uniform time grid. Declines files that are not MCAP, quickly.
+
+pub mod cdr;
+pub mod msg;
+pub mod resample;
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use self::cdr::Value;
+use crate::episode::{Annotation, Camera, Episode, Matrix, Mode};
+use crate::error::{Error, Result};
+use crate::imaging::{self, Resizer};
+use crate::manifest::{RecordingInfo, TopicStats};
+use crate::sources::aloha_hdf5::ArmSelect;
+
+/// The 8 magic bytes every MCAP file starts (and ends) with.
+pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// The joint names an Interbotix arm driver publishes in `JointState.name`: six arm joints
+/// (in ALOHA vector order), the gripper joint (rad) and the two finger positions (m).
+pub const INTERBOTIX_JOINT_NAMES: [&str; 9] = [
+    "waist",
+    "shoulder",
+    "elbow",
+    "forearm_roll",
+    "wrist_angle",
+    "wrist_rotate",
+    "gripper",
+    "left_finger",
+    "right_finger",
+];
+
+/// ALOHA 2 (Interbotix `aloha/constants.py`) gripper constants.
+pub mod gripper {
+    pub const LEADER_JOINT_OPEN: f64 = 0.8298;
+    pub const LEADER_JOINT_CLOSE: f64 = -0.0552;
+    pub const FOLLOWER_POSITION_OPEN: f64 = 0.0579;
+    pub const FOLLOWER_POSITION_CLOSE: f64 = 0.0440;
+    pub const FOLLOWER_JOINT_OPEN: f64 = 1.6214;
+    pub const FOLLOWER_JOINT_CLOSE: f64 = 0.6197;
+
+    /// Leader gripper joint (rad) → [0, 1] (`LEADER_GRIPPER_JOINT_NORMALIZE_FN`).
+    pub fn leader_joint_normalize(x: f64) -> f64 {
+        (x - LEADER_JOINT_CLOSE) / (LEADER_JOINT_OPEN - LEADER_JOINT_CLOSE)
+    }
+    /// Follower finger position (m) → [0, 1] (`FOLLOWER_GRIPPER_POSITION_NORMALIZE_FN`).
+    pub fn follower_position_normalize(x: f64) -> f64 {
+        (x - FOLLOWER_POSITION_CLOSE) / (FOLLOWER_POSITION_OPEN - FOLLOWER_POSITION_CLOSE)
+    }
+    /// Follower finger velocity (m/s) → normalized (`FOLLOWER_GRIPPER_VELOCITY_NORMALIZE_FN`).
+    pub fn follower_velocity_normalize(x: f64) -> f64 {
+        x / (FOLLOWER_POSITION_OPEN - FOLLOWER_POSITION_CLOSE)
+    }
+}
+
+/// What a topic is for.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+pub enum Role {
+    Follower(String),
+    Leader(String),
+    Camera(String),
+}
+
+impl Role {
+    /// `follower_left`, `leader_right`, `camera.cam_high`.
+    pub fn name(&self) -> String {
+        match self {
+            Role::Follower(s) => format!("follower_{s}"),
+            Role::Leader(s) => format!("leader_{s}"),
+            Role::Camera(c) => format!("camera.{c}"),
+        }
+    }
+    /// Parse a `--topic ROLE=TOPIC` role.
+    pub fn parse(s: &str) -> Option<Role> {
+        if let Some(c) = s.strip_prefix("camera.") {
+            return (!c.is_empty()).then(|| Role::Camera(c.to_string()));
+        }
+        match s {
+            "follower_left" => Some(Role::Follower("left".into())),
+            "follower_right" => Some(Role::Follower("right".into())),
+            "leader_left" => Some(Role::Leader("left".into())),
+            "leader_right" => Some(Role::Leader("right".into())),
+            _ => None,
+        }
+    }
+}
+
+/// The ALOHA ROS 2 default role of a topic, if it has one.
+pub fn default_role(topic: &str) -> Option<Role> {
+    for side in ["left", "right"] {
+        if topic == format!("/follower_{side}/joint_states") {
+            return Some(Role::Follower(side.into()));
+        }
+        if topic == format!("/leader_{side}/joint_states") {
+            return Some(Role::Leader(side.into()));
+        }
+    }
+    let t = topic.strip_suffix("/compressed").unwrap_or(topic);
+    for suffix in [
+        "/camera/color/image_rect_raw",
+        "/color/image_rect_raw",
+        "/image_raw",
+    ] {
+        if let Some(cam) = t.strip_suffix(suffix) {
+            let cam = cam.trim_start_matches('/');
+            let cam = cam.strip_prefix("usb_").unwrap_or(cam);
+            if !cam.is_empty() && !cam.contains('/') {
+                return Some(Role::Camera(cam.to_string()));
+            }
+        }
+    }
+    None
+}
+
+/// How to read MCAP recordings.
+#[derive(Debug, Clone)]
+pub struct McapOptions {
+    /// Dataset rate (Hz) of the uniform grid.
+    pub fps: f64,
+    /// A required topic silent for longer than this (s) inside the grid is an error.
+    pub max_gap: f64,
+    /// Role → topic overrides (`--topic follower_left=/my/joint_states`).
+    pub topics: BTreeMap<String, String>,
+}
+
+/// One joint sample of an arm: time (ns) and the 7 mapped values of position, velocity, effort.
+#[derive(Debug, Clone, Copy)]
+pub struct JointSample {
+    pub t: i64,
+    pub pos: [f64; 7],
+    pub vel: [f64; 7],
+    pub eff: [f64; 7],
+}
+
+/// One image message, kept encoded until the grid says it is needed.
+#[derive(Debug, Clone)]
+pub struct ImageSample {
+    pub t: i64,
+    pub kind: ImageKind,
+    pub data: Vec<u8>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ImageKind {
+    Raw {
+        height: usize,
+        width: usize,
+        encoding: String,
+        step: usize,
+    },
+    Compressed {
+        format: String,
+    },
+}
+
+/// What one pass over a file extracted, before mapping onto the grid.
+#[derive(Debug, Default)]
+pub struct Extracted {
+    pub joints: BTreeMap<Role, (String, Vec<JointSample>)>,
+    pub images: BTreeMap<Role, (String, Vec<ImageSample>)>,
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+}
+
+/// Summary of one topic for `inspect`.
+#[derive(Debug, Clone, Serialize)]
+pub struct TopicSummary {
+    pub topic: String,
+    pub schema: String,
+    pub encoding: String,
+    pub messages: u64,
+    pub rate_hz: f64,
+    pub role: Option<String>,
+}
+
+/// What `inspect` shows of an MCAP file.
+#[derive(Debug, Clone, Serialize)]
+pub struct McapInfo {
+    pub profile: String,
+    pub library: String,
+    pub messages: u64,
+    pub duration_s: f64,
+    pub topics: Vec<TopicSummary>,
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Joint vector width the default mapping gives (7 per follower arm).
+    pub dof: usize,
+}
+
+fn mcap_err(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::input(
+        path,
+        "file",
+        format!(
+            "truncated or corrupt MCAP ({e}); a recording cut short can sometimes be recovered with `mcap recover`"
+        ),
+    )
+}
+
+/// Read a whole file and check it is MCAP.
+pub fn load(path: &Path) -> Result<Vec<u8>> {
+    let buf = std::fs::read(path).map_err(|e| Error::input(path, "file", e.to_string()))?;
+    if buf.len() < 8 || &buf[..8] != MAGIC {
+        return Err(Error::input(path, "file", "not an MCAP file (bad magic)"));
+    }
+    Ok(buf)
+}
+
+/// The metadata records (name → key/value map), read without decompressing any chunk.
+pub fn metadata(path: &Path, buf: &[u8]) -> Result<BTreeMap<String, BTreeMap<String, String>>> {
+    let mut out = BTreeMap::new();
+    let reader = mcap::read::LinearReader::new(buf).map_err(|e| mcap_err(path, e))?;
+    for rec in reader {
+        if let mcap::records::Record::Metadata(m) = rec.map_err(|e| mcap_err(path, e))? {
+            out.insert(m.name, m.metadata);
+        }
+    }
+    Ok(out)
+}
+
+/// Annotation keys of the `momo` metadata record.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MetaAnnotation {
+    pub task: Option<String>,
+    pub mode: Option<Mode>,
+    pub mode_scaler: Option<f64>,
+}
+
+/// The `momo` metadata record of a file (`task`, `mode`, `mode_scaler`), if it has one.
+pub fn meta_annotation(path: &Path) -> Result<Option<MetaAnnotation>> {
+    let buf = load(path)?;
+    let md = metadata(path, &buf)?;
+    let Some(m) = md.get("momo") else {
+        return Ok(None);
+    };
+    let field = |k: &str| m.get(k).map(|s| s.trim()).filter(|s| !s.is_empty());
+    let mode = match field("mode") {
+        None => None,
+        Some(s) => Some(Mode::parse(s).ok_or_else(|| {
+            Error::input(path, "metadata momo.mode", format!("{s:?} is not A or B"))
+        })?),
+    };
+    let mode_scaler = match field("mode_scaler") {
+        None => None,
+        Some(s) => match s.parse::<f64>() {
+            Ok(v) if (0.0..=1.0).contains(&v) => Some(v),
+            _ => {
+                return Err(Error::input(
+                    path,
+                    "metadata momo.mode_scaler",
+                    format!("{s:?} is not a number in [0, 1]"),
+                ));
+            }
+        },
+    };
+    Ok(Some(MetaAnnotation {
+        task: field("task").map(str::to_string),
+        mode,
+        mode_scaler,
+    }))
+}
+
+fn role_of(topic: &str, opts: &McapOptions) -> Option<Role> {
+    for (role, t) in &opts.topics {
+        if t == topic {
+            return Role::parse(role);
+        }
+    }
+    let r = default_role(topic)?;
+    // an overridden role no longer takes its default topic
+    (!opts.topics.contains_key(&r.name())).then_some(r)
+}
+
+fn stamp(v: &Value, log_time: u64) -> i64 {
+    let sec = v
+        .path("header.stamp.sec")
+        .and_then(Value::as_i64)
+        .unwrap_or(0);
+    let ns = v
+        .path("header.stamp.nanosec")
+        .and_then(Value::as_i64)
+        .unwrap_or(0);
+    if sec == 0 && ns == 0 {
+        log_time as i64
+    } else {
+        sec * 1_000_000_000 + ns
+    }
+}
+
+fn numbers<'a>(v: &'a Value, name: &str) -> &'a [f64] {
+    match v.get(name) {
+        Some(Value::Numbers(x)) => x,
+        _ => &[],
+    }
+}
+
+/// Position, velocity and effort of one arm's 7 ALOHA values.
+type Mapped = ([f64; 7], [f64; 7], [f64; 7]);
+
+/// Map one JointState onto the 7 ALOHA values of an arm, by joint name.
+fn map_joints(v: &Value, leader: bool) -> std::result::Result<Mapped, String> {
+    let names: &[String] = match v.get("name") {
+        Some(Value::Strings(n)) => n,
+        _ => return Err("no name[] field: not a sensor_msgs/JointState".into()),
+    };
+    let (pos, vel, eff) = (
+        numbers(v, "position"),
+        numbers(v, "velocity"),
+        numbers(v, "effort"),
+    );
+    if pos.len() != names.len() {
+        return Err(format!("{} names but {} positions", names.len(), pos.len()));
+    }
+    let idx = |j: &str| {
+        names.iter().position(|n| n == j).ok_or_else(|| {
+            format!(
+                "joint {j:?} absent from JointState.name (it has: {})",
+                names.join(", ")
+            )
+        })
+    };
+    let get = |a: &[f64], i: usize| a.get(i).copied().unwrap_or(0.0);
+    let (mut p, mut q, mut e) = ([0.0; 7], [0.0; 7], [0.0; 7]);
+    for (k, j) in INTERBOTIX_JOINT_NAMES[..6].iter().enumerate() {
+        let i = idx(j)?;
+        p[k] = pos[i];
+        q[k] = get(vel, i);
+        e[k] = get(eff, i);
+    }
+    if leader {
+        let g = idx("gripper")?;
+        p[6] = gripper::leader_joint_normalize(pos[g]);
+        q[6] = get(vel, g);
+        e[6] = get(eff, g);
+    } else {
+        let f = idx("left_finger")?;
+        p[6] = gripper::follower_position_normalize(pos[f]);
+        q[6] = gripper::follower_velocity_normalize(get(vel, f));
+        e[6] = names
+            .iter()
+            .position(|n| n == "gripper")
+            .map(|g| get(eff, g))
+            .unwrap_or(get(eff, f));
+    }
+    Ok((p, q, e))
+}
+
+/// One pass over the messages: decode the mapped topics, keep everything else counted only.
+pub fn extract(path: &Path, buf: &[u8], opts: &McapOptions) -> Result<Extracted> {
+    let mut out = Extracted {
+        metadata: metadata(path, buf)?,
+        ..Default::default()
+    };
+    let mut schemas: HashMap<u16, std::result::Result<msg::Schema, String>> = HashMap::new();
+    let stream = mcap::MessageStream::new(buf).map_err(|e| mcap_err(path, e))?;
+    for m in stream {
+        let m = m.map_err(|e| mcap_err(path, e))?;
+        let topic = &m.channel.topic;
+        let Some(role) = role_of(topic, opts) else {
+            continue;
+        };
+        let field = |what: &str| format!("topic {topic} {what}");
+        let Some(schema) = m.channel.schema.as_ref() else {
+            return Err(Error::input(path, field("schema"), "channel has no schema"));
+        };
+        if m.channel.message_encoding != "cdr" || schema.encoding != "ros2msg" {
+            return Err(Error::input(
+                path,
+                field("encoding"),
+                format!(
+                    "message encoding {:?} with schema encoding {:?}: only cdr + ros2msg (ROS 2) is read",
+                    m.channel.message_encoding, schema.encoding
+                ),
+            ));
+        }
+        let parsed = schemas.entry(schema.id).or_insert_with(|| {
+            let text = String::from_utf8_lossy(&schema.data);
+            msg::parse(&schema.name, &text)
+        });
+        let parsed = parsed.as_ref().map_err(|e| {
+            Error::input(path, field(&format!("schema {}", schema.name)), e.clone())
+        })?;
+        let v = cdr::decode(parsed, &m.data).map_err(|e| {
+            Error::input(
+                path,
+                field(&format!("message {} ({})", m.sequence, schema.name)),
+                format!("does not match its schema: {e}"),
+            )
+        })?;
+        let t = stamp(&v, m.log_time);
+        match &role {
+            Role::Follower(_) | Role::Leader(_) => {
+                let (pos, vel, eff) = map_joints(&v, matches!(role, Role::Leader(_)))
+                    .map_err(|e| Error::input(path, field("name"), e))?;
+                out.joints
+                    .entry(role.clone())
+                    .or_insert_with(|| (topic.clone(), Vec::new()))
+                    .1
+                    .push(JointSample { t, pos, vel, eff });
+            }
+            Role::Camera(_) => {
+                let kind = if v.get("format").is_some() {
+                    ImageKind::Compressed {
+                        format: v
+                            .get("format")
+                            .and_then(Value::as_str)
+                            .unwrap_or("")
+                            .to_string(),
+                    }
+                } else {
+                    let n = |k: &str| v.get(k).and_then(Value::as_i64).unwrap_or(0) as usize;
+                    ImageKind::Raw {
+                        height: n("height"),
+                        width: n("width"),
+                        encoding: v
+                            .get("encoding")
+                            .and_then(Value::as_str)
+                            .unwrap_or("")
+                            .to_string(),
+                        step: n("step"),
+                    }
+                };
+                let data = match v.get("data") {
+                    Some(Value::Bytes(b)) => b.clone(),
+                    _ => {
+                        return Err(Error::input(
+                            path,
+                            field("data"),
+                            "no uint8[] data: not a sensor_msgs/Image or CompressedImage",
+                        ));
+                    }
+                };
+                out.images
+                    .entry(role.clone())
+                    .or_insert_with(|| (topic.clone(), Vec::new()))
+                    .1
+                    .push(ImageSample { t, kind, data });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Which follower sides a file (or the overrides) provide, in left, right order.
+fn sides(x: &Extracted, arm: ArmSelect) -> Vec<String> {
+    ["left", "right"]
+        .iter()
+        .filter(|s| x.joints.contains_key(&Role::Follower(s.to_string())))
+        .filter(|s| match arm {
+            ArmSelect::Both => true,
+            ArmSelect::Left => **s == "left",
+            ArmSelect::Right => **s == "right",
+        })
+        .map(|s| s.to_string())
+        .collect()
+}
+
+/// Decode one image message to RGB, `(height, width, pixels)`.
+pub fn decode_image(s: &ImageSample) -> std::result::Result<(usize, usize, Vec<u8>), String> {
+    match &s.kind {
+        ImageKind::Compressed { format } => {
+            let f = format.to_ascii_lowercase();
+            if f.contains("png") {
+                decode_png(&s.data)
+            } else if f.is_empty() || f.contains("jpeg") || f.contains("jpg") {
+                imaging::decode_jpeg(&s.data)
+            } else {
+                Err(format!(
+                    "compressed format {format:?} is neither jpeg nor png"
+                ))
+            }
+        }
+        ImageKind::Raw {
+            height,
+            width,
+            encoding,
+            step,
+        } => {
+            let (h, w) = (*height, *width);
+            let ch = match encoding.as_str() {
+                "rgb8" | "bgr8" => 3,
+                "rgba8" | "bgra8" => 4,
+                "mono8" | "8UC1" => 1,
+                e => {
+                    return Err(format!(
+                        "image encoding {e:?} is not rgb8, bgr8, rgba8, bgra8 or mono8"
+                    ));
+                }
+            };
+            if *step < w * ch || s.data.len() < step * h.saturating_sub(1) + w * ch {
+                return Err(format!(
+                    "{h}x{w} {encoding} needs step ≥ {} and {} bytes; message has step {step}, {} bytes",
+                    w * ch,
+                    step * h,
+                    s.data.len()
+                ));
+            }
+            let mut out = Vec::with_capacity(h * w * 3);
+            for r in 0..h {
+                let row = &s.data[r * step..r * step + w * ch];
+                match encoding.as_str() {
+                    "rgb8" => out.extend_from_slice(row),
+                    "bgr8" => row
+                        .chunks_exact(3)
+                        .for_each(|p| out.extend_from_slice(&[p[2], p[1], p[0]])),
+                    "rgba8" => row
+                        .chunks_exact(4)
+                        .for_each(|p| out.extend_from_slice(&p[..3])),
+                    "bgra8" => row
+                        .chunks_exact(4)
+                        .for_each(|p| out.extend_from_slice(&[p[2], p[1], p[0]])),
+                    _ => row
+                        .iter()
+                        .for_each(|v| out.extend_from_slice(&[*v, *v, *v])),
+                }
+            }
+            Ok((h, w, out))
+        }
+    }
+}
+
+fn decode_png(data: &[u8]) -> std::result::Result<(usize, usize, Vec<u8>), String> {
+    let mut dec = png::Decoder::new(std::io::Cursor::new(data));
+    dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = dec.read_info().map_err(|e| format!("PNG: {e}"))?;
+    let mut buf = vec![0; reader.output_buffer_size().ok_or("PNG: image too large")?];
+    let info = reader
+        .next_frame(&mut buf)
+        .map_err(|e| format!("PNG: {e}"))?;
+    let (w, h) = (info.width as usize, info.height as usize);
+    let px = &buf[..info.buffer_size()];
+    let out = match info.color_type {
+        png::ColorType::Rgb => px.to_vec(),
+        png::ColorType::Rgba => px
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect(),
+        png::ColorType::Grayscale => px.iter().flat_map(|v| [*v, *v, *v]).collect(),
+        png::ColorType::GrayscaleAlpha => px
+            .chunks_exact(2)
+            .flat_map(|p| [p[0], p[0], p[0]])
+            .collect(),
+        png::ColorType::Indexed => return Err("PNG: indexed colour after expansion".into()),
+    };
+    Ok((h, w, out))
+}
+
+fn topic_stats(role: &Role, topic: &str, t: &[i64], grid: &resample::Grid) -> TopicStats {
+    let s = resample::stamp_stats(t);
+    TopicStats {
+        topic: topic.to_string(),
+        role: role.name(),
+        messages: t.len(),
+        rate_hz: s.rate_hz,
+        max_gap_s: s.max_gap_s,
+        dropped_estimate: s.dropped_estimate,
+        start_offset_s: (t[0] - grid.start) as f64 * 1e-9,
+    }
+}
+
+/// Episode joint vectors and the camera names of an extracted file, with its dof.
+pub fn layout(x: &Extracted, arm: ArmSelect) -> (Vec<String>, Vec<String>) {
+    let cams = x
+        .images
+        .keys()
+        .filter_map(|r| match r {
+            Role::Camera(c) => Some(c.clone()),
+            _ => None,
+        })
+        .collect();
+    (sides(x, arm), cams)
+}
+
+/// Read an MCAP recording as an episode on the uniform `opts.fps` grid.
+pub fn read(
+    path: &Path,
+    ropts: &super::aloha_hdf5::ReadOptions,
+    opts: &McapOptions,
+    source: String,
+    sha256: String,
+    annotation: Annotation,
+) -> Result<Episode> {
+    let buf = load(path)?;
+    let x = extract(path, &buf, opts)?;
+    drop(buf);
+    let (arms, all_cams) = layout(&x, ropts.arm);
+    if arms.is_empty() {
+        return Err(Error::input(
+            path,
+            "topic /follower_<left|right>/joint_states",
+            "missing required topic: no follower joint states (map one with --topic follower_left=TOPIC)",
+        ));
+    }
+    let mut required: Vec<(Role, &str, Vec<i64>)> = Vec::new();
+    for side in &arms {
+        for role in [Role::Follower(side.clone()), Role::Leader(side.clone())] {
+            let Some((topic, samples)) = x.joints.get(&role) else {
+                return Err(Error::input(
+                    path,
+                    format!("topic for {}", role.name()),
+                    format!(
+                        "missing required topic (default /{}/joint_states; map with --topic {}=TOPIC)",
+                        role.name(),
+                        role.name()
+                    ),
+                ));
+            };
+            required.push((role.clone(), topic, samples.iter().map(|s| s.t).collect()));
+        }
+    }
+    let cams: Vec<String> = match &ropts.cameras {
+        None => all_cams,
+        Some(wanted) => {
+            for c in wanted {
+                if !all_cams.contains(c) {
+                    return Err(Error::input(
+                        path,
+                        format!("camera {c}"),
+                        format!(
+                            "missing required topic (cameras found: {}; map with --topic camera.{c}=TOPIC)",
+                            if all_cams.is_empty() {
+                                "none".into()
+                            } else {
+                                all_cams.join(", ")
+                            }
+                        ),
+                    ));
+                }
+            }
+            wanted.clone()
+        }
+    };
+    for c in &cams {
+        let role = Role::Camera(c.clone());
+        let (topic, samples) = &x.images[&role];
+        required.push((role, topic, samples.iter().map(|s| s.t).collect()));
+    }
+    for (role, topic, t) in &required {
+        resample::check_stamps(t).map_err(|e| {
+            Error::input(
+                path,
+                format!("topic {topic} ({}) header.stamp", role.name()),
+                e,
+            )
+        })?;
+    }
+    let spans: Vec<(&str, i64, i64)> = required
+        .iter()
+        .map(|(_, topic, t)| (*topic, t[0], *t.last().expect("checked non-empty")))
+        .collect();
+    let grid =
+        resample::Grid::spanning(&spans, opts.fps).map_err(|e| Error::input(path, "topics", e))?;
+    for (role, topic, t) in &required {
+        resample::check_gaps(t, &grid, opts.max_gap)
+            .map_err(|e| Error::input(path, format!("topic {topic} ({})", role.name()), e))?;
+    }
+    let n = grid.frames;
+    let j = 7 * arms.len();
+    let (mut qpos, mut qvel, mut effort, mut action) = (
+        vec![0f32; n * j],
+        vec![0f32; n * j],
+        vec![0f32; n * j],
+        vec![0f32; n * j],
+    );
+    for (a, side) in arms.iter().enumerate() {
+        let f = &x.joints[&Role::Follower(side.clone())].1;
+        let l = &x.joints[&Role::Leader(side.clone())].1;
+        let ft: Vec<i64> = f.iter().map(|s| s.t).collect();
+        let lt: Vec<i64> = l.iter().map(|s| s.t).collect();
+        for (k, (i0, i1, w)) in resample::linear_weights(&ft, &grid).into_iter().enumerate() {
+            for c in 0..7 {
+                let lerp = |a: f64, b: f64| (a + (b - a) * w) as f32;
+                qpos[k * j + a * 7 + c] = lerp(f[i0].pos[c], f[i1].pos[c]);
+                qvel[k * j + a * 7 + c] = lerp(f[i0].vel[c], f[i1].vel[c]);
+                effort[k * j + a * 7 + c] = lerp(f[i0].eff[c], f[i1].eff[c]);
+            }
+        }
+        for (k, (i0, i1, w)) in resample::linear_weights(&lt, &grid).into_iter().enumerate() {
+            for c in 0..7 {
+                action[k * j + a * 7 + c] =
+                    (l[i0].pos[c] + (l[i1].pos[c] - l[i0].pos[c]) * w) as f32;
+            }
+        }
+    }
+    let mut cameras = Vec::new();
+    for c in &cams {
+        let (topic, samples) = &x.images[&Role::Camera(c.clone())];
+        let t: Vec<i64> = samples.iter().map(|s| s.t).collect();
+        let pick = resample::previous_indices(&t, &grid);
+        let field = format!("topic {topic} (camera.{c})");
+        let (h0, w0, _) =
+            decode_image(&samples[pick[0]]).map_err(|e| Error::input(path, &field, e))?;
+        let dst = ropts.image_size.unwrap_or((h0, w0));
+        // decode each used message once, in parallel, in order
+        let mut used: Vec<usize> = pick.clone();
+        used.dedup();
+        let decoded: Vec<Result<Vec<u8>>> = used
+            .par_iter()
+            .map_init(
+                || Resizer::new((h0, w0), dst),
+                |rs, &i| {
+                    let (h, w, px) = decode_image(&samples[i])
+                        .map_err(|e| Error::input(path, &field, format!("message {i}: {e}")))?;
+                    if (h, w) != (h0, w0) {
+                        return Err(Error::input(
+                            path,
+                            &field,
+                            format!("message {i} is {h}x{w}, the first used one {h0}x{w0}"),
+                        ));
+                    }
+                    let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
+                    rs.resize_into(&px, &mut o);
+                    Ok(o)
+                },
+            )
+            .collect();
+        let decoded: Vec<Vec<u8>> = decoded.into_iter().collect::<Result<_>>()?;
+        let mut frames = Vec::with_capacity(n * dst.0 * dst.1 * 3);
+        let mut u = 0;
+        for (k, i) in pick.iter().enumerate() {
+            if k > 0 && *i != pick[k - 1] {
+                u += 1;
+            }
+            frames.extend_from_slice(&decoded[u]);
+        }
+        cameras.push(Camera {
+            name: c.clone(),
+            height: dst.0,
+            width: dst.1,
+            frames,
+        });
+    }
+    let topics = required
+        .iter()
+        .map(|(role, topic, t)| topic_stats(role, topic, t, &grid))
+        .collect();
+    let info = RecordingInfo {
+        format: "mcap".into(),
+        grid_start_ns: grid.start,
+        grid_fps: opts.fps,
+        frames: n,
+        max_gap_s: opts.max_gap,
+        topics,
+    };
+    Ok(Episode {
+        source,
+        source_sha256: sha256,
+        annotation,
+        qpos: Matrix::new(n, j, qpos),
+        qvel: Some(Matrix::new(n, j, qvel)),
+        effort: Some(Matrix::new(n, j, effort)),
+        action: Matrix::new(n, j, action),
+        cameras,
+        recording: Some(info),
+    })
+}
+
+/// Topics, schemas, counts, rates, duration and metadata of an MCAP file.
+pub fn info(path: &Path) -> Result<McapInfo> {
+    let buf = load(path)?;
+    let md = metadata(path, &buf)?;
+    let (mut profile, mut library) = (String::new(), String::new());
+    if let Ok(mut r) = mcap::read::LinearReader::new(&buf)
+        && let Some(Ok(mcap::records::Record::Header(h))) = r.next()
+    {
+        profile = h.profile;
+        library = h.library;
+    }
+    let mut per: BTreeMap<String, (String, String, u64, u64, u64)> = BTreeMap::new();
+    let (mut first, mut last, mut total) = (u64::MAX, 0u64, 0u64);
+    for m in mcap::MessageStream::new(&buf).map_err(|e| mcap_err(path, e))? {
+        let m = m.map_err(|e| mcap_err(path, e))?;
+        let e = per.entry(m.channel.topic.clone()).or_insert_with(|| {
+            let s = m.channel.schema.as_ref();
+            (
+                s.map(|s| s.name.clone()).unwrap_or_default(),
+                m.channel.message_encoding.clone(),
+                0,
+                u64::MAX,
+                0,
+            )
+        });
+        e.2 += 1;
+        e.3 = e.3.min(m.log_time);
+        e.4 = e.4.max(m.log_time);
+        first = first.min(m.log_time);
+        last = last.max(m.log_time);
+        total += 1;
+    }
+    let opts = McapOptions {
+        fps: 50.0,
+        max_gap: 0.0,
+        topics: BTreeMap::new(),
+    };
+    let topics: Vec<TopicSummary> = per
+        .into_iter()
+        .map(|(topic, (schema, encoding, n, a, b))| TopicSummary {
+            rate_hz: if n > 1 && b > a {
+                (n - 1) as f64 / ((b - a) as f64 * 1e-9)
+            } else {
+                0.0
+            },
+            role: role_of(&topic, &opts).map(|r| r.name()),
+            topic,
+            schema,
+            encoding,
+            messages: n,
+        })
+        .collect();
+    let followers = topics
+        .iter()
+        .filter(|t| {
+            t.role
+                .as_deref()
+                .is_some_and(|r| r.starts_with("follower_"))
+        })
+        .count();
+    Ok(McapInfo {
+        profile,
+        library,
+        messages: total,
+        duration_s: if total > 0 {
+            (last - first) as f64 * 1e-9
+        } else {
+            0.0
+        },
+        topics,
+        metadata: md,
+        dof: 7 * followers,
+    })
+}
