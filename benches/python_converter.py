@@ -34,23 +34,19 @@ def load_episode(path, size):
     return out, images
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("recordings", type=Path)
-    ap.add_argument("out", type=Path)
-    ap.add_argument("--image-size", default="128x128")
-    args = ap.parse_args()
-    size = tuple(int(x) for x in args.image_size.split("x"))
-    files = sorted(args.recordings.rglob("episode_*.hdf5"))
-    args.out.mkdir(parents=True, exist_ok=True)
+def write_dataset(episodes, out):
+    """Write (low-dim arrays, resized images) episodes as Robomimic HDF5 + a LeRobot-style
+    Parquet file with PNG frames and per-episode stats; returns the episode count."""
+    out.mkdir(parents=True, exist_ok=True)
     writer = None
     index = 0
     stats = []
-    with h5py.File(args.out / "robomimic.hdf5", "w") as rm:
+    count = 0
+    with h5py.File(out / "robomimic.hdf5", "w") as rm:
         data = rm.create_group("data")
         total = 0
-        for i, path in enumerate(files):
-            low, images = load_episode(path, size)
+        for i, (low, images) in enumerate(episodes):
+            count += 1
             n = len(low["action"])
             g = data.create_group(f"demo_{i}")
             g.attrs["num_samples"] = n
@@ -82,8 +78,8 @@ def main():
             index += n
             table = pa.table(cols)
             if writer is None:
-                (args.out / "data").mkdir(exist_ok=True)
-                writer = pq.ParquetWriter(args.out / "data" / "file-000.parquet", table.schema, compression="snappy")
+                (out / "data").mkdir(exist_ok=True)
+                writer = pq.ParquetWriter(out / "data" / "file-000.parquet", table.schema, compression="snappy")
             writer.write_table(table)
             q = low["observations/qpos"]
             stats.append({"mean": q.mean(0), "std": q.std(0), "min": q.min(0), "max": q.max(0),
@@ -92,7 +88,19 @@ def main():
         data.attrs["env_args"] = json.dumps({"env_name": "aloha", "type": 2, "env_kwargs": {}})
     if writer is not None:
         writer.close()
-    print(f"converted {len(files)} episodes")
+    return count
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("recordings", type=Path)
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--image-size", default="128x128")
+    args = ap.parse_args()
+    size = tuple(int(x) for x in args.image_size.split("x"))
+    files = sorted(args.recordings.rglob("episode_*.hdf5"))
+    n = write_dataset((load_episode(p, size) for p in files), args.out)
+    print(f"converted {n} episodes")
 
 
 if __name__ == "__main__":

@@ -184,12 +184,28 @@ fn read_one(
     ropts: &ReadOptions,
     mopts: &sources::mcap::McapOptions,
 ) -> Result<Episode> {
-    let sha = fsutil::sha256_file(&p.file.path)?;
     let mut a = p.annotation.clone();
     a.split = Some(p.split);
     let ep = if sources::is_mcap(&p.file.path) {
-        sources::mcap::read(&p.file.path, ropts, mopts, p.source.clone(), sha, a)?
+        // hashing overlaps the (parallel) decoding of the file
+        let (sha, ep) = rayon::join(
+            || fsutil::sha256_file(&p.file.path),
+            || {
+                sources::mcap::read(
+                    &p.file.path,
+                    ropts,
+                    mopts,
+                    p.source.clone(),
+                    String::new(),
+                    a,
+                )
+            },
+        );
+        let mut ep = ep?;
+        ep.source_sha256 = sha?;
+        ep
     } else {
+        let sha = fsutil::sha256_file(&p.file.path)?;
         aloha_hdf5::read(&p.file.path, ropts, p.source.clone(), sha, a)?
     };
     if let Some((_, end)) = ep.annotation.segment

@@ -296,3 +296,17 @@ def test_bad_mcap_files_fail_cleanly(tmp_path, bin_path):
     # the gap passes with a larger limit
     ann = annotations(tmp_path / "g.csv", [("gap.mcap", "pick", "A")])
     momo("ingest", tmp_path / "gap.mcap", "--annotations", ann, "--out", tmp_path / "gap_ok", "--max-gap", "1.0")
+
+
+def test_mcap_ingest_is_byte_identical_for_any_jobs(tmp_path, bin_path):
+    momo("synth", "--out", tmp_path / "rec", "--format", "mcap", "--tasks", "pour", "--episodes", "2",
+         "--image-size", "24x32", "--duration", "3")
+    outs = []
+    for j in ("1", "2"):
+        out = tmp_path / f"ds{j}"
+        momo("ingest", tmp_path / "rec", "--out", out, "--jobs", j)
+        outs.append(out)
+    files = sorted(p.relative_to(outs[0]) for p in outs[0].rglob("*") if p.is_file())
+    assert len(files) >= 5
+    for f in files:
+        assert (outs[0] / f).read_bytes() == (outs[1] / f).read_bytes(), f

@@ -22,14 +22,24 @@ pub enum Value {
     Strings(Vec<String>),
     Structs(Vec<Value>),
     /// A message: its fields in definition order.
-    Struct(Vec<(String, Value)>),
+    Struct(Vec<(std::sync::Arc<str>, Value)>),
 }
 
 impl Value {
     /// The field `name` of a struct.
     pub fn get(&self, name: &str) -> Option<&Value> {
         match self {
-            Value::Struct(fields) => fields.iter().find(|(n, _)| n == name).map(|(_, v)| v),
+            Value::Struct(fields) => fields.iter().find(|(n, _)| &**n == name).map(|(_, v)| v),
+            _ => None,
+        }
+    }
+    /// Move the field `name` out of a struct (leaving `Bool(false)`), to keep big arrays uncopied.
+    pub fn take(&mut self, name: &str) -> Option<Value> {
+        match self {
+            Value::Struct(fields) => fields
+                .iter_mut()
+                .find(|(n, _)| &**n == name)
+                .map(|(_, v)| std::mem::replace(v, Value::Bool(false))),
             _ => None,
         }
     }

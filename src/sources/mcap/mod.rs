@@ -10,6 +10,7 @@ pub mod resample;
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
+use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 use serde::Serialize;
@@ -357,94 +358,148 @@ pub fn extract(path: &Path, buf: &[u8], opts: &McapOptions) -> Result<Extracted>
         metadata: metadata(path, buf)?,
         ..Default::default()
     };
-    let mut schemas: HashMap<u16, std::result::Result<msg::Schema, String>> = HashMap::new();
-    let stream = mcap::MessageStream::new(buf).map_err(|e| mcap_err(path, e))?;
-    for m in stream {
-        let m = m.map_err(|e| mcap_err(path, e))?;
-        let topic = &m.channel.topic;
-        let Some(role) = role_of(topic, opts) else {
-            continue;
-        };
-        let field = |what: &str| format!("topic {topic} {what}");
-        let Some(schema) = m.channel.schema.as_ref() else {
-            return Err(Error::input(path, field("schema"), "channel has no schema"));
-        };
-        if m.channel.message_encoding != "cdr" || schema.encoding != "ros2msg" {
-            return Err(Error::input(
-                path,
-                field("encoding"),
-                format!(
-                    "message encoding {:?} with schema encoding {:?}: only cdr + ros2msg (ROS 2) is read",
-                    m.channel.message_encoding, schema.encoding
-                ),
-            ));
-        }
-        let parsed = schemas.entry(schema.id).or_insert_with(|| {
-            let text = String::from_utf8_lossy(&schema.data);
-            msg::parse(&schema.name, &text)
-        });
-        let parsed = parsed.as_ref().map_err(|e| {
-            Error::input(path, field(&format!("schema {}", schema.name)), e.clone())
-        })?;
-        let v = cdr::decode(parsed, &m.data).map_err(|e| {
-            Error::input(
-                path,
-                field(&format!("message {} ({})", m.sequence, schema.name)),
-                format!("does not match its schema: {e}"),
-            )
-        })?;
-        let t = stamp(&v, m.log_time);
-        match &role {
-            Role::Follower(_) | Role::Leader(_) => {
-                let (pos, vel, eff) = map_joints(&v, matches!(role, Role::Leader(_)))
-                    .map_err(|e| Error::input(path, field("name"), e))?;
-                out.joints
-                    .entry(role.clone())
-                    .or_insert_with(|| (topic.clone(), Vec::new()))
-                    .1
-                    .push(JointSample { t, pos, vel, eff });
+    let schemas: Mutex<HashMap<u16, Arc<std::result::Result<msg::Schema, String>>>> =
+        Mutex::new(HashMap::new());
+    let mut push = |d: Decoded| match d {
+        Decoded::Joint(role, topic, s) => out
+            .joints
+            .entry(role)
+            .or_insert_with(|| (topic, Vec::new()))
+            .1
+            .push(s),
+        Decoded::Image(role, topic, s) => out
+            .images
+            .entry(role)
+            .or_insert_with(|| (topic, Vec::new()))
+            .1
+            .push(s),
+    };
+    // With a summary, chunks decompress and decode in parallel (results kept in file order);
+    // without one (a file cut short), one sequential pass that reports where it breaks.
+    let summary = mcap::Summary::read(buf).ok().flatten();
+    match summary.filter(|s| !s.chunk_indexes.is_empty()) {
+        Some(summary) => {
+            let mut chunks = summary.chunk_indexes.clone();
+            chunks.sort_by_key(|c| c.chunk_start_offset);
+            let decoded: Vec<Result<Vec<Decoded>>> = chunks
+                .par_iter()
+                .map(|c| {
+                    let mut v = Vec::new();
+                    let stream = summary
+                        .stream_chunk(buf, c)
+                        .map_err(|e| mcap_err(path, e))?;
+                    for m in stream {
+                        let m = m.map_err(|e| mcap_err(path, e))?;
+                        if let Some(d) = decode_message(path, &m, opts, &schemas)? {
+                            v.push(d);
+                        }
+                    }
+                    Ok(v)
+                })
+                .collect();
+            for chunk in decoded {
+                chunk?.into_iter().for_each(&mut push);
             }
-            Role::Camera(_) => {
-                let kind = if v.get("format").is_some() {
-                    ImageKind::Compressed {
-                        format: v
-                            .get("format")
-                            .and_then(Value::as_str)
-                            .unwrap_or("")
-                            .to_string(),
-                    }
-                } else {
-                    let n = |k: &str| v.get(k).and_then(Value::as_i64).unwrap_or(0) as usize;
-                    ImageKind::Raw {
-                        height: n("height"),
-                        width: n("width"),
-                        encoding: v
-                            .get("encoding")
-                            .and_then(Value::as_str)
-                            .unwrap_or("")
-                            .to_string(),
-                        step: n("step"),
-                    }
-                };
-                let data = match v.get("data") {
-                    Some(Value::Bytes(b)) => b.clone(),
-                    _ => {
-                        return Err(Error::input(
-                            path,
-                            field("data"),
-                            "no uint8[] data: not a sensor_msgs/Image or CompressedImage",
-                        ));
-                    }
-                };
-                out.images
-                    .entry(role.clone())
-                    .or_insert_with(|| (topic.clone(), Vec::new()))
-                    .1
-                    .push(ImageSample { t, kind, data });
+        }
+        None => {
+            for m in mcap::MessageStream::new(buf).map_err(|e| mcap_err(path, e))? {
+                let m = m.map_err(|e| mcap_err(path, e))?;
+                if let Some(d) = decode_message(path, &m, opts, &schemas)? {
+                    push(d);
+                }
             }
         }
     }
     Ok(out)
+}
+
+/// One decoded sample of a mapped topic.
+enum Decoded {
+    Joint(Role, String, JointSample),
+    Image(Role, String, ImageSample),
+}
+
+/// Decode one message of a mapped topic (`None` for topics without a role).
+fn decode_message(
+    path: &Path,
+    m: &mcap::Message,
+    opts: &McapOptions,
+    schemas: &Mutex<HashMap<u16, Arc<std::result::Result<msg::Schema, String>>>>,
+) -> Result<Option<Decoded>> {
+    let topic = &m.channel.topic;
+    let Some(role) = role_of(topic, opts) else {
+        return Ok(None);
+    };
+    let field = |what: &str| format!("topic {topic} {what}");
+    let Some(schema) = m.channel.schema.as_ref() else {
+        return Err(Error::input(path, field("schema"), "channel has no schema"));
+    };
+    if m.channel.message_encoding != "cdr" || schema.encoding != "ros2msg" {
+        return Err(Error::input(
+            path,
+            field("encoding"),
+            format!(
+                "message encoding {:?} with schema encoding {:?}: only cdr + ros2msg (ROS 2) is read",
+                m.channel.message_encoding, schema.encoding
+            ),
+        ));
+    }
+    let parsed = schemas
+        .lock()
+        .expect("schema cache")
+        .entry(schema.id)
+        .or_insert_with(|| {
+            let text = String::from_utf8_lossy(&schema.data);
+            Arc::new(msg::parse(&schema.name, &text))
+        })
+        .clone();
+    let parsed = parsed
+        .as_ref()
+        .as_ref()
+        .map_err(|e| Error::input(path, field(&format!("schema {}", schema.name)), e.clone()))?;
+    let mut v = cdr::decode(parsed, &m.data).map_err(|e| {
+        Error::input(
+            path,
+            field(&format!("message {} ({})", m.sequence, schema.name)),
+            format!("does not match its schema: {e}"),
+        )
+    })?;
+    let t = stamp(&v, m.log_time);
+    Ok(Some(match &role {
+        Role::Follower(_) | Role::Leader(_) => {
+            let (pos, vel, eff) = map_joints(&v, matches!(role, Role::Leader(_)))
+                .map_err(|e| Error::input(path, field("name"), e))?;
+            Decoded::Joint(role, topic.clone(), JointSample { t, pos, vel, eff })
+        }
+        Role::Camera(_) => {
+            let text =
+                |v: &Value, k: &str| v.get(k).and_then(Value::as_str).unwrap_or("").to_string();
+            let kind = if v.get("format").is_some() {
+                ImageKind::Compressed {
+                    format: text(&v, "format"),
+                }
+            } else {
+                let n = |k: &str| v.get(k).and_then(Value::as_i64).unwrap_or(0) as usize;
+                ImageKind::Raw {
+                    height: n("height"),
+                    width: n("width"),
+                    encoding: text(&v, "encoding"),
+                    step: n("step"),
+                }
+            };
+            let data = match v.take("data") {
+                Some(Value::Bytes(b)) => b,
+                _ => {
+                    return Err(Error::input(
+                        path,
+                        field("data"),
+                        "no uint8[] data: not a sensor_msgs/Image or CompressedImage",
+                    ));
+                }
+            };
+            Decoded::Image(role, topic.clone(), ImageSample { t, kind, data })
+        }
+    }))
 }
 
 /// Which follower sides a file (or the overrides) provide, in left, right order.

@@ -80,7 +80,8 @@ pub enum Array {
 /// One field of a message.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Field {
-    pub name: String,
+    /// Shared, so decoded messages carry their field names without allocating.
+    pub name: std::sync::Arc<str>,
     pub ty: FieldType,
     pub array: Array,
 }
@@ -103,7 +104,7 @@ pub fn normalize(name: &str) -> String {
 
 fn builtin(name: &str) -> Option<Vec<Field>> {
     let f = |n: &str, p| Field {
-        name: n.into(),
+        name: std::sync::Arc::from(n),
         ty: FieldType::Prim(p),
         array: Array::Scalar,
     };
@@ -210,7 +211,7 @@ fn parse_line(raw: &str, pkg: &str) -> Result<Option<Field>, String> {
     if rest.contains('=') || it.clone().next().is_some_and(|t| t.starts_with('=')) {
         return Ok(None);
     }
-    let name = rest.to_string();
+    let name = rest;
     if !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
         return Err(format!("{name:?} is not a field name"));
     }
@@ -253,7 +254,7 @@ fn parse_line(raw: &str, pkg: &str) -> Result<Option<Field>, String> {
         },
     };
     Ok(Some(Field {
-        name,
+        name: std::sync::Arc::from(name),
         ty: ftype,
         array,
     }))
