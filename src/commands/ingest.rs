@@ -300,6 +300,8 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
         fps: opts.fps,
         max_gap: opts.max_gap,
         topics: opts.topics.clone(),
+        cameras: opts.cameras.clone(),
+        resize_to: opts.image_size,
     };
     let want_rm = opts.formats.contains(&Format::Robomimic);
     let want_lr = opts.formats.contains(&Format::Lerobot);

@@ -167,6 +167,20 @@ def test_python_written_mcap_ingests_like_the_aloha_hdf5_episode(tmp_path, bin_p
             assert np.abs(x - y).mean() < 6, c
         else:
             assert np.array_equal(x, y), c
+    # resized on the way in (MCAP frames are resized as their chunk is decoded): the same bytes
+    momo("ingest", h5, "--annotations", tmp_path / "a1.csv", "--out", tmp_path / "r_h5",
+         "--formats", "robomimic", "--image-size", "24x32")
+    momo("ingest", mc, "--annotations", tmp_path / "a2.csv", "--out", tmp_path / "r_mc",
+         "--formats", "robomimic", "--image-size", "24x32", "--jobs", "1")
+    _, ra = rm_arrays(tmp_path / "r_h5")
+    _, rb = rm_arrays(tmp_path / "r_mc")
+    for c, kind in CAMS.items():
+        x, y = ra[f"{c}_image"].astype(int), rb[f"{c}_image"].astype(int)
+        assert x.shape == y.shape == (90, 24, 32, 3)
+        if kind == "jpeg":
+            assert np.abs(x - y).mean() < 6, c
+        else:
+            assert np.array_equal(x, y), c
     m = json.loads((tmp_path / "ds_mc" / "momo.json").read_text())
     rec = m["episodes"][0]["recording"]
     assert rec["format"] == "mcap" and rec["frames"] == 90
@@ -293,6 +307,10 @@ def test_bad_mcap_files_fail_cleanly(tmp_path, bin_path):
             assert n in p.stderr, (name, n, p.stderr)
         assert "panicked" not in p.stderr
         assert not out.exists() and not list(tmp_path.glob(f".out_{name}*")), name
+    # inspect reports the gap and the messages it lost
+    info = json.loads(momo("inspect", tmp_path / "gap.mcap", "--json").stdout)["recording"]
+    fl = next(t for t in info["topics"] if t["topic"] == "/follower_left/joint_states")
+    assert fl["max_gap_s"] > 0.4 and fl["dropped_estimate"] >= 15, fl
     # the gap passes with a larger limit
     ann = annotations(tmp_path / "g.csv", [("gap.mcap", "pick", "A")])
     momo("ingest", tmp_path / "gap.mcap", "--annotations", ann, "--out", tmp_path / "gap_ok", "--max-gap", "1.0")

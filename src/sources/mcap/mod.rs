@@ -130,6 +130,11 @@ pub struct McapOptions {
     pub max_gap: f64,
     /// Role → topic overrides (`--topic follower_left=/my/joint_states`).
     pub topics: BTreeMap<String, String>,
+    /// Cameras to keep (`None`: all); other camera topics are not decoded.
+    pub cameras: Option<Vec<String>>,
+    /// Output image size: images are decoded and resized as their chunk is decoded (in
+    /// parallel), so the episode never holds its full-size frames.
+    pub resize_to: Option<(usize, usize)>,
 }
 
 /// One joint sample of an arm: time (ns) and the 7 mapped values of position, velocity, effort.
@@ -146,7 +151,10 @@ pub struct JointSample {
 pub struct ImageSample {
     pub t: i64,
     pub kind: ImageKind,
+    /// The message's image bytes (emptied once `resized` is filled).
     pub data: Vec<u8>,
+    /// `(source height, source width, pixels at McapOptions::resize_to)`, when resizing early.
+    pub resized: Option<(usize, usize, Vec<u8>)>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -178,6 +186,10 @@ pub struct TopicSummary {
     pub encoding: String,
     pub messages: u64,
     pub rate_hz: f64,
+    /// Largest interval between consecutive messages (s, log time).
+    pub max_gap_s: f64,
+    /// Messages missing by the topic's median period (log time).
+    pub dropped_estimate: usize,
     pub role: Option<String>,
 }
 
@@ -430,6 +442,11 @@ fn decode_message(
     let Some(role) = role_of(topic, opts) else {
         return Ok(None);
     };
+    if let (Role::Camera(c), Some(keep)) = (&role, &opts.cameras)
+        && !keep.contains(c)
+    {
+        return Ok(None);
+    }
     let field = |what: &str| format!("topic {topic} {what}");
     let Some(schema) = m.channel.schema.as_ref() else {
         return Err(Error::input(path, field("schema"), "channel has no schema"));
@@ -497,7 +514,22 @@ fn decode_message(
                     ));
                 }
             };
-            Decoded::Image(role, topic.clone(), ImageSample { t, kind, data })
+            let mut sample = ImageSample {
+                t,
+                kind,
+                data,
+                resized: None,
+            };
+            if let Some(dst) = opts.resize_to {
+                let (h, w, px) = decode_image(&sample).map_err(|e| {
+                    Error::input(path, field(&format!("message {}", m.sequence)), e)
+                })?;
+                let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
+                Resizer::new((h, w), dst).resize_into(&px, &mut o);
+                sample.resized = Some((h, w, o));
+                sample.data = Vec::new();
+            }
+            Decoded::Image(role, topic.clone(), sample)
         }
     }))
 }
@@ -749,6 +781,28 @@ pub fn read(
         let t: Vec<i64> = samples.iter().map(|s| s.t).collect();
         let pick = resample::previous_indices(&t, &grid);
         let field = format!("topic {topic} (camera.{c})");
+        if let Some((h0, w0, first)) = &samples[pick[0]].resized {
+            let mut frames = Vec::with_capacity(n * first.len());
+            for &i in &pick {
+                let (h, w, px) = samples[i].resized.as_ref().expect("all resized");
+                if (*h, *w) != (*h0, *w0) {
+                    return Err(Error::input(
+                        path,
+                        &field,
+                        format!("message {i} is {h}x{w}, the first used one {h0}x{w0}"),
+                    ));
+                }
+                frames.extend_from_slice(px);
+            }
+            let (dh, dw) = opts.resize_to.expect("resized");
+            cameras.push(Camera {
+                name: c.clone(),
+                height: dh,
+                width: dw,
+                frames,
+            });
+            continue;
+        }
         let (h0, w0, _) =
             decode_image(&samples[pick[0]]).map_err(|e| Error::input(path, &field, e))?;
         let dst = ropts.image_size.unwrap_or((h0, w0));
@@ -827,7 +881,8 @@ pub fn info(path: &Path) -> Result<McapInfo> {
         profile = h.profile;
         library = h.library;
     }
-    let mut per: BTreeMap<String, (String, String, u64, u64, u64)> = BTreeMap::new();
+    // per topic: schema name, message encoding, log times
+    let mut per: BTreeMap<String, (String, String, Vec<i64>)> = BTreeMap::new();
     let (mut first, mut last, mut total) = (u64::MAX, 0u64, 0u64);
     for m in mcap::MessageStream::new(&buf).map_err(|e| mcap_err(path, e))? {
         let m = m.map_err(|e| mcap_err(path, e))?;
@@ -836,14 +891,10 @@ pub fn info(path: &Path) -> Result<McapInfo> {
             (
                 s.map(|s| s.name.clone()).unwrap_or_default(),
                 m.channel.message_encoding.clone(),
-                0,
-                u64::MAX,
-                0,
+                Vec::new(),
             )
         });
-        e.2 += 1;
-        e.3 = e.3.min(m.log_time);
-        e.4 = e.4.max(m.log_time);
+        e.2.push(m.log_time as i64);
         first = first.min(m.log_time);
         last = last.max(m.log_time);
         total += 1;
@@ -852,20 +903,24 @@ pub fn info(path: &Path) -> Result<McapInfo> {
         fps: 50.0,
         max_gap: 0.0,
         topics: BTreeMap::new(),
+        cameras: None,
+        resize_to: None,
     };
     let topics: Vec<TopicSummary> = per
         .into_iter()
-        .map(|(topic, (schema, encoding, n, a, b))| TopicSummary {
-            rate_hz: if n > 1 && b > a {
-                (n - 1) as f64 / ((b - a) as f64 * 1e-9)
-            } else {
-                0.0
-            },
-            role: role_of(&topic, &opts).map(|r| r.name()),
-            topic,
-            schema,
-            encoding,
-            messages: n,
+        .map(|(topic, (schema, encoding, mut t))| {
+            t.sort_unstable();
+            let st = resample::stamp_stats(&t);
+            TopicSummary {
+                rate_hz: st.rate_hz,
+                max_gap_s: st.max_gap_s,
+                dropped_estimate: st.dropped_estimate,
+                role: role_of(&topic, &opts).map(|r| r.name()),
+                topic,
+                schema,
+                encoding,
+                messages: t.len() as u64,
+            }
         })
         .collect();
     let followers = topics

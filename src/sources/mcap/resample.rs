@@ -143,7 +143,11 @@ pub fn stamp_stats(t: &[i64]) -> StampStats {
         .map(|dt| ((dt / median).round() as usize).saturating_sub(1))
         .sum();
     StampStats {
-        rate_hz: (t.len() - 1) as f64 / span,
+        rate_hz: if span > 0.0 {
+            (t.len() - 1) as f64 / span
+        } else {
+            0.0
+        },
         max_gap_s: max_gap as f64 * 1e-9,
         dropped_estimate: dropped,
     }
