@@ -1,7 +1,8 @@
 //! momo-data: robot teleoperation recordings → training-ready datasets for
 //! motion-mode-conditioned imitation learning.
 //!
-//! The data flows forward: a *source* (`sources::aloha_hdf5`) reads one recording into the
+//! The data flows forward: a *source* (`sources::aloha_hdf5`, `sources::mcap` for ROS 2 MCAP
+//! bags, resampled onto the frame grid) reads one recording into the
 //! canonical [`episode::Episode`]; *sinks* (`sinks::robomimic`, `sinks::lerobot`) write episodes
 //! one at a time; `commands::*` wire them together for each subcommand.
 //!
