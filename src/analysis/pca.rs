@@ -287,13 +287,19 @@ fn exact_covariance<T: Sample>(
         c += p;
     }
     let (v, vals) = top_eigen(c.as_ref(), k)?;
-    let mut comps = vec![0.0; k * d];
-    for i in 0..k {
+    Ok((columns_as_rows(v.as_ref()), vals))
+}
+
+/// The columns of a `d × k` matrix as a row-major `k × d` vector (components as rows).
+fn columns_as_rows(m: MatRef<'_, f64>) -> Vec<f64> {
+    let (d, k) = (m.nrows(), m.ncols());
+    let mut out = vec![0.0; k * d];
+    for c in 0..k {
         for j in 0..d {
-            comps[i * d + j] = v[(j, i)];
+            out[c * d + j] = m[(j, c)];
         }
     }
-    Ok((comps, vals))
+    out
 }
 
 /// Exact, n < d: eigenvectors u of the Gram matrix XcXcᵀ, components Xcᵀu / √λ.
@@ -343,16 +349,15 @@ fn exact_gram<T: Sample>(
         1.0,
         Par::Seq,
     );
-    let mut comps = vec![0.0; k * d];
     for i in 0..k {
         let norm: f64 = (0..d).map(|j| v[(j, i)] * v[(j, i)]).sum::<f64>().sqrt();
-        if norm > 0.0 {
-            for j in 0..d {
-                comps[i * d + j] = v[(j, i)] / norm;
-            }
+        // a zero column (rank below k) stays zero: its projections are 0
+        let scale = if norm > 0.0 { 1.0 / norm } else { 0.0 };
+        for j in 0..d {
+            v[(j, i)] *= scale;
         }
     }
-    Ok((comps, vals))
+    Ok((columns_as_rows(v.as_ref()), vals))
 }
 
 /// Z = XcᵀXc V in one pass over X (each centred block is used for both products).
@@ -450,13 +455,7 @@ fn randomized<T: Sample>(
                 .fold(0.0, f64::max)
         });
         if moved.is_some_and(|m| m < opt.tol) || iterations >= opt.max_iter {
-            let mut comps = vec![0.0; k * d];
-            for c in 0..k {
-                for i in 0..d {
-                    comps[c * d + i] = ritz[(i, c)];
-                }
-            }
-            return Ok((comps, vals, iterations));
+            return Ok((columns_as_rows(ritz.as_ref()), vals, iterations));
         }
         prev = Some(ritz);
         v = z.qr().compute_thin_Q();

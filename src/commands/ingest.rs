@@ -187,23 +187,7 @@ fn read_one(
     let mut a = p.annotation.clone();
     a.split = Some(p.split);
     let ep = if sources::is_mcap(&p.file.path) {
-        // hashing overlaps the (parallel) decoding of the file
-        let (sha, ep) = rayon::join(
-            || fsutil::sha256_file(&p.file.path),
-            || {
-                sources::mcap::read(
-                    &p.file.path,
-                    ropts,
-                    mopts,
-                    p.source.clone(),
-                    String::new(),
-                    a,
-                )
-            },
-        );
-        let mut ep = ep?;
-        ep.source_sha256 = sha?;
-        ep
+        sources::mcap::read(&p.file.path, ropts, mopts, p.source.clone(), a)?
     } else {
         let sha = fsutil::sha256_file(&p.file.path)?;
         aloha_hdf5::read(&p.file.path, ropts, p.source.clone(), sha, a)?

@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::analysis::pca;
-use crate::commands::features::open_dataset;
+use crate::commands::features::{Demos, open_dataset};
 use crate::error::{Error, IoContext, Result};
 use crate::features::metrics::{MetricParams, ee_poses, metrics_with_poses};
 use crate::fsutil::StagedDir;
@@ -147,12 +147,12 @@ fn to_f64(x: &[f32]) -> Vec<f64> {
 
 /// Read every planned segment's commanded and executed joints and compute its metrics.
 fn evaluate_segments(
-    dataset: &Path,
+    manifest: &Manifest,
+    demos: &Demos,
     plan: &[(usize, usize, usize)],
     params: MetricParams,
     notes: &mut Vec<String>,
-) -> Result<(Manifest, Vec<Segment>)> {
-    let (manifest, demos) = open_dataset(dataset)?;
+) -> Result<Vec<Segment>> {
     let mut by_episode: BTreeMap<usize, Vec<(usize, usize)>> = BTreeMap::new();
     for &(e, a, b) in plan {
         by_episode.entry(e).or_default().push((a, b));
@@ -214,7 +214,7 @@ fn evaluate_segments(
         progress.inc(batch.len() as u64);
     }
     progress.finish_and_clear();
-    Ok((manifest, out))
+    Ok(out)
 }
 
 fn pca_streams(
@@ -659,13 +659,13 @@ pub fn run(o: &ReportOptions) -> Result<ReportSummary> {
     }
     let mut notes = Vec::new();
     let coverage = o.train.as_deref().map(training_coverage).transpose()?;
-    let manifest0 = Manifest::read(&o.eval.join("momo.json"))?;
-    let plan = plan_segments(&manifest0, o.segments.as_deref(), &o.eval)?;
+    let (manifest, demos) = open_dataset(&o.eval)?;
+    let plan = plan_segments(&manifest, o.segments.as_deref(), &o.eval)?;
     let params = MetricParams {
-        fps: manifest0.fps,
+        fps: manifest.fps,
         pause_threshold: o.pause_threshold,
     };
-    let (manifest, segments) = evaluate_segments(&o.eval, &plan, params, &mut notes)?;
+    let segments = evaluate_segments(&manifest, &demos, &plan, params, &mut notes)?;
     if segments.is_empty() {
         return Err(Error::input(
             &o.eval,

@@ -1,6 +1,7 @@
 """ROS 2 MCAP input, with files written by the official Python writer (mcap + mcap-ros2-support):
 the same recording as an ALOHA HDF5 episode ingests to the same dataset; bad files fail cleanly."""
 
+import hashlib
 import json
 import random
 from pathlib import Path
@@ -183,6 +184,7 @@ def test_python_written_mcap_ingests_like_the_aloha_hdf5_episode(tmp_path, bin_p
             assert np.array_equal(x, y), c
     m = json.loads((tmp_path / "ds_mc" / "momo.json").read_text())
     rec = m["episodes"][0]["recording"]
+    assert m["episodes"][0]["source_sha256"] == hashlib.sha256(mc.read_bytes()).hexdigest()
     assert rec["format"] == "mcap" and rec["frames"] == 90
     roles = {t["role"]: t for t in rec["topics"]}
     assert roles["follower_left"]["rate_hz"] == pytest.approx(100, rel=1e-6)

@@ -175,7 +175,6 @@ pub enum ImageKind {
 pub struct Extracted {
     pub joints: BTreeMap<Role, (String, Vec<JointSample>)>,
     pub images: BTreeMap<Role, (String, Vec<ImageSample>)>,
-    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
 }
 
 /// Summary of one topic for `inspect`.
@@ -237,6 +236,58 @@ pub fn metadata(path: &Path, buf: &[u8]) -> Result<BTreeMap<String, BTreeMap<Str
     Ok(out)
 }
 
+/// The metadata records found through the summary section's metadata index: reads the footer,
+/// the summary and the indexed records only, not the file. `None` when the file has no summary
+/// or no metadata index (the caller then scans the whole file).
+fn indexed_metadata(path: &Path) -> Option<BTreeMap<String, BTreeMap<String, String>>> {
+    use std::io::{Read, Seek, SeekFrom};
+    const FOOTER: usize = 1 + 8 + 20 + 8; // opcode, length, footer fields, magic
+    let mut f = std::fs::File::open(path).ok()?;
+    let len = f.metadata().ok()?.len() as usize;
+    let mut read_at = |pos: usize, n: usize| -> Option<Vec<u8>> {
+        f.seek(SeekFrom::Start(pos as u64)).ok()?;
+        let mut b = vec![0; n];
+        f.read_exact(&mut b).ok()?;
+        Some(b)
+    };
+    let tail = read_at(len.checked_sub(FOOTER)?, FOOTER)?;
+    let u64_at = |b: &[u8], i: usize| u64::from_le_bytes(b[i..i + 8].try_into().expect("8 bytes"));
+    if &tail[FOOTER - 8..] != MAGIC
+        || tail[0] != mcap::records::op::FOOTER
+        || u64_at(&tail, 1) != 20
+    {
+        return None;
+    }
+    let start = u64_at(&tail, 9) as usize;
+    if start == 0 || start < 8 || start > len - FOOTER {
+        return None;
+    }
+    let summary = read_at(start, len - FOOTER - start)?;
+    let mut indexes = Vec::new();
+    for rec in mcap::read::LinearReader::sans_magic(&summary) {
+        if let mcap::records::Record::MetadataIndex(i) = rec.ok()? {
+            indexes.push(i);
+        }
+    }
+    if indexes.is_empty() {
+        return None;
+    }
+    let mut out = BTreeMap::new();
+    for i in indexes {
+        let rec = read_at(i.offset as usize, i.length as usize)?;
+        if rec.len() < 9 || rec[0] != mcap::records::op::METADATA {
+            return None;
+        }
+        match mcap::read::parse_record(mcap::records::op::METADATA, &rec[9..]).ok()? {
+            mcap::records::Record::Metadata(m) => {
+                out.insert(m.name, m.metadata);
+            }
+            _ => return None,
+        }
+    }
+    Some(out)
+}
+
 /// Annotation keys of the `momo` metadata record.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct MetaAnnotation {
@@ -246,9 +297,15 @@ pub struct MetaAnnotation {
 }
 
 /// The `momo` metadata record of a file (`task`, `mode`, `mode_scaler`), if it has one.
+/// Ingest calls this for every file while planning, so it reads only the summary when it can.
 pub fn meta_annotation(path: &Path) -> Result<Option<MetaAnnotation>> {
-    let buf = load(path)?;
-    let md = metadata(path, &buf)?;
+    let md = match indexed_metadata(path) {
+        Some(md) => md,
+        None => {
+            let buf = load(path)?;
+            metadata(path, &buf)?
+        }
+    };
     let Some(m) = md.get("momo") else {
         return Ok(None);
     };
@@ -366,10 +423,7 @@ fn map_joints(v: &Value, leader: bool) -> std::result::Result<Mapped, String> {
 
 /// One pass over the messages: decode the mapped topics, keep everything else counted only.
 pub fn extract(path: &Path, buf: &[u8], opts: &McapOptions) -> Result<Extracted> {
-    let mut out = Extracted {
-        metadata: metadata(path, buf)?,
-        ..Default::default()
-    };
+    let mut out = Extracted::default();
     let schemas: Mutex<HashMap<u16, Arc<std::result::Result<msg::Schema, String>>>> =
         Mutex::new(HashMap::new());
     let mut push = |d: Decoded| match d {
@@ -651,8 +705,8 @@ fn topic_stats(role: &Role, topic: &str, t: &[i64], grid: &resample::Grid) -> To
     }
 }
 
-/// Episode joint vectors and the camera names of an extracted file, with its dof.
-pub fn layout(x: &Extracted, arm: ArmSelect) -> (Vec<String>, Vec<String>) {
+/// The follower sides and camera names an extracted file provides.
+fn layout(x: &Extracted, arm: ArmSelect) -> (Vec<String>, Vec<String>) {
     let cams = x
         .images
         .keys()
@@ -664,17 +718,22 @@ pub fn layout(x: &Extracted, arm: ArmSelect) -> (Vec<String>, Vec<String>) {
     (sides(x, arm), cams)
 }
 
-/// Read an MCAP recording as an episode on the uniform `opts.fps` grid.
+/// Read an MCAP recording as an episode on the uniform `opts.fps` grid (its SHA-256 computed
+/// from the same read).
 pub fn read(
     path: &Path,
     ropts: &super::aloha_hdf5::ReadOptions,
     opts: &McapOptions,
     source: String,
-    sha256: String,
     annotation: Annotation,
 ) -> Result<Episode> {
     let buf = load(path)?;
-    let x = extract(path, &buf, opts)?;
+    // the file is read once: hashed while it is decoded
+    let (sha256, x) = rayon::join(
+        || crate::fsutil::sha256_bytes(&buf),
+        || extract(path, &buf, opts),
+    );
+    let x = x?;
     drop(buf);
     let (arms, all_cams) = layout(&x, ropts.arm);
     if arms.is_empty() {
@@ -944,4 +1003,35 @@ pub fn info(path: &Path) -> Result<McapInfo> {
         metadata: md,
         dof: 7 * followers,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metadata_through_the_summary_index_equals_a_full_scan() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.mcap");
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(
+            std::fs::File::create(&path).unwrap(),
+        ))
+        .unwrap();
+        let mut md = BTreeMap::new();
+        md.insert("task".to_string(), "pick".to_string());
+        w.write_metadata(&mcap::records::Metadata {
+            name: "momo".into(),
+            metadata: md,
+        })
+        .unwrap();
+        w.finish().unwrap();
+        drop(w);
+        let indexed = indexed_metadata(&path).expect("the writer emits a metadata index");
+        let buf = load(&path).unwrap();
+        assert_eq!(indexed, metadata(&path, &buf).unwrap());
+        assert_eq!(indexed["momo"]["task"], "pick");
+        // a file cut short has no footer: no shortcut, the full scan reports it
+        std::fs::write(&path, &buf[..buf.len() - 10]).unwrap();
+        assert!(indexed_metadata(&path).is_none());
+    }
 }
