@@ -68,6 +68,38 @@ Examples:
   momo-data pair-swaps dataset --strategy phase --donors 3 --force
   momo-data pair-swaps dataset --band 0.2 --seed 7 --json")]
     PairSwaps(PairSwapsArgs),
+    /// Train a tokenizer on a dataset: the built-in `rvq` or an external trainer (SPEC.toml)
+    /// speaking the JSON-lines protocol → RUN/ (manifest.json, events.jsonl, status.json,
+    /// latents.parquet, …).
+    #[command(after_help = "\
+Examples:
+  momo-data train dataset --trainer rvq --out run                       # built-in residual k-means
+  momo-data train dataset --trainer rvq --encode rollouts_ds --out run  # + rollout latents for report
+  momo-data train dataset --trainer rvq --set spatial_levels=64,256 --set iterations=10 --out run --force
+  momo-data train dataset --trainer pipelines/trainers/example.toml --set codebook=32 --out run2
+
+Protocol: RUN/manifest.json lists the dataset, features and pairs paths, parameters, seed and
+output directory; the trainer finds it through $MOMO_MANIFEST and prints JSON lines on stdout:
+  {\"type\":\"progress\",\"step\":3,\"total\":10,\"metrics\":{\"loss\":0.1}}
+  {\"type\":\"log\",\"message\":\"...\"}
+  {\"type\":\"artifact\",\"kind\":\"latents\",\"path\":\"latents.parquet\"}
+Artifacts are checked (latents: schemas/latents.table.json). A trainer that fails, times out or
+writes a malformed artifact leaves RUN/status.json marked failed; exit 1.")]
+    Train(TrainArgs),
+    /// Run a staged pipeline (synth → ingest → features → pair-swaps → train → report),
+    /// skipping every stage whose inputs and parameters did not change.
+    #[command(after_help = "\
+Examples:
+  momo-data run pipelines/demo.toml                      # outputs under the current directory
+  momo-data run pipelines/demo.toml --workdir /tmp/demo  # relative paths resolve there
+  momo-data run pipelines/demo.toml --force train        # re-run one stage (and what changes after it)
+  momo-data run pipelines/demo.toml --check              # validate the file only
+  momo-data run pipelines/demo.toml --dry-run            # which stages would run
+
+Each [stage.NAME] table has `run = \"COMMAND\"` and that command's options (keys are the long
+flags, `_` or `-`; positionals by name: inputs, dataset, eval_dataset). \"@NAME\" or
+\"@NAME/sub/path\" refers to another stage's output and orders the stages.")]
+    Run(RunArgs),
     /// Evaluation report of rollouts: per-(task, s) metrics, Spearman table, transfer cells,
     /// latent PCA maps, ratings and trajectories → DIR/index.html, report.md, report.json.
     #[command(after_help = "\
@@ -318,6 +350,65 @@ pub struct ReportArgs {
 }
 
 #[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// The training dataset (after `features`; `pair-swaps` optional).
+    pub dataset: PathBuf,
+    /// `rvq` (built in) or a trainer spec file (*.toml).
+    #[arg(long, value_name = "rvq|SPEC.toml", default_value = "rvq")]
+    pub trainer: String,
+    /// The run directory (must not exist unless --force).
+    #[arg(long, value_name = "RUN")]
+    pub out: PathBuf,
+    /// Also encode this dataset's chunks (rollouts, `source = rollout`) for `report --latents`.
+    #[arg(long, value_name = "EVAL_DATASET")]
+    pub encode: Option<PathBuf>,
+    /// Override a trainer parameter, KEY=VALUE (TOML value; lists also as a,b,c).
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_set)]
+    pub set: Vec<(String, String)>,
+    /// Seed passed to the trainer.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Stop the trainer after this many seconds (overrides the spec's timeout_s).
+    #[arg(long, value_name = "SECONDS")]
+    pub timeout: Option<f64>,
+    /// Replace an existing run directory.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The pipeline file.
+    pub pipeline: PathBuf,
+    /// Directory relative paths in the file resolve against (default: the current directory).
+    #[arg(long, value_name = "DIR")]
+    pub workdir: Option<PathBuf>,
+    /// Re-run these stages even if they are up to date (comma-separated stage names).
+    #[arg(long, value_name = "STAGE", value_delimiter = ',')]
+    pub force: Vec<String>,
+    /// Only validate the pipeline file.
+    #[arg(long)]
+    pub check: bool,
+    /// Show which stages would run, without running them.
+    #[arg(long, conflicts_with = "check")]
+    pub dry_run: bool,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+fn parse_set(s: &str) -> Result<(String, String), String> {
+    let (k, v) = s
+        .split_once('=')
+        .ok_or_else(|| format!("{s:?} is not KEY=VALUE"))?;
+    if k.trim().is_empty() {
+        return Err(format!("{s:?}: empty key"));
+    }
+    Ok((k.trim().to_string(), v.to_string()))
+}
+
+#[derive(Debug, Args)]
 pub struct StatsArgs {
     /// `spearman`.
     pub what: String,
@@ -357,4 +448,40 @@ pub struct SchemasArgs {
 
 fn parse_size(s: &str) -> Result<(usize, usize), String> {
     crate::imaging::parse_size(s)
+}
+
+impl Command {
+    /// The options every command takes.
+    pub fn common(&self) -> &Common {
+        match self {
+            Command::Synth(a) => &a.common,
+            Command::Ingest(a) => &a.common,
+            Command::Features(a) => &a.common,
+            Command::PairSwaps(a) => &a.common,
+            Command::Train(a) => &a.common,
+            Command::Run(a) => &a.common,
+            Command::Inspect(a) => &a.common,
+            Command::Report(a) => &a.common,
+            Command::Stats(a) => &a.common,
+            Command::Validate(a) => &a.common,
+            Command::Schemas(a) => &a.common,
+        }
+    }
+
+    /// The subcommand's name, as typed.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Command::Synth(_) => "synth",
+            Command::Ingest(_) => "ingest",
+            Command::Features(_) => "features",
+            Command::PairSwaps(_) => "pair-swaps",
+            Command::Train(_) => "train",
+            Command::Run(_) => "run",
+            Command::Inspect(_) => "inspect",
+            Command::Report(_) => "report",
+            Command::Stats(_) => "stats",
+            Command::Validate(_) => "validate",
+            Command::Schemas(_) => "schemas",
+        }
+    }
 }

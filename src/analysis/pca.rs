@@ -242,7 +242,7 @@ fn flip_signs(comps: &mut [f64], d: usize) {
 }
 
 /// Top-k eigenpairs of a symmetric matrix, largest first: (vectors as columns, values).
-fn top_eigen(a: MatRef<'_, f64>, k: usize) -> Result<(Mat<f64>, Vec<f64>), String> {
+pub(crate) fn top_eigen(a: MatRef<'_, f64>, k: usize) -> Result<(Mat<f64>, Vec<f64>), String> {
     let m = a.nrows();
     let evd = a
         .self_adjoint_eigen(Side::Lower)

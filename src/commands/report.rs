@@ -225,6 +225,9 @@ fn pca_streams(
     if o.latents.is_empty() {
         return Ok(Vec::new());
     }
+    for f in &o.latents {
+        crate::trainer::check_finished(f)?;
+    }
     let lat = latents::read(&o.latents)?;
     let files = o
         .latents

@@ -7,7 +7,7 @@ use crate::error::{Error, IoContext, Result};
 
 /// `(file name, schema)` of every generated schema.
 pub fn all() -> Vec<(&'static str, serde_json::Value)> {
-    vec![
+    let mut all = vec![
         ("momo.schema.json", crate::manifest::schema()),
         (
             "chunks.table.json",
@@ -33,7 +33,9 @@ pub fn all() -> Vec<(&'static str, serde_json::Value)> {
                 &crate::report::latents::schema(),
             ),
         ),
-    ]
+    ];
+    all.extend(crate::trainer::schemas());
+    all
 }
 
 /// A Parquet table layout as JSON: the Arrow schema the writer uses, column by column.

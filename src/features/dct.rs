@@ -6,7 +6,9 @@ use std::sync::Arc;
 use rustdct::{Dct2, DctPlanner};
 
 /// Scaling of the coefficients.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum DctNorm {
     /// Eq. (1): Σ_t Δq_t cos[π c (t − ½)/(T − 1)], which is `scipy.fft.dct(type=2) / 2`.

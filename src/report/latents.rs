@@ -110,8 +110,8 @@ fn strings(path: &Path, name: &str, col: &ArrayRef) -> Result<Vec<Option<String>
     Ok((0..col.len()).map(get).collect())
 }
 
-/// `(offsets, values)` of a float list column, values widened to f64 lazily by the caller.
-fn list_parts(col: &ArrayRef) -> Option<(Vec<usize>, ArrayRef)> {
+/// `(offsets, values)` of a list column (list, large_list or fixed_size_list).
+pub(crate) fn list_parts(col: &ArrayRef) -> Option<(Vec<usize>, ArrayRef)> {
     match col.data_type() {
         DataType::List(_) => {
             let l = col.as_list::<i32>();

@@ -1,0 +1,236 @@
+//! The one place that turns a parsed command line into a call of its command and a printable
+//! outcome (text and `--json`), shared by the binary and `run`'s pipeline stages.
+
+use serde::Serialize;
+
+use crate::cli::Command;
+use crate::commands::{
+    features, ingest, inspect, pair_swaps, report, run as pipeline_run, schemas, stats, train,
+    validate,
+};
+use crate::error::Result;
+use crate::synth;
+
+/// What a command wants printed.
+pub enum Outcome {
+    Ok(String, serde_json::Value),
+    /// Ran, but found problems (validate): exit 1 after printing.
+    Failed(String, serde_json::Value),
+}
+
+impl Outcome {
+    /// The `--json` value.
+    pub fn json(&self) -> &serde_json::Value {
+        match self {
+            Outcome::Ok(_, j) | Outcome::Failed(_, j) => j,
+        }
+    }
+}
+
+fn json<T: Serialize>(v: &T) -> serde_json::Value {
+    serde_json::to_value(v).expect("summaries serialize")
+}
+
+/// Run one command.
+pub fn dispatch(command: Command) -> Result<Outcome> {
+    Ok(match command {
+        Command::Synth(a) => {
+            let opts = synth::SynthOptions {
+                out: a.out,
+                tasks: a.tasks,
+                episodes: a.episodes,
+                dof: a.dof,
+                cameras: a.cameras,
+                image_size: (!a.no_images).then_some(a.image_size),
+                compress: a.compress,
+                mode_scaler: a.mode_scaler,
+                duration_s: a.duration,
+                seed: a.seed,
+                format: a.format,
+                force: a.force,
+            };
+            let s = synth::run(&opts)?;
+            let text = format!(
+                "wrote {} episodes ({} frames) to {}\nannotations: {}\n",
+                s.episodes.len(),
+                s.episodes.iter().map(|e| e.frames).sum::<usize>(),
+                s.out.display(),
+                s.annotations.display()
+            );
+            Outcome::Ok(text, json(&s))
+        }
+        Command::Ingest(a) => {
+            let opts = ingest::IngestOptions {
+                inputs: a.inputs,
+                out: a.out,
+                annotations: a.annotations,
+                fps: a.fps,
+                arm: a.arm,
+                cameras: a.cameras,
+                image_size: a.image_size,
+                formats: a.formats,
+                valid_fraction: a.valid_fraction,
+                seed: a.seed,
+                next_obs: a.next_obs,
+                max_gap: a.max_gap,
+                topics: a.topics.into_iter().collect(),
+                force: a.force,
+            };
+            let started = std::time::Instant::now();
+            let s = ingest::run(&opts)?;
+            let mut text = format!(
+                "ingested {} episodes ({} frames, {} tasks) into {} in {:.1} s\n",
+                s.episodes,
+                s.frames,
+                s.tasks.len(),
+                s.out.display(),
+                started.elapsed().as_secs_f64()
+            );
+            for (task, cells) in &s.coverage.matrix {
+                let cells: Vec<String> = cells.iter().map(|(m, n)| format!("{m}: {n}")).collect();
+                text.push_str(&format!("  {task:<10} {}\n", cells.join(", ")));
+            }
+            Outcome::Ok(text, json(&s))
+        }
+        Command::Features(a) => {
+            let p = crate::features::ChunkParams {
+                chunk: a.chunk,
+                stride: a.stride,
+                dct_coeffs: a.dct_coeffs,
+                dct_norm: a.dct_norm,
+                pad: !a.no_pad,
+                fps: 50.0, // replaced by the dataset's fps
+                pause_threshold: a.pause_threshold,
+            };
+            let s = features::run(&a.dataset, p, a.force)?;
+            let text = format!(
+                "{} chunks from {} episodes → {}\n",
+                s.chunks,
+                s.episodes,
+                a.dataset.join("features").display()
+            );
+            Outcome::Ok(text, json(&s))
+        }
+        Command::PairSwaps(a) => {
+            let p = pair_swaps::PairParams {
+                strategy: a.strategy,
+                donors: a.donors,
+                band: a.band,
+                seed: a.seed,
+            };
+            let s = pair_swaps::run(&a.dataset, p, a.force)?;
+            let mut text = format!("{} swap pairs ({})\n", s.pairs, a.strategy.as_str());
+            for (t, tp) in &s.per_task {
+                text.push_str(&format!(
+                    "  {t:<10} {} pairs, mean cost {:.4}\n",
+                    tp.pairs, tp.mean_cost
+                ));
+            }
+            for (t, m) in &s.transfer_targets {
+                text.push_str(&format!(
+                    "  {t:<10} single-mode: transfer target Mode {}\n",
+                    m.as_str()
+                ));
+            }
+            Outcome::Ok(text, json(&s))
+        }
+        Command::Report(a) => {
+            let opts = report::ReportOptions {
+                eval: a.eval_dataset,
+                out: a.out,
+                train: a.train,
+                latents: a.latents,
+                ratings: a.ratings,
+                segments: a.segments,
+                formats: a.formats,
+                pca_solver: a.pca_solver,
+                seed: a.seed,
+                pause_threshold: a.pause_threshold,
+                force: a.force,
+            };
+            let s = report::run(&opts)?;
+            let mut text = format!(
+                "{} segments in {} cells ({} transfer) → {}\n",
+                s.segments,
+                s.cells,
+                s.transfer_cells.len(),
+                s.out.display()
+            );
+            for r in &s.spearman {
+                text.push_str(&format!(
+                    "  {:<10} {:<11} rho {:>7.3}  p {:.2e}  n {}\n",
+                    r.task, r.metric, r.stat.rho, r.stat.p, r.stat.n
+                ));
+            }
+            for n in &s.notes {
+                text.push_str(&format!("note: {n}\n"));
+            }
+            Outcome::Ok(text, json(&s))
+        }
+        Command::Stats(a) => {
+            if a.what != "spearman" {
+                return Err(crate::error::Error::Usage(format!(
+                    "stats: unknown statistic {:?} (expected spearman)",
+                    a.what
+                )));
+            }
+            let r = stats::spearman_cases(&a.input)?;
+            let v = json(&r);
+            Outcome::Ok(serde_json::to_string(&v).expect("json") + "\n", v)
+        }
+        Command::Inspect(a) => {
+            let v = inspect::run(&a.path)?;
+            Outcome::Ok(inspect::to_text(&v), v)
+        }
+        Command::Validate(a) => {
+            let r = validate::run(&a.dataset)?;
+            let json = json(&r);
+            if r.ok() {
+                Outcome::Ok(
+                    format!("{}: ok ({})\n", a.dataset.display(), r.checked.join(", ")),
+                    json,
+                )
+            } else {
+                let mut text = format!(
+                    "{}: {} violation(s)\n",
+                    a.dataset.display(),
+                    r.violations.len()
+                );
+                for v in &r.violations {
+                    text.push_str(&format!("  - {v}\n"));
+                }
+                Outcome::Failed(text, json)
+            }
+        }
+        Command::Train(a) => {
+            let opts = crate::trainer::TrainOptions {
+                dataset: a.dataset,
+                trainer: crate::trainer::TrainerChoice::parse(&a.trainer)?,
+                out: a.out,
+                encode: a.encode,
+                set: a.set,
+                seed: a.seed,
+                timeout_s: a.timeout,
+                force: a.force,
+            };
+            let s = train::run(&opts)?;
+            Outcome::Ok(train::to_text(&s), json(&s))
+        }
+        Command::Run(a) => {
+            let opts = pipeline_run::RunOptions {
+                pipeline: a.pipeline,
+                workdir: a.workdir,
+                force: a.force,
+                check: a.check,
+                dry_run: a.dry_run,
+                jobs: a.common.jobs,
+            };
+            let s = pipeline_run::run(&opts)?;
+            Outcome::Ok(pipeline_run::to_text(&s), json(&s))
+        }
+        Command::Schemas(a) => {
+            schemas::run(&a.out, a.check)?;
+            Outcome::Ok(String::new(), serde_json::json!({"ok": true}))
+        }
+    })
+}

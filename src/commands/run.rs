@@ -1,0 +1,37 @@
+//! `momo-data run PIPELINE.toml`: validate a staged pipeline and run the stages that are not
+//! up to date (the machinery lives in [`crate::pipeline`]); this file renders its summary.
+
+pub use crate::pipeline::{RunOptions, RunSummary, run};
+
+/// The human-readable summary.
+pub fn to_text(s: &RunSummary) -> String {
+    let ran = s.stages.iter().filter(|r| r.status == "ran").count();
+    let mut t = format!(
+        "pipeline {}: {} stage(s), {ran} ran, {} up to date, in {:.1} s (workdir {})\n",
+        s.pipeline,
+        s.stages.len(),
+        s.stages.iter().filter(|r| r.status == "skipped").count(),
+        s.seconds,
+        s.workdir.display()
+    );
+    let w = s.stages.iter().map(|r| r.name.len()).max().unwrap_or(0);
+    for r in &s.stages {
+        let why = r
+            .reason
+            .as_deref()
+            .map(|w| format!(" ({w})"))
+            .unwrap_or_default();
+        t.push_str(&format!(
+            "  {:<w$}  {:<10} {:<10}{why}\n",
+            r.name, r.command, r.status
+        ));
+    }
+    if let Some(r) = &s.report
+        && s.stages
+            .iter()
+            .all(|x| x.status == "ran" || x.status == "skipped")
+    {
+        t.push_str(&format!("report: {}\n", r.display()));
+    }
+    t
+}

@@ -1,0 +1,321 @@
+//! The external-process runner: start the spec's command with `MOMO_MANIFEST` set, turn its
+//! stdout lines into events, keep its stderr (`RUN/stderr.log`, the tail for errors), enforce
+//! `timeout_s`, and stop the whole process group on timeout or interrupt.
+
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use super::spec::Spec;
+use super::{Event, EventLog, Failure};
+
+/// Lines of stderr kept for the error message.
+const STDERR_TAIL_LINES: usize = 20;
+
+/// Stop the child and everything it started (its process group), politely first.
+pub(crate) fn kill_tree(child: &Arc<Mutex<Child>>, pgid: Option<u32>) {
+    #[cfg(unix)]
+    if let Some(pg) = pgid {
+        // SAFETY: kill(2) with a negative pid signals a process group; no memory is touched.
+        unsafe {
+            libc::kill(-(pg as i32), libc::SIGTERM);
+        }
+        let deadline = Instant::now() + Duration::from_millis(1500);
+        while Instant::now() < deadline {
+            let done = child
+                .lock()
+                .map(|mut c| matches!(c.try_wait(), Ok(Some(_))))
+                .unwrap_or(true);
+            if done {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        // SAFETY: as above.
+        unsafe {
+            libc::kill(-(pg as i32), libc::SIGKILL);
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = pgid;
+    if let Ok(mut c) = child.lock() {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+}
+
+/// Parse one stdout line: an event, a non-JSON line kept as a log, or a protocol error.
+pub fn parse_line(line: &str) -> Result<Event, String> {
+    let trimmed = line.trim();
+    let looks_json = trimmed.starts_with('{');
+    if !looks_json {
+        return Ok(Event::Log {
+            message: line.trim_end().to_string(),
+            stream: Some("stdout".into()),
+        });
+    }
+    let v: serde_json::Value = match serde_json::from_str(trimmed) {
+        Ok(v) => v,
+        Err(_) => {
+            return Ok(Event::Log {
+                message: line.trim_end().to_string(),
+                stream: Some("stdout".into()),
+            });
+        }
+    };
+    let Some(ty) = v.get("type").and_then(|t| t.as_str()).map(str::to_string) else {
+        return Err("a JSON object without a \"type\" (progress, log or artifact)".into());
+    };
+    serde_json::from_value::<Event>(v).map_err(|e| format!("invalid {ty:?} event: {e}"))
+}
+
+/// Record one stdout line; a protocol problem comes back as its message.
+fn take_line(line: &str, line_no: usize, log: &mut EventLog) -> Option<String> {
+    match parse_line(line) {
+        Ok(ev) => log.record(ev).err().map(|e| e.to_string()),
+        Err(e) => Some(format!("stdout line {line_no}: {e}")),
+    }
+}
+
+/// Run an external trainer to completion; `Ok(exit code 0)` or the failure.
+pub fn run(
+    spec: &Spec,
+    manifest: &Path,
+    run_dir: &Path,
+    timeout_s: Option<f64>,
+    log: &mut EventLog,
+) -> Result<Option<i32>, Failure> {
+    let fail = |cause: String, code: Option<i32>, tail: Option<String>| Failure {
+        cause,
+        exit_code: code,
+        stderr_tail: tail,
+    };
+    let mut cmd = Command::new(&spec.command[0]);
+    cmd.args(&spec.command[1..])
+        .current_dir(&spec.dir)
+        .envs(&spec.env)
+        .env("MOMO_MANIFEST", manifest)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::CommandExt;
+        cmd.process_group(0);
+    }
+    let mut child = cmd.spawn().map_err(|e| {
+        fail(
+            format!(
+                "could not start {:?} (in {}): {e}",
+                spec.command[0],
+                spec.dir.display()
+            ),
+            None,
+            None,
+        )
+    })?;
+    let pid = child.id();
+    let stdout = child.stdout.take().expect("piped");
+    let stderr = child.stderr.take().expect("piped");
+    let child = Arc::new(Mutex::new(child));
+    super::set_active_child(child.clone(), pid);
+
+    let (tx, rx) = mpsc::channel::<Option<String>>();
+    let out_thread = std::thread::spawn(move || {
+        let mut r = BufReader::new(stdout);
+        let mut buf = Vec::new();
+        loop {
+            buf.clear();
+            match r.read_until(b'\n', &mut buf) {
+                Ok(0) | Err(_) => break,
+                Ok(_) => {
+                    let line = String::from_utf8_lossy(&buf).into_owned();
+                    if tx.send(Some(line)).is_err() {
+                        break;
+                    }
+                }
+            }
+        }
+        let _ = tx.send(None);
+    });
+    let err_path = run_dir.join("stderr.log");
+    let tail = Arc::new(Mutex::new(VecDeque::<String>::new()));
+    let tail_w = tail.clone();
+    let err_thread = std::thread::spawn(move || {
+        let mut file = std::fs::File::create(&err_path).ok();
+        let mut r = BufReader::new(stderr);
+        let mut chunk = [0u8; 8192];
+        let mut partial = String::new();
+        loop {
+            match r.read(&mut chunk) {
+                Ok(0) | Err(_) => break,
+                Ok(n) => {
+                    if let Some(f) = file.as_mut() {
+                        let _ = f.write_all(&chunk[..n]);
+                    }
+                    partial.push_str(&String::from_utf8_lossy(&chunk[..n]));
+                    let mut t = tail_w.lock().unwrap_or_else(|e| e.into_inner());
+                    while let Some(i) = partial.find('\n') {
+                        t.push_back(partial[..i].to_string());
+                        partial.drain(..=i);
+                        if t.len() > STDERR_TAIL_LINES {
+                            t.pop_front();
+                        }
+                    }
+                }
+            }
+        }
+        if !partial.is_empty() {
+            let mut t = tail_w.lock().unwrap_or_else(|e| e.into_inner());
+            t.push_back(partial);
+            if t.len() > STDERR_TAIL_LINES {
+                t.pop_front();
+            }
+        }
+    });
+    let tail_text = || {
+        let t = tail.lock().unwrap_or_else(|e| e.into_inner());
+        if t.is_empty() {
+            None
+        } else {
+            Some(t.iter().cloned().collect::<Vec<_>>().join("\n"))
+        }
+    };
+
+    let started = Instant::now();
+    let deadline = timeout_s.map(|t| started + Duration::from_secs_f64(t));
+    let mut line_no = 0usize;
+    let mut protocol_error: Option<String> = None;
+    let mut stdout_open = true;
+    let mut status = None;
+    loop {
+        if stdout_open {
+            match rx.recv_timeout(Duration::from_millis(20)) {
+                Ok(Some(line)) => {
+                    line_no += 1;
+                    if protocol_error.is_none() {
+                        protocol_error = take_line(&line, line_no, log);
+                        if protocol_error.is_some() {
+                            // The protocol is broken: stop the trainer rather than guess.
+                            kill_tree(&child, Some(pid));
+                        }
+                    }
+                    continue;
+                }
+                Ok(None) | Err(mpsc::RecvTimeoutError::Disconnected) => stdout_open = false,
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
+            }
+        } else {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        if super::interrupted() {
+            kill_tree(&child, Some(pid));
+            return Err(fail("interrupted (Ctrl-C)".into(), None, tail_text()));
+        }
+        if status.is_none() {
+            let st = child
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .try_wait()
+                .map_err(|e| fail(format!("waiting for the trainer: {e}"), None, None))?;
+            status = st;
+        }
+        if let Some(d) = deadline
+            && status.is_none()
+            && Instant::now() >= d
+        {
+            kill_tree(&child, Some(pid));
+            let _ = err_thread.join();
+            return Err(fail(
+                format!(
+                    "timed out after {:.1} s (timeout_s) and was stopped",
+                    timeout_s.unwrap_or_default()
+                ),
+                None,
+                tail_text(),
+            ));
+        }
+        if let Some(st) = status {
+            // Drain what the trainer printed before exiting, but do not wait on grandchildren
+            // that keep the pipe open.
+            if stdout_open {
+                let grace = Instant::now() + Duration::from_secs(2);
+                while Instant::now() < grace {
+                    match rx.recv_timeout(Duration::from_millis(50)) {
+                        Ok(Some(line)) => {
+                            line_no += 1;
+                            if protocol_error.is_none() {
+                                protocol_error = take_line(&line, line_no, log);
+                            }
+                        }
+                        Ok(None) | Err(mpsc::RecvTimeoutError::Disconnected) => break,
+                        Err(mpsc::RecvTimeoutError::Timeout) => {}
+                    }
+                }
+            }
+            if !stdout_open {
+                let _ = out_thread.join();
+            }
+            let _ = err_thread.join();
+            if let Some(e) = protocol_error {
+                return Err(fail(
+                    format!("broke the event protocol: {e}"),
+                    st.code(),
+                    tail_text(),
+                ));
+            }
+            return match st.code() {
+                Some(0) => Ok(Some(0)),
+                Some(c) => Err(fail(format!("exited with code {c}"), Some(c), tail_text())),
+                None => Err(fail(
+                    format!("was killed by a signal ({st})"),
+                    None,
+                    tail_text(),
+                )),
+            };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trainer::ArtifactKind;
+
+    #[test]
+    fn lines_become_events() {
+        assert_eq!(
+            parse_line(r#"{"type":"progress","step":2,"total":5,"metrics":{"loss":0.5}}"#).unwrap(),
+            Event::Progress {
+                step: 2,
+                total: Some(5),
+                metrics: [("loss".to_string(), 0.5)].into_iter().collect()
+            }
+        );
+        assert_eq!(
+            parse_line(r#"{"type":"artifact","kind":"latents","path":"l.parquet"}"#).unwrap(),
+            Event::Artifact {
+                kind: ArtifactKind::Latents,
+                path: "l.parquet".into()
+            }
+        );
+        assert!(matches!(
+            parse_line("Epoch 1: loss 0.3\n").unwrap(),
+            Event::Log {
+                stream: Some(_),
+                ..
+            }
+        ));
+        assert!(
+            parse_line(r#"{"type":"progress","total":5}"#)
+                .unwrap_err()
+                .contains("step")
+        );
+        assert!(parse_line(r#"{"type":"artifact","kind":"weights","path":"x"}"#).is_err());
+        assert!(parse_line(r#"{"step":1}"#).is_err());
+    }
+}
