@@ -15,6 +15,7 @@ use crate::synth::Compress;
 #[derive(Debug, Parser)]
 #[command(name = "momo-data", version, about, long_about = None, after_help = "\
 Examples:
+  momo-data run pipelines/demo.toml                    # synth → ingest → features → pairs → train → report
   momo-data synth --out recordings --episodes 4
   momo-data ingest recordings --annotations recordings/annotations.csv --out dataset --image-size 128x128
   momo-data inspect dataset

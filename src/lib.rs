@@ -29,7 +29,8 @@
 //! Later stages: `commands::features` (chunks, DCT, motion metrics), `commands::pair_swaps`
 //! (swap donors), `commands::report` (the evaluation report: `report` holds its model and
 //! renderers, `analysis` the numerics — Spearman, PCA, mean ± SEM — checked against scipy and
-//! sklearn).
+//! sklearn), `trainer` (the trainer protocol, the external-process runner and the built-in
+//! `rvq` tokenizer) and `pipeline` (staged TOML pipelines with content-hash stamps).
 
 // Numeric kernels index several arrays in lockstep; iterator rewrites read worse there.
 #![allow(clippy::needless_range_loop)]

@@ -28,6 +28,11 @@ fn main() -> ExitCode {
             print_outcome(&common, &text, &json);
             ExitCode::from(1)
         }
+        Err(_) if momo_data::trainer::was_interrupted() => {
+            // The interrupt handler is cleaning up and exits with 130 itself.
+            std::thread::sleep(std::time::Duration::from_secs(5));
+            ExitCode::from(130)
+        }
         Err(e) => {
             let usage = e.chain().any(|c| {
                 c.downcast_ref::<momo_data::error::Error>()

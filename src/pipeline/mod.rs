@@ -108,13 +108,9 @@ pub fn stage_io(cmd: &Command) -> StageIo {
         }
         Command::Report(a) => {
             let mut inputs: Vec<Input> = dataset_inputs(&a.eval_dataset).into();
+            // a dataset directory or its momo.json (resolved when hashed: it may not exist yet)
             if let Some(t) = &a.train {
-                let m = if t.is_dir() {
-                    t.join("momo.json")
-                } else {
-                    t.clone()
-                };
-                inputs.push(Input::Manifest(m));
+                inputs.push(Input::Manifest(t.clone()));
             }
             inputs.extend(a.latents.iter().map(|l| Input::File(l.clone())));
             inputs.extend(a.ratings.iter().map(|l| Input::File(l.clone())));

@@ -363,9 +363,17 @@ struct Active {
 
 static ACTIVE: Mutex<Option<Active>> = Mutex::new(None);
 
+static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether [`interrupt`] ran (the binary then exits 130, not 1).
+pub fn was_interrupted() -> bool {
+    INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst)
+}
+
 /// Called from the binary's Ctrl-C / SIGTERM handler: stop the trainer and mark the run
 /// failed.
 pub fn interrupt() {
+    INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst);
     let active = ACTIVE.lock().unwrap_or_else(|e| e.into_inner()).take();
     if let Some(a) = active {
         if let Some(child) = &a.child {

@@ -150,6 +150,14 @@ fn kind(v: &serde_json::Value) -> &'static str {
     }
 }
 
+fn a(kind: &str) -> String {
+    if kind.starts_with(['a', 'e', 'i', 'o', 'u']) {
+        format!("an {kind}")
+    } else {
+        format!("a {kind}")
+    }
+}
+
 /// Apply `--set key=value` overrides to `defaults`; every key must be a known parameter and
 /// keep its type (an integer may stand for a float).
 pub fn apply_sets(
@@ -177,9 +185,9 @@ pub fn apply_sets(
         }
         if kind(&v) != kind(default) && !default.is_null() {
             errors.push(format!(
-                "--set {k}={raw}: expected a {} like the default {default}, found a {}",
-                kind(default),
-                kind(&v)
+                "--set {k}={raw}: expected {} like the default {default}, found {}",
+                a(kind(default)),
+                a(kind(&v))
             ));
             continue;
         }
