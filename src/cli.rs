@@ -133,7 +133,8 @@ Examples:
     /// Write the JSON Schemas generated from the Rust types (maintainers: refresh schemas/).
     #[command(hide = true)]
     Schemas(SchemasArgs),
-    /// Run the report's statistics on JSON input (tests: `stats spearman CASES.json`).
+    /// Run the report's statistics or the trainer's k-means on JSON input (tests:
+    /// `stats spearman|kmeans CASES.json`).
     #[command(hide = true)]
     Stats(StatsArgs),
 }
@@ -411,9 +412,10 @@ fn parse_set(s: &str) -> Result<(String, String), String> {
 
 #[derive(Debug, Args)]
 pub struct StatsArgs {
-    /// `spearman`.
+    /// `spearman` or `kmeans`.
     pub what: String,
-    /// A JSON array of {"x": [...], "y": [...]}.
+    /// A JSON array of cases: {"x": [...], "y": [...]} (spearman) or {"x": [[...]], "init":
+    /// [[...]], "iterations": N} (kmeans).
     pub input: PathBuf,
     #[command(flatten)]
     pub common: Common,

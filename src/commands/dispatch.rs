@@ -168,14 +168,15 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
             Outcome::Ok(text, json(&s))
         }
         Command::Stats(a) => {
-            if a.what != "spearman" {
-                return Err(crate::error::Error::Usage(format!(
-                    "stats: unknown statistic {:?} (expected spearman)",
-                    a.what
-                )));
-            }
-            let r = stats::spearman_cases(&a.input)?;
-            let v = json(&r);
+            let v = match a.what.as_str() {
+                "spearman" => json(&stats::spearman_cases(&a.input)?),
+                "kmeans" => json(&stats::kmeans_cases(&a.input)?),
+                other => {
+                    return Err(crate::error::Error::Usage(format!(
+                        "stats: unknown statistic {other:?} (expected spearman or kmeans)"
+                    )));
+                }
+            };
             Outcome::Ok(serde_json::to_string(&v).expect("json") + "\n", v)
         }
         Command::Inspect(a) => {

@@ -37,3 +37,60 @@ pub fn spearman_cases(path: &Path) -> Result<Vec<Spearman>> {
         })
         .collect()
 }
+
+/// One k-means case: rows `x`, starting centroids `init`, Lloyd iterations.
+#[derive(serde::Deserialize)]
+struct KmeansCase {
+    x: Vec<Vec<f64>>,
+    init: Vec<Vec<f64>>,
+    iterations: u64,
+}
+
+/// The Lloyd result of one case: centroids and the rows' labels.
+#[derive(serde::Serialize)]
+pub struct KmeansResult {
+    pub centroids: Vec<Vec<f64>>,
+    pub labels: Vec<usize>,
+}
+
+/// `cases` is a JSON array of `{"x": [[..], ..], "init": [[..], ..], "iterations": N}`: the
+/// built-in trainer's Lloyd iterations (tolerance 0) from the given centroids.
+pub fn kmeans_cases(path: &Path) -> Result<Vec<KmeansResult>> {
+    use crate::trainer::quantize::{FitParams, assign, lloyd};
+    let text =
+        std::fs::read_to_string(path).map_err(|e| Error::input(path, "file", e.to_string()))?;
+    let cases: Vec<KmeansCase> = serde_json::from_str(&text).map_err(|e| {
+        Error::input(
+            path,
+            "json",
+            format!("expected [{{\"x\": [[..]], \"init\": [[..]], \"iterations\": N}}, ..]: {e}"),
+        )
+    })?;
+    cases
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let dim = c.init.first().map(Vec::len).unwrap_or(0);
+            if dim == 0 || c.x.iter().chain(&c.init).any(|r| r.len() != dim) {
+                return Err(Error::input(
+                    path,
+                    format!("case {i}"),
+                    "rows of x and init must all have the same non-zero width",
+                ));
+            }
+            let x: Vec<f64> = c.x.concat();
+            let k = c.init.len();
+            let p = FitParams {
+                iterations: c.iterations,
+                tolerance: 0.0,
+            };
+            let cents = lloyd(&x, dim, c.init.concat(), k, p);
+            let mut labels = vec![0; c.x.len()];
+            assign(&x, dim, &cents, k, &mut labels);
+            Ok(KmeansResult {
+                centroids: cents.chunks(dim).map(<[f64]>::to_vec).collect(),
+                labels,
+            })
+        })
+        .collect()
+}

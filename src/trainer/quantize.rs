@@ -1,11 +1,13 @@
 //! Residual k-means quantization (the built-in trainer's codebooks): each level clusters what
-//! the previous levels left unexplained. Lloyd iterations are linfa's; the k-means++ seeding is
-//! ours, incremental (O(n·k·d)) and drawn from the crate's version-stable PRNG, so codebooks are
-//! identical for a seed whatever the thread count or dependency version. Pure numerics.
+//! the previous levels left unexplained. Lloyd's algorithm with the assignment done as matrix
+//! products (faer, fixed row blocks) and k-means++ seeding that is incremental (O(n·k·d)) and
+//! drawn from the crate's version-stable PRNG, so codebooks are identical for a seed whatever
+//! the thread count or dependency version. Pure numerics.
+//!
+//! linfa-clustering was measured and not kept: its Lloyd step compares every row with every
+//! centroid in a scalar loop (3.5× slower than this on the demo's 1 800 chunks × 512 codes) and
+//! its k-means++ recomputes all seed distances per seed (O(n·k²·d)).
 
-use linfa::prelude::*;
-use linfa_clustering::{KMeans, KMeansInit};
-use ndarray::{Array2, ArrayView2};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -58,28 +60,6 @@ fn normalize(x: &[f64], dim: usize, mean: &[f64], scale: f64) -> Vec<f64> {
         .collect()
 }
 
-fn sq_dist(a: &[f64], b: &[f32]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| {
-            let d = x - *y as f64;
-            d * d
-        })
-        .sum()
-}
-
-/// The index of the nearest centroid (the first of equals).
-fn nearest(row: &[f64], cb: &Codebook, dim: usize) -> usize {
-    let mut best = (0usize, f64::INFINITY);
-    for (c, cent) in cb.centroids.chunks(dim).enumerate() {
-        let d = sq_dist(row, cent);
-        if d < best.1 {
-            best = (c, d);
-        }
-    }
-    best.0
-}
-
 /// k-means++ seeding with the incremental nearest-seed distance (each row is compared with the
 /// newest seed only).
 fn seed_plus_plus(x: &[f64], dim: usize, k: usize, rng: &mut Rng) -> Vec<f64> {
@@ -126,24 +106,106 @@ fn seed_plus_plus(x: &[f64], dim: usize, k: usize, rng: &mut Rng) -> Vec<f64> {
     seeds
 }
 
-/// Lloyd iterations from `init` (linfa), returning the centroids.
-fn lloyd(x: &[f64], dim: usize, init: Vec<f64>, k: usize, p: FitParams) -> Result<Array2<f64>> {
+/// Rows per block of the assignment products: fixed, so results never depend on threads.
+const BLOCK: usize = 256;
+
+/// The nearest centroid of every row of `x`, by one matrix product per block of rows
+/// (argmin over c of ‖c‖² − 2 x·c; the first of equals).
+pub fn assign(x: &[f64], dim: usize, cents: &[f64], k: usize, out: &mut [usize]) {
+    let mut d2 = vec![0.0; out.len()];
+    assign_dist(x, dim, cents, k, out, &mut d2);
+}
+
+/// [`assign`], also giving each row's squared distance to its centroid.
+fn assign_dist(x: &[f64], dim: usize, cents: &[f64], k: usize, out: &mut [usize], d2: &mut [f64]) {
+    use faer::linalg::matmul::matmul;
+    use faer::{Accum, Mat, MatRef, Par};
+    let cn: Vec<f64> = cents
+        .chunks(dim)
+        .map(|c| c.iter().map(|v| v * v).sum())
+        .collect();
+    let cm = MatRef::from_row_major_slice(cents, k, dim);
+    x.par_chunks(BLOCK * dim)
+        .zip(out.par_chunks_mut(BLOCK))
+        .zip(d2.par_chunks_mut(BLOCK))
+        .for_each(|((xb, ob), db)| {
+            let rows = xb.len() / dim;
+            let xm = MatRef::from_row_major_slice(xb, rows, dim);
+            let mut g = Mat::<f64>::zeros(rows, k);
+            matmul(
+                g.as_mut(),
+                Accum::Replace,
+                xm,
+                cm.transpose(),
+                1.0,
+                Par::Seq,
+            );
+            for (r, o) in ob.iter_mut().enumerate() {
+                let mut best = (0usize, f64::INFINITY);
+                for c in 0..k {
+                    let d = cn[c] - 2.0 * g[(r, c)];
+                    if d < best.1 {
+                        best = (c, d);
+                    }
+                }
+                *o = best.0;
+                let xn: f64 = xb[r * dim..(r + 1) * dim].iter().map(|v| v * v).sum();
+                db[r] = (best.1 + xn).max(0.0);
+            }
+        });
+}
+
+/// Lloyd iterations from `init`: assignment by matrix products ([`assign`]), centroids as
+/// the means of their rows summed in row order; a cluster left empty takes the row farthest
+/// from its centroid (sklearn's relocation). Stops when the centroids move less than the
+/// tolerance (Frobenius norm).
+pub fn lloyd(x: &[f64], dim: usize, init: Vec<f64>, k: usize, p: FitParams) -> Vec<f64> {
     let n = x.len() / dim;
-    let records: ArrayView2<f64> =
-        ArrayView2::from_shape((n, dim), x).map_err(|e| Error::Usage(e.to_string()))?;
-    let init = Array2::from_shape_vec((k, dim), init).map_err(|e| Error::Usage(e.to_string()))?;
-    let data = DatasetBase::from(records);
-    // The RNG is unused with precomputed centroids; linfa's type needs one.
-    let rng =
-        <rand_xoshiro::Xoshiro256Plus as rand_xoshiro::rand_core::SeedableRng>::seed_from_u64(0);
-    let model = KMeans::params_with_rng(k, rng)
-        .init_method(KMeansInit::Precomputed(init))
-        .n_runs(1)
-        .max_n_iterations(p.iterations.max(1))
-        .tolerance(p.tolerance)
-        .fit(&data)
-        .map_err(|e| Error::Usage(format!("k-means: {e}")))?;
-    Ok(model.centroids().clone())
+    let mut cents = init;
+    let mut labels = vec![0usize; n];
+    let mut d2 = vec![0.0; n];
+    for _ in 0..p.iterations.max(1) {
+        assign_dist(x, dim, &cents, k, &mut labels, &mut d2);
+        let mut sums = vec![0.0; k * dim];
+        let mut counts = vec![0usize; k];
+        for (r, &l) in x.chunks(dim).zip(&labels) {
+            counts[l] += 1;
+            for (s, v) in sums[l * dim..(l + 1) * dim].iter_mut().zip(r) {
+                *s += v;
+            }
+        }
+        let empty: Vec<usize> = (0..k).filter(|c| counts[*c] == 0).collect();
+        if !empty.is_empty() {
+            let mut far: Vec<usize> = (0..n).collect();
+            far.sort_by(|a, b| d2[*b].total_cmp(&d2[*a]).then(a.cmp(b)));
+            for (&c, &i) in empty.iter().zip(&far) {
+                let old = labels[i];
+                let row = &x[i * dim..(i + 1) * dim];
+                for j in 0..dim {
+                    sums[old * dim + j] -= row[j];
+                    sums[c * dim + j] = row[j];
+                }
+                counts[old] -= 1;
+                counts[c] = 1;
+            }
+        }
+        let mut moved = 0.0;
+        for c in 0..k {
+            if counts[c] == 0 {
+                continue;
+            }
+            for j in 0..dim {
+                let v = sums[c * dim + j] / counts[c] as f64;
+                let d = v - cents[c * dim + j];
+                moved += d * d;
+                cents[c * dim + j] = v;
+            }
+        }
+        if moved.sqrt() < p.tolerance {
+            break;
+        }
+    }
+    cents
 }
 
 impl Quantizer {
@@ -190,18 +252,14 @@ impl Quantizer {
             let k = requested.min(n).max(1);
             let mut rng = Rng::derive(seed, &format!("rvq-level-{li}"));
             let init = seed_plus_plus(&resid, dim, k, &mut rng);
-            let cents = lloyd(&resid, dim, init, k, p)?;
+            let cents = lloyd(&resid, dim, init, k, p);
             let cb = Codebook {
                 k,
                 centroids: cents.iter().map(|v| *v as f32).collect(),
             };
             // Residuals with the stored (f32) centroids, exactly as encoding sees them.
-            resid.par_chunks_mut(dim).for_each(|r| {
-                let c = nearest(r, &cb, dim);
-                for (v, m) in r.iter_mut().zip(&cb.centroids[c * dim..(c + 1) * dim]) {
-                    *v -= *m as f64;
-                }
-            });
+            let mut labels = vec![0usize; n];
+            step(&mut resid, dim, &cb, &mut labels, None);
             let energy: f64 = resid.iter().map(|v| v * v).sum();
             reports.push(LevelReport {
                 requested,
@@ -222,26 +280,53 @@ impl Quantizer {
     }
 
     /// Codes (one per level) and the quantized vector (the sum of the chosen centroids, in
-    /// normalized units) of one row.
-    pub fn encode(&self, row: &[f64]) -> (Vec<i64>, Vec<f32>) {
+    /// normalized units) of every row of `x` (`n × dim`).
+    pub fn encode_batch(&self, x: &[f64]) -> Vec<(Vec<i64>, Vec<f32>)> {
         let dim = self.dim;
-        let mut r: Vec<f64> = row
-            .iter()
-            .zip(&self.mean)
-            .map(|(v, m)| (v - m) / self.scale)
-            .collect();
-        let mut z = vec![0.0f64; dim];
-        let mut codes = Vec::with_capacity(self.levels.len());
+        let n = x.len() / dim;
+        let mut r = normalize(x, dim, &self.mean, self.scale);
+        let mut z = vec![0.0f64; n * dim];
+        let mut codes = vec![Vec::with_capacity(self.levels.len()); n];
+        let mut labels = vec![0usize; n];
         for cb in &self.levels {
-            let c = nearest(&r, cb, dim);
-            let cent = &cb.centroids[c * dim..(c + 1) * dim];
-            for ((rv, zv), m) in r.iter_mut().zip(z.iter_mut()).zip(cent) {
-                *rv -= *m as f64;
-                *zv += *m as f64;
+            step(&mut r, dim, cb, &mut labels, Some(&mut z));
+            for (c, l) in codes.iter_mut().zip(&labels) {
+                c.push(*l as i64);
             }
-            codes.push(c as i64);
         }
-        (codes, z.iter().map(|v| *v as f32).collect())
+        codes
+            .into_iter()
+            .zip(z.chunks(dim))
+            .map(|(c, zr)| (c, zr.iter().map(|v| *v as f32).collect()))
+            .collect()
+    }
+
+    /// [`Quantizer::encode_batch`] of one row.
+    pub fn encode(&self, row: &[f64]) -> (Vec<i64>, Vec<f32>) {
+        self.encode_batch(row).pop().expect("one row")
+    }
+}
+
+/// One quantization level: label every residual row with its nearest centroid, subtract it
+/// (and add it to `z`).
+fn step(r: &mut [f64], dim: usize, cb: &Codebook, labels: &mut [usize], z: Option<&mut [f64]>) {
+    let cents: Vec<f64> = cb.centroids.iter().map(|v| *v as f64).collect();
+    assign(r, dim, &cents, cb.k, labels);
+    r.par_chunks_mut(dim)
+        .zip(labels.par_iter())
+        .for_each(|(row, &l)| {
+            for (v, m) in row.iter_mut().zip(&cents[l * dim..(l + 1) * dim]) {
+                *v -= m;
+            }
+        });
+    if let Some(z) = z {
+        z.par_chunks_mut(dim)
+            .zip(labels.par_iter())
+            .for_each(|(row, &l)| {
+                for (v, m) in row.iter_mut().zip(&cents[l * dim..(l + 1) * dim]) {
+                    *v += m;
+                }
+            });
     }
 }
 

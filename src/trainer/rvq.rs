@@ -536,12 +536,13 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     let mut tasks = Vec::new();
     let mut modes: Vec<Option<&'static str>> = Vec::new();
     let encode = |rows: &[ChunkRow]| -> Vec<Encoded> {
-        rows.par_iter()
-            .map(|r| {
-                let mut sp = r.sp.clone();
-                super::quantize::project_out(&mut sp, &mode_dirs);
-                (q_sp.encode(&sp), q_te.encode(&r.te))
-            })
+        let mut sp: Vec<f64> = rows.iter().flat_map(|r| r.sp.iter().copied()).collect();
+        sp.par_chunks_mut(dim_sp)
+            .for_each(|v| super::quantize::project_out(v, &mode_dirs));
+        let te: Vec<f64> = rows.iter().flat_map(|r| r.te.iter().copied()).collect();
+        q_sp.encode_batch(&sp)
+            .into_iter()
+            .zip(q_te.encode_batch(&te))
             .collect()
     };
     let mut first = 0i64;

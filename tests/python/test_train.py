@@ -109,6 +109,26 @@ def test_purity_summary_matches_sklearn_and_shows_the_paper_split(data):
     assert m["temporal_separates_modes_better"] and m["spatial_separates_tasks_better"]
 
 
+def test_lloyd_matches_sklearn_from_the_same_start(tmp_path, bin_path):
+    """The trainer's k-means (matrix-product assignment) against sklearn's Lloyd."""
+    from sklearn.cluster import KMeans
+    rng = np.random.default_rng(3)
+    cases = []
+    for n, d, k, it in ((300, 5, 7, 1), (500, 40, 32, 5), (257, 3, 3, 20), (1000, 12, 100, 8)):
+        centres = rng.normal(0, 3, (max(2, k // 2), d))
+        x = centres[rng.integers(0, len(centres), n)] + rng.normal(0, 1, (n, d))
+        init = x[rng.choice(n, k, replace=False)]
+        cases.append({"x": x.tolist(), "init": init.tolist(), "iterations": it})
+    f = tmp_path / "cases.json"
+    f.write_text(json.dumps(cases))
+    got = json.loads(momo("stats", "kmeans", f).stdout)
+    for c, g in zip(cases, got):
+        km = KMeans(len(c["init"]), init=np.array(c["init"]), n_init=1, max_iter=c["iterations"],
+                    tol=0, algorithm="lloyd").fit(np.array(c["x"]))
+        assert np.abs(np.array(g["centroids"]) - km.cluster_centers_).max() < 1e-9
+        assert (np.array(g["labels"]) == km.predict(np.array(c["x"]))).all()
+
+
 def test_run_directory_protocol_files(data):
     run_dir = data / "run"
     rm = json.loads((run_dir / "manifest.json").read_text())
