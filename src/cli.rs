@@ -53,7 +53,8 @@ Examples:
   momo-data ingest recordings --annotations recordings/annotations.csv --out dataset --image-size 128x128
   momo-data ingest ep0.hdf5 ep1.hdf5 --annotations labels.csv --out dataset --formats robomimic --force
   momo-data ingest bags/ --out dataset --fps 50 --max-gap 0.2          # ROS 2 MCAP, annotations from the momo metadata
-  momo-data ingest run.mcap --annotations a.csv --out ds --topic camera.cam_high=/front/image_raw/compressed")]
+  momo-data ingest run.mcap --annotations a.csv --out ds --topic camera.cam_high=/front/image_raw/compressed
+  momo-data ingest bags/ --out dataset --max-gap 0.2 --split-at-gaps     # a dropout starts a new episode")]
     Ingest(IngestArgs),
     /// Chunk index, DCT features of joint deltas and motion metrics → DATASET/features/.
     #[command(after_help = "\
@@ -234,6 +235,10 @@ pub struct IngestArgs {
     /// leader_left, leader_right, camera.<name> (default: the ALOHA ROS 2 topic names).
     #[arg(long = "topic", value_name = "ROLE=TOPIC", value_parser = parse_topic)]
     pub topics: Vec<(String, String)>,
+    /// MCAP: split a recording at every gap longer than --max-gap into episodes NAME#0,
+    /// NAME#1, … (parts shorter than 1 s are left out, and said so) instead of failing.
+    #[arg(long)]
+    pub split_at_gaps: bool,
     /// Replace an existing output directory.
     #[arg(long)]
     pub force: bool,

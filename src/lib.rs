@@ -20,7 +20,7 @@
 //!     fps: 50.0, arm: ArmSelect::Both, cameras: None, image_size: None,
 //!     formats: vec![ingest::Format::Robomimic, ingest::Format::Lerobot],
 //!     valid_fraction: 0.1, seed: 0, next_obs: false, max_gap: 0.25,
-//!     topics: Default::default(), force: true,
+//!     topics: Default::default(), split_at_gaps: false, force: true,
 //! })?;
 //! println!("{} episodes, {} frames", ds.episodes, ds.frames);
 //! # Ok(()) }

@@ -116,6 +116,10 @@ pub struct RecordingInfo {
     pub max_gap_s: f64,
     /// Every topic the episode was built from.
     pub topics: Vec<TopicStats>,
+    /// The stamp range `[start, end]` (ns) this episode was cut from, when `--split-at-gaps`
+    /// split the recording at a gap.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_ns: Option<[i64; 2]>,
 }
 
 /// One topic of a resampled recording.

@@ -74,6 +74,7 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
                 next_obs: a.next_obs,
                 max_gap: a.max_gap,
                 topics: a.topics.into_iter().collect(),
+                split_at_gaps: a.split_at_gaps,
                 force: a.force,
             };
             let started = std::time::Instant::now();
@@ -89,6 +90,9 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
             for (task, cells) in &s.coverage.matrix {
                 let cells: Vec<String> = cells.iter().map(|(m, n)| format!("{m}: {n}")).collect();
                 text.push_str(&format!("  {task:<10} {}\n", cells.join(", ")));
+            }
+            for n in &s.notes {
+                text.push_str(&format!("note: {n}\n"));
             }
             Outcome::Ok(text, json(&s))
         }

@@ -46,6 +46,9 @@ pub struct IngestOptions {
     pub max_gap: f64,
     /// MCAP inputs: role → topic overrides (`follower_left`, `leader_right`, `camera.<name>`).
     pub topics: BTreeMap<String, String>,
+    /// MCAP inputs: split a recording at its gaps (longer than `max_gap`) into episodes
+    /// `<name>#<k>` instead of failing; parts shorter than [`MIN_PART_S`] are left out.
+    pub split_at_gaps: bool,
     pub force: bool,
 }
 
@@ -58,7 +61,12 @@ pub struct IngestSummary {
     pub tasks: Vec<String>,
     pub coverage: Coverage,
     pub formats: Vec<Format>,
+    /// What ingest decided on the way (parts of recordings left out, …).
+    pub notes: Vec<String>,
 }
+
+/// Parts of a recording split at its gaps that are shorter than this (s) are left out.
+pub const MIN_PART_S: f64 = 1.0;
 
 /// An input with its annotation, before reading.
 struct Planned {
@@ -66,9 +74,32 @@ struct Planned {
     source: String,
     annotation: Annotation,
     split: Split,
+    /// The stamp range of an MCAP recording split at its gaps.
+    window: Option<(i64, i64)>,
 }
 
-fn plan(opts: &IngestOptions) -> Result<Vec<Planned>> {
+/// How sources read, from the options.
+fn read_options(opts: &IngestOptions) -> (ReadOptions, sources::mcap::McapOptions) {
+    (
+        ReadOptions {
+            arm: opts.arm,
+            cameras: opts.cameras.clone(),
+            image_size: opts.image_size,
+            frames_per_read: 32,
+        },
+        sources::mcap::McapOptions {
+            fps: opts.fps,
+            max_gap: opts.max_gap,
+            topics: opts.topics.clone(),
+            cameras: opts.cameras.clone(),
+            resize_to: opts.image_size,
+            window: None,
+            stamps_only: false,
+        },
+    )
+}
+
+fn plan(opts: &IngestOptions, notes: &mut Vec<String>) -> Result<Vec<Planned>> {
     let files = sources::discover(&opts.inputs)?;
     let csv = opts
         .annotations
@@ -98,12 +129,56 @@ fn plan(opts: &IngestOptions) -> Result<Vec<Planned>> {
                     Some(r) => r.episode.trim_start_matches("./").replace('\\', "/"),
                     None => file.name.clone(),
                 };
-                planned.push(Planned {
-                    file,
-                    source,
-                    split: annotation.split.unwrap_or(Split::Train),
-                    annotation,
-                });
+                let mut windows = vec![None];
+                if opts.split_at_gaps && sources::is_mcap(&file.path) {
+                    let (ro, mo) = read_options(opts);
+                    let (keep, short) = match sources::mcap::parts(&file.path, &ro, &mo, MIN_PART_S)
+                    {
+                        Ok(p) => p,
+                        Err(e) => {
+                            problems.push(e.to_string());
+                            continue;
+                        }
+                    };
+                    for (a, b) in &short {
+                        notes.push(format!(
+                            "{source}: left out {:.2} s between gaps (parts shorter than {MIN_PART_S} s are dropped)",
+                            (b - a) as f64 * 1e-9
+                        ));
+                    }
+                    if keep.is_empty() {
+                        problems.push(format!(
+                            "{}: no part of at least {MIN_PART_S} s between its gaps",
+                            file.path.display()
+                        ));
+                        continue;
+                    }
+                    if keep.len() > 1 {
+                        if annotation.segment.is_some() {
+                            problems.push(format!(
+                                "{}: segment_start/segment_end cannot apply to a recording that --split-at-gaps splits into {} episodes",
+                                file.path.display(),
+                                keep.len()
+                            ));
+                            continue;
+                        }
+                        windows = keep.into_iter().map(Some).collect();
+                    }
+                }
+                let parts = windows.len();
+                for (k, window) in windows.into_iter().enumerate() {
+                    planned.push(Planned {
+                        file: file.clone(),
+                        source: if parts > 1 {
+                            format!("{source}#{k}")
+                        } else {
+                            source.clone()
+                        },
+                        split: annotation.split.unwrap_or(Split::Train),
+                        annotation: annotation.clone(),
+                        window,
+                    });
+                }
             }
             Err(why) => problems.push(format!("{}: {why}", file.path.display())),
         }
@@ -187,7 +262,11 @@ fn read_one(
     let mut a = p.annotation.clone();
     a.split = Some(p.split);
     let ep = if sources::is_mcap(&p.file.path) {
-        sources::mcap::read(&p.file.path, ropts, mopts, p.source.clone(), a)?
+        let mo = sources::mcap::McapOptions {
+            window: p.window,
+            ..mopts.clone()
+        };
+        sources::mcap::read(&p.file.path, ropts, &mo, p.source.clone(), a)?
     } else {
         let sha = fsutil::sha256_file(&p.file.path)?;
         aloha_hdf5::read(&p.file.path, ropts, p.source.clone(), sha, a)?
@@ -271,22 +350,11 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
             path: opts.out.clone(),
         });
     }
-    let planned = plan(opts)?;
+    let mut notes = Vec::new();
+    let planned = plan(opts, &mut notes)?;
     let staged = StagedDir::begin(&opts.out, opts.force)?;
     let root = staged.path().to_path_buf();
-    let ropts = ReadOptions {
-        arm: opts.arm,
-        cameras: opts.cameras.clone(),
-        image_size: opts.image_size,
-        frames_per_read: 32,
-    };
-    let mopts = sources::mcap::McapOptions {
-        fps: opts.fps,
-        max_gap: opts.max_gap,
-        topics: opts.topics.clone(),
-        cameras: opts.cameras.clone(),
-        resize_to: opts.image_size,
-    };
+    let (ropts, mopts) = read_options(opts);
     let want_rm = opts.formats.contains(&Format::Robomimic);
     let want_lr = opts.formats.contains(&Format::Lerobot);
     let mut tasks: Vec<String> = planned.iter().map(|p| p.annotation.task.clone()).collect();
@@ -472,5 +540,6 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
         tasks,
         coverage,
         formats,
+        notes,
     })
 }

@@ -50,11 +50,11 @@ def leader_msg(a, names):
 
 
 def write_ros2(path, h5, joint_hz=50, jitter_ms=0.0, cams=None, metadata=None, seed=0, drop=None,
-               leader=True, rename=None, stamps=None, zero_stamps=False):
+               leader=True, rename=None, stamps=None, zero_stamps=False, skip=None):
     """An MCAP in the Interbotix ALOHA ROS 2 layout from the arrays of an ALOHA HDF5 episode.
     Joint states at `joint_hz` (linearly interpolated between the 50 Hz frames), names in a
     shuffled order per topic; cameras: {name: kind} with kind raw_rgb8 | raw_bgr8_padded |
-    jpeg | png, at 50 Hz on the frame times."""
+    jpeg | png, at 50 Hz on the frame times. `skip(t_ns)` drops every message at that time."""
     rng = random.Random(seed)
     with h5py.File(h5, "r") as f:
         qpos, qvel, eff, act = (f[k][:].astype(np.float64) for k in
@@ -80,6 +80,8 @@ def write_ros2(path, h5, joint_hz=50, jitter_ms=0.0, cams=None, metadata=None, s
                 t_ns += round(rng.uniform(-jitter_ms, jitter_ms) * 1e6)
             if stamps:
                 t_ns = stamps(k, t_ns)
+            if skip and skip(t_ns):
+                continue
             x = min(max(t_ns / 1e9 * 50, 0), T - 1)
             i = min(int(np.floor(x)), T - 2)
             wgt = x - i
@@ -104,6 +106,8 @@ def write_ros2(path, h5, joint_hz=50, jitter_ms=0.0, cams=None, metadata=None, s
         for c, kind in (cams or {}).items():
             for k in range(T):
                 t_ns = round(k * 1e9 / 50)
+                if skip and skip(t_ns):
+                    continue
                 hdr = {"stamp": stamp(BASE + t_ns), "frame_id": c}
                 fr = frames[c][k]
                 h, wd = fr.shape[:2]
@@ -330,3 +334,38 @@ def test_mcap_ingest_is_byte_identical_for_any_jobs(tmp_path, bin_path):
     assert len(files) >= 5
     for f in files:
         assert (outs[0] / f).read_bytes() == (outs[1] / f).read_bytes(), f
+
+
+def test_split_at_gaps(tmp_path, bin_path):
+    """A dropout of every topic: an error by default; with --split-at-gaps two episodes, each
+    equal to its stretch of the HDF5 episode; a too-short part is left out and said so."""
+    h5 = tmp_path / "e.hdf5"
+    ref = write_aloha_episode(h5, T=300, dof=7, cams=("cam_high",), hw=(16, 16))
+    # frames 0..99 | 0.6 s silence | frames 130..299; then a second recording with a 0.5 s
+    # stretch between two gaps
+    write_ros2(tmp_path / "drop.mcap", h5, cams={"cam_high": "raw_rgb8"},
+               skip=lambda t: 2.0e9 <= t < 2.6e9)
+    write_ros2(tmp_path / "blip.mcap", h5, cams={"cam_high": "raw_rgb8"},
+               skip=lambda t: 2.0e9 <= t < 2.6e9 or 3.1e9 <= t < 3.7e9)
+    ann = annotations(tmp_path / "a.csv", [("drop.mcap", "pick", "A"), ("blip.mcap", "pour", "B")])
+    p = momo("ingest", tmp_path / "drop.mcap", "--annotations", ann, "--out", tmp_path / "no", check=False)
+    assert p.returncode == 1 and "gap of" in p.stderr and "--max-gap" in p.stderr
+    p = momo("ingest", tmp_path / "drop.mcap", tmp_path / "blip.mcap", "--annotations", ann,
+             "--out", tmp_path / "ds", "--split-at-gaps", "--formats", "robomimic", "--json")
+    summary = json.loads(p.stdout)
+    m = json.loads((tmp_path / "ds" / "momo.json").read_text())
+    eps = {e["source"]: e for e in m["episodes"]}
+    assert set(eps) == {"drop.mcap#0", "drop.mcap#1", "blip.mcap#0", "blip.mcap#1"}, set(eps)
+    assert eps["drop.mcap#0"]["length"] == 100 and eps["drop.mcap#1"]["length"] == 170
+    assert eps["blip.mcap#1"]["length"] == 300 - 185
+    assert all(e["task"] == "pick" for s, e in eps.items() if s.startswith("drop"))
+    w0, w1 = eps["drop.mcap#0"]["recording"]["window_ns"], eps["drop.mcap#1"]["recording"]["window_ns"]
+    assert w0[1] < w1[0]
+    assert any("blip.mcap" in n and "left out 0.48 s" in n for n in summary["notes"]), summary["notes"]
+    with h5py.File(tmp_path / "ds" / "robomimic.hdf5") as f:
+        for src, frames in (("drop.mcap#0", slice(0, 100)), ("drop.mcap#1", slice(130, 300))):
+            d = f["data"][eps[src]["demo_key"]]
+            assert np.abs(d["obs/qpos"][:] - ref["qpos"][frames]).max() < 2e-6
+            assert np.abs(d["actions"][:] - ref["action"][frames]).max() < 2e-6
+            assert (d["obs/cam_high_image"][:] == ref["images"]["cam_high"][frames]).all()
+    momo("validate", tmp_path / "ds")

@@ -181,3 +181,31 @@ def test_existing_outputs_not_from_a_pipeline_are_not_overwritten(tmp_path, bin_
     assert "demo/recordings exists but was not written by a pipeline" in p.stderr
     assert "--force recordings" in p.stderr
     assert not (wd / "demo" / "dataset").exists()
+
+
+def test_mcap_topics_mapped_in_the_pipeline_file(tmp_path, bin_path):
+    """Issue MCAP: topic roles set in a pipeline's ingest stage (an inline table → --topic)."""
+    p = tmp_path / "mcap.toml"
+    p.write_text("""
+[stage.bags]
+run = "synth"
+out = "bags"
+format = "mcap"
+episodes = 1
+tasks = ["pick"]
+image_size = "24x32"
+duration = 3.0
+
+[stage.ds]
+run = "ingest"
+inputs = ["@bags"]
+out = "ds"
+cameras = ["front"]
+topic = { "camera.front" = "/cam_left_wrist/camera/color/image_rect_raw/compressed" }
+""")
+    _, s = run_pipeline(p, tmp_path / "wd")
+    assert ran(s) == {"bags", "ds"}
+    m = json.loads((tmp_path / "wd" / "ds" / "momo.json").read_text())
+    assert [c["name"] for c in m["cameras"]] == ["front"]
+    topics = [t["topic"] for t in m["episodes"][0]["recording"]["topics"]]
+    assert "/cam_left_wrist/camera/color/image_rect_raw/compressed" in topics

@@ -135,6 +135,11 @@ pub struct McapOptions {
     /// Output image size: images are decoded and resized as their chunk is decoded (in
     /// parallel), so the episode never holds its full-size frames.
     pub resize_to: Option<(usize, usize)>,
+    /// Only this stamp range `[start, end]` (ns) of the recording (one part of a recording
+    /// split at its gaps, see [`parts`]).
+    pub window: Option<(i64, i64)>,
+    /// Keep only stamps (no image data): for planning the parts of a recording.
+    pub stamps_only: bool,
 }
 
 /// One joint sample of an arm: time (ns) and the 7 mapped values of position, velocity, effort.
@@ -574,7 +579,11 @@ fn decode_message(
                 data,
                 resized: None,
             };
-            if let Some(dst) = opts.resize_to {
+            let outside = opts.window.is_some_and(|(a, b)| t < a || t > b);
+            if opts.stamps_only || outside {
+                // not needed: keep the stamp only (outside the window it is dropped later)
+                sample.data = Vec::new();
+            } else if let Some(dst) = opts.resize_to {
                 let (h, w, px) = decode_image(&sample).map_err(|e| {
                     Error::input(path, field(&format!("message {}", m.sequence)), e)
                 })?;
@@ -733,9 +742,45 @@ pub fn read(
         || crate::fsutil::sha256_bytes(&buf),
         || extract(path, &buf, opts),
     );
-    let x = x?;
+    let mut x = x?;
     drop(buf);
-    let (arms, all_cams) = layout(&x, ropts.arm);
+    if let Some((a, b)) = opts.window {
+        for (_, v) in x.joints.values_mut() {
+            v.retain(|m| m.t >= a && m.t <= b);
+        }
+        for (_, v) in x.images.values_mut() {
+            v.retain(|m| m.t >= a && m.t <= b);
+        }
+    }
+    let (required, arms, cams) = required_topics(path, &x, ropts)?;
+    let required: Vec<(Role, &str, Vec<i64>)> = required;
+    let spans: Vec<(&str, i64, i64)> = required
+        .iter()
+        .map(|(_, topic, t)| (*topic, t[0], *t.last().expect("checked non-empty")))
+        .collect();
+    let grid =
+        resample::Grid::spanning(&spans, opts.fps).map_err(|e| Error::input(path, "topics", e))?;
+    for (role, topic, t) in &required {
+        resample::check_gaps(t, &grid, opts.max_gap)
+            .map_err(|e| Error::input(path, format!("topic {topic} ({})", role.name()), e))?;
+    }
+    decode_on_grid(
+        path, ropts, opts, source, annotation, sha256, &x, &required, &arms, &cams, grid,
+    )
+}
+
+/// A topic the episode needs, with its stamps.
+type Required<'a> = (Role, &'a str, Vec<i64>);
+
+/// The topics an episode needs (followers and leaders of the arms kept, the cameras kept),
+/// with their stamps checked; and the arms and cameras.
+#[allow(clippy::type_complexity)]
+fn required_topics<'a>(
+    path: &Path,
+    x: &'a Extracted,
+    ropts: &super::aloha_hdf5::ReadOptions,
+) -> Result<(Vec<Required<'a>>, Vec<String>, Vec<String>)> {
+    let (arms, all_cams) = layout(x, ropts.arm);
     if arms.is_empty() {
         return Err(Error::input(
             path,
@@ -796,16 +841,99 @@ pub fn read(
             )
         })?;
     }
-    let spans: Vec<(&str, i64, i64)> = required
+    Ok((required, arms, cams))
+}
+
+/// `[start, end]` stamps (ns).
+pub type StampRange = (i64, i64);
+
+/// The stamp ranges `[start, end]` of a recording between its gaps: where every required topic
+/// has messages no more than `opts.max_gap` apart. Ranges shorter than `min_s` are left out
+/// (returned second). One range = no gap.
+pub fn parts(
+    path: &Path,
+    ropts: &super::aloha_hdf5::ReadOptions,
+    opts: &McapOptions,
+    min_s: f64,
+) -> Result<(Vec<StampRange>, Vec<StampRange>)> {
+    let buf = load(path)?;
+    let o = McapOptions {
+        stamps_only: true,
+        window: None,
+        ..opts.clone()
+    };
+    let x = extract(path, &buf, &o)?;
+    drop(buf);
+    let (required, _, _) = required_topics(path, &x, ropts)?;
+    let start = required
         .iter()
-        .map(|(_, topic, t)| (*topic, t[0], *t.last().expect("checked non-empty")))
-        .collect();
-    let grid =
+        .map(|r| r.2[0])
+        .max()
+        .expect("required topics");
+    let end = required
+        .iter()
+        .map(|r| *r.2.last().expect("non-empty"))
+        .min()
+        .expect("required topics");
+    if end < start {
+        let spans: Vec<(&str, i64, i64)> = required
+            .iter()
+            .map(|(_, t, s)| (*t, s[0], *s.last().expect("non-empty")))
+            .collect();
         resample::Grid::spanning(&spans, opts.fps).map_err(|e| Error::input(path, "topics", e))?;
-    for (role, topic, t) in &required {
-        resample::check_gaps(t, &grid, opts.max_gap)
-            .map_err(|e| Error::input(path, format!("topic {topic} ({})", role.name()), e))?;
     }
+    // every gap of every topic, merged
+    let limit = (opts.max_gap * 1e9) as i64;
+    let mut gaps: Vec<(i64, i64)> = required
+        .iter()
+        .flat_map(|r| {
+            r.2.windows(2)
+                .filter(|w| w[1] - w[0] > limit)
+                .map(|w| (w[0], w[1]))
+        })
+        .collect();
+    gaps.sort();
+    let mut merged: Vec<(i64, i64)> = Vec::new();
+    for g in gaps {
+        match merged.last_mut() {
+            Some(m) if g.0 <= m.1 => m.1 = m.1.max(g.1),
+            _ => merged.push(g),
+        }
+    }
+    let mut ranges = Vec::new();
+    let mut from = start;
+    for (a, b) in merged {
+        if a >= from {
+            ranges.push((from, a.min(end)));
+        }
+        from = from.max(b);
+    }
+    if from <= end {
+        ranges.push((from, end));
+    }
+    let min_ns = (min_s * 1e9) as i64;
+    let (keep, short): (Vec<_>, Vec<_>) = ranges
+        .into_iter()
+        .filter(|(a, b)| b >= a)
+        .partition(|(a, b)| b - a >= min_ns);
+    Ok((keep, short))
+}
+
+/// Interpolate the joints and pick the images of an episode on `grid`.
+#[allow(clippy::too_many_arguments)]
+fn decode_on_grid(
+    path: &Path,
+    ropts: &super::aloha_hdf5::ReadOptions,
+    opts: &McapOptions,
+    source: String,
+    annotation: Annotation,
+    sha256: String,
+    x: &Extracted,
+    required: &[Required<'_>],
+    arms: &[String],
+    cams: &[String],
+    grid: resample::Grid,
+) -> Result<Episode> {
     let n = grid.frames;
     let j = 7 * arms.len();
     let (mut qpos, mut qvel, mut effort, mut action) = (
@@ -835,7 +963,7 @@ pub fn read(
         }
     }
     let mut cameras = Vec::new();
-    for c in &cams {
+    for c in cams {
         let (topic, samples) = &x.images[&Role::Camera(c.clone())];
         let t: Vec<i64> = samples.iter().map(|s| s.t).collect();
         let pick = resample::previous_indices(&t, &grid);
@@ -915,6 +1043,7 @@ pub fn read(
         frames: n,
         max_gap_s: opts.max_gap,
         topics,
+        window_ns: opts.window.map(|(a, b)| [a, b]),
     };
     Ok(Episode {
         source,
@@ -964,6 +1093,8 @@ pub fn info(path: &Path) -> Result<McapInfo> {
         topics: BTreeMap::new(),
         cameras: None,
         resize_to: None,
+        window: None,
+        stamps_only: true,
     };
     let topics: Vec<TopicSummary> = per
         .into_iter()
