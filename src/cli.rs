@@ -75,10 +75,10 @@ Examples:
     /// latents.parquet, …).
     #[command(after_help = "\
 Examples:
-  momo-data train dataset --trainer rvq --out run                       # built-in residual k-means
-  momo-data train dataset --trainer rvq --encode rollouts_ds --out run  # + rollout latents for report
-  momo-data train dataset --trainer rvq --set spatial_levels=64,256 --set iterations=10 --out run --force
-  momo-data train dataset --trainer pipelines/trainers/example.toml --set codebook=32 --out run2
+  momo-data train dataset --out run                           # built-in rvq (residual k-means)
+  momo-data train dataset --encode rollouts_ds --out run      # + rollout latents for report
+  momo-data train dataset --set spatial_levels=64,256 --set iterations=5 --out run --force
+  momo-data train dataset --trainer pipelines/trainers/example.toml --set codebook=32 --out r2
 
 Protocol: RUN/manifest.json lists the dataset, features and pairs paths, parameters, seed and
 output directory; the trainer finds it through $MOMO_MANIFEST and prints JSON lines on stdout:
@@ -94,7 +94,7 @@ writes a malformed artifact leaves RUN/status.json marked failed; exit 1.")]
 Examples:
   momo-data run pipelines/demo.toml                      # outputs under the current directory
   momo-data run pipelines/demo.toml --workdir /tmp/demo  # relative paths resolve there
-  momo-data run pipelines/demo.toml --force train        # re-run one stage (and what changes after it)
+  momo-data run pipelines/demo.toml --force tokenizer    # re-run one stage
   momo-data run pipelines/demo.toml --check              # validate the file only
   momo-data run pipelines/demo.toml --dry-run            # which stages would run
 

@@ -228,7 +228,6 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
                 force: a.force,
                 check: a.check,
                 dry_run: a.dry_run,
-                jobs: a.common.jobs,
             };
             let s = pipeline_run::run(&opts)?;
             Outcome::Ok(pipeline_run::to_text(&s), json(&s))

@@ -145,7 +145,6 @@ pub struct RunOptions {
     pub check: bool,
     /// Report what would run.
     pub dry_run: bool,
-    pub jobs: Option<usize>,
 }
 
 /// One stage's fate.
@@ -400,7 +399,6 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
         });
     }
     cache.save()?;
-    let _ = o.jobs;
     Ok(RunSummary {
         pipeline: pipeline.name,
         file,

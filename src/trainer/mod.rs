@@ -379,13 +379,11 @@ pub fn interrupt() {
         if let Some(child) = &a.child {
             external::kill_tree(child, a.pgid);
         }
-        let _ =
-            fail_status(&a.run, &a.trainer, "interrupted (Ctrl-C)", None, None, 0).write(&a.run);
+        let _ = fail_status(&a.trainer, "interrupted (Ctrl-C)", None, None, 0).write(&a.run);
     }
 }
 
 fn fail_status(
-    _run: &Path,
     trainer: &str,
     cause: &str,
     exit_code: Option<i32>,
@@ -622,7 +620,6 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
         }
         Err(f) => {
             fail_status(
-                &run,
                 &info.name,
                 &f.cause,
                 f.exit_code,
