@@ -258,7 +258,11 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
     let ios: Vec<StageIo> = commands.iter().map(stage_io).collect();
     let mut problems = Vec::new();
     for (s, io) in pipeline.stages.iter().zip(&ios) {
-        if io.owned.exists() && !io.stamp.exists() && !o.force.contains(&s.name) {
+        // A failed or interrupted training run is not a result: the next attempt replaces it.
+        let failed_run = s.command == "train"
+            && crate::trainer::RunStatus::read(&io.owned)
+                .is_ok_and(|st| st.state != crate::trainer::RunState::Succeeded);
+        if io.owned.exists() && !io.stamp.exists() && !failed_run && !o.force.contains(&s.name) {
             problems.push(format!(
                 "line {}: stage {:?}: {} exists but was not written by a pipeline; remove it or pass --force {}",
                 s.line,

@@ -4,6 +4,8 @@ validation with line numbers, --force STAGE, and refusing to overwrite foreign o
 
 import json
 import shutil
+import sys
+import textwrap
 import time
 
 import h5py
@@ -209,3 +211,32 @@ topic = { "camera.front" = "/cam_left_wrist/camera/color/image_rect_raw/compress
     assert [c["name"] for c in m["cameras"]] == ["front"]
     topics = [t["topic"] for t in m["episodes"][0]["recording"]["topics"]]
     assert "/cam_left_wrist/camera/color/image_rect_raw/compressed" in topics
+
+
+def test_a_failing_stage_stops_the_pipeline_and_a_fixed_one_resumes(demo, tmp_path):
+    w, _ = copy_demo(demo, tmp_path, lambda t: t + "\n")
+    script = tmp_path / "t.py"
+    script.write_text("import sys\nprint('no GPU here', file=sys.stderr)\nsys.exit(4)\n")
+    spec = tmp_path / "t.toml"
+    spec.write_text(f'command = ["{sys.executable}", "{script}"]\n')
+    text = DEMO.read_text().replace('trainer = "rvq"', f'trainer = "{spec}"')
+    text = text.replace('set = { iterations = 8 }\n', '')
+    path = tmp_path / "ext.toml"
+    path.write_text(text)
+    p, _ = run_pipeline(path, w, check=False)
+    assert p.returncode == 1
+    assert 'stage "tokenizer"' in p.stderr and "exited with code 4" in p.stderr and "no GPU here" in p.stderr
+    assert json.loads((w / "demo" / "run" / "status.json").read_text())["state"] == "failed"
+    # the upstream stages stay done; a fixed trainer replaces the failed run
+    script.write_text(textwrap.dedent("""
+        import json, os, shutil
+        m = json.load(open(os.environ["MOMO_MANIFEST"]))
+        src = os.path.join(os.path.dirname(m["dataset"]["dir"]), "run_rvq_latents.parquet")
+        shutil.copy(src, os.path.join(m["output_dir"], "latents.parquet"))
+        print(json.dumps({"type": "artifact", "kind": "latents", "path": "latents.parquet"}))
+    """))
+    shutil.copy(demo[0] / "demo" / "run" / "latents.parquet", w / "demo" / "run_rvq_latents.parquet")
+    _, s = run_pipeline(path, w)
+    # the new run's latents are byte-identical to those the report last read: it stays done
+    assert ran(s) == {"tokenizer"}, fates(s)
+    assert json.loads((w / "demo" / "run" / "status.json").read_text())["state"] == "succeeded"
