@@ -6,14 +6,23 @@ pub use crate::pipeline::{RunOptions, RunSummary, run};
 /// The human-readable summary.
 pub fn to_text(s: &RunSummary) -> String {
     let ran = s.stages.iter().filter(|r| r.status == "ran").count();
-    let mut t = format!(
-        "pipeline {}: {} stage(s), {ran} ran, {} up to date, in {:.1} s (workdir {})\n",
-        s.pipeline,
-        s.stages.len(),
-        s.stages.iter().filter(|r| r.status == "skipped").count(),
-        s.seconds,
-        s.workdir.display()
-    );
+    let checked = s.stages.iter().all(|r| r.status == "checked");
+    let mut t = if checked {
+        format!(
+            "pipeline {}: valid, {} stage(s) in this order:\n",
+            s.pipeline,
+            s.stages.len()
+        )
+    } else {
+        format!(
+            "pipeline {}: {} stage(s), {ran} ran, {} up to date, in {:.1} s (workdir {})\n",
+            s.pipeline,
+            s.stages.len(),
+            s.stages.iter().filter(|r| r.status == "skipped").count(),
+            s.seconds,
+            s.workdir.display()
+        )
+    };
     let w = s.stages.iter().map(|r| r.name.len()).max().unwrap_or(0);
     for r in &s.stages {
         let why = r

@@ -225,7 +225,8 @@ fn decide(
     Ok((stamp, reason))
 }
 
-/// Run (or check) a pipeline.
+/// Run (or check) a pipeline. Running changes the process's working directory to the
+/// workdir, so that every relative path of the file resolves there.
 pub fn run(o: &RunOptions) -> Result<RunSummary> {
     let started = Instant::now();
     let file = std::path::absolute(&o.pipeline).at(&o.pipeline)?;
@@ -238,6 +239,34 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
                 names.join(", ")
             )));
         }
+    }
+    if o.check {
+        // Validation only: nothing is created, not even the workdir.
+        let workdir = match &o.workdir {
+            Some(w) => std::path::absolute(w).at(w)?,
+            None => std::env::current_dir().map_err(|e| Error::io(".", e))?,
+        };
+        let stages = pipeline
+            .stages
+            .iter()
+            .map(|s| StageReport {
+                name: s.name.clone(),
+                command: s.command.clone(),
+                status: "checked".into(),
+                reason: None,
+                seconds: 0.0,
+                output: s.output.clone(),
+                summary: None,
+            })
+            .collect();
+        return Ok(RunSummary {
+            pipeline: pipeline.name,
+            file,
+            workdir,
+            stages,
+            seconds: started.elapsed().as_secs_f64(),
+            report: None,
+        });
     }
     let workdir = match &o.workdir {
         Some(w) => {
@@ -286,28 +315,6 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
         .map(|s| workdir.join(&s.output));
     let report = report_dir.map(|d| d.join("index.html"));
     let mut reports = Vec::new();
-    if o.check {
-        for s in &pipeline.stages {
-            reports.push(StageReport {
-                name: s.name.clone(),
-                command: s.command.clone(),
-                status: "checked".into(),
-                reason: None,
-                seconds: 0.0,
-                output: s.output.clone(),
-                summary: None,
-            });
-        }
-        return Ok(RunSummary {
-            pipeline: pipeline.name,
-            file,
-            workdir,
-            stages: reports,
-            seconds: started.elapsed().as_secs_f64(),
-            report: None,
-        });
-    }
-
     let mut cache = HashCache::load(&workdir);
     let mut ran = vec![false; pipeline.stages.len()];
     let total = pipeline.stages.len();
