@@ -118,12 +118,14 @@ Segments CSV: episode,segment_start,segment_end (frames, [start, end); several r
 Latents Parquet: id, source (train|rollout), task, mode_scaler, z_sp and/or z_te (float lists);
 layout in schemas/latents.table.json.")]
     Report(ReportArgs),
-    /// Summarize an ALOHA episode, a Robomimic file or a dataset directory.
+    /// Summarize an ALOHA episode, an MCAP recording, a Robomimic file, a dataset directory or
+    /// a training run.
     #[command(after_help = "\
 Examples:
   momo-data inspect recordings/pick/mode_a/episode_0.hdf5
   momo-data inspect dataset/robomimic.hdf5
-  momo-data inspect dataset --json")]
+  momo-data inspect dataset --json
+  momo-data inspect run                         # a training run: state, artifacts, last progress")]
     Inspect(InspectArgs),
     /// Check a dataset directory against its contracts; lists every violation, exit 1 if any.
     #[command(after_help = "\
@@ -428,7 +430,7 @@ pub struct StatsArgs {
 
 #[derive(Debug, Args)]
 pub struct InspectArgs {
-    /// An ALOHA episode file, a Robomimic HDF5 file or a dataset directory.
+    /// An ALOHA episode or MCAP file, a Robomimic HDF5 file, a dataset or training-run directory.
     pub path: PathBuf,
     #[command(flatten)]
     pub common: Common,

@@ -43,10 +43,13 @@ pub fn run(path: &Path) -> Result<Value> {
         if path.join("momo.json").is_file() {
             return dataset(path);
         }
+        if path.join("status.json").is_file() && path.join("manifest.json").is_file() {
+            return training_run(path);
+        }
         return Err(Error::input(
             path,
             "directory",
-            "not a dataset directory (no momo.json)",
+            "neither a dataset directory (momo.json) nor a training run (status.json, manifest.json)",
         ));
     }
     if crate::sources::is_mcap(path) {
@@ -74,6 +77,49 @@ pub fn run(path: &Path) -> Result<Value> {
         "file",
         "neither an ALOHA episode (/observations/qpos) nor a Robomimic file (/data)",
     ))
+}
+
+/// A `train` run directory: trainer, dataset, state, artifacts, event counts, last metrics.
+fn training_run(path: &Path) -> Result<Value> {
+    use crate::trainer::{Event, RunManifest, RunStatus};
+    let st = RunStatus::read(path)?;
+    let mpath = path.join("manifest.json");
+    let text = std::fs::read_to_string(&mpath).map_err(|e| Error::io(&mpath, e))?;
+    let m: RunManifest =
+        serde_json::from_str(&text).map_err(|e| Error::input(&mpath, "json", e.to_string()))?;
+    let mut counts = std::collections::BTreeMap::<&str, usize>::new();
+    let mut last_progress = Value::Null;
+    let epath = path.join("events.jsonl");
+    if let Ok(events) = std::fs::read_to_string(&epath) {
+        for (i, line) in events.lines().enumerate() {
+            let ev: Event = serde_json::from_str(line)
+                .map_err(|e| Error::input(&epath, format!("line {}", i + 1), e.to_string()))?;
+            let kind = match &ev {
+                Event::Progress { .. } => "progress",
+                Event::Log { .. } => "log",
+                Event::Artifact { .. } => "artifact",
+            };
+            *counts.entry(kind).or_default() += 1;
+            if matches!(ev, Event::Progress { .. }) {
+                last_progress = serde_json::to_value(&ev).expect("json");
+            }
+        }
+    }
+    Ok(json!({
+        "kind": "training_run",
+        "path": path,
+        "trainer": m.trainer.name,
+        "state": st.state,
+        "cause": st.cause,
+        "exit_code": st.exit_code,
+        "dataset": m.dataset.dir,
+        "encode": m.encode.map(|e| e.dir),
+        "seed": m.seed,
+        "params": m.params,
+        "artifacts": st.artifacts,
+        "events": counts,
+        "last_progress": last_progress,
+    }))
 }
 
 fn dataset(path: &Path) -> Result<Value> {

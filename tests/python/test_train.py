@@ -150,6 +150,9 @@ def test_run_directory_protocol_files(data):
         jsonschema.validate(e, ev_schema)
     assert events[-1]["type"] == "artifact"
     assert any(e["type"] == "progress" for e in events)
+    info = json.loads(momo("inspect", run_dir, "--json").stdout)
+    assert info["kind"] == "training_run" and info["state"] == "succeeded"
+    assert info["events"]["artifact"] == 3 and info["params"]["iterations"] == 6
 
 
 def test_rvq_is_deterministic_for_any_jobs(data, tmp_path):
@@ -213,6 +216,8 @@ def assert_failed(data, tmp_path, spec_path, *needles, extra=()):
     st = json.loads((out / "status.json").read_text())
     assert st["state"] == "failed"
     assert st["cause"]
+    info = json.loads(momo("inspect", out, "--json").stdout)
+    assert info["state"] == "failed" and info["cause"] == st["cause"]
     # nothing that looks like a finished run: report refuses its latents
     if (out / "latents.parquet").exists():
         r = momo("report", data / "rds", "--latents", out / "latents.parquet", "--out",
