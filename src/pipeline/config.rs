@@ -54,6 +54,8 @@ pub struct Stage {
     pub deps: Vec<usize>,
     /// The output directory (or the dataset a `features` / `pair-swaps` stage writes into).
     pub output: PathBuf,
+    /// `(long flag, line)` of each option key, to point at the line of a rejected value.
+    pub key_lines: Vec<(String, usize)>,
 }
 
 impl Stage {
@@ -131,6 +133,9 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
     let doc = doc.into_inner();
     let mut name = "pipeline".to_string();
     let mut raw: Vec<RawStage> = Vec::new();
+    // Stages with a problem of their own: their command lines are not parsed (they are
+    // incomplete), every other stage's is.
+    let mut bad: std::collections::HashSet<String> = std::collections::HashSet::new();
     let cli = Cli::command();
     for (k, v) in doc.iter() {
         let kline = line_of(text, k.span().start);
@@ -154,7 +159,11 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
             "stage" => match v.get_ref() {
                 DeValue::Table(t) => {
                     for (sk, sv) in t.iter() {
+                        let before = errors.len();
                         stage(text, &cli, sk, sv, &mut raw, &mut errors);
+                        if errors.len() > before {
+                            bad.insert(sk.get_ref().to_string());
+                        }
                     }
                 }
                 _ => errors.push((kline, "`stage` must hold [stage.NAME] tables".into())),
@@ -233,6 +242,7 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
     for i in 0..raw.len() {
         if let Err(e) = resolve_output(i, &raw, &index, &out_key, &mut outputs, &mut resolving) {
             errors.push((raw[i].line, e));
+            bad.insert(raw[i].name.clone());
         }
     }
 
@@ -240,6 +250,7 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
     let mut deps: Vec<Vec<usize>> = vec![Vec::new(); raw.len()];
     let mut args: Vec<Vec<String>> = vec![Vec::new(); raw.len()];
     for (i, s) in raw.iter().enumerate() {
+        let before = errors.len();
         let mut resolve = |v: &str, line: usize| -> String {
             let Some(r) = v.strip_prefix('@') else {
                 return v.to_string();
@@ -307,6 +318,9 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
             }
         }
         args[i] = a;
+        if errors.len() > before {
+            bad.insert(s.name.clone());
+        }
     }
 
     // Order: dependencies first; a cycle is an error naming its stages.
@@ -375,6 +389,11 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
             args: args[i].clone(),
             deps: Vec::new(),
             output: PathBuf::from(outputs[i].clone().unwrap_or_default()),
+            key_lines: raw[i]
+                .values
+                .iter()
+                .filter_map(|(_, long, _, line)| long.clone().map(|l| (l, *line)))
+                .collect(),
         })
         .collect();
     // Dependencies as positions in the new order.
@@ -386,11 +405,15 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
         stages[p].deps = d;
     }
     // Finally the command lines themselves, as the command would parse them.
-    if errors.is_empty() {
-        for s in &stages {
-            if let Err(e) = s.parse(false) {
-                errors.push((s.line, format!("stage {:?} ({}): {e}", s.name, s.command)));
-            }
+    for s in stages.iter().filter(|s| !bad.contains(&s.name)) {
+        if let Err(e) = s.parse(false) {
+            let line = s
+                .key_lines
+                .iter()
+                .find(|(l, _)| e.contains(&format!("'--{l} ")) || e.contains(&format!("'--{l}'")))
+                .map(|(_, line)| *line)
+                .unwrap_or(s.line);
+            errors.push((line, format!("stage {:?} ({}): {e}", s.name, s.command)));
         }
     }
     if errors.is_empty() {
@@ -707,7 +730,7 @@ dataset = "@d"
         let e =
             parse("[stage.a]\nrun = \"synth\"\nout = \"x\"\nepisodes = \"many\"\n").unwrap_err();
         assert!(
-            e[0].contains("line 1:") && e[0].contains("episodes"),
+            e[0].contains("line 4:") && e[0].contains("episodes"),
             "{e:?}"
         );
     }

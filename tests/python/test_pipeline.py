@@ -161,13 +161,15 @@ run = "validate"
     assert p.returncode == 1
     err = p.stderr
     for needle in ("line 11:", "unknown stage \"recs\"", "line 14:", "fpz", "line 19:", "force",
-                   "line 21:", "not a stage command"):
+                   "line 21:", "not a stage command",
+                   # the one stage without structural problems has its command line checked too
+                   "line 7:", "invalid value 'three'"):
         assert needle in err, (needle, err)
     assert not (tmp_path / "wd" / "rec").exists()
     # once the structure is right, the command lines are checked too (line of the stage)
     bad.write_text('[stage.rec]\nrun = "synth"\nout = "rec"\nepisodes = "three"\n')
     p = momo("run", bad, "--workdir", tmp_path / "wd", check=False)
-    assert p.returncode == 1 and "line 1:" in p.stderr and "episodes" in p.stderr
+    assert p.returncode == 1 and "line 4:" in p.stderr and "episodes" in p.stderr
     bad.write_text('[stage.a]\nrun = "synth"\nout = \n')
     p = momo("run", bad, "--check", check=False)
     assert p.returncode == 1 and "line 3:" in p.stderr
