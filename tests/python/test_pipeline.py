@@ -242,3 +242,13 @@ def test_a_failing_stage_stops_the_pipeline_and_a_fixed_one_resumes(demo, tmp_pa
     # the new run's latents are byte-identical to those the report last read: it stays done
     assert ran(s) == {"tokenizer"}, fates(s)
     assert json.loads((w / "demo" / "run" / "status.json").read_text())["state"] == "succeeded"
+
+
+def test_the_whole_demo_is_byte_identical_for_any_jobs(tmp_path, bin_path):
+    for j in ("1", "2"):
+        momo("run", DEMO, "--workdir", tmp_path / j, "--jobs", j)
+    files = sorted(p.relative_to(tmp_path / "1") for p in (tmp_path / "1" / "demo").rglob("*") if p.is_file())
+    assert len(files) > 50
+    differ = [str(f) for f in files if (tmp_path / "1" / f).read_bytes() != (tmp_path / "2" / f).read_bytes()]
+    # the run manifest names its absolute paths; nothing else may differ
+    assert differ == ["demo/run/manifest.json"], differ
