@@ -101,6 +101,25 @@ impl Demos {
         self.read_matrix(e, "actions")
     }
 
+    /// Read the `actions` of a group of demos, each of which must have `joints` columns (as
+    /// its momo.json lists).
+    pub fn read_group(&self, group: &[EpisodeEntry], joints: usize) -> Result<Vec<Vec<f32>>> {
+        group
+            .iter()
+            .map(|e| {
+                let (a, j) = self.read_actions(e)?;
+                if j != joints {
+                    return Err(Error::input(
+                        &self.path,
+                        format!("/data/{}/actions", e.demo_key),
+                        format!("{j} joints but momo.json lists {joints}"),
+                    ));
+                }
+                Ok(a)
+            })
+            .collect()
+    }
+
     /// Read one demo's `(T, J)` array at `rel` (`actions`, `obs/qpos`, …), row-major, with
     /// at least the six arm joints per row.
     pub fn read_matrix(&self, e: &EpisodeEntry, rel: &str) -> Result<(Vec<f32>, usize)> {
@@ -177,7 +196,6 @@ fn props() -> WriterProperties {
 pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummary> {
     p.check()?;
     let (manifest, demos) = open_dataset(dataset)?;
-    let rm = demos.path().to_path_buf();
     let p = ChunkParams {
         fps: manifest.fps,
         ..p
@@ -211,29 +229,17 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
     let batch = 256;
     // Compute one batch of episodes (read in order, chunks in parallel) into a record batch.
     let mut compute = |group: &[EpisodeEntry]| -> Result<Option<(RecordBatch, ArraysBatch)>> {
-        let actions: Vec<(Vec<f32>, usize)> = group
-            .iter()
-            .map(|e| demos.read_actions(e))
-            .collect::<Result<_>>()?;
-        for (e, (_, j)) in group.iter().zip(&actions) {
-            if *j != joints {
-                return Err(Error::input(
-                    &rm,
-                    format!("/data/{}/actions", e.demo_key),
-                    format!("{j} joints but momo.json lists {joints}"),
-                ));
-            }
-        }
+        let actions = demos.read_group(group, joints)?;
         let feats: Vec<Vec<ChunkFeatures>> = actions
             .par_iter()
             .map_init(
                 || DeltaDct::new(p.chunk, p.dct_coeffs, p.dct_norm),
-                |dct, (a, j)| episode_chunks(a, *j, &p, dct),
+                |dct, a| episode_chunks(a, joints, &p, dct),
             )
             .collect();
         let mut cols = ColumnBuffers::default();
         let mut arr = ArraysBatch::default();
-        for ((e, (a, _)), chunks) in group.iter().zip(&actions).zip(&feats) {
+        for ((e, a), chunks) in group.iter().zip(&actions).zip(&feats) {
             progress.inc(1);
             if chunks.is_empty() {
                 skipped.push(e.index);

@@ -11,7 +11,6 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
 use crate::rng::Rng;
 
 /// How the codebooks are fitted.
@@ -216,15 +215,13 @@ impl Quantizer {
         ks: &[usize],
         p: FitParams,
         seed: u64,
-    ) -> Result<(Quantizer, Vec<LevelReport>)> {
+    ) -> std::result::Result<(Quantizer, Vec<LevelReport>), String> {
         let n = x.len() / dim.max(1);
         if dim == 0 || n == 0 {
-            return Err(Error::Usage("no vectors to quantize".into()));
+            return Err("no vectors to quantize".into());
         }
         if x.iter().any(|v| !v.is_finite()) {
-            return Err(Error::Usage(
-                "non-finite value in the vectors to quantize".into(),
-            ));
+            return Err("non-finite value in the vectors to quantize".into());
         }
         let mut mean = vec![0.0; dim];
         for r in x.chunks(dim) {
@@ -333,7 +330,11 @@ fn step(r: &mut [f64], dim: usize, cb: &Codebook, labels: &mut [usize], z: Optio
 /// The `r` directions (unit rows, `r × dim`) along which the paired differences `diffs`
 /// (`n × dim`, e.g. same-task opposite-mode swap partners) are largest: the top eigenvectors
 /// of Σ d dᵀ.
-pub fn principal_directions(diffs: &[f64], dim: usize, r: usize) -> Result<Vec<f64>> {
+pub fn principal_directions(
+    diffs: &[f64],
+    dim: usize,
+    r: usize,
+) -> std::result::Result<Vec<f64>, String> {
     let r = r.min(dim);
     if r == 0 || diffs.is_empty() {
         return Ok(Vec::new());
@@ -354,7 +355,7 @@ pub fn principal_directions(diffs: &[f64], dim: usize, r: usize) -> Result<Vec<f
             g[(j, i)] = g[(i, j)];
         }
     }
-    let (vecs, _) = crate::analysis::pca::top_eigen(g.as_ref(), r).map_err(Error::Usage)?;
+    let (vecs, _) = crate::analysis::pca::top_eigen(g.as_ref(), r)?;
     let mut out = Vec::with_capacity(r * dim);
     for c in 0..r {
         out.extend((0..dim).map(|i| vecs[(i, c)]));

@@ -172,32 +172,30 @@ pub fn pool(win: &[f64], joints: usize, k: usize) -> Vec<f64> {
     out
 }
 
-/// The chunk parameters `features` used on the training dataset.
-fn chunk_params(m: &Manifest, dataset: &Path) -> Result<ChunkParams> {
-    let rec = m
-        .provenance
-        .iter()
-        .find(|r| r.stage == "features")
+/// The chunk parameters `features` used on the training dataset, as the run manifest gives
+/// them.
+fn chunk_params(rm: &RunManifest, m: &Manifest) -> Result<ChunkParams> {
+    let momo = Path::new(&rm.dataset.momo_json);
+    let params = rm
+        .features
+        .as_ref()
+        .map(|f| f.params.clone())
+        .filter(|v| !v.is_null())
         .ok_or_else(|| {
             Error::input(
-                dataset.join("momo.json"),
+                momo,
                 "provenance",
                 "no `features` record: run `momo-data features` first",
             )
         })?;
-    let mut p: ChunkParams = serde_json::from_value(rec.parameters.clone()).map_err(|e| {
-        Error::input(
-            dataset.join("momo.json"),
-            "provenance features parameters",
-            e.to_string(),
-        )
-    })?;
+    let mut p: ChunkParams = serde_json::from_value(params)
+        .map_err(|e| Error::input(momo, "provenance features parameters", e.to_string()))?;
     p.fps = m.fps;
     Ok(p)
 }
 
-/// The chunks of a batch of episodes, in features' order; `keep(k)` picks chunks by their
-/// index among all chunks of the dataset (`first` = index of the batch's first chunk).
+/// The chunks of a batch of episodes, in features' order, numbered from `first_chunk` (the
+/// index of the batch's first chunk among all chunks of the dataset).
 fn batch_rows(
     demos: &Demos,
     group: &[EpisodeEntry],
@@ -206,32 +204,21 @@ fn batch_rows(
     k: usize,
     first_chunk: i64,
 ) -> Result<Vec<ChunkRow>> {
-    let actions: Vec<(Vec<f32>, usize)> = group
-        .iter()
-        .map(|e| demos.read_actions(e))
-        .collect::<Result<_>>()?;
-    for (e, (_, j)) in group.iter().zip(&actions) {
-        if *j != joints {
-            return Err(Error::input(
-                demos.path(),
-                format!("/data/{}/actions", e.demo_key),
-                format!("{j} joints, but the training dataset has {joints}"),
-            ));
-        }
-    }
+    let j = joints;
+    let actions = demos.read_group(group, j)?;
     let per_episode: Vec<Vec<ChunkVectors>> = actions
         .par_iter()
         .map_init(
             || (DeltaDct::new(p.chunk, p.dct_coeffs, p.dct_norm), Vec::new()),
-            |(dct, buf), (a, j)| {
+            |(dct, buf), a| {
                 let len = a.len() / j;
                 p.starts(len)
                     .into_iter()
                     .map(|start| {
-                        window(a, *j, start, p.chunk, buf);
+                        window(a, j, start, p.chunk, buf);
                         let mut te = Vec::with_capacity(p.dct_coeffs * j);
-                        dct.features(buf, *j, &mut te);
-                        (start, pool(buf, *j, k), te)
+                        dct.features(buf, j, &mut te);
+                        (start, pool(buf, j, k), te)
                     })
                     .collect()
             },
@@ -295,11 +282,17 @@ fn read_pairs(path: &Path, n_chunks: usize) -> Result<Vec<(i64, i64)>> {
     Ok(out)
 }
 
-/// Chunks per episode batch, to number chunks before reading them.
-fn batch_chunk_counts(m: &Manifest, p: &ChunkParams) -> Vec<usize> {
+/// The episodes in batches, each with the index of its first chunk (chunks are numbered
+/// across the dataset in features' order before any is read).
+fn batches<'a>(m: &'a Manifest, p: &ChunkParams) -> Vec<(&'a [EpisodeEntry], i64)> {
+    let mut first = 0i64;
     m.episodes
         .chunks(BATCH_EPISODES)
-        .map(|g| g.iter().map(|e| p.starts(e.length).len()).sum())
+        .map(|g| {
+            let at = first;
+            first += g.iter().map(|e| p.starts(e.length).len()).sum::<usize>() as i64;
+            (g, at)
+        })
         .collect()
 }
 
@@ -388,7 +381,7 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     let run = PathBuf::from(&rm.output_dir);
     let dir = PathBuf::from(&rm.dataset.dir);
     let (manifest, demos) = open_dataset(&dir)?;
-    let cp = chunk_params(&manifest, &dir)?;
+    let cp = chunk_params(rm, &manifest)?;
     if p.pool > cp.chunk {
         return Err(Error::Usage(format!(
             "--set pool={}: more positions than the {} frames of a chunk",
@@ -402,7 +395,6 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     };
 
     // Which training-split chunks the codebooks are fitted on: an even stride.
-    let counts = batch_chunk_counts(&manifest, &cp);
     let train_split: Vec<bool> = manifest
         .episodes
         .iter()
@@ -465,8 +457,7 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     })?;
     let mut fit_sp = Vec::new();
     let mut fit_te = Vec::new();
-    let mut first = 0i64;
-    for (g, n) in manifest.episodes.chunks(BATCH_EPISODES).zip(&counts) {
+    for (g, first) in batches(&manifest, &cp) {
         for r in batch_rows(&demos, g, joints, &cp, p.pool, first)? {
             if let Some(slot) = needed.get_mut(&r.chunk_id) {
                 *slot = r.sp.clone();
@@ -476,7 +467,6 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
                 fit_te.extend_from_slice(&r.te);
             }
         }
-        first += *n as i64;
     }
     step += 1;
     log.record(Event::Progress {
@@ -493,7 +483,8 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     }
     drop(needed);
     let mode_dirs =
-        super::quantize::principal_directions(&diffs, dim_sp, p.spatial_mode_directions)?;
+        super::quantize::principal_directions(&diffs, dim_sp, p.spatial_mode_directions)
+            .map_err(|e| Error::input(demos.path(), "swap-pair spatial differences", e))?;
     drop(diffs);
     if !mode_dirs.is_empty() {
         fit_sp
@@ -508,7 +499,8 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
             ks,
             fit_params,
             crate::rng::Rng::derive(rm.seed, label).next_u64(),
-        )?;
+        )
+        .map_err(|e| Error::input(demos.path(), format!("actions ({name} stream)"), e))?;
         for (li, r) in reps.iter().enumerate() {
             step += 1;
             let mut metrics = BTreeMap::new();
@@ -545,8 +537,7 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
             .zip(q_te.encode_batch(&te))
             .collect()
     };
-    let mut first = 0i64;
-    for (g, n) in manifest.episodes.chunks(BATCH_EPISODES).zip(&counts) {
+    for (g, first) in batches(&manifest, &cp) {
         let rows = batch_rows(&demos, g, joints, &cp, p.pool, first)?;
         let enc = encode(&rows);
         for (r, ((cs, _), (ct, _))) in rows.iter().zip(&enc) {
@@ -556,7 +547,6 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
             modes.push(r.mode);
         }
         writer.write("train", &rows, &enc)?;
-        first += *n as i64;
     }
     let mut rollout_chunks = 0;
     if let Some(ev) = &rm.encode {
@@ -572,14 +562,11 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
                 ),
             ));
         }
-        let ecounts = batch_chunk_counts(&em, &cp);
-        let mut first = 0i64;
-        for (g, n) in em.episodes.chunks(BATCH_EPISODES).zip(&ecounts) {
+        for (g, first) in batches(&em, &cp) {
             let rows = batch_rows(&edemos, g, joints, &cp, p.pool, first)?;
             let enc = encode(&rows);
             rollout_chunks += rows.len();
             writer.write("rollout", &rows, &enc)?;
-            first += *n as i64;
         }
     }
     writer.close()?;

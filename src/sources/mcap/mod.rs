@@ -754,12 +754,7 @@ pub fn read(
     }
     let (required, arms, cams) = required_topics(path, &x, ropts)?;
     let required: Vec<(Role, &str, Vec<i64>)> = required;
-    let spans: Vec<(&str, i64, i64)> = required
-        .iter()
-        .map(|(_, topic, t)| (*topic, t[0], *t.last().expect("checked non-empty")))
-        .collect();
-    let grid =
-        resample::Grid::spanning(&spans, opts.fps).map_err(|e| Error::input(path, "topics", e))?;
+    let grid = grid_over(path, &required, opts.fps)?;
     for (role, topic, t) in &required {
         resample::check_gaps(t, &grid, opts.max_gap)
             .map_err(|e| Error::input(path, format!("topic {topic} ({})", role.name()), e))?;
@@ -767,6 +762,15 @@ pub fn read(
     decode_on_grid(
         path, ropts, opts, source, annotation, sha256, &x, &required, &arms, &cams, grid,
     )
+}
+
+/// The grid over the time every required topic covers.
+fn grid_over(path: &Path, required: &[Required<'_>], fps: f64) -> Result<resample::Grid> {
+    let spans: Vec<(&str, i64, i64)> = required
+        .iter()
+        .map(|(_, topic, t)| (*topic, t[0], *t.last().expect("checked non-empty")))
+        .collect();
+    resample::Grid::spanning(&spans, fps).map_err(|e| Error::input(path, "topics", e))
 }
 
 /// A topic the episode needs, with its stamps.
@@ -865,23 +869,8 @@ pub fn parts(
     let x = extract(path, &buf, &o)?;
     drop(buf);
     let (required, _, _) = required_topics(path, &x, ropts)?;
-    let start = required
-        .iter()
-        .map(|r| r.2[0])
-        .max()
-        .expect("required topics");
-    let end = required
-        .iter()
-        .map(|r| *r.2.last().expect("non-empty"))
-        .min()
-        .expect("required topics");
-    if end < start {
-        let spans: Vec<(&str, i64, i64)> = required
-            .iter()
-            .map(|(_, t, s)| (*t, s[0], *s.last().expect("non-empty")))
-            .collect();
-        resample::Grid::spanning(&spans, opts.fps).map_err(|e| Error::input(path, "topics", e))?;
-    }
+    let grid = grid_over(path, &required, opts.fps)?;
+    let (start, end) = (grid.start, grid.end);
     // every gap of every topic, merged
     let limit = (opts.max_gap * 1e9) as i64;
     let mut gaps: Vec<(i64, i64)> = required
