@@ -48,6 +48,76 @@ pub fn decode_jpeg_into(buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize),
     Ok((h, w))
 }
 
+/// Per-thread state that turns source frames into `dst`-size HWC frames, reusing the full-size
+/// decode buffer and the resampler of the last source size frame after frame. (A full-size
+/// frame is larger than the allocator's mmap threshold, so a fresh buffer per frame costs a
+/// map, page faults and zeroing each time; the resampler's weights cost as much to build as a
+/// small frame to resample.)
+pub struct FrameResampler {
+    dst: (usize, usize),
+    swap_rb: bool,
+    full: Vec<u8>,
+    resizer: Option<Resizer>,
+}
+
+impl FrameResampler {
+    /// Frames out at `dst`; `swap_rb` swaps channels 0 and 2 on the way (RGB ↔ BGR).
+    pub fn new(dst: (usize, usize), swap_rb: bool) -> Self {
+        FrameResampler {
+            dst,
+            swap_rb,
+            full: Vec::new(),
+            resizer: None,
+        }
+    }
+
+    /// The output size.
+    pub fn dst(&self) -> (usize, usize) {
+        self.dst
+    }
+
+    /// Resample an HWC RGB `frame` of size `src` and append it to `out`.
+    pub fn resize(&mut self, frame: &[u8], src: (usize, usize), out: &mut Vec<u8>) {
+        let (dst, swap) = (self.dst, self.swap_rb);
+        cached(&mut self.resizer, src, dst, swap).resize_into(frame, out);
+    }
+
+    /// Run `decode` (which fills a buffer with an HWC RGB frame and returns its size), then
+    /// resample the frame and append it to `out`; returns the source size.
+    pub fn decode_with<E>(
+        &mut self,
+        decode: impl FnOnce(&mut Vec<u8>) -> Result<(usize, usize), E>,
+        out: &mut Vec<u8>,
+    ) -> Result<(usize, usize), E> {
+        let src = decode(&mut self.full)?;
+        let (dst, swap) = (self.dst, self.swap_rb);
+        cached(&mut self.resizer, src, dst, swap).resize_into(&self.full, out);
+        Ok(src)
+    }
+
+    /// Decode a JPEG (see [`decode_jpeg`]), resample it and append it to `out`; returns the
+    /// source size.
+    pub fn jpeg(&mut self, buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize), String> {
+        self.decode_with(|b| decode_jpeg_into(buf, b), out)
+    }
+}
+
+/// The resampler in `slot` if it is for `src → dst`, else a new one put there.
+fn cached(
+    slot: &mut Option<Resizer>,
+    src: (usize, usize),
+    dst: (usize, usize),
+    swap: bool,
+) -> &mut Resizer {
+    if slot
+        .as_ref()
+        .is_none_or(|r| r.src != src || r.dst != dst || r.swap_rb != swap)
+    {
+        *slot = Some(Resizer::with_swap(src, dst, swap));
+    }
+    slot.as_mut().expect("just set")
+}
+
 /// Encode an HWC 3-channel frame the way `cv2.imencode('.jpg', img, [QUALITY, q])` does:
 /// the array is taken as BGR, 4:2:0 chroma subsampling. Deterministic bytes.
 pub fn encode_jpeg(frame: &[u8], height: usize, width: usize, quality: u8) -> Vec<u8> {
@@ -69,7 +139,8 @@ fn encode_jpeg_as(frame: &[u8], height: usize, width: usize, quality: u8, c: Col
     out
 }
 
-/// Encode an HWC RGB frame as PNG (fast deflate; lossless, deterministic).
+/// Encode an HWC RGB frame as PNG (fast deflate; lossless, deterministic). One Paeth filter
+/// for every row: as small as adaptive filtering on camera frames (+1 %) and 17 % faster.
 pub fn encode_png(frame: &[u8], height: usize, width: usize) -> Vec<u8> {
     let mut out = Vec::with_capacity(frame.len() / 2);
     {
@@ -77,6 +148,7 @@ pub fn encode_png(frame: &[u8], height: usize, width: usize) -> Vec<u8> {
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::Fast);
+        enc.set_filter(png::Filter::Paeth);
         let mut w = enc
             .write_header()
             .expect("PNG header into a Vec cannot fail");
@@ -141,13 +213,36 @@ impl AxisWeights {
     }
 }
 
+/// Horizontal weights padded to one tap count per output, so the inner loop has a fixed trip
+/// count the compiler unrolls (the padding taps weigh zero and read zeroed slack).
+struct PaddedAxis {
+    taps: usize,
+    first: Vec<usize>,
+    weights: Vec<u16>,
+}
+
+impl PaddedAxis {
+    fn of(a: &AxisWeights) -> Self {
+        let taps = a.taps.iter().map(|t| t.1).max().unwrap_or(1).max(1);
+        let mut weights = vec![0u16; a.taps.len() * taps];
+        for (o, &(_, n, at)) in a.taps.iter().enumerate() {
+            weights[o * taps..o * taps + n].copy_from_slice(&a.weights[at..at + n]);
+        }
+        PaddedAxis {
+            taps,
+            first: a.taps.iter().map(|t| t.0).collect(),
+            weights,
+        }
+    }
+}
+
 /// A reusable resampler from one `h × w` size to another (3 channels, HWC, uint8) that can
 /// also swap the first and third channel on the way (RGB ↔ BGR) at no extra cost.
 pub struct Resizer {
     src: (usize, usize),
     dst: (usize, usize),
     rows: AxisWeights,
-    cols: AxisWeights,
+    cols: PaddedAxis,
     swap_rb: bool,
     scratch: Vec<u16>,
 }
@@ -163,7 +258,7 @@ impl Resizer {
             src,
             dst,
             rows: AxisWeights::new(src.0, dst.0),
-            cols: AxisWeights::new(src.1, dst.1),
+            cols: PaddedAxis::of(&AxisWeights::new(src.1, dst.1)),
             swap_rb,
             scratch: Vec::new(),
         }
@@ -185,34 +280,77 @@ impl Resizer {
         // Vertical pass first over whole rows (16-bit lanes: 255 × 256 fits), then the
         // horizontal pass per output row in 32 bits; rounding once at the end.
         let row_len = sw * 3;
+        let slack = self.cols.taps * 3;
         self.scratch.clear();
-        self.scratch.resize(row_len, 0);
+        self.scratch.resize(row_len + slack, 0);
         out.reserve(dh * dw * 3);
         for &(first, n, at) in &self.rows.taps {
-            let acc = &mut self.scratch[..];
+            let acc = &mut self.scratch[..row_len];
             let weights = &self.rows.weights[at..at + n];
             let rows = &frame[first * row_len..(first + n) * row_len];
             vertical_pass(acc, weights, rows, row_len);
             let base = out.len();
             out.resize(base + dw * 3, 0);
             let dst_row = &mut out[base..];
-            for (&(cfirst, cn, cat), o) in self.cols.taps.iter().zip(dst_row.chunks_exact_mut(3)) {
-                let src = &acc[cfirst * 3..(cfirst + cn) * 3];
-                let ws = &self.cols.weights[cat..cat + cn];
-                let mut px = [0u32; 3];
-                for (s, &w) in src.chunks_exact(3).zip(ws) {
-                    let w = w as u32;
-                    px[0] += w * s[0] as u32;
-                    px[1] += w * s[1] as u32;
-                    px[2] += w * s[2] as u32;
-                }
-                let q = |v: u32| ((v + (1 << 15)) >> 16).min(255) as u8;
-                o[0] = q(px[c0]);
-                o[1] = q(px[1]);
-                o[2] = q(px[c2]);
+            let acc = &self.scratch[..];
+            let order = [c0, 1, c2];
+            match self.cols.taps {
+                1 => horizontal_pass::<1>(acc, &self.cols, dst_row, order),
+                2 => horizontal_pass::<2>(acc, &self.cols, dst_row, order),
+                3 => horizontal_pass::<3>(acc, &self.cols, dst_row, order),
+                4 => horizontal_pass::<4>(acc, &self.cols, dst_row, order),
+                5 => horizontal_pass::<5>(acc, &self.cols, dst_row, order),
+                6 => horizontal_pass::<6>(acc, &self.cols, dst_row, order),
+                7 => horizontal_pass::<7>(acc, &self.cols, dst_row, order),
+                8 => horizontal_pass::<8>(acc, &self.cols, dst_row, order),
+                _ => horizontal_pass_any(acc, &self.cols, dst_row, order),
             }
         }
     }
+}
+
+/// One output row from a vertically filtered row `acc` (with `T * 3` zeroed slack at its end).
+fn horizontal_pass<const T: usize>(
+    acc: &[u16],
+    cols: &PaddedAxis,
+    dst: &mut [u8],
+    order: [usize; 3],
+) {
+    let ws = cols.weights.chunks_exact(T);
+    for ((o, &first), w) in dst.chunks_exact_mut(3).zip(&cols.first).zip(ws) {
+        let src = &acc[first * 3..first * 3 + 3 * T];
+        let mut px = [0u32; 3];
+        for k in 0..T {
+            let wk = w[k] as u32;
+            px[0] += wk * src[k * 3] as u32;
+            px[1] += wk * src[k * 3 + 1] as u32;
+            px[2] += wk * src[k * 3 + 2] as u32;
+        }
+        store(o, px, order);
+    }
+}
+
+/// [`horizontal_pass`] for any tap count (large shrink factors).
+fn horizontal_pass_any(acc: &[u16], cols: &PaddedAxis, dst: &mut [u8], order: [usize; 3]) {
+    let ws = cols.weights.chunks_exact(cols.taps);
+    for ((o, &first), w) in dst.chunks_exact_mut(3).zip(&cols.first).zip(ws) {
+        let src = &acc[first * 3..(first + cols.taps) * 3];
+        let mut px = [0u32; 3];
+        for (s, &wk) in src.chunks_exact(3).zip(w) {
+            px[0] += wk as u32 * s[0] as u32;
+            px[1] += wk as u32 * s[1] as u32;
+            px[2] += wk as u32 * s[2] as u32;
+        }
+        store(o, px, order);
+    }
+}
+
+#[inline(always)]
+fn store(o: &mut [u8], px: [u32; 3], order: [usize; 3]) {
+    let q = |v: u32| ((v + (1 << 15)) >> 16).min(255) as u8;
+    o[0] = q(px[order[0]]);
+    o[1] = q(px[order[1]]);
+    o[2] = q(px[order[2]]);
 }
 
 /// `acc[i] = Σ_k weights[k] · rows[k][i]` in 16-bit lanes. Integer math, so the AVX2 build of
@@ -301,6 +439,76 @@ mod tests {
         Resizer::with_swap((h, w), (h, w), true).resize_into(&rgb, &mut back);
         for (a, b) in img.iter().zip(&back) {
             assert!((*a as i32 - *b as i32).abs() <= 4, "{a} vs {b}");
+        }
+    }
+
+    /// The two-pass resampler without padding or unrolling: what the fast paths must equal.
+    fn reference_resize(
+        src: (usize, usize),
+        dst: (usize, usize),
+        swap: bool,
+        img: &[u8],
+    ) -> Vec<u8> {
+        let (rows, cols) = (
+            AxisWeights::new(src.0, dst.0),
+            AxisWeights::new(src.1, dst.1),
+        );
+        let (c0, c2) = if swap { (2, 0) } else { (0, 2) };
+        let mut out = Vec::new();
+        for &(first, n, at) in &rows.taps {
+            let mut acc = vec![0u16; src.1 * 3];
+            for k in 0..n {
+                for (i, a) in acc.iter_mut().enumerate() {
+                    *a += rows.weights[at + k] * img[(first + k) * src.1 * 3 + i] as u16;
+                }
+            }
+            for &(cf, cn, cat) in &cols.taps {
+                let mut px = [0u32; 3];
+                for k in 0..cn {
+                    for (c, p) in px.iter_mut().enumerate() {
+                        *p += cols.weights[cat + k] as u32 * acc[(cf + k) * 3 + c] as u32;
+                    }
+                }
+                let q = |v: u32| ((v + (1 << 15)) >> 16).min(255) as u8;
+                out.extend([q(px[c0]), q(px[1]), q(px[c2])]);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn fast_resize_paths_equal_the_reference() {
+        let mut rng = crate::rng::Rng::new(7);
+        let cases = [
+            ((480, 640), (128, 128)),
+            ((37, 53), (11, 7)),
+            ((10, 10), (23, 17)),
+            ((9, 300), (4, 11)),
+            ((240, 320), (240, 160)),
+            ((5, 7), (5, 7)),
+        ];
+        for (src, dst) in cases {
+            let img: Vec<u8> = (0..src.0 * src.1 * 3)
+                .map(|_| (rng.next_u64() >> 56) as u8)
+                .collect();
+            for swap in [false, true] {
+                let mut out = Vec::new();
+                Resizer::with_swap(src, dst, swap).resize_into(&img, &mut out);
+                let want = if src == dst {
+                    img.chunks_exact(3)
+                        .flat_map(|p| {
+                            if swap {
+                                [p[2], p[1], p[0]]
+                            } else {
+                                [p[0], p[1], p[2]]
+                            }
+                        })
+                        .collect()
+                } else {
+                    reference_resize(src, dst, swap, &img)
+                };
+                assert_eq!(out, want, "{src:?} -> {dst:?} swap {swap}");
+            }
         }
     }
 

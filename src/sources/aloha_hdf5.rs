@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use crate::episode::{Annotation, Camera, Episode, Matrix};
 use crate::error::{Error, H5Context, Result};
-use crate::imaging::{self, Resizer};
+use crate::imaging::{self, FrameResampler};
 
 /// Which arm(s) of a bimanual recording to keep.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -381,12 +381,14 @@ fn read_camera(
         let block: Vec<Result<Vec<u8>>> = (0..count)
             .into_par_iter()
             .map_init(
-                || (Resizer::with_swap(src, dst, cam.compressed), Vec::new()),
-                |(resizer, decoded), k| {
+                || FrameResampler::new(dst, cam.compressed),
+                |rs, k| {
                     let t = start + k;
                     let buf = &raw[k * stride..(k + 1) * stride];
-                    let px: &[u8] = if cam.compressed {
-                        let hw = imaging::decode_jpeg_into(buf, decoded)
+                    let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
+                    if cam.compressed {
+                        let hw = rs
+                            .jpeg(buf, &mut o)
                             .map_err(|e| Error::input(path, &field, format!("frame {t}: {e}")))?;
                         if hw != src {
                             return Err(Error::input(
@@ -398,12 +400,9 @@ fn read_camera(
                                 ),
                             ));
                         }
-                        decoded
                     } else {
-                        buf
-                    };
-                    let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
-                    resizer.resize_into(px, &mut o);
+                        rs.resize(buf, src, &mut o);
+                    }
                     Ok(o)
                 },
             )

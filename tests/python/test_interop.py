@@ -239,3 +239,31 @@ def test_next_obs_is_obs_shifted_by_one(tmp_path, bin_path):
         for k in ["qpos", "cam_high_image"]:
             assert np.array_equal(d["next_obs"][k][:-1], d["obs"][k][1:])
             assert np.array_equal(d["next_obs"][k][-1], d["obs"][k][-1])
+
+
+@pytest.mark.parametrize("compress", [False, True])
+@pytest.mark.parametrize("size", [(16, 16), (20, 28), (33, 47), (48, 64), (60, 90)])
+def test_resized_frames_match_opencv(tmp_path, compress, size):
+    """--image-size resamples like cv2.resize: INTER_AREA when shrinking (integer and
+    fractional factors), bilinear when enlarging; JPEG frames are decoded first."""
+    import cv2
+    src = tmp_path / "rec"
+    ep = src / "pick" / "mode_a" / "episode_0.hdf5"
+    t = write_aloha_episode(ep, T=6, hw=(48, 64), compress=compress)
+    h, w = size
+    out = tmp_path / "ds"
+    momo("ingest", src, "--out", out, "--image-size", f"{h}x{w}", "--formats", "robomimic")
+    with h5py.File(out / "robomimic.hdf5", "r") as f, h5py.File(ep, "r") as s:
+        for cam, frames in t["images"].items():
+            if compress:
+                frames = [cv2.imdecode(s[f"observations/images/{cam}"][k], 1) for k in range(len(frames))]
+            shrink = h <= 48 and w <= 64
+            ref = np.stack([cv2.resize(fr, (w, h), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+                            for fr in frames]).astype(int)
+            got = f[f"data/demo_0/obs/{cam}_image"][:].astype(int)
+            assert got.shape == ref.shape == (6, h, w, 3)
+            diff = np.abs(got - ref)
+            if compress:  # zune-jpeg against libjpeg-turbo, then the resample
+                assert diff.max() <= 6 and diff.mean() < 0.6, (cam, diff.max(), diff.mean())
+            else:  # weights quantized to 1/256: rounding only
+                assert diff.max() <= 1 and diff.mean() < 0.2, (cam, diff.max(), diff.mean())

@@ -18,9 +18,14 @@ use serde::Serialize;
 use self::cdr::Value;
 use crate::episode::{Annotation, Camera, Episode, Matrix, Mode};
 use crate::error::{Error, Result};
-use crate::imaging::{self, Resizer};
+use crate::imaging::{self, FrameResampler};
 use crate::manifest::{RecordingInfo, TopicStats};
 use crate::sources::aloha_hdf5::ArmSelect;
+
+thread_local! {
+    /// Each decoding thread's resampler (buffers reused frame after frame).
+    static RESAMPLER: std::cell::RefCell<Option<FrameResampler>> = const { std::cell::RefCell::new(None) };
+}
 
 /// The 8 magic bytes every MCAP file starts (and ends) with.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -584,11 +589,18 @@ fn decode_message(
                 // not needed: keep the stamp only (outside the window it is dropped later)
                 sample.data = Vec::new();
             } else if let Some(dst) = opts.resize_to {
-                let (h, w, px) = decode_image(&sample).map_err(|e| {
-                    Error::input(path, field(&format!("message {}", m.sequence)), e)
-                })?;
                 let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
-                Resizer::new((h, w), dst).resize_into(&px, &mut o);
+                let (h, w) = RESAMPLER
+                    .with_borrow_mut(|slot| {
+                        if slot.as_ref().is_none_or(|r| r.dst() != dst) {
+                            *slot = Some(FrameResampler::new(dst, false));
+                        }
+                        let rs = slot.as_mut().expect("just set");
+                        decode_resampled(&sample, rs, &mut o)
+                    })
+                    .map_err(|e| {
+                        Error::input(path, field(&format!("message {}", m.sequence)), e)
+                    })?;
                 sample.resized = Some((h, w, o));
                 sample.data = Vec::new();
             }
@@ -611,21 +623,62 @@ fn sides(x: &Extracted, arm: ArmSelect) -> Vec<String> {
         .collect()
 }
 
+/// The codecs a `CompressedImage.format` may name.
+#[derive(PartialEq)]
+enum Codec {
+    Jpeg,
+    Png,
+}
+
+/// `CompressedImage.format` ("jpeg", "png", "rgb8; jpeg compressed bgr8", …) to its codec.
+fn codec(format: &str) -> std::result::Result<Codec, String> {
+    let f = format.to_ascii_lowercase();
+    if f.contains("png") {
+        Ok(Codec::Png)
+    } else if f.is_empty() || f.contains("jpeg") || f.contains("jpg") {
+        Ok(Codec::Jpeg)
+    } else {
+        Err(format!(
+            "compressed format {format:?} is neither jpeg nor png"
+        ))
+    }
+}
+
+/// Decode one image message and append it resampled by `rs`; returns the source size.
+fn decode_resampled(
+    s: &ImageSample,
+    rs: &mut FrameResampler,
+    out: &mut Vec<u8>,
+) -> std::result::Result<(usize, usize), String> {
+    match &s.kind {
+        ImageKind::Compressed { format } if codec(format)? == Codec::Jpeg => rs.jpeg(&s.data, out),
+        _ => rs.decode_with(|b| decode_image_into(s, b), out),
+    }
+}
+
 /// Decode one image message to RGB, `(height, width, pixels)`.
 pub fn decode_image(s: &ImageSample) -> std::result::Result<(usize, usize, Vec<u8>), String> {
+    let mut out = Vec::new();
+    let (h, w) = decode_image_into(s, &mut out)?;
+    Ok((h, w, out))
+}
+
+/// [`decode_image`] into a reusable buffer (replacing its contents); returns `(height, width)`.
+/// A full-size frame is larger than the allocator's mmap threshold, so a fresh buffer per
+/// frame costs a map, page faults and zeroing each time: callers on hot paths keep one.
+pub fn decode_image_into(
+    s: &ImageSample,
+    out: &mut Vec<u8>,
+) -> std::result::Result<(usize, usize), String> {
     match &s.kind {
-        ImageKind::Compressed { format } => {
-            let f = format.to_ascii_lowercase();
-            if f.contains("png") {
-                decode_png(&s.data)
-            } else if f.is_empty() || f.contains("jpeg") || f.contains("jpg") {
-                imaging::decode_jpeg(&s.data)
-            } else {
-                Err(format!(
-                    "compressed format {format:?} is neither jpeg nor png"
-                ))
+        ImageKind::Compressed { format } => match codec(format)? {
+            Codec::Png => {
+                let (h, w, px) = decode_png(&s.data)?;
+                *out = px;
+                Ok((h, w))
             }
-        }
+            Codec::Jpeg => imaging::decode_jpeg_into(&s.data, out),
+        },
         ImageKind::Raw {
             height,
             width,
@@ -651,7 +704,8 @@ pub fn decode_image(s: &ImageSample) -> std::result::Result<(usize, usize, Vec<u
                     s.data.len()
                 ));
             }
-            let mut out = Vec::with_capacity(h * w * 3);
+            out.clear();
+            out.reserve(h * w * 3);
             for r in 0..h {
                 let row = &s.data[r * step..r * step + w * ch];
                 match encoding.as_str() {
@@ -670,7 +724,7 @@ pub fn decode_image(s: &ImageSample) -> std::result::Result<(usize, usize, Vec<u
                         .for_each(|v| out.extend_from_slice(&[*v, *v, *v])),
                 }
             }
-            Ok((h, w, out))
+            Ok((h, w))
         }
     }
 }
@@ -988,9 +1042,10 @@ fn decode_on_grid(
         let decoded: Vec<Result<Vec<u8>>> = used
             .par_iter()
             .map_init(
-                || Resizer::new((h0, w0), dst),
+                || FrameResampler::new(dst, false),
                 |rs, &i| {
-                    let (h, w, px) = decode_image(&samples[i])
+                    let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
+                    let (h, w) = decode_resampled(&samples[i], rs, &mut o)
                         .map_err(|e| Error::input(path, &field, format!("message {i}: {e}")))?;
                     if (h, w) != (h0, w0) {
                         return Err(Error::input(
@@ -999,8 +1054,6 @@ fn decode_on_grid(
                             format!("message {i} is {h}x{w}, the first used one {h0}x{w0}"),
                         ));
                     }
-                    let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
-                    rs.resize_into(&px, &mut o);
                     Ok(o)
                 },
             )
