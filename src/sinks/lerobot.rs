@@ -172,13 +172,28 @@ pub fn prepare(
         st.push((f.to_string(), stats::matrix_stats(m)));
     }
     for cam in &ep.cameras {
-        let pngs: Vec<Vec<u8>> = (0..n)
+        // A frame equal to the one before (a 30 Hz camera on a 50 Hz grid repeats two in five)
+        // reuses its encoding: the same bytes, without deflating them again.
+        let pngs: Vec<Option<Vec<u8>>> = (0..n)
             .into_par_iter()
-            .map(|t| imaging::encode_png(cam.frame(t), cam.height, cam.width))
+            .map(|t| {
+                (t == 0 || cam.frame(t) != cam.frame(t - 1))
+                    .then(|| imaging::encode_png(cam.frame(t), cam.height, cam.width))
+            })
             .collect();
-        let mut bytes = BinaryBuilder::with_capacity(n, pngs.iter().map(Vec::len).sum());
-        for p in &pngs {
-            bytes.append_value(p);
+        let mut last: &[u8] = &[];
+        let cells: Vec<&[u8]> = pngs
+            .iter()
+            .map(|p| {
+                if let Some(p) = p {
+                    last = p;
+                }
+                last
+            })
+            .collect();
+        let mut bytes = BinaryBuilder::with_capacity(n, cells.iter().map(|c| c.len()).sum());
+        for c in cells {
+            bytes.append_value(c);
         }
         let paths = StringArray::new_null(n);
         columns.push(Arc::new(StructArray::new(

@@ -231,7 +231,7 @@ def test_synth_mcap_matches_synth_aloha_and_inspect(tmp_path, bin_path):
     assert rates["/cam_high/camera/color/image_rect_raw/compressed"] == pytest.approx(30, rel=0.01)
     assert rec["dof"] == 14
     # no CSV: annotations come from the momo metadata record (and agree with the directory)
-    momo("ingest", tmp_path / "mcap", "--out", tmp_path / "ds_mcap", "--formats", "robomimic")
+    momo("ingest", tmp_path / "mcap", "--out", tmp_path / "ds_mcap", "--formats", "robomimic,lerobot")
     momo("ingest", tmp_path / "aloha", "--out", tmp_path / "ds_aloha", "--formats", "robomimic")
     ma = json.loads((tmp_path / "ds_mcap" / "momo.json").read_text())
     assert [(e["task"], e["mode"], e["mode_scaler"]) for e in ma["episodes"]] == [("pick", "A", 0.9), ("pick", "B", 0.1)]
@@ -241,6 +241,19 @@ def test_synth_mcap_matches_synth_aloha_and_inspect(tmp_path, bin_path):
             assert abs(len(x) - len(y)) <= 1
             n = min(len(x), len(y))
             np.testing.assert_allclose(x[:n], y[:n], atol=0.02)    # ±1 ms stamp jitter at ≤ 3 rad/s
+        # every LeRobot PNG holds its Robomimic frame, the 30 Hz camera's repeats included
+        import pyarrow.parquet as pq
+        t = pq.read_table(sorted((tmp_path / "ds_mcap" / "lerobot" / "data").rglob("*.parquet")),
+                          columns=["observation.images.cam_high", "episode_index", "frame_index"]).to_pylist()
+        repeats = 0
+        for row in t:
+            rgb = f[f"data/demo_{row['episode_index']}/obs/cam_high_image"][row["frame_index"]]
+            png = cv2.imdecode(np.frombuffer(row["observation.images.cam_high"]["bytes"], np.uint8), cv2.IMREAD_UNCHANGED)
+            assert np.array_equal(png[..., ::-1], rgb), row["frame_index"]
+            if row["frame_index"] > 0:
+                repeats += np.array_equal(rgb, f[f"data/demo_{row['episode_index']}/obs/cam_high_image"][row["frame_index"] - 1])
+        assert len(t) == sum(len(f[f"data/{d}/obs/qpos"]) for d in ("demo_0", "demo_1"))
+        assert 0.3 < repeats / len(t) < 0.5    # 30 Hz on a 50 Hz grid: two frames in five repeat
 
 
 def test_topic_overrides_and_metadata_conflicts(tmp_path, bin_path):
