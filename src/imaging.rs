@@ -198,14 +198,22 @@ impl AxisWeights {
                     w.push(f);
                 }
             }
-            let mut q: Vec<u16> = w
-                .iter()
-                .map(|v| (v * WEIGHT_ONE as f64).round() as u16)
-                .collect();
-            // Put the rounding remainder on the largest tap so the weights sum to WEIGHT_ONE.
-            let sum: i32 = q.iter().map(|v| *v as i32).sum();
-            let big = (0..q.len()).max_by_key(|i| q[*i]).unwrap_or(0);
-            q[big] = (q[big] as i32 + WEIGHT_ONE as i32 - sum) as u16;
+            // Round the running sum, not each weight: every weight stays ≥ 0 and they add up
+            // to exactly WEIGHT_ONE whatever the tap count (rounding each one and putting the
+            // remainder on one tap goes negative past ~36 taps, where 1/scale rounds up).
+            let total: f64 = w.iter().sum();
+            let mut q: Vec<u16> = Vec::with_capacity(w.len());
+            let (mut run, mut prev) = (0.0, 0u32);
+            for (i, v) in w.iter().enumerate() {
+                run += v;
+                let at = if i + 1 == w.len() {
+                    WEIGHT_ONE
+                } else {
+                    ((run / total * WEIGHT_ONE as f64).round() as u32).min(WEIGHT_ONE)
+                };
+                q.push((at - prev) as u16);
+                prev = at;
+            }
             taps.push((first, q.len(), weights.len()));
             weights.extend(q);
         }
@@ -219,6 +227,10 @@ struct PaddedAxis {
     taps: usize,
     first: Vec<usize>,
     weights: Vec<u16>,
+    /// Per output, per pair of taps `(k, k + 1)`: `[w_k, w_k1]` three times, then two zeros,
+    /// the multiplier of one `pmaddwd` over `[r_k, r_k1, g_k, g_k1, b_k, b_k1, _, _]`.
+    pairs: Vec<[i16; 8]>,
+    npairs: usize,
 }
 
 impl PaddedAxis {
@@ -228,11 +240,34 @@ impl PaddedAxis {
         for (o, &(_, n, at)) in a.taps.iter().enumerate() {
             weights[o * taps..o * taps + n].copy_from_slice(&a.weights[at..at + n]);
         }
+        let npairs = taps.div_ceil(2);
+        let mut pairs = Vec::with_capacity(a.taps.len() * npairs);
+        for o in 0..a.taps.len() {
+            for p in 0..npairs {
+                let w = |k: usize| {
+                    if k < taps {
+                        weights[o * taps + k] as i16
+                    } else {
+                        0
+                    }
+                };
+                let (x, y) = (w(2 * p), w(2 * p + 1));
+                pairs.push([x, y, x, y, x, y, 0, 0]);
+            }
+        }
         PaddedAxis {
             taps,
             first: a.taps.iter().map(|t| t.0).collect(),
             weights,
+            pairs,
+            npairs,
         }
+    }
+
+    /// Zeroed elements a filtered row needs past its end: the padding taps of the last
+    /// outputs, and the SIMD path's 8-lane loads.
+    fn slack(&self) -> usize {
+        2 * self.npairs * 3 + 8
     }
 }
 
@@ -245,6 +280,7 @@ pub struct Resizer {
     cols: PaddedAxis,
     swap_rb: bool,
     scratch: Vec<u16>,
+    simd: bool,
 }
 
 impl Resizer {
@@ -261,6 +297,10 @@ impl Resizer {
             cols: PaddedAxis::of(&AxisWeights::new(src.1, dst.1)),
             swap_rb,
             scratch: Vec::new(),
+            #[cfg(target_arch = "x86_64")]
+            simd: std::arch::is_x86_feature_detected!("ssse3"),
+            #[cfg(not(target_arch = "x86_64"))]
+            simd: false,
         }
     }
 
@@ -280,7 +320,7 @@ impl Resizer {
         // Vertical pass first over whole rows (16-bit lanes: 255 × 256 fits), then the
         // horizontal pass per output row in 32 bits; rounding once at the end.
         let row_len = sw * 3;
-        let slack = self.cols.taps * 3;
+        let slack = self.cols.slack();
         self.scratch.clear();
         self.scratch.resize(row_len + slack, 0);
         out.reserve(dh * dw * 3);
@@ -293,6 +333,12 @@ impl Resizer {
             out.resize(base + dw * 3, 0);
             let dst_row = &mut out[base..];
             let acc = &self.scratch[..];
+            #[cfg(target_arch = "x86_64")]
+            if self.simd {
+                // SAFETY: the CPU has SSSE3 (checked at construction); `acc` carries the slack.
+                unsafe { horizontal_pass_ssse3(acc, &self.cols, dst_row, self.swap_rb) };
+                continue;
+            }
             let order = [c0, 1, c2];
             match self.cols.taps {
                 1 => horizontal_pass::<1>(acc, &self.cols, dst_row, order),
@@ -327,6 +373,46 @@ fn horizontal_pass<const T: usize>(
             px[2] += wk * src[k * 3 + 2] as u32;
         }
         store(o, px, order);
+    }
+}
+
+/// [`horizontal_pass`] with one `pmaddwd` per pair of taps and output pixel. The lanes are
+/// signed, so the filtered values (≤ 255 · 256) go in offset by −32768; as every output's
+/// weights sum to exactly 256 the offset comes out as −32768 · 256 and is added back: the
+/// same integers as the scalar passes, bit for bit.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "ssse3")]
+unsafe fn horizontal_pass_ssse3(acc: &[u16], cols: &PaddedAxis, dst: &mut [u8], swap: bool) {
+    use std::arch::x86_64::*;
+    let np = cols.npairs;
+    let last_first = cols.first.last().copied().unwrap_or(0);
+    assert!(
+        acc.len() >= last_first * 3 + 2 * np * 3 + 8,
+        "filtered row without its slack"
+    );
+    // [r_k, r_k1, g_k, g_k1, b_k, b_k1, 0, 0] from [r_k, g_k, b_k, r_k1, g_k1, b_k1, …]
+    let gather = _mm_setr_epi8(0, 1, 6, 7, 2, 3, 8, 9, 4, 5, 10, 11, -1, -1, -1, -1);
+    let offset = _mm_set1_epi16(i16::MIN);
+    let round = _mm_set1_epi32((32768 * WEIGHT_ONE as i32) + (1 << 15));
+    // bytes 0, 4, 8 of the three 32-bit results, in output order
+    let pack = if swap {
+        _mm_setr_epi8(8, 4, 0, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1)
+    } else {
+        _mm_setr_epi8(0, 4, 8, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1)
+    };
+    let base = acc.as_ptr();
+    for (o, (px, &first)) in dst.chunks_exact_mut(3).zip(&cols.first).enumerate() {
+        let mut sum = round;
+        for p in 0..np {
+            // SAFETY: lanes up to (first + 2·np)·3 + 8 ≤ acc.len(), asserted above.
+            let v = unsafe { _mm_loadu_si128(base.add((first + 2 * p) * 3) as *const __m128i) };
+            let v = _mm_shuffle_epi8(_mm_xor_si128(v, offset), gather);
+            let w = unsafe { _mm_loadu_si128(cols.pairs[o * np + p].as_ptr() as *const __m128i) };
+            sum = _mm_add_epi32(sum, _mm_madd_epi16(v, w));
+        }
+        let bytes = _mm_shuffle_epi8(_mm_srli_epi32(sum, 16), pack);
+        let b = _mm_cvtsi128_si32(bytes).to_le_bytes();
+        px.copy_from_slice(&b[..3]);
     }
 }
 
@@ -486,14 +572,17 @@ mod tests {
             ((9, 300), (4, 11)),
             ((240, 320), (240, 160)),
             ((5, 7), (5, 7)),
+            ((64, 640), (3, 17)),
         ];
         for (src, dst) in cases {
             let img: Vec<u8> = (0..src.0 * src.1 * 3)
                 .map(|_| (rng.next_u64() >> 56) as u8)
                 .collect();
-            for swap in [false, true] {
+            for (swap, simd) in [(false, true), (true, true), (false, false), (true, false)] {
                 let mut out = Vec::new();
-                Resizer::with_swap(src, dst, swap).resize_into(&img, &mut out);
+                let mut r = Resizer::with_swap(src, dst, swap);
+                r.simd &= simd;
+                r.resize_into(&img, &mut out);
                 let want = if src == dst {
                     img.chunks_exact(3)
                         .flat_map(|p| {
@@ -507,7 +596,29 @@ mod tests {
                 } else {
                     reference_resize(src, dst, swap, &img)
                 };
-                assert_eq!(out, want, "{src:?} -> {dst:?} swap {swap}");
+                assert_eq!(out, want, "{src:?} -> {dst:?} swap {swap} simd {simd}");
+            }
+        }
+    }
+
+    #[test]
+    fn axis_weights_are_whole_for_every_factor() {
+        for (src, dst) in [
+            (640, 128),
+            (480, 128),
+            (640, 17),
+            (4096, 3),
+            (1000, 1),
+            (7, 3),
+            (3, 7),
+            (1, 5),
+        ] {
+            let a = AxisWeights::new(src, dst);
+            assert_eq!(a.taps.len(), dst);
+            for &(first, n, at) in &a.taps {
+                let sum: u32 = a.weights[at..at + n].iter().map(|w| *w as u32).sum();
+                assert_eq!(sum, WEIGHT_ONE, "{src} -> {dst}");
+                assert!(first + n <= src);
             }
         }
     }

@@ -242,7 +242,7 @@ def test_next_obs_is_obs_shifted_by_one(tmp_path, bin_path):
 
 
 @pytest.mark.parametrize("compress", [False, True])
-@pytest.mark.parametrize("size", [(16, 16), (20, 28), (33, 47), (48, 64), (60, 90)])
+@pytest.mark.parametrize("size", [(16, 16), (20, 28), (33, 47), (2, 1), (48, 64), (60, 90)])
 def test_resized_frames_match_opencv(tmp_path, compress, size):
     """--image-size resamples like cv2.resize: INTER_AREA when shrinking (integer and
     fractional factors), bilinear when enlarging; JPEG frames are decoded first."""
