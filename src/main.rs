@@ -11,13 +11,13 @@ use momo_data::commands::dispatch::Outcome;
 fn main() -> ExitCode {
     // glibc maps every allocation over its mmap threshold (at most 32 MiB) afresh and unmaps
     // it on free, so each episode's frame buffers (tens of MiB) would be mapped, faulted in and
-    // zeroed page by page again: 13 % less wall time on camera ingests with the freed memory
-    // kept for the next episode instead (peak RSS ~20 % higher; BENCHMARKS.md).
+    // zeroed page by page again. Keeping freed memory below 256 MiB for the next episode takes
+    // ~15 % off camera ingests for ~20 % more peak RSS (BENCHMARKS.md).
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only tunes the allocator; called before any other thread exists.
     unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 30);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 256 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 512 << 20);
     }
     // An interrupt stops a running trainer (its run is marked failed) and removes what was
     // being built: nothing half-written is left behind.

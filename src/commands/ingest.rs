@@ -296,32 +296,30 @@ struct Sink {
 }
 
 impl Sink {
-    fn write(&mut self, item: Item, planned: &[Planned]) -> Result<()> {
-        {
-            let (idx, ep, prepared) = item;
-            debug_assert_eq!(idx, self.entries.len());
-            if let Some(w) = self.rm.as_mut() {
-                w.write_demo(idx, &ep)?;
-            }
-            if let (Some(w), Some(p)) = (self.lr.as_mut(), prepared) {
-                w.write_episode(p)?;
-            }
-            let a = &ep.annotation;
-            self.entries.push(EpisodeEntry {
-                index: idx,
-                demo_key: format!("demo_{idx}"),
-                source: ep.source.clone(),
-                source_sha256: ep.source_sha256.clone(),
-                task: a.task.clone(),
-                mode: a.mode,
-                mode_scaler: a.mode_scaler,
-                length: ep.len(),
-                split: planned[idx].split,
-                segment: a.segment.map(|(s, e)| [s, e]),
-                recording: ep.recording.clone(),
-            });
-            self.progress.inc(1);
+    /// Write one episode (the next in index order) to every sink and list it.
+    fn write(&mut self, (idx, ep, prepared): Item, planned: &[Planned]) -> Result<()> {
+        debug_assert_eq!(idx, self.entries.len());
+        if let Some(w) = self.rm.as_mut() {
+            w.write_demo(idx, &ep)?;
         }
+        if let (Some(w), Some(p)) = (self.lr.as_mut(), prepared) {
+            w.write_episode(p)?;
+        }
+        let a = &ep.annotation;
+        self.entries.push(EpisodeEntry {
+            index: idx,
+            demo_key: format!("demo_{idx}"),
+            source: ep.source.clone(),
+            source_sha256: ep.source_sha256.clone(),
+            task: a.task.clone(),
+            mode: a.mode,
+            mode_scaler: a.mode_scaler,
+            length: ep.len(),
+            split: planned[idx].split,
+            segment: a.segment.map(|(s, e)| [s, e]),
+            recording: ep.recording.clone(),
+        });
+        self.progress.inc(1);
         Ok(())
     }
 }
@@ -490,7 +488,7 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
     };
 
     // Episodes are read + encoded in parallel and written in order while later ones are read;
-    // one more in flight than there are workers keeps both busy while one is being written.
+    // one more in flight than there are workers keeps them all busy while one is written.
     let prepare = |idx: usize, ep: Episode| -> Item {
         let prepared = want_lr.then(|| {
             let ti = tasks
