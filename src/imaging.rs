@@ -84,12 +84,20 @@ impl FrameResampler {
 
     /// Run `decode` (which fills a buffer with an HWC RGB frame and returns its size), then
     /// resample the frame and append it to `out`; returns the source size.
-    pub fn decode_with<E>(
+    pub fn decode_with(
         &mut self,
-        decode: impl FnOnce(&mut Vec<u8>) -> Result<(usize, usize), E>,
+        decode: impl FnOnce(&mut Vec<u8>) -> Result<(usize, usize), String>,
         out: &mut Vec<u8>,
-    ) -> Result<(usize, usize), E> {
+    ) -> Result<(usize, usize), String> {
         let src = decode(&mut self.full)?;
+        if self.full.len() != src.0 * src.1 * 3 {
+            return Err(format!(
+                "decoded {} bytes for a {}x{} RGB frame",
+                self.full.len(),
+                src.0,
+                src.1
+            ));
+        }
         let (dst, swap) = (self.dst, self.swap_rb);
         cached(&mut self.resizer, src, dst, swap).resize_into(&self.full, out);
         Ok(src)

@@ -624,7 +624,6 @@ fn sides(x: &Extracted, arm: ArmSelect) -> Vec<String> {
 }
 
 /// The codecs a `CompressedImage.format` may name.
-#[derive(PartialEq)]
 enum Codec {
     Jpeg,
     Png,
@@ -650,10 +649,7 @@ fn decode_resampled(
     rs: &mut FrameResampler,
     out: &mut Vec<u8>,
 ) -> std::result::Result<(usize, usize), String> {
-    match &s.kind {
-        ImageKind::Compressed { format } if codec(format)? == Codec::Jpeg => rs.jpeg(&s.data, out),
-        _ => rs.decode_with(|b| decode_image_into(s, b), out),
-    }
+    rs.decode_with(|b| decode_image_into(s, b), out)
 }
 
 /// Decode one image message to RGB, `(height, width, pixels)`.
@@ -663,9 +659,8 @@ pub fn decode_image(s: &ImageSample) -> std::result::Result<(usize, usize, Vec<u
     Ok((h, w, out))
 }
 
-/// [`decode_image`] into a reusable buffer (replacing its contents); returns `(height, width)`.
-/// A full-size frame is larger than the allocator's mmap threshold, so a fresh buffer per
-/// frame costs a map, page faults and zeroing each time: callers on hot paths keep one.
+/// [`decode_image`] into a reusable buffer (replacing its contents); returns `(height, width)`
+/// (see [`FrameResampler`] for why hot paths keep one).
 pub fn decode_image_into(
     s: &ImageSample,
     out: &mut Vec<u8>,
