@@ -50,11 +50,12 @@ def leader_msg(a, names):
 
 
 def write_ros2(path, h5, joint_hz=50, jitter_ms=0.0, cams=None, metadata=None, seed=0, drop=None,
-               leader=True, rename=None, stamps=None, zero_stamps=False, skip=None):
+               leader=True, rename=None, stamps=None, zero_stamps=False, skip=None, spoil=None):
     """An MCAP in the Interbotix ALOHA ROS 2 layout from the arrays of an ALOHA HDF5 episode.
     Joint states at `joint_hz` (linearly interpolated between the 50 Hz frames), names in a
     shuffled order per topic; cameras: {name: kind} with kind raw_rgb8 | raw_bgr8_padded |
-    jpeg | png, at 50 Hz on the frame times. `skip(t_ns)` drops every message at that time."""
+    jpeg | png, at 50 Hz on the frame times. `skip(t_ns)` drops every message at that time;
+    `spoil(k, data)` replaces frame k's compressed bytes."""
     rng = random.Random(seed)
     with h5py.File(h5, "r") as f:
         qpos, qvel, eff, act = (f[k][:].astype(np.float64) for k in
@@ -125,8 +126,9 @@ def write_ros2(path, h5, joint_hz=50, jitter_ms=0.0, cams=None, metadata=None, s
                     ext = ".jpg" if kind == "jpeg" else ".png"
                     ok, enc = cv2.imencode(ext, np.ascontiguousarray(fr[..., ::-1]))   # cv2 takes BGR
                     assert ok
+                    data = enc.tobytes() if spoil is None else spoil(k, enc.tobytes())
                     msg = {"header": hdr, "format": "rgb8; jpeg compressed bgr8" if kind == "jpeg" else "png",
-                           "data": enc.tobytes()}
+                           "data": data}
                     topic, schema = f"/{c}/camera/color/image_rect_raw/compressed", cimg
                 w.write_message(topic, schema, msg, log_time=BASE + t_ns + 200_000, publish_time=BASE + t_ns)
         if metadata:
@@ -326,6 +328,19 @@ def test_bad_mcap_files_fail_cleanly(tmp_path, bin_path):
             assert n in p.stderr, (name, n, p.stderr)
         assert "panicked" not in p.stderr
         assert not out.exists() and not list(tmp_path.glob(f".out_{name}*")), name
+    # an undecodable frame (a JPEG cut short), whether resized as its chunk is decoded or not
+    write_ros2(tmp_path / "badjpeg.mcap", h5, cams={"cam_high": "jpeg"},
+               spoil=lambda k, b: b[:len(b) // 3] if k == 7 else b)
+    ann = annotations(tmp_path / "badjpeg.csv", [("badjpeg.mcap", "pick", "A")])
+    for extra in ([], ["--image-size", "8x8"]):
+        out = tmp_path / "out_badjpeg"
+        p = momo("ingest", tmp_path / "badjpeg.mcap", "--annotations", ann, "--out", out, *extra, check=False)
+        assert p.returncode == 1, p.stderr
+        for n in ("badjpeg.mcap", "/cam_high/camera/color/image_rect_raw/compressed",
+                  f"stamped {BASE + 7 * 20_000_000} ns", "JPEG"):
+            assert n in p.stderr, (extra, n, p.stderr)
+        assert "panicked" not in p.stderr
+        assert not out.exists() and not list(tmp_path.glob(".out_badjpeg*")), extra
     # inspect reports the gap and the messages it lost
     info = json.loads(momo("inspect", tmp_path / "gap.mcap", "--json").stdout)["recording"]
     fl = next(t for t in info["topics"] if t["topic"] == "/follower_left/joint_states")

@@ -541,7 +541,11 @@ fn decode_message(
     let mut v = cdr::decode(parsed, &m.data).map_err(|e| {
         Error::input(
             path,
-            field(&format!("message {} ({})", m.sequence, schema.name)),
+            // the log time, not the sequence number: writers may leave that 0
+            field(&format!(
+                "message logged at {} ns ({})",
+                m.log_time, schema.name
+            )),
             format!("does not match its schema: {e}"),
         )
     })?;
@@ -599,7 +603,7 @@ fn decode_message(
                         decode_resampled(&sample, rs, &mut o)
                     })
                     .map_err(|e| {
-                        Error::input(path, field(&format!("message {}", m.sequence)), e)
+                        Error::input(path, field(&format!("message stamped {t} ns")), e)
                     })?;
                 sample.resized = Some((h, w, o));
                 sample.data = Vec::new();
@@ -1040,8 +1044,10 @@ fn decode_on_grid(
                 || FrameResampler::new(dst, false),
                 |rs, &i| {
                     let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
-                    let (h, w) = decode_resampled(&samples[i], rs, &mut o)
-                        .map_err(|e| Error::input(path, &field, format!("message {i}: {e}")))?;
+                    let (h, w) = decode_resampled(&samples[i], rs, &mut o).map_err(|e| {
+                        let t = samples[i].t;
+                        Error::input(path, &field, format!("message {i} (stamped {t} ns): {e}"))
+                    })?;
                     if (h, w) != (h0, w0) {
                         return Err(Error::input(
                             path,
