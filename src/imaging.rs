@@ -71,11 +71,6 @@ impl FrameResampler {
         }
     }
 
-    /// The output size.
-    pub fn dst(&self) -> (usize, usize) {
-        self.dst
-    }
-
     /// Resample an HWC RGB `frame` of size `src` and append it to `out`.
     pub fn resize(&mut self, frame: &[u8], src: (usize, usize), out: &mut Vec<u8>) {
         let (dst, swap) = (self.dst, self.swap_rb);
@@ -108,6 +103,31 @@ impl FrameResampler {
     pub fn jpeg(&mut self, buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize), String> {
         self.decode_with(|b| decode_jpeg_into(buf, b), out)
     }
+}
+
+thread_local! {
+    /// Each thread's resampler, kept from frame to frame and episode to episode.
+    static RESAMPLER: std::cell::RefCell<Option<FrameResampler>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Run `f` with this thread's [`FrameResampler`] for `dst` / `swap_rb` (made anew only when
+/// those change), so every decoding thread reuses one set of buffers whatever splits the
+/// parallel iterators make. `f` must not call back into this function.
+pub fn with_resampler<R>(
+    dst: (usize, usize),
+    swap_rb: bool,
+    f: impl FnOnce(&mut FrameResampler) -> R,
+) -> R {
+    RESAMPLER.with_borrow_mut(|slot| {
+        if slot
+            .as_ref()
+            .is_none_or(|r| r.dst != dst || r.swap_rb != swap_rb)
+        {
+            *slot = Some(FrameResampler::new(dst, swap_rb));
+        }
+        f(slot.as_mut().expect("just set"))
+    })
 }
 
 /// The resampler in `slot` if it is for `src → dst`, else a new one put there.

@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use crate::episode::{Annotation, Camera, Episode, Matrix};
 use crate::error::{Error, H5Context, Result};
-use crate::imaging::{self, FrameResampler};
+use crate::imaging;
 
 /// Which arm(s) of a bimanual recording to keep.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -380,32 +380,32 @@ fn read_camera(
         // on the thread count.
         let block: Vec<Result<Vec<u8>>> = (0..count)
             .into_par_iter()
-            .map_init(
-                || FrameResampler::new(dst, cam.compressed),
-                |rs, k| {
-                    let t = start + k;
-                    let buf = &raw[k * stride..(k + 1) * stride];
-                    let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
-                    if cam.compressed {
-                        let hw = rs
-                            .jpeg(buf, &mut o)
-                            .map_err(|e| Error::input(path, &field, format!("frame {t}: {e}")))?;
-                        if hw != src {
-                            return Err(Error::input(
-                                path,
-                                &field,
-                                format!(
-                                    "frame {t} is {}x{} but frame 0 is {}x{}",
-                                    hw.0, hw.1, src.0, src.1
-                                ),
-                            ));
-                        }
-                    } else {
+            .map(|k| {
+                let t = start + k;
+                let buf = &raw[k * stride..(k + 1) * stride];
+                let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
+                imaging::with_resampler(dst, cam.compressed, |rs| {
+                    if !cam.compressed {
                         rs.resize(buf, src, &mut o);
+                        return Ok(());
                     }
-                    Ok(o)
-                },
-            )
+                    let hw = rs
+                        .jpeg(buf, &mut o)
+                        .map_err(|e| Error::input(path, &field, format!("frame {t}: {e}")))?;
+                    if hw != src {
+                        return Err(Error::input(
+                            path,
+                            &field,
+                            format!(
+                                "frame {t} is {}x{} but frame 0 is {}x{}",
+                                hw.0, hw.1, src.0, src.1
+                            ),
+                        ));
+                    }
+                    Ok(())
+                })?;
+                Ok(o)
+            })
             .collect();
         for f in block {
             out.extend_from_slice(&f?);

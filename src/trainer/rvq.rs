@@ -468,12 +468,7 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
             }
         }
     }
-    step += 1;
-    log.record(Event::Progress {
-        step,
-        total: Some(total_steps),
-        metrics: BTreeMap::new(),
-    })?;
+    progress(log, &mut step, total_steps, BTreeMap::new())?;
 
     let dim_sp = p.pool * joints;
     let mut diffs = Vec::with_capacity(pairs.len() * dim_sp);
@@ -502,17 +497,12 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
         )
         .map_err(|e| Error::input(demos.path(), format!("actions ({name} stream)"), e))?;
         for (li, r) in reps.iter().enumerate() {
-            step += 1;
             let mut metrics = BTreeMap::new();
             metrics.insert(
                 format!("{name}_level{}_relative_error", li + 1),
                 r.relative_error,
             );
-            log.record(Event::Progress {
-                step,
-                total: Some(total_steps),
-                metrics,
-            })?;
+            progress(log, &mut step, total_steps, metrics)?;
         }
         Ok::<_, Error>((q, reps))
     };
@@ -570,12 +560,7 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
         }
     }
     writer.close()?;
-    step += 1;
-    log.record(Event::Progress {
-        step,
-        total: Some(total_steps),
-        metrics: BTreeMap::new(),
-    })?;
+    progress(log, &mut step, total_steps, BTreeMap::new())?;
 
     let with_mode: Vec<usize> = (0..modes.len()).filter(|i| modes[*i].is_some()).collect();
     let mode_sep = |codes: &[i64]| {
@@ -639,6 +624,21 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
         })?;
     }
     Ok(metrics)
+}
+
+/// Record the next of `total` progress steps.
+fn progress(
+    log: &mut EventLog,
+    step: &mut u64,
+    total: u64,
+    metrics: BTreeMap<String, f64>,
+) -> Result<()> {
+    *step += 1;
+    log.record(Event::Progress {
+        step: *step,
+        total: Some(total),
+        metrics,
+    })
 }
 
 #[cfg(test)]

@@ -18,14 +18,9 @@ use serde::Serialize;
 use self::cdr::Value;
 use crate::episode::{Annotation, Camera, Episode, Matrix, Mode};
 use crate::error::{Error, Result};
-use crate::imaging::{self, FrameResampler};
+use crate::imaging;
 use crate::manifest::{RecordingInfo, TopicStats};
 use crate::sources::aloha_hdf5::ArmSelect;
-
-thread_local! {
-    /// Each decoding thread's resampler (buffers reused frame after frame).
-    static RESAMPLER: std::cell::RefCell<Option<FrameResampler>> = const { std::cell::RefCell::new(None) };
-}
 
 /// The 8 magic bytes every MCAP file starts (and ends) with.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -594,17 +589,9 @@ fn decode_message(
                 sample.data = Vec::new();
             } else if let Some(dst) = opts.resize_to {
                 let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
-                let (h, w) = RESAMPLER
-                    .with_borrow_mut(|slot| {
-                        if slot.as_ref().is_none_or(|r| r.dst() != dst) {
-                            *slot = Some(FrameResampler::new(dst, false));
-                        }
-                        let rs = slot.as_mut().expect("just set");
-                        decode_resampled(&sample, rs, &mut o)
-                    })
-                    .map_err(|e| {
-                        Error::input(path, field(&format!("message stamped {t} ns")), e)
-                    })?;
+                let (h, w) = decode_resampled(&sample, dst, &mut o).map_err(|e| {
+                    Error::input(path, field(&format!("message stamped {t} ns")), e)
+                })?;
                 sample.resized = Some((h, w, o));
                 sample.data = Vec::new();
             }
@@ -647,13 +634,16 @@ fn codec(format: &str) -> std::result::Result<Codec, String> {
     }
 }
 
-/// Decode one image message and append it resampled by `rs`; returns the source size.
+/// Decode one image message and append it resampled to `dst` by this thread's resampler;
+/// returns the source size.
 fn decode_resampled(
     s: &ImageSample,
-    rs: &mut FrameResampler,
+    dst: (usize, usize),
     out: &mut Vec<u8>,
 ) -> std::result::Result<(usize, usize), String> {
-    rs.decode_with(|b| decode_image_into(s, b), out)
+    imaging::with_resampler(dst, false, |rs| {
+        rs.decode_with(|b| decode_image_into(s, b), out)
+    })
 }
 
 /// Decode one image message to RGB, `(height, width, pixels)`.
@@ -664,7 +654,7 @@ pub fn decode_image(s: &ImageSample) -> std::result::Result<(usize, usize, Vec<u
 }
 
 /// [`decode_image`] into a reusable buffer (replacing its contents); returns `(height, width)`
-/// (see [`FrameResampler`] for why hot paths keep one).
+/// (see [`imaging::FrameResampler`] for why hot paths keep one).
 pub fn decode_image_into(
     s: &ImageSample,
     out: &mut Vec<u8>,
@@ -1040,24 +1030,21 @@ fn decode_on_grid(
         used.dedup();
         let decoded: Vec<Result<Vec<u8>>> = used
             .par_iter()
-            .map_init(
-                || FrameResampler::new(dst, false),
-                |rs, &i| {
-                    let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
-                    let (h, w) = decode_resampled(&samples[i], rs, &mut o).map_err(|e| {
-                        let t = samples[i].t;
-                        Error::input(path, &field, format!("message {i} (stamped {t} ns): {e}"))
-                    })?;
-                    if (h, w) != (h0, w0) {
-                        return Err(Error::input(
-                            path,
-                            &field,
-                            format!("message {i} is {h}x{w}, the first used one {h0}x{w0}"),
-                        ));
-                    }
-                    Ok(o)
-                },
-            )
+            .map(|&i| {
+                let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
+                let (h, w) = decode_resampled(&samples[i], dst, &mut o).map_err(|e| {
+                    let t = samples[i].t;
+                    Error::input(path, &field, format!("message {i} (stamped {t} ns): {e}"))
+                })?;
+                if (h, w) != (h0, w0) {
+                    return Err(Error::input(
+                        path,
+                        &field,
+                        format!("message {i} is {h}x{w}, the first used one {h0}x{w0}"),
+                    ));
+                }
+                Ok(o)
+            })
             .collect();
         let decoded: Vec<Vec<u8>> = decoded.into_iter().collect::<Result<_>>()?;
         let mut frames = Vec::with_capacity(n * dst.0 * dst.1 * 3);
