@@ -7,7 +7,8 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// Everything that can go wrong in momo-data's library code.
 ///
-/// The binary maps [`Error::Usage`] to exit code 2 and everything else to 1
+/// The binary maps [`Error::Usage`] to exit code 2, [`Error::Interrupted`] to 130 and
+/// everything else to 1
 /// (`main.rs` is the only place that decides exit codes).
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -35,6 +36,9 @@ pub enum Error {
     /// The command line asks for something inconsistent (exit code 2).
     #[error("{0}")]
     Usage(String),
+    /// A signal asked the run to stop (exit code 130); nothing was committed after it.
+    #[error("interrupted")]
+    Interrupted,
 }
 
 impl Error {

@@ -44,6 +44,7 @@ pub mod error;
 pub mod features;
 pub mod fsutil;
 pub mod imaging;
+pub mod interrupt;
 pub mod manifest;
 pub mod pairing;
 pub mod pipeline;

@@ -19,17 +19,16 @@ fn main() -> ExitCode {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 256 << 20);
         libc::mallopt(libc::M_TRIM_THRESHOLD, 512 << 20);
     }
-    // An interrupt stops a running trainer (its run is marked failed) and removes what was
-    // being built: nothing half-written is left behind.
-    let _ = ctrlc::set_handler(|| {
-        momo_data::trainer::interrupt();
-        momo_data::fsutil::remove_uncommitted();
-        eprintln!("momo-data: interrupted; partial outputs removed");
-        std::process::exit(130);
-    });
+    // A signal only asks the work to stop; it unwinds on this thread, removing what it was
+    // building, and the exit code is 130 whatever it had reached (src/interrupt.rs).
+    momo_data::interrupt::install();
     let cli = Cli::parse();
     let common = cli.command.common().clone();
-    match run(cli.command, &common) {
+    let outcome = run(cli.command, &common);
+    let code = match outcome {
+        _ if momo_data::interrupt::requested() => {
+            interrupted(matches!(outcome, Ok(Outcome::Ok(..))))
+        }
         Ok(Outcome::Ok(text, json)) => {
             print_outcome(&common, &text, &json);
             ExitCode::SUCCESS
@@ -37,11 +36,6 @@ fn main() -> ExitCode {
         Ok(Outcome::Failed(text, json)) => {
             print_outcome(&common, &text, &json);
             ExitCode::from(1)
-        }
-        Err(_) if momo_data::trainer::was_interrupted() => {
-            // The interrupt handler is cleaning up and exits with 130 itself.
-            std::thread::sleep(std::time::Duration::from_secs(5));
-            ExitCode::from(130)
         }
         Err(e) => {
             let usage = e.chain().any(|c| {
@@ -51,7 +45,25 @@ fn main() -> ExitCode {
             eprintln!("momo-data: error: {e:#}");
             ExitCode::from(if usage { 2 } else { 1 })
         }
+    };
+    // A signal while the summary was printed still makes it an interrupted run.
+    if momo_data::interrupt::requested() && code == ExitCode::SUCCESS {
+        return interrupted(true);
     }
+    code
+}
+
+/// Exit code 130, and what the interrupted run left.
+fn interrupted(committed: bool) -> ExitCode {
+    eprintln!(
+        "momo-data: interrupted; {}",
+        if committed {
+            "the output had been committed complete before the signal was seen"
+        } else {
+            "nothing was committed and partial outputs were removed"
+        }
+    );
+    ExitCode::from(130)
 }
 
 fn print_outcome(common: &Common, text: &str, json: &serde_json::Value) {

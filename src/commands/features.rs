@@ -229,6 +229,7 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
     let batch = 256;
     // Compute one batch of episodes (read in order, chunks in parallel) into a record batch.
     let mut compute = |group: &[EpisodeEntry]| -> Result<Option<(RecordBatch, ArraysBatch)>> {
+        crate::interrupt::check()?;
         let actions = demos.read_group(group, joints)?;
         let feats: Vec<Vec<ChunkFeatures>> = actions
             .par_iter()

@@ -299,6 +299,7 @@ impl Sink {
     /// Write one episode (the next in index order) to every sink and list it.
     fn write(&mut self, (idx, ep, prepared): Item, planned: &[Planned]) -> Result<()> {
         debug_assert_eq!(idx, self.entries.len());
+        crate::interrupt::check()?;
         if let Some(w) = self.rm.as_mut() {
             w.write_demo(idx, &ep)?;
         }
@@ -412,6 +413,11 @@ fn stream_in_order<T: Send>(
     })
 }
 
+/// The lowest and highest `--fps` ingest resamples to (control loops run at 10 Hz – 1 kHz).
+pub const MIN_FPS: f64 = 0.1;
+/// See [`MIN_FPS`].
+pub const MAX_FPS: f64 = 1000.0;
+
 /// Run `ingest`.
 pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
     if !(0.0..1.0).contains(&opts.valid_fraction) {
@@ -424,6 +430,19 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
         return Err(Error::Usage(format!(
             "--fps must be positive, not {}",
             opts.fps
+        )));
+    }
+    // The frame grid is allocated from the recording's duration × fps: bound it.
+    if !(MIN_FPS..=MAX_FPS).contains(&opts.fps) {
+        return Err(Error::Usage(format!(
+            "--fps must be in [{MIN_FPS}, {MAX_FPS}] (the frame grid of a resampled recording), not {}",
+            opts.fps
+        )));
+    }
+    if !(opts.max_gap > 0.0 && opts.max_gap.is_finite()) {
+        return Err(Error::Usage(format!(
+            "--max-gap must be a positive number of seconds, not {}",
+            opts.max_gap
         )));
     }
     if opts.formats.is_empty() {

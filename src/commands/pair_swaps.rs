@@ -1,6 +1,6 @@
 //! `momo-data pair-swaps`: for every chunk (the base), K donor chunks from episodes of the same
-//! task in the opposite mode, matched in task progress → `features/swap_pairs.parquet` and
-//! `swap_pairs/*` arrays in `features/features.hdf5`.
+//! task in the opposite mode, matched in task progress → `features/swap_pairs.parquet` and the
+//! same pairs as arrays in `features/swap_pairs.hdf5` (`swap_pairs/*`).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -309,11 +309,12 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
         pairs.sort_by_key(|x| (x.base, x.rank));
         all.push((task.clone(), pairs));
         progress.inc(1);
+        crate::interrupt::check()?;
     }
     progress.finish_and_clear();
 
     // Write the table (one row group per task) and the index arrays.
-    let tmp = crate::fsutil::TempPath::for_dest(&out_path);
+    let tmp = crate::fsutil::TempPath::for_dest(&out_path)?;
     let file = File::create(tmp.path()).at(tmp.path())?;
     let pq_err =
         |e: parquet::errors::ParquetError| Error::input(&out_path, "parquet", e.to_string());
@@ -380,7 +381,13 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
         h_cost.extend(pairs.iter().map(|x| x.cost));
     }
     w.close().map_err(pq_err)?;
-    write_hdf5_pairs(&fdir.join("features.hdf5"), &h_base, &h_donor, &h_cost)?;
+    // The arrays go to a file of their own: features.hdf5 belongs to `features`.
+    let h5_path = fdir.join("swap_pairs.hdf5");
+    let h5_tmp = crate::fsutil::TempPath::for_dest(&h5_path)?;
+    write_hdf5_pairs(h5_tmp.path(), &h5_path, &h_base, &h_donor, &h_cost)?;
+    // Commit: both files, then the provenance; a signal from here on is seen by the binary.
+    crate::interrupt::check()?;
+    h5_tmp.persist(&h5_path)?;
     tmp.persist(&out_path)?;
 
     let summary = PairSummary {
@@ -409,29 +416,32 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
     Ok(summary)
 }
 
-/// Replace `swap_pairs/{base_chunk,donor_chunk,cost}` in `features.hdf5`.
-fn write_hdf5_pairs(path: &Path, base: &[i64], donor: &[i64], cost: &[f64]) -> Result<()> {
+/// Write `swap_pairs/{base_chunk,donor_chunk,cost}` to a new HDF5 file at `path` (errors name
+/// `shown`, its final place).
+fn write_hdf5_pairs(
+    path: &Path,
+    shown: &Path,
+    base: &[i64],
+    donor: &[i64],
+    cost: &[f64],
+) -> Result<()> {
     let err = |field: &str, e: hdf5_pure::Error| {
-        Error::input(path, field, format!("writing failed: {e}"))
+        Error::input(shown, field, format!("writing failed: {e}"))
     };
-    let f = hdf5_pure::File::open_rw(path).map_err(|e| err("file", e))?;
-    let root = f.root();
-    if f.group("swap_pairs").is_ok() {
-        root.delete("swap_pairs")
-            .map_err(|e| err("/swap_pairs", e))?;
-    }
-    root.create_group_with("swap_pairs", |g| {
-        g.create_dataset("base_chunk", |b| {
-            b.with_i64_data(base);
-        });
-        g.create_dataset("donor_chunk", |b| {
-            b.with_i64_data(donor);
-        });
-        g.create_dataset("cost", |b| {
-            b.with_f64_data(cost);
-        });
-    })
-    .map_err(|e| err("/swap_pairs", e))?;
+    let f = hdf5_pure::File::create(path).map_err(|e| err("file", e))?;
+    f.root()
+        .create_group_with("swap_pairs", |g| {
+            g.create_dataset("base_chunk", |b| {
+                b.with_i64_data(base);
+            });
+            g.create_dataset("donor_chunk", |b| {
+                b.with_i64_data(donor);
+            });
+            g.create_dataset("cost", |b| {
+                b.with_f64_data(cost);
+            });
+        })
+        .map_err(|e| err("/swap_pairs", e))?;
     f.commit().map_err(|e| err("/swap_pairs", e))?;
     f.close().map_err(|e| err("file", e))?;
     Ok(())

@@ -212,6 +212,7 @@ fn evaluate_segments(
             }
         }
         progress.inc(batch.len() as u64);
+        crate::interrupt::check()?;
     }
     progress.finish_and_clear();
     Ok(out)

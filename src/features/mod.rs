@@ -27,15 +27,19 @@ pub struct ChunkParams {
     pub pause_threshold: f64,
 }
 
+/// The longest chunk `features` builds (a DCT and its buffers are allocated per chunk):
+/// 20 000 frames is 400 s at 50 Hz.
+pub const MAX_CHUNK: usize = 20_000;
+
 impl ChunkParams {
     /// Check the parameters; every problem is a usage error naming the flag.
     pub fn check(&self) -> Result<()> {
         if self.stride == 0 {
             return Err(Error::Usage("--stride must be at least 1".into()));
         }
-        if self.chunk < 4 {
+        if self.chunk < 4 || self.chunk > MAX_CHUNK {
             return Err(Error::Usage(format!(
-                "--chunk must be at least 4 frames, not {}",
+                "--chunk must be in 4..={MAX_CHUNK} frames, not {}",
                 self.chunk
             )));
         }

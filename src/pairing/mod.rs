@@ -78,7 +78,11 @@ pub fn dtw_map(a: &[f64], b: &[f64], stride: usize, band: f64) -> (Vec<usize>, f
     } else {
         0.0
     };
-    let r = ((band * n.max(m) as f64).ceil() as usize).max(slope.ceil() as usize + 1);
+    let mut r = ((band * n.max(m) as f64).ceil() as usize).max(slope.ceil() as usize + 1);
+    if n == 1 {
+        // One frame of `a` pairs with all of `b`: the band must reach (0, m − 1).
+        r = r.max(m - 1);
+    }
     let lo = |i: usize| ((i as f64 * slope).round() as usize).saturating_sub(r);
     let hi = |i: usize| ((i as f64 * slope).round() as usize + r).min(m - 1);
     let width = 2 * r + 1;
@@ -122,7 +126,12 @@ pub fn dtw_map(a: &[f64], b: &[f64], stride: usize, band: f64) -> (Vec<usize>, f
         };
         let up = if i > 0 { get(i - 1, j) } else { inf };
         let left = if j > 0 { get(i, j - 1) } else { inf };
-        if diag <= up && diag <= left {
+        // On a border only one move stays inside the matrix, whatever the costs say.
+        if i == 0 {
+            j -= 1;
+        } else if j == 0 {
+            i -= 1;
+        } else if diag <= up && diag <= left {
             i -= 1;
             j -= 1;
         } else if up <= left {
@@ -159,6 +168,19 @@ pub fn chunk_cost(
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn dtw_of_one_frame_paths() {
+        let path = |n: usize| -> Vec<f64> { (0..n * 6).map(|k| (k / 6) as f64 * 0.01).collect() };
+        for (n, m) in [(1, 150), (150, 1), (1, 1), (2, 150), (150, 2)] {
+            let (map, cost) = dtw_map(&path(n), &path(m), 6, 0.1);
+            assert_eq!(map.len(), n, "{n} × {m}");
+            assert!(cost.is_finite(), "{n} × {m}: cost {cost}");
+            assert!(map.iter().all(|&j| j < m));
+            assert_eq!(map[0], 0);
+        }
+    }
+
     use super::*;
 
     #[test]

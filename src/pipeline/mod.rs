@@ -189,11 +189,23 @@ pub fn load(path: &Path) -> Result<Pipeline> {
     })
 }
 
+/// `<workdir>/.momo/pending/<stage>.json`: written before a stage runs and removed once its
+/// output, provenance and stamp are all in place. Outside every output on purpose, so it
+/// survives a `--force` replacement: after a kill at any point, the next run knows the output
+/// (if any) is the pipeline's own and runs the stage again.
+fn pending_marker(workdir: &Path, stage: &str) -> PathBuf {
+    workdir
+        .join(".momo")
+        .join("pending")
+        .join(format!("{stage}.json"))
+}
+
 fn decide(
     stage: &Stage,
     io: &StageIo,
     cache: &mut HashCache,
     forced: bool,
+    pending: bool,
 ) -> Result<(Stamp, Option<String>)> {
     let mut inputs = BTreeMap::new();
     for i in &io.inputs {
@@ -214,6 +226,8 @@ fn decide(
     let stamp = Stamp::compute(&stage.name, &stage.command, &stage.args, inputs);
     let reason = if forced {
         Some("forced".to_string())
+    } else if pending {
+        Some("interrupted last time".to_string())
     } else {
         match Stamp::read(&io.stamp) {
             None => Some("new".to_string()),
@@ -291,7 +305,13 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
         let failed_run = s.command == "train"
             && crate::trainer::RunStatus::read(&io.owned)
                 .is_ok_and(|st| st.state != crate::trainer::RunState::Succeeded);
-        if io.owned.exists() && !io.stamp.exists() && !failed_run && !o.force.contains(&s.name) {
+        let pending = pending_marker(&workdir, &s.name).exists();
+        if io.owned.exists()
+            && !io.stamp.exists()
+            && !failed_run
+            && !pending
+            && !o.force.contains(&s.name)
+        {
             problems.push(format!(
                 "line {}: stage {:?}: {} exists but was not written by a pipeline; remove it or pass --force {}",
                 s.line,
@@ -327,7 +347,8 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
             let (status, reason) = if upstream_ran {
                 ("would-run", Some("upstream would run".to_string()))
             } else {
-                match decide(s, io, &mut cache, forced) {
+                let pending = pending_marker(&workdir, &s.name).exists();
+                match decide(s, io, &mut cache, forced, pending) {
                     Ok((_, Some(r))) => ("would-run", Some(r)),
                     Ok((_, None)) => ("up-to-date", None),
                     Err(_) => ("would-run", Some("inputs missing".to_string())),
@@ -345,8 +366,10 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
             });
             continue;
         }
+        crate::interrupt::check()?;
         let t0 = Instant::now();
-        let (stamp, reason) = decide(s, io, &mut cache, forced)?;
+        let pending = pending_marker(&workdir, &s.name);
+        let (stamp, reason) = decide(s, io, &mut cache, forced, pending.exists())?;
         let Some(reason) = reason else {
             eprintln!("[{}/{total}] {} ({}): up to date", i + 1, s.name, s.command);
             reports.push(StageReport {
@@ -370,7 +393,15 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
         let cmd = s
             .parse(force)
             .map_err(|e| Error::Usage(format!("stage {:?}: {e}", s.name)))?;
-        // The stamp is removed first: an interrupted stage must not look finished.
+        // The marker first, then the stamp is removed: an interrupted stage must not look
+        // finished, nor its output foreign.
+        let marker_dir = pending.parent().expect("marker has a parent");
+        std::fs::create_dir_all(marker_dir).at(marker_dir)?;
+        crate::fsutil::write_atomic(
+            &pending,
+            (serde_json::json!({"stage": s.name, "stamp": stamp.key}).to_string() + "\n")
+                .as_bytes(),
+        )?;
         if io.stamp.exists() {
             std::fs::remove_file(&io.stamp).at(&io.stamp)?;
         }
@@ -394,8 +425,11 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
                 ));
             }
         };
-        stamp.write(&io.stamp)?;
+        // Provenance, then the stamp, then the marker goes: a kill between any two re-runs it.
         record_provenance(&pipeline, s, &stamp, &file)?;
+        stamp.write(&io.stamp)?;
+        std::fs::remove_file(&pending).at(&pending)?;
+        let _ = std::fs::remove_dir(marker_dir); // only when empty
         ran[i] = true;
         let secs = t0.elapsed().as_secs_f64();
         eprintln!("      done in {secs:.1} s");

@@ -104,6 +104,9 @@ struct Plan {
     seed_label: String,
 }
 
+/// The longest synthetic episode (one hour at 50 Hz is 180 000 frames).
+pub const MAX_DURATION_S: f64 = 3600.0;
+
 fn plan(opts: &SynthOptions) -> Result<Vec<Plan>> {
     let known: Vec<&str> = DEFAULT_COVERAGE.iter().map(|(t, _)| *t).collect();
     let tasks: Vec<String> = match &opts.tasks {
@@ -111,9 +114,22 @@ fn plan(opts: &SynthOptions) -> Result<Vec<Plan>> {
         None => known.iter().map(|s| s.to_string()).collect(),
     };
     for t in &tasks {
-        if t.is_empty() || t.contains(['/', '\\', ',']) {
+        // A task names a directory of the output: no separators, no `.`/`..`, no controls.
+        if t.is_empty()
+            || t.contains(['/', '\\', ','])
+            || t == "."
+            || t == ".."
+            || t.chars().any(char::is_control)
+        {
             return Err(Error::Usage(format!("--tasks: {t:?} is not a task name")));
         }
+    }
+    if let Some(d) = opts.duration_s
+        && !(d > 0.0 && d <= MAX_DURATION_S)
+    {
+        return Err(Error::Usage(format!(
+            "--duration must be a number of seconds in (0, {MAX_DURATION_S}], not {d}"
+        )));
     }
     let mut plans = Vec::new();
     for task in &tasks {
@@ -179,6 +195,7 @@ pub fn run(opts: &SynthOptions) -> Result<SynthSummary> {
     let written: Vec<SynthEpisode> = plans
         .par_iter()
         .map(|p| {
+            crate::interrupt::check()?;
             let path = root.join(&p.rel);
             let frames = match opts.format {
                 RecordingFormat::Aloha => write_episode(opts, p, &path)?,

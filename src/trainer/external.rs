@@ -106,6 +106,12 @@ pub fn run(
     {
         use std::os::unix::process::CommandExt;
         cmd.process_group(0);
+        // A SIGKILLed momo-data must not leave its trainer running (nor one stuck on a pipe).
+        let parent = std::process::id();
+        // SAFETY: die_with_parent makes only async-signal-safe calls (prctl, getppid).
+        unsafe {
+            cmd.pre_exec(move || crate::interrupt::die_with_parent(parent));
+        }
     }
     let mut child = cmd.spawn().map_err(|e| {
         fail(
@@ -122,7 +128,7 @@ pub fn run(
     let stdout = child.stdout.take().expect("piped");
     let stderr = child.stderr.take().expect("piped");
     let child = Arc::new(Mutex::new(child));
-    super::set_active_child(child.clone(), pid);
+    let _registered = crate::interrupt::register_child(pid);
 
     let (tx, rx) = mpsc::channel::<Option<String>>();
     let out_thread = std::thread::spawn(move || {
@@ -212,7 +218,7 @@ pub fn run(
         } else {
             std::thread::sleep(Duration::from_millis(20));
         }
-        if super::interrupted() {
+        if crate::interrupt::requested() {
             kill_tree(&child, Some(pid));
             return Err(fail("interrupted (Ctrl-C)".into(), None, tail_text()));
         }

@@ -15,7 +15,6 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 
 use indicatif::ProgressBar;
 use schemars::JsonSchema;
@@ -199,9 +198,34 @@ pub struct RunStatus {
     /// Events recorded in `events.jsonl`.
     pub events: usize,
     pub artifacts: Vec<ArtifactRecord>,
+    /// While running: the `momo-data` process and its host, so a run whose process was killed
+    /// can be told from one still going ([`RunStatus::died`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pid: Option<u32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
 }
 
 impl RunStatus {
+    /// For a run still marked running: why it is not (its process is gone from this host).
+    pub fn died(&self) -> Option<String> {
+        let pid = self.pid?;
+        if self.state != RunState::Running || self.host.as_deref() != Some(&hostname()) {
+            return None;
+        }
+        #[cfg(unix)]
+        {
+            // SAFETY: kill with signal 0 only checks that the process exists.
+            let alive = unsafe { libc::kill(pid as libc::pid_t, 0) } == 0
+                || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
+            (!alive).then(|| {
+                format!("died: momo-data (pid {pid}) ended without finishing the run (killed?)")
+            })
+        }
+        #[cfg(not(unix))]
+        None
+    }
+
     /// Read `RUN/status.json`.
     pub fn read(run: &Path) -> Result<RunStatus> {
         let path = run.join("status.json");
@@ -353,36 +377,6 @@ pub struct TrainSummary {
     pub rvq: Option<rvq::RvqMetrics>,
 }
 
-/// The run in progress, for the interrupt handler.
-struct Active {
-    run: PathBuf,
-    trainer: String,
-    child: Option<std::sync::Arc<Mutex<std::process::Child>>>,
-    pgid: Option<u32>,
-}
-
-static ACTIVE: Mutex<Option<Active>> = Mutex::new(None);
-
-static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-/// Whether [`interrupt`] ran (the binary then exits 130, not 1).
-pub fn was_interrupted() -> bool {
-    INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst)
-}
-
-/// Called from the binary's Ctrl-C / SIGTERM handler: stop the trainer and mark the run
-/// failed.
-pub fn interrupt() {
-    INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst);
-    let active = ACTIVE.lock().unwrap_or_else(|e| e.into_inner()).take();
-    if let Some(a) = active {
-        if let Some(child) = &a.child {
-            external::kill_tree(child, a.pgid);
-        }
-        let _ = fail_status(&a.trainer, "interrupted (Ctrl-C)", None, None, 0).write(&a.run);
-    }
-}
-
 fn fail_status(
     trainer: &str,
     cause: &str,
@@ -399,7 +393,23 @@ fn fail_status(
         stderr_tail,
         events,
         artifacts: Vec::new(),
+        pid: None,
+        host: None,
     }
+}
+
+/// This machine's host name (empty if it cannot be read).
+fn hostname() -> String {
+    #[cfg(unix)]
+    {
+        let mut buf = [0u8; 256];
+        // SAFETY: gethostname writes at most buf.len() bytes into buf.
+        if unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) } == 0 {
+            let n = buf.iter().position(|b| *b == 0).unwrap_or(buf.len());
+            return String::from_utf8_lossy(&buf[..n]).into_owned();
+        }
+    }
+    String::new()
 }
 
 fn abs(p: &Path) -> Result<PathBuf> {
@@ -562,14 +572,10 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
         stderr_tail: None,
         events: 0,
         artifacts: vec![],
+        pid: Some(std::process::id()),
+        host: Some(hostname()),
     };
     running.write(&run)?;
-    *ACTIVE.lock().unwrap_or_else(|e| e.into_inner()) = Some(Active {
-        run: run.clone(),
-        trainer: info.name.clone(),
-        child: None,
-        pgid: None,
-    });
 
     let mut log = EventLog::create(&run)?;
     let mut rvq_metrics = None;
@@ -587,14 +593,10 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
         let artifacts = check_artifacts(&run, &log.artifacts)?;
         Ok((code, artifacts))
     });
-    // The run is over: an interrupt from here on only removes staging files.
-    let still_ours = ACTIVE
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .take()
-        .is_some();
-    if !still_ours {
-        return Err(Error::input(&run, "trainer", "interrupted"));
+    if crate::interrupt::requested() {
+        // Whatever the trainer reached, a signal makes the run a failed one.
+        fail_status(&info.name, "interrupted (Ctrl-C)", None, None, log.count).write(&run)?;
+        return Err(Error::Interrupted);
     }
     match outcome {
         Ok((code, artifacts)) => {
@@ -607,6 +609,8 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
                 stderr_tail: None,
                 events: log.count,
                 artifacts: artifacts.clone(),
+                pid: None,
+                host: None,
             }
             .write(&run)?;
             Ok(TrainSummary {
@@ -638,19 +642,6 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
             Err(Error::input(&run, "trainer", cause))
         }
     }
-}
-
-/// Register the external child so an interrupt can stop it.
-pub(crate) fn set_active_child(child: std::sync::Arc<Mutex<std::process::Child>>, pgid: u32) {
-    if let Some(a) = ACTIVE.lock().unwrap_or_else(|e| e.into_inner()).as_mut() {
-        a.child = Some(child);
-        a.pgid = Some(pgid);
-    }
-}
-
-/// Whether the run was interrupted (the handler took it).
-pub(crate) fn interrupted() -> bool {
-    ACTIVE.lock().unwrap_or_else(|e| e.into_inner()).is_none()
 }
 
 /// Resolve an artifact path inside the run directory.

@@ -633,6 +633,7 @@ fn progress(
     total: u64,
     metrics: BTreeMap<String, f64>,
 ) -> Result<()> {
+    crate::interrupt::check()?;
     *step += 1;
     log.record(Event::Progress {
         step: *step,

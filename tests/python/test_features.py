@@ -170,9 +170,13 @@ def test_swap_pairs_invariants_and_dtw_beats_phase(synthetic):
         bases = {r["chunk_id"] for r in chunks.values() if r["task"] in s["per_task"]}
         assert {p["base_chunk"] for p in pairs} == bases
         costs[strategy] = np.mean([p["cost"] for p in pairs])
-        with h5py.File(synthetic / "features" / "features.hdf5", "r") as h:
+        # the arrays are pair-swaps' own file; features.hdf5 (features' file) is never touched
+        with h5py.File(synthetic / "features" / "swap_pairs.hdf5", "r") as h:
             assert list(h["swap_pairs/base_chunk"][:]) == [p["base_chunk"] for p in pairs]
             assert list(h["swap_pairs/donor_chunk"][:]) == [p["donor_chunk"] for p in pairs]
+            assert np.allclose(h["swap_pairs/cost"][:], [p["cost"] for p in pairs])
+        with h5py.File(synthetic / "features" / "features.hdf5", "r") as h:
+            assert "swap_pairs" not in h
     assert costs["dtw"] < costs["phase"], costs
     momo("validate", synthetic)
 
