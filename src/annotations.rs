@@ -140,10 +140,17 @@ impl CsvAnnotations {
                     continue;
                 }
             };
+            let task = get(Some(c_task)).map(str::to_string);
+            if let Some(t) = &task
+                && let Err(why) = crate::episode::check_name(t)
+            {
+                problems.push(format!("line {line} ({episode}): task: {why}"));
+                continue;
+            }
             let row = CsvRow {
                 line,
                 episode: episode.clone(),
-                task: get(Some(c_task)).map(str::to_string),
+                task,
                 mode,
                 mode_scaler,
                 split,
@@ -264,6 +271,11 @@ pub fn resolve_with_metadata(
                 "CSV".to_string()
             }
         };
+        if let Some(t) = &m.task
+            && let Err(why) = crate::episode::check_name(t)
+        {
+            return Err(format!("the MCAP metadata record momo: task {why}"));
+        }
         match (&row.task, &m.task) {
             (Some(a), Some(b)) if a != b => {
                 return Err(format!(
@@ -296,30 +308,38 @@ pub fn resolve_with_metadata(
         }
     }
     let csv = csv_owned.as_ref();
+    // Where the "CSV" values came from: a row of the CSV, or the recording's metadata alone.
+    let said = match csv {
+        Some(r) if r.line == 0 => "the MCAP metadata record momo",
+        _ => "CSV",
+    };
     let (dir_task, dir_mode) = match dir {
         Some((t, m)) => (Some(t), Some(m)),
         None => (None, None),
     };
     let csv_task = csv.and_then(|r| r.task.clone());
-    let task =
-        match (&csv_task, &dir_task) {
-            (Some(a), Some(b)) if a != b => {
-                return Err(format!(
-                    "task conflict: CSV says {a:?}, directory says {b:?}"
-                ));
-            }
-            (Some(a), _) => a.clone(),
-            (None, Some(b)) => b.clone(),
-            (None, None) => return Err(
-                "no annotation: not in the annotations CSV and not under <task>/<mode_a|mode_b>/"
-                    .into(),
+    let task = match (&csv_task, &dir_task) {
+        (Some(a), Some(b)) if a != b => {
+            return Err(format!(
+                "task conflict: {said} says {a:?}, directory says {b:?}"
+            ));
+        }
+        (Some(a), _) => a.clone(),
+        (None, Some(b)) => b.clone(),
+        (None, None) => return Err(match csv {
+            Some(r) if r.line > 0 => format!(
+                "no task: line {} of the annotations CSV has an empty task cell, and the file is not under <task>/<mode_a|mode_b>/",
+                r.line
             ),
-        };
+            _ => "no annotation: not in the annotations CSV and not under <task>/<mode_a|mode_b>/"
+                .into(),
+        }),
+    };
     let csv_mode = csv.and_then(|r| r.mode);
     let mode = match (csv_mode, dir_mode) {
         (Some(a), Some(b)) if a != b => {
             return Err(format!(
-                "mode conflict: CSV says {}, directory says {}",
+                "mode conflict: {said} says {}, directory says {}",
                 a.as_str(),
                 b.as_str()
             ));

@@ -42,7 +42,7 @@ fn main() -> ExitCode {
                 c.downcast_ref::<momo_data::error::Error>()
                     .is_some_and(|e| e.is_usage())
             });
-            eprintln!("momo-data: error: {e:#}");
+            eprintln!("momo-data: error: {}", message(&e));
             ExitCode::from(if usage { 2 } else { 1 })
         }
     };
@@ -51,6 +51,22 @@ fn main() -> ExitCode {
         return interrupted(true);
     }
     code
+}
+
+/// The error and its causes, each said once: a library error that shows its source in its
+/// own text (an I/O error on a path) does not repeat it.
+fn message(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.is_empty() {
+            out = text;
+        } else if !out.contains(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
 }
 
 /// Exit code 130, and what the interrupted run left.

@@ -154,7 +154,20 @@ impl Demos {
         let data = ds
             .read_f32()
             .map_err(|err| Error::input(path, &field, err.to_string()))?;
-        Ok((data, shape[1] as usize))
+        let j = shape[1] as usize;
+        if let Some(i) = data.iter().position(|x| !x.is_finite()) {
+            return Err(Error::input(
+                path,
+                &field,
+                format!(
+                    "non-finite value {} at frame {}, joint {}",
+                    data[i],
+                    i / j,
+                    i % j
+                ),
+            ));
+        }
+        Ok((data, j))
     }
 
     /// The Robomimic file.

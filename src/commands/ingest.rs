@@ -106,7 +106,10 @@ fn plan(opts: &IngestOptions, notes: &mut Vec<String>) -> Result<Vec<Planned>> {
         .map(CsvAnnotations::read)
         .transpose()?;
     let mut planned = Vec::new();
+    // Files that cannot be read, apart from those that read but have no usable annotation:
+    // each kind is named as what it is.
     let mut problems = Vec::new();
+    let mut unreadable = Vec::new();
     for file in files {
         let canon = file.path.canonicalize().at(&file.path)?;
         let row = csv.as_ref().and_then(|c| c.rows.get(&canon));
@@ -115,7 +118,7 @@ fn plan(opts: &IngestOptions, notes: &mut Vec<String>) -> Result<Vec<Planned>> {
             match sources::mcap::meta_annotation(&file.path) {
                 Ok(m) => m,
                 Err(e) => {
-                    problems.push(e.to_string());
+                    unreadable.push(e.to_string());
                     continue;
                 }
             }
@@ -135,7 +138,7 @@ fn plan(opts: &IngestOptions, notes: &mut Vec<String>) -> Result<Vec<Planned>> {
                     {
                         Ok(p) => p,
                         Err(e) => {
-                            problems.push(e.to_string());
+                            unreadable.push(e.to_string());
                             continue;
                         }
                     };
@@ -179,13 +182,30 @@ fn plan(opts: &IngestOptions, notes: &mut Vec<String>) -> Result<Vec<Planned>> {
                     });
                 }
             }
-            Err(why) => problems.push(format!("{}: {why}", file.path.display())),
+            Err(why) => problems.push(match (row, &csv) {
+                // Name the CSV row the annotation came from, so both sides are named.
+                (Some(r), Some(c)) => format!(
+                    "{}: {why} (annotations: {} line {})",
+                    file.path.display(),
+                    c.path.display(),
+                    r.line
+                ),
+                _ => format!("{}: {why}", file.path.display()),
+            }),
         }
     }
-    if !problems.is_empty() {
+    if !problems.is_empty() || !unreadable.is_empty() {
+        let summary = match (unreadable.len(), problems.len()) {
+            (0, n) => format!("{n} episode(s) without a usable annotation"),
+            (u, 0) => format!("{u} recording(s) could not be read"),
+            (u, n) => format!(
+                "{u} recording(s) could not be read and {n} episode(s) have no usable annotation"
+            ),
+        };
+        unreadable.extend(problems);
         return Err(Error::Many {
-            summary: format!("{} episode(s) without a usable annotation", problems.len()),
-            list: problems,
+            summary,
+            list: unreadable,
         });
     }
     planned.sort_by(|a, b| a.source.cmp(&b.source));

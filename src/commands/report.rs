@@ -339,8 +339,12 @@ fn rating_inputs(
     Ok(out)
 }
 
+/// A file-name stem for a task: the name itself when it is made of `[A-Za-z0-9_-]`, otherwise
+/// the name with other characters as `_` plus 8 hex digits of its SHA-256, so that two names
+/// (`a.b`, `a_b`) never write the same figure.
 fn file_stem(s: &str) -> String {
-    s.chars()
+    let plain: String = s
+        .chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
                 c
@@ -348,7 +352,15 @@ fn file_stem(s: &str) -> String {
                 '_'
             }
         })
-        .collect()
+        .collect();
+    if plain == s {
+        plain
+    } else {
+        format!(
+            "{plain}-{}",
+            &crate::fsutil::sha256_bytes(s.as_bytes())[..8]
+        )
+    }
 }
 
 fn build_figures(

@@ -114,9 +114,19 @@ fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) {
             return;
         }
     };
-    let Ok(data) = f.group("data") else {
-        v.push(format!("{p}: /data: missing group"));
-        return;
+    let data = match f.group("data") {
+        Ok(g) => g,
+        Err(e) if e.to_string().contains("not found") => {
+            v.push(format!("{p}: /data: missing group"));
+            return;
+        }
+        // A damaged or truncated file is not one without demos.
+        Err(e) => {
+            v.push(format!(
+                "{p}: /data: unreadable (damaged or truncated file?): {e}"
+            ));
+            return;
+        }
     };
     // Resolve every demo group in one pass (name lookups scan the whole link list).
     let groups: BTreeMap<String, hdf5_pure::Group> = match data.iter_groups() {
@@ -183,8 +193,8 @@ fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) {
         keys.push(("dones".into(), vec![]));
         for (k, shape) in keys {
             let field = format!("/data/{key}/{k}");
-            match g.dataset(&k).and_then(|d| d.shape()) {
-                Ok(s) => {
+            match g.dataset(&k).and_then(|d| d.shape().map(|s| (d, s))) {
+                Ok((d, s)) => {
                     let s: Vec<usize> = s.iter().map(|x| *x as usize).collect();
                     if s.first() != Some(&e.length) || s[1..] != shape[..] {
                         v.push(format!(
@@ -192,6 +202,24 @@ fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) {
                             e.length,
                             shape.iter().map(|x| format!(", {x}")).collect::<String>()
                         ));
+                    } else if s.len() == 2
+                        && matches!(d.dtype(), Ok(hdf5_pure::DType::F32 | hdf5_pure::DType::F64))
+                    {
+                        // Joint streams: a NaN or ±inf would pass silently into training.
+                        match d.read_f32() {
+                            Ok(x) => {
+                                if let Some(i) = x.iter().position(|x| !x.is_finite()) {
+                                    let w = s[1].max(1);
+                                    v.push(format!(
+                                        "{p}: {field}: non-finite value {} at frame {}, column {}",
+                                        x[i],
+                                        i / w,
+                                        i % w
+                                    ));
+                                }
+                            }
+                            Err(err) => v.push(format!("{p}: {field}: unreadable: {err}")),
+                        }
                     }
                 }
                 Err(_) => v.push(format!("{p}: {field}: missing dataset")),

@@ -151,6 +151,65 @@ pub struct Annotation {
     pub segment: Option<(usize, usize)>,
 }
 
+/// Check a task or camera name where it enters (CSV, MCAP metadata, directories, `--tasks`):
+/// names become HDF5 paths, file and figure names, and filter keys, so no separators, no `.` or
+/// `..`, no control characters. `Err(cause)`.
+pub fn check_name(name: &str) -> Result<(), String> {
+    if name.is_empty() {
+        return Err("is empty".into());
+    }
+    if name == "." || name == ".." {
+        return Err(format!("{name:?} is not a name"));
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|c| matches!(c, '/' | '\\') || c.is_control())
+    {
+        return Err(format!(
+            "{name:?} contains {c:?} (names become file and HDF5 paths: no separators or control characters)"
+        ));
+    }
+    Ok(())
+}
+
+/// The most frames one episode may have: 10 million is 55 hours at 50 Hz. A file that declares
+/// more (a shape, or stamps that span years) is refused before anything is allocated.
+pub const MAX_FRAMES: usize = 10_000_000;
+/// The largest image side (pixels) a camera frame may declare.
+pub const MAX_IMAGE_SIDE: usize = 16_384;
+/// The most bytes one stored (e.g. JPEG) frame may declare.
+pub const MAX_STORED_FRAME_BYTES: usize = 64 << 20;
+/// The most decoded camera bytes (all cameras, RGB) one episode may need in memory: 16 GiB.
+/// Larger episodes are refused with the sizes, rather than aborting on allocation.
+pub const MAX_EPISODE_IMAGE_BYTES: u64 = 16 << 30;
+
+/// Check a declared episode size against the budgets above; `Err(cause)` names the limit.
+pub fn check_budget(frames: usize, images: &[(usize, usize)]) -> Result<(), String> {
+    if frames > MAX_FRAMES {
+        return Err(format!(
+            "declares {frames} frames, more than the {MAX_FRAMES} an episode may have"
+        ));
+    }
+    let mut bytes: u64 = 0;
+    for &(h, w) in images {
+        if h > MAX_IMAGE_SIDE || w > MAX_IMAGE_SIDE {
+            return Err(format!(
+                "declares {h}x{w} images, larger than {MAX_IMAGE_SIDE} pixels a side"
+            ));
+        }
+        bytes = bytes.saturating_add((frames as u64) * (h as u64) * (w as u64) * 3);
+    }
+    if bytes > MAX_EPISODE_IMAGE_BYTES {
+        return Err(format!(
+            "needs {:.1} GiB of decoded camera frames, more than the {} GiB one episode may hold \
+             (ingest with --image-size to shrink them)",
+            bytes as f64 / (1u64 << 30) as f64,
+            MAX_EPISODE_IMAGE_BYTES >> 30
+        ));
+    }
+    Ok(())
+}
+
 /// One demonstration (or rollout) after reading: time-indexed joint streams and images.
 #[derive(Debug, Clone)]
 pub struct Episode {

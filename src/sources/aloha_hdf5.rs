@@ -134,18 +134,44 @@ fn info_of(f: &File, path: &Path) -> Result<AlohaInfo> {
         ));
     }
     let (frames, dof) = (shape[0] as usize, shape[1] as usize);
+    crate::episode::check_budget(frames, &[])
+        .map_err(|c| Error::input(path, "/observations/qpos", c))?;
     let attrs = f.root().attrs().h5(path, "/ (attributes)")?;
     let mut cameras = Vec::new();
-    if let Ok(g) = f.group("observations/images") {
+    let images = match f.group("observations/images") {
+        Ok(g) => Some(g),
+        Err(e) if e.to_string().contains("not found") => None,
+        // A damaged group header is an error, never "no cameras".
+        Err(e) => return Err(lookup_error(path, "/observations/images", e)),
+    };
+    if let Some(g) = images {
         let mut names = g.datasets().h5(path, "/observations/images")?;
         names.sort();
         for name in names {
             let field = format!("/observations/images/{name}");
+            crate::episode::check_name(&name)
+                .map_err(|why| Error::input(path, &field, format!("camera name {why}")))?;
             let ds = f.dataset(&field[1..]).h5(path, &field)?;
             let shape = ds.shape().h5(path, &field)?;
             let compressed = match shape.len() {
-                2 => true,
-                4 if shape[3] == 3 => false,
+                2 if shape[1] as usize <= crate::episode::MAX_STORED_FRAME_BYTES => true,
+                2 => {
+                    return Err(Error::input(
+                        path,
+                        &field,
+                        format!(
+                            "declares {} bytes per stored frame, more than {}",
+                            shape[1],
+                            crate::episode::MAX_STORED_FRAME_BYTES
+                        ),
+                    ));
+                }
+                4 if shape[3] == 3 => {
+                    let side = |x: u64| x as usize;
+                    crate::episode::check_budget(1, &[(side(shape[1]), side(shape[2]))])
+                        .map_err(|c| Error::input(path, &field, c))?;
+                    false
+                }
                 _ => {
                     return Err(Error::input(
                         path,
@@ -315,6 +341,18 @@ pub fn read(
             })
             .collect::<Result<_>>()?,
     };
+    // The decoded frames of every camera must fit the episode budget (JPEG sizes come from
+    // each camera's first frame, read in read_camera).
+    let raw_sizes: Vec<(usize, usize)> = wanted
+        .iter()
+        .map(|c| match opts.image_size {
+            Some(s) => s,
+            None if c.compressed => (1, 1),
+            None => (c.shape[1] as usize, c.shape[2] as usize),
+        })
+        .collect();
+    crate::episode::check_budget(frames, &raw_sizes)
+        .map_err(|c| Error::input(path, "/observations/images", c))?;
     let mut cameras = Vec::with_capacity(wanted.len());
     for cam in wanted {
         cameras.push(read_camera(&f, path, cam, frames, opts)?);
@@ -371,6 +409,9 @@ fn read_camera(
         (cam.shape[1] as usize, cam.shape[2] as usize)
     };
     let dst = opts.image_size.unwrap_or(src);
+    crate::episode::check_budget(1, &[src])
+        .and_then(|()| crate::episode::check_budget(frames, &[dst]))
+        .map_err(|c| Error::input(path, &field, c))?;
     let mut out: Vec<u8> = Vec::with_capacity(frames * dst.0 * dst.1 * 3);
     let mut start = 0;
     while start < frames {

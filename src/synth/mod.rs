@@ -114,13 +114,11 @@ fn plan(opts: &SynthOptions) -> Result<Vec<Plan>> {
         None => known.iter().map(|s| s.to_string()).collect(),
     };
     for t in &tasks {
-        // A task names a directory of the output: no separators, no `.`/`..`, no controls.
-        if t.is_empty()
-            || t.contains(['/', '\\', ','])
-            || t == "."
-            || t == ".."
-            || t.chars().any(char::is_control)
-        {
+        // A task names a directory of the output.
+        if let Err(why) = crate::episode::check_name(t) {
+            return Err(Error::Usage(format!("--tasks: task name {why}")));
+        }
+        if t.contains(',') {
             return Err(Error::Usage(format!("--tasks: {t:?} is not a task name")));
         }
     }

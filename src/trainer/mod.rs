@@ -667,10 +667,21 @@ fn artifact_path(run: &Path, p: &str) -> std::result::Result<(PathBuf, String), 
         .strip_prefix(run)
         .map_err(|_| format!("{p:?} is outside the run directory {}", run.display()))?;
     let rel_s = rel.to_string_lossy().into_owned();
-    if rel_s.is_empty() || RESERVED.contains(&rel_s.as_str()) {
+    if rel_s.is_empty() || RESERVED.contains(&rel_s.as_str()) || rel_s.starts_with(".momo") {
         return Err(format!(
             "{p:?} names a file momo-data owns, not an artifact"
         ));
+    }
+    // With symlinks followed, it must still be inside the run (a link to /etc is not one).
+    if let Ok(real) = norm.canonicalize() {
+        let run_real = run.canonicalize().map_err(|e| e.to_string())?;
+        if !real.starts_with(&run_real) {
+            return Err(format!(
+                "{p:?} is a link to {}, outside the run directory {}",
+                real.display(),
+                run.display()
+            ));
+        }
     }
     Ok((norm, rel_s))
 }

@@ -549,6 +549,19 @@ fn decode_message(
         Role::Follower(_) | Role::Leader(_) => {
             let (pos, vel, eff) = map_joints(&v, matches!(role, Role::Leader(_)))
                 .map_err(|e| Error::input(path, field("name"), e))?;
+            // NaN or ±inf would pass into every array and statistic downstream.
+            for (what, vals) in [("position", &pos), ("velocity", &vel), ("effort", &eff)] {
+                if let Some(k) = vals.iter().position(|x| !x.is_finite()) {
+                    return Err(Error::input(
+                        path,
+                        field(&format!("message stamped {t} ns")),
+                        format!(
+                            "non-finite {what} {} of joint {}",
+                            vals[k], INTERBOTIX_JOINT_NAMES[k]
+                        ),
+                    ));
+                }
+            }
             Decoded::Joint(role, topic.clone(), JointSample { t, pos, vel, eff })
         }
         Role::Camera(_) => {
@@ -1001,6 +1014,8 @@ fn decode_on_grid(
         let pick = resample::previous_indices(&t, &grid);
         let field = format!("topic {topic} (camera.{c})");
         if let Some((h0, w0, first)) = &samples[pick[0]].resized {
+            crate::episode::check_budget(n, &[(*h0, *w0)])
+                .map_err(|e| Error::input(path, &field, e))?;
             let mut frames = Vec::with_capacity(n * first.len());
             for &i in &pick {
                 let (h, w, px) = samples[i].resized.as_ref().expect("all resized");
@@ -1047,6 +1062,7 @@ fn decode_on_grid(
             })
             .collect();
         let decoded: Vec<Vec<u8>> = decoded.into_iter().collect::<Result<_>>()?;
+        crate::episode::check_budget(n, &[dst]).map_err(|e| Error::input(path, &field, e))?;
         let mut frames = Vec::with_capacity(n * dst.0 * dst.1 * 3);
         let mut u = 0;
         for (k, i) in pick.iter().enumerate() {

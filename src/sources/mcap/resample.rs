@@ -31,7 +31,15 @@ impl Grid {
                 (start - end) as f64 * 1e-9
             ));
         }
-        let frames = ((end - start) as f64 * 1e-9 * fps + 1e-9).floor() as usize + 1;
+        let span = (end - start) as f64 * 1e-9 * fps + 1e-9;
+        if span >= crate::episode::MAX_FRAMES as f64 {
+            return Err(format!(
+                "{s_topic} .. {e_topic} span {:.1} s, {span:.0} frames at {fps} fps: more than the {} an episode may have",
+                (end - start) as f64 * 1e-9,
+                crate::episode::MAX_FRAMES
+            ));
+        }
+        let frames = span.floor() as usize + 1;
         Ok(Grid {
             start,
             end,
