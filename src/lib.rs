@@ -43,6 +43,8 @@ pub mod episode;
 pub mod error;
 pub mod features;
 pub mod fsutil;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod imaging;
 pub mod interrupt;
 pub mod manifest;

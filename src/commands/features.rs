@@ -155,17 +155,8 @@ impl Demos {
             .read_f32()
             .map_err(|err| Error::input(path, &field, err.to_string()))?;
         let j = shape[1] as usize;
-        if let Some(i) = data.iter().position(|x| !x.is_finite()) {
-            return Err(Error::input(
-                path,
-                &field,
-                format!(
-                    "non-finite value {} at frame {}, joint {}",
-                    data[i],
-                    i / j,
-                    i % j
-                ),
-            ));
+        if let Some(why) = crate::episode::non_finite(&data, j) {
+            return Err(Error::input(path, &field, why));
         }
         Ok((data, j))
     }

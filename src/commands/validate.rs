@@ -208,14 +208,8 @@ fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) {
                         // Joint streams: a NaN or ±inf would pass silently into training.
                         match d.read_f32() {
                             Ok(x) => {
-                                if let Some(i) = x.iter().position(|x| !x.is_finite()) {
-                                    let w = s[1].max(1);
-                                    v.push(format!(
-                                        "{p}: {field}: non-finite value {} at frame {}, column {}",
-                                        x[i],
-                                        i / w,
-                                        i % w
-                                    ));
+                                if let Some(why) = crate::episode::non_finite(&x, s[1]) {
+                                    v.push(format!("{p}: {field}: {why}"));
                                 }
                             }
                             Err(err) => v.push(format!("{p}: {field}: unreadable: {err}")),

@@ -172,6 +172,20 @@ pub fn check_name(name: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// The first NaN or ±inf of a row-major `(T, width)` array, said as "non-finite value X at frame
+/// F, joint J" (`None` when every value is finite).
+pub fn non_finite(data: &[f32], width: usize) -> Option<String> {
+    let w = width.max(1);
+    data.iter().position(|v| !v.is_finite()).map(|i| {
+        format!(
+            "non-finite value {} at frame {}, joint {}",
+            data[i],
+            i / w,
+            i % w
+        )
+    })
+}
+
 /// The most frames one episode may have: 10 million is 55 hours at 50 Hz. A file that declares
 /// more (a shape, or stamps that span years) is refused before anything is allocated.
 pub const MAX_FRAMES: usize = 10_000_000;

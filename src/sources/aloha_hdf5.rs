@@ -243,17 +243,8 @@ fn read_matrix(f: &File, path: &Path, name: &str, frames: usize, dof: usize) -> 
         }
     }
     let data = ds.read_f32().h5(path, &field)?;
-    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
-        return Err(Error::input(
-            path,
-            &field,
-            format!(
-                "non-finite value {} at frame {}, joint {}",
-                data[i],
-                i / dof,
-                i % dof
-            ),
-        ));
+    if let Some(why) = crate::episode::non_finite(&data, dof) {
+        return Err(Error::input(path, &field, why));
     }
     Ok(Matrix::new(frames, dof, data))
 }

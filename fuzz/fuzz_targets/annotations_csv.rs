@@ -1,0 +1,7 @@
+//! Fuzz the annotations CSV reader: must return Ok or Err, never panic, hang or allocate without bound
+//! (`momo_data::fuzzing::annotations_csv`, also run as a bounded mutation test by `cargo test`).
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| momo_data::fuzzing::annotations_csv(data));
