@@ -528,21 +528,34 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
         )));
     }
 
-    if o.out.exists() {
+    // A first run is written in place, as a live record (`running` with our pid, so a killed run
+    // reads as died). A replacement under --force is built in a staged sibling and swapped in
+    // at the end: the old run stays whole until the new one is complete.
+    let final_run = abs(&o.out)?;
+    let staged = if std::fs::symlink_metadata(&o.out).is_ok() {
         if !o.force {
             return Err(Error::Exists {
                 path: o.out.clone(),
             });
         }
-        if o.out.is_dir() {
-            std::fs::remove_dir_all(&o.out).at(&o.out)?;
-        } else {
-            std::fs::remove_file(&o.out).at(&o.out)?;
+        Some(crate::fsutil::StagedDir::begin(&final_run, true)?)
+    } else {
+        if let Some(parent) = final_run.parent() {
+            std::fs::create_dir_all(parent).at(parent)?;
         }
-    }
-    std::fs::create_dir_all(&o.out).at(&o.out)?;
-    let run = abs(&o.out)?;
-    let rm = RunManifest {
+        std::fs::create_dir(&final_run).map_err(|e| match e.kind() {
+            std::io::ErrorKind::AlreadyExists => Error::Exists {
+                path: o.out.clone(),
+            },
+            _ => Error::io(&final_run, e),
+        })?;
+        None
+    };
+    let run = match &staged {
+        Some(st) => abs(st.path())?,
+        None => final_run.clone(),
+    };
+    let mut rm = RunManifest {
         protocol_version: PROTOCOL_VERSION,
         tool_version: env!("CARGO_PKG_VERSION").into(),
         trainer: info.clone(),
@@ -594,10 +607,25 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
         Ok((code, artifacts))
     });
     if crate::interrupt::requested() {
-        // Whatever the trainer reached, a signal makes the run a failed one.
-        fail_status(&info.name, "interrupted (Ctrl-C)", None, None, log.count).write(&run)?;
+        // Whatever the trainer reached, a signal makes the run a failed one; a replacement
+        // is dropped (the old run stays).
+        if staged.is_none() {
+            fail_status(&info.name, "interrupted (Ctrl-C)", None, None, log.count).write(&run)?;
+        }
         return Err(Error::Interrupted);
     }
+    // Put a staged replacement in place, its manifest naming where it now lives.
+    let commit = |rm: &mut RunManifest, staged: Option<crate::fsutil::StagedDir>| -> Result<()> {
+        if let Some(st) = staged {
+            rm.output_dir = s(&final_run);
+            crate::fsutil::write_atomic(
+                &manifest_path,
+                (serde_json::to_string_pretty(&rm).expect("json") + "\n").as_bytes(),
+            )?;
+            st.commit()?;
+        }
+        Ok(())
+    };
     match outcome {
         Ok((code, artifacts)) => {
             RunStatus {
@@ -613,8 +641,9 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
                 host: None,
             }
             .write(&run)?;
+            commit(&mut rm, staged)?;
             Ok(TrainSummary {
-                run,
+                run: final_run,
                 trainer: info.name,
                 events: log.count,
                 artifacts,
@@ -631,6 +660,7 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
                 log.count,
             )
             .write(&run)?;
+            commit(&mut rm, staged)?;
             let mut cause = format!("trainer {:?} failed: {}", info.name, f.cause);
             if let Some(t) = &f.stderr_tail
                 && !t.trim().is_empty()
@@ -639,7 +669,7 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
                 cause.push_str(t.trim_end());
             }
             cause.push_str("\n(the run is marked failed in status.json)");
-            Err(Error::input(&run, "trainer", cause))
+            Err(Error::input(&final_run, "trainer", cause))
         }
     }
 }

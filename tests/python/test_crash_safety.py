@@ -332,3 +332,55 @@ def test_sigkill_of_train_kills_the_trainer_and_inspect_says_it_died(rec, tmp_pa
         os.kill(child, 0)
     info = json.loads(momo("inspect", run, "--json").stdout)
     assert info["state"] == "died" and "pid" in info["cause"], info
+
+
+@pytest.fixture(scope="module")
+def featured(rec, tmp_path_factory):
+    ds = tmp_path_factory.mktemp("train") / "ds"
+    momo(*ingest_args(rec, "rec", ds))
+    momo("features", ds, "--chunk", "50", "--stride", "10")
+    return ds
+
+
+def train_args(ds, out, *extra):
+    return ["train", ds, "--trainer", "rvq", "--out", out, "--set", "iterations=3", *extra]
+
+
+def test_a_signal_during_train_exits_130_with_the_run_marked_failed(featured, tmp_path):
+    out = tmp_path / "run"
+    total = count_calls(train_args(featured, out), "write")
+    shutil.rmtree(out)
+    for k in spread(total, 8):
+        code, err = strace(f"inject=write:signal=SIGTERM:when={k}", train_args(featured, out),
+                           "write")
+        assert code == 130, (k, code, err)
+        st = json.loads((out / "status.json").read_text())
+        assert st["state"] in ("failed", "succeeded"), st
+        if st["state"] == "failed":
+            assert "interrupted" in st["cause"]
+        shutil.rmtree(out)
+        assert hidden(tmp_path) == []
+
+
+def test_train_force_keeps_the_old_run_until_the_new_one_is_complete(featured, tmp_path):
+    out = tmp_path / "run"
+    momo(*train_args(featured, out, "--seed", "1"))
+    new = tree(out)
+    shutil.rmtree(out)
+    momo(*train_args(featured, out))
+    old = tree(out)
+    assert old != new
+    points = rename_points(train_args(featured, out, "--seed", "1", "--force"))
+    assert points
+    for k in points:
+        code, _ = kill_at(k, train_args(featured, out, "--seed", "1", "--force"))
+        assert code in (-9, 137), k
+        assert tree(out) in (old, new), f"rename {k}: neither the old run nor the new one"
+        momo(*train_args(featured, out, "--force"))
+        assert tree(out) == old and hidden(tmp_path) == []
+    # interrupted replacement: the old run stays
+    total = count_calls(train_args(featured, out, "--seed", "1", "--force"), "write")
+    momo(*train_args(featured, out, "--force"))
+    code, _ = strace(f"inject=write:signal=SIGINT:when={total // 2}",
+                     train_args(featured, out, "--seed", "1", "--force"), "write")
+    assert code == 130 and tree(out) == old and hidden(tmp_path) == []
