@@ -46,7 +46,9 @@ fn main() -> ExitCode {
             ExitCode::from(if usage { 2 } else { 1 })
         }
     };
-    // A signal while the summary was printed still makes it an interrupted run.
+    // A signal while the summary was printed still makes it an interrupted run (flushed
+    // here, so no write of ours comes after this check).
+    let _ = std::io::Write::flush(&mut std::io::stdout());
     if momo_data::interrupt::requested() && code == ExitCode::SUCCESS {
         return interrupted(true);
     }

@@ -43,39 +43,49 @@ def hidden(parent):
 
 
 def strace(inject, args, trace, cwd=None):
-    """Run momo-data under strace with one injection; returns (exit code, stderr)."""
-    cmd = [STRACE, "-f", "-qq", "-o", os.devnull, "-e", f"trace={trace}", "-e", inject,
+    """Run momo-data under strace (main thread only) with one injection; (exit code, stderr)."""
+    cmd = [STRACE, "-qq", "-o", os.devnull, "-e", f"trace={trace}", "-e", inject,
            str(BIN), *map(str, args)]
     p = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, timeout=300)
     return p.returncode, p.stderr
 
 
-def count_calls(args, trace, cwd=None):
-    """How many `trace` system calls a clean run makes (all threads)."""
-    with subprocess.Popen([STRACE, "-f", "-qq", "-e", f"trace={trace}", "-o", "/dev/stderr",
+def main_thread_calls(args, trace, cwd=None):
+    """The `trace` system calls a clean run makes on its main thread, in order, as names.
+    strace counts `when=` per traced thread (and would signal each thread that gets there), so
+    only the main thread is traced — every commit happens there."""
+    with subprocess.Popen([STRACE, "-qq", "-e", f"trace={trace}", "-o", "/dev/stderr",
                            str(BIN), *map(str, args)], stdout=subprocess.DEVNULL,
                           stderr=subprocess.PIPE, text=True, cwd=cwd) as p:
         _, err = p.communicate(timeout=300)
     assert p.returncode == 0, err
-    names = trace.split(",")
-    return sum(1 for line in err.splitlines()
-               if any(f"{n}(" in line for n in names) and "resumed>" not in line)
+    names, main, calls = trace.split(","), None, []
+    for line in err.splitlines():
+        head, _, rest = line.partition(" ")
+        pid = int(head) if head.isdigit() else 0
+        body = rest if head.isdigit() else line
+        if main is None:
+            main = pid
+        if pid != main or "resumed>" in body:
+            continue
+        for n in names:
+            if body.lstrip().startswith(f"{n}("):
+                calls.append(n)
+    return calls
+
+
+def count_calls(args, trace, cwd=None):
+    """How many `trace` system calls a clean run makes on its main thread."""
+    return len(main_thread_calls(args, trace, cwd))
 
 
 def rename_points(args, cwd=None):
     """Every rename a clean run makes, as (system call, its number among that call's):
     strace's `when=` counts each system call on its own."""
-    with subprocess.Popen([STRACE, "-f", "-qq", "-e", f"trace={RENAMES}", "-o", "/dev/stderr",
-                           str(BIN), *map(str, args)], stdout=subprocess.DEVNULL,
-                          stderr=subprocess.PIPE, text=True, cwd=cwd) as p:
-        _, err = p.communicate(timeout=300)
-    assert p.returncode == 0, err
     seen, points = {}, []
-    for line in err.splitlines():
-        for n in RENAMES.split(","):
-            if f"{n}(" in line and "resumed>" not in line:
-                seen[n] = seen.get(n, 0) + 1
-                points.append((n, seen[n]))
+    for n in main_thread_calls(args, RENAMES, cwd):
+        seen[n] = seen.get(n, 0) + 1
+        points.append((n, seen[n]))
     return points
 
 
@@ -239,7 +249,7 @@ def test_two_force_runs_forced_to_interleave_end_with_one_complete_output(rec, t
     out = tmp_path / "ds"
     momo(*ingest_args(rec, "rec", out))
     # the first run stops 1.5 s in its commit (the exchange) while the second one commits
-    slow = subprocess.Popen([STRACE, "-f", "-qq", "-o", os.devnull, "-e", "trace=renameat2", "-e",
+    slow = subprocess.Popen([STRACE, "-qq", "-o", os.devnull, "-e", "trace=renameat2", "-e",
                              "inject=renameat2:delay_enter=1500000", str(BIN),
                              *map(str, ingest_args(rec, "rec", out, "--force"))],
                             stderr=subprocess.PIPE, text=True)
@@ -384,3 +394,69 @@ def test_train_force_keeps_the_old_run_until_the_new_one_is_complete(featured, t
     code, _ = strace(f"inject=write:signal=SIGINT:when={total // 2}",
                      train_args(featured, out, "--seed", "1", "--force"), "write")
     assert code == 130 and tree(out) == old and hidden(tmp_path) == []
+
+
+def test_sigterm_at_writes_of_force_replacements_keeps_old_or_new(rec, featured, tmp_path):
+    """ingest --force and features --force: SIGTERM anywhere leaves the old output or the new."""
+    out = tmp_path / "ds"
+    momo(*ingest_args(rec, "rec2", out))
+    new = tree(out)
+    shutil.rmtree(out)
+    momo(*ingest_args(rec, "rec", out))
+    old = tree(out)
+    args = ingest_args(rec, "rec2", out, "--force")
+    total = count_calls(args, "write")
+    for k in spread(total, 8):
+        shutil.rmtree(out)
+        momo(*ingest_args(rec, "rec", out))
+        code, err = strace(f"inject=write:signal=SIGTERM:when={k}", args, "write")
+        assert code == 130, (k, code, err)
+        assert tree(out) in (old, new) and hidden(tmp_path) == [], k
+    ds = tmp_path / "f"
+    shutil.copytree(featured, ds)
+    old = tree(ds / "features")
+    fnew = ["features", ds, "--chunk", "50", "--stride", "5", "--force"]
+    total = count_calls(fnew, "write")
+    new = tree(ds / "features")
+    for k in spread(total, 8):
+        momo("features", ds, "--chunk", "50", "--stride", "10", "--force")
+        code, err = strace(f"inject=write:signal=SIGTERM:when={k}", fnew, "write")
+        assert code == 130, (k, code, err)
+        assert tree(ds / "features") in (old, new) and hidden(ds) == [], k
+        validate_ok(ds)
+
+
+def test_sigint_at_writes_of_run_then_resume_is_byte_identical(tmp_path, bin_path):
+    pipe = tmp_path / "p.toml"
+    pipe.write_text(textwrap.dedent("""
+        [pipeline]
+        name = "small"
+        [stage.recordings]
+        run = "synth"
+        out = "w/rec"
+        episodes = 1
+        duration = 3.0
+        no_images = true
+        tasks = "pick,wipe"
+        [stage.dataset]
+        run = "ingest"
+        inputs = ["@recordings"]
+        annotations = "@recordings/annotations.csv"
+        out = "w/dataset"
+        [stage.features]
+        run = "features"
+        dataset = "@dataset"
+        chunk = 50
+        stride = 10
+    """))
+    momo("run", pipe, "--workdir", tmp_path / "clean")
+    want = tree(tmp_path / "clean" / "w")
+    total = count_calls(["run", pipe, "--workdir", tmp_path / "count"], "write")
+    for i, k in enumerate(spread(total, 10)):
+        wd = tmp_path / f"k{i}"
+        code, err = strace(f"inject=write:signal=SIGINT:when={k}", ["run", pipe, "--workdir", wd],
+                           "write")
+        assert code == 130, (k, code, err)
+        momo("run", pipe, "--workdir", wd)
+        assert tree(wd / "w") == want, k
+        shutil.rmtree(wd)
