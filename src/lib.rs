@@ -39,6 +39,7 @@ pub mod analysis;
 pub mod annotations;
 pub mod cli;
 pub mod commands;
+pub mod dataset;
 pub mod episode;
 pub mod error;
 pub mod features;

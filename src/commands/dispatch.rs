@@ -111,7 +111,9 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
                 "{} chunks from {} episodes → {}\n",
                 s.chunks,
                 s.episodes,
-                a.dataset.join("features").display()
+                crate::dataset::Dataset::at(&a.dataset)
+                    .features_dir()
+                    .display()
             );
             Outcome::Ok(text, json(&s))
         }

@@ -16,10 +16,11 @@ use parquet::file::properties::WriterProperties;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::dataset::Dataset;
 use crate::error::{Error, IoContext, Result};
 use crate::features::{ChunkFeatures, ChunkParams, DeltaDct, episode_chunks};
 use crate::fsutil::StagedDir;
-use crate::manifest::{EpisodeEntry, Manifest, StageRecord};
+use crate::manifest::{EpisodeEntry, StageRecord};
 
 /// The motion-metric columns of `chunks.parquet`, in order.
 pub const METRIC_COLUMNS: [&str; 8] = [
@@ -70,128 +71,6 @@ pub fn chunks_schema(dct_len: i32) -> SchemaRef {
     Arc::new(Schema::new(fields))
 }
 
-/// The demos of a Robomimic file, each group resolved once: looking `data/demo_N` up by name
-/// scans `/data`'s whole link list, which for thousands of demos makes per-demo lookups
-/// quadratic.
-pub struct Demos {
-    path: PathBuf,
-    groups: std::collections::HashMap<String, hdf5_pure::Group>,
-}
-
-impl Demos {
-    /// Index the `data/demo_*` groups of the Robomimic file at `path`.
-    pub fn open(path: &Path) -> Result<Demos> {
-        let f = crate::fsutil::open_hdf5_streaming(path)
-            .map_err(|e| Error::input(path, "file", e.to_string()))?;
-        let data = f
-            .group("data")
-            .map_err(|e| Error::input(path, "/data", format!("missing or unreadable: {e}")))?;
-        let groups = data
-            .iter_groups()
-            .map_err(|e| Error::input(path, "/data", e.to_string()))?
-            .collect();
-        Ok(Demos {
-            path: path.to_path_buf(),
-            groups,
-        })
-    }
-
-    /// Read one demo's `actions` (row-major, `len × joints`).
-    pub fn read_actions(&self, e: &EpisodeEntry) -> Result<(Vec<f32>, usize)> {
-        self.read_matrix(e, "actions")
-    }
-
-    /// Read the `actions` of a group of demos, each of which must have `joints` columns (as
-    /// its momo.json lists).
-    pub fn read_group(&self, group: &[EpisodeEntry], joints: usize) -> Result<Vec<Vec<f32>>> {
-        group
-            .iter()
-            .map(|e| {
-                let (a, j) = self.read_actions(e)?;
-                if j != joints {
-                    return Err(Error::input(
-                        &self.path,
-                        format!("/data/{}/actions", e.demo_key),
-                        format!("{j} joints but momo.json lists {joints}"),
-                    ));
-                }
-                Ok(a)
-            })
-            .collect()
-    }
-
-    /// Read one demo's `(T, J)` array at `rel` (`actions`, `obs/qpos`, …), row-major, with
-    /// at least the six arm joints per row.
-    pub fn read_matrix(&self, e: &EpisodeEntry, rel: &str) -> Result<(Vec<f32>, usize)> {
-        let path = &self.path;
-        let field = format!("/data/{}/{rel}", e.demo_key);
-        let ds = self
-            .groups
-            .get(&e.demo_key)
-            .ok_or_else(|| Error::input(path, format!("/data/{}", e.demo_key), "missing group"))?
-            .dataset(rel)
-            .map_err(|err| Error::input(path, &field, format!("missing or unreadable: {err}")))?;
-        let shape = ds
-            .shape()
-            .map_err(|err| Error::input(path, &field, err.to_string()))?;
-        if shape.len() != 2 || shape[0] == 0 {
-            return Err(Error::input(
-                path,
-                &field,
-                format!("expected a non-empty (T, J) array, found shape {shape:?}"),
-            ));
-        }
-        if shape[1] < 6 {
-            return Err(Error::input(
-                path,
-                &field,
-                format!(
-                    "{} joints; the motion metrics need the six arm joints",
-                    shape[1]
-                ),
-            ));
-        }
-        let data = ds
-            .read_f32()
-            .map_err(|err| Error::input(path, &field, err.to_string()))?;
-        let j = shape[1] as usize;
-        if let Some(why) = crate::episode::non_finite(&data, j) {
-            return Err(Error::input(path, &field, why));
-        }
-        Ok((data, j))
-    }
-
-    /// The Robomimic file.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-}
-
-/// Open a dataset's manifest and the demos of its Robomimic file.
-pub fn open_dataset(dataset: &Path) -> Result<(Manifest, Demos)> {
-    let manifest = Manifest::read(&dataset.join("momo.json"))?;
-    let rm = dataset.join("robomimic.hdf5");
-    if !rm.is_file() {
-        return Err(Error::input(
-            &rm,
-            "file",
-            "missing: features reads the Robomimic file (ingest with --formats robomimic)",
-        ));
-    }
-    Ok((manifest, Demos::open(&rm)?))
-}
-
-/// Replace (or add) the provenance record of `stage` and rewrite `momo.json` atomically.
-pub fn record_stage(dataset: &Path, mut manifest: Manifest, record: StageRecord) -> Result<()> {
-    manifest.provenance.retain(|r| r.stage != record.stage);
-    manifest.provenance.push(record);
-    let path = dataset.join("momo.json");
-    crate::fsutil::write_atomic(
-        &path,
-        (serde_json::to_string_pretty(&manifest).expect("json") + "\n").as_bytes(),
-    )
-}
-
 fn props() -> WriterProperties {
     crate::sinks::parquet_properties_with(Some(&["task", "mode", "split"]), &["dct.list.item"])
 }
@@ -199,17 +78,18 @@ fn props() -> WriterProperties {
 /// Run `features` on `dataset`.
 pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummary> {
     p.check()?;
-    let (manifest, demos) = open_dataset(dataset)?;
+    let ds = Dataset::at(dataset);
+    let (manifest, demos) = ds.open_demos()?;
     let p = ChunkParams {
         fps: manifest.fps,
         ..p
     };
-    let out_dir = dataset.join("features");
+    let out_dir = ds.features_dir();
     let staged = StagedDir::begin(&out_dir, force)?;
     let joints = manifest.joint_names.len();
     let dct_len = (p.dct_coeffs * joints) as i32;
     let schema = chunks_schema(dct_len);
-    let pq_path = staged.path().join("chunks.parquet");
+    let pq_path = staged.path().join(crate::dataset::CHUNKS);
     let file = File::create(&pq_path).at(&pq_path)?;
     let pq_err =
         |e: parquet::errors::ParquetError| Error::input(&pq_path, "parquet", e.to_string());
@@ -220,7 +100,7 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
     tasks.dedup();
     // features.hdf5 grows batch by batch (appendable datasets), so memory holds one batch.
     let mut arrays = ChunkArrays::create(
-        &staged.path().join("features.hdf5"),
+        &staged.path().join(crate::dataset::FEATURE_ARRAYS),
         &p,
         joints,
         &tasks,
@@ -320,14 +200,13 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
         skipped_episodes: skipped,
         params: p,
     };
-    record_stage(
-        dataset,
+    ds.record_stage(
         manifest,
         StageRecord {
             stage: "features".into(),
             tool_version: env!("CARGO_PKG_VERSION").into(),
             parameters: serde_json::to_value(p).expect("json"),
-            inputs: vec!["robomimic.hdf5".into()],
+            inputs: vec![crate::dataset::rel::ROBOMIMIC.into()],
         },
     )?;
     Ok(summary)

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use serde::Serialize;
 
 use crate::annotations::{self, CsvAnnotations};
+use crate::dataset::Dataset;
 use crate::episode::{Annotation, Episode, Mode, Split};
 use crate::error::{Error, IoContext, Result};
 use crate::fsutil::{self, StagedDir};
@@ -502,7 +503,7 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
     let mut sink = Sink {
         rm: if want_rm {
             Some(RobomimicWriter::create(
-                &root.join("robomimic.hdf5"),
+                &Dataset::at(&root).robomimic(),
                 RobomimicOptions {
                     next_obs: opts.next_obs,
                     env_name: "momo_aloha".into(),
@@ -514,7 +515,7 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
         lr: if want_lr {
             let robot = if dof_in == 14 { "aloha" } else { "aloha_solo" };
             Some(LeRobotWriter::create(
-                &root.join("lerobot"),
+                &Dataset::at(&root).lerobot(),
                 layout.clone(),
                 robot,
                 tasks.clone(),
@@ -642,7 +643,7 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
             inputs: planned.iter().map(|p| p.source.clone()).collect(),
         }],
     };
-    let mpath = root.join("momo.json");
+    let mpath = Dataset::at(&root).manifest_path();
     std::fs::write(
         &mpath,
         serde_json::to_string_pretty(&manifest).expect("json") + "\n",

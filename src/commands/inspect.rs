@@ -8,7 +8,7 @@ use serde::Serialize;
 use serde_json::{Value, json};
 
 use crate::error::{Error, Result};
-use crate::manifest::{Coverage, Manifest};
+use crate::manifest::Coverage;
 use crate::sources::aloha_hdf5;
 
 /// Length statistics over episodes.
@@ -40,7 +40,7 @@ impl Lengths {
 /// Inspect `path`; returns a JSON summary (printed as text unless `--json`).
 pub fn run(path: &Path) -> Result<Value> {
     if path.is_dir() {
-        if path.join("momo.json").is_file() {
+        if crate::dataset::Dataset::is_dataset(path) {
             return dataset(path);
         }
         if path.join("status.json").is_file() && path.join("manifest.json").is_file() {
@@ -123,7 +123,7 @@ fn training_run(path: &Path) -> Result<Value> {
 }
 
 fn dataset(path: &Path) -> Result<Value> {
-    let m = Manifest::read(&path.join("momo.json"))?;
+    let m = crate::dataset::Dataset::at(path).read_manifest()?;
     let lengths: Vec<usize> = m.episodes.iter().map(|e| e.length).collect();
     let mut splits: BTreeMap<&str, usize> = BTreeMap::new();
     for e in &m.episodes {

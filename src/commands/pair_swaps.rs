@@ -14,7 +14,7 @@ use parquet::arrow::{ArrowWriter, ProjectionMask};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::features::{open_dataset, record_stage};
+use crate::dataset::Dataset;
 use crate::episode::Mode;
 use crate::error::{Error, IoContext, Result};
 use crate::manifest::{Coverage, StageRecord};
@@ -185,9 +185,9 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
             p.band
         )));
     }
-    let (manifest, demos) = open_dataset(dataset)?;
-    let fdir = dataset.join("features");
-    let chunks_path = fdir.join("chunks.parquet");
+    let ds = Dataset::at(dataset);
+    let (manifest, demos) = ds.open_demos()?;
+    let chunks_path = ds.chunks();
     if !chunks_path.is_file() {
         return Err(Error::input(
             &chunks_path,
@@ -195,7 +195,7 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
             "missing: run `momo-data features` first",
         ));
     }
-    let out_path = fdir.join("swap_pairs.parquet");
+    let out_path = ds.swap_pairs();
     if out_path.exists() && !force {
         return Err(Error::Exists { path: out_path });
     }
@@ -207,7 +207,7 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
         .and_then(|c| c.as_u64())
         .ok_or_else(|| {
             Error::input(
-                dataset.join("momo.json"),
+                ds.manifest_path(),
                 "provenance[features].parameters.chunk",
                 "missing: run `momo-data features` first",
             )
@@ -382,7 +382,7 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
     }
     w.close().map_err(pq_err)?;
     // The arrays go to a file of their own: features.hdf5 belongs to `features`.
-    let h5_path = fdir.join("swap_pairs.hdf5");
+    let h5_path = ds.swap_pair_arrays();
     let h5_tmp = crate::fsutil::TempPath::for_dest(&h5_path)?;
     write_hdf5_pairs(h5_tmp.path(), &h5_path, &h_base, &h_donor, &h_cost)?;
     // Commit: both files, then the provenance; a signal from here on is seen by the binary.
@@ -403,14 +403,16 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
             .collect(),
         dtw_alignments,
     };
-    record_stage(
-        dataset,
+    ds.record_stage(
         manifest,
         StageRecord {
             stage: "pair-swaps".into(),
             tool_version: env!("CARGO_PKG_VERSION").into(),
             parameters: serde_json::to_value(p).expect("json"),
-            inputs: vec!["features/chunks.parquet".into(), "robomimic.hdf5".into()],
+            inputs: vec![
+                crate::dataset::rel::CHUNKS.into(),
+                crate::dataset::rel::ROBOMIMIC.into(),
+            ],
         },
     )?;
     Ok(summary)

@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::analysis::pca;
-use crate::commands::features::{Demos, open_dataset};
+use crate::dataset::{Dataset, Demos};
 use crate::error::{Error, IoContext, Result};
 use crate::features::metrics::{MetricParams, ee_poses, metrics_with_poses};
 use crate::fsutil::StagedDir;
@@ -66,7 +66,7 @@ const BATCH: usize = 64;
 
 fn training_coverage(train: &Path) -> Result<Coverage> {
     let m = if train.is_dir() {
-        train.join("momo.json")
+        Dataset::at(train).manifest_path()
     } else {
         train.to_path_buf()
     };
@@ -119,7 +119,7 @@ fn plan_segments(
                     (Some(l), Some((p, _))) => format!("{}: line {l}", p.display()),
                     _ => format!(
                         "{}: episode {}",
-                        dataset.join("momo.json").display(),
+                        Dataset::at(dataset).manifest_path().display(),
                         e.index
                     ),
                 };
@@ -675,7 +675,7 @@ pub fn run(o: &ReportOptions) -> Result<ReportSummary> {
     }
     let mut notes = Vec::new();
     let coverage = o.train.as_deref().map(training_coverage).transpose()?;
-    let (manifest, demos) = open_dataset(&o.eval)?;
+    let (manifest, demos) = Dataset::at(&o.eval).open_demos()?;
     let plan = plan_segments(&manifest, o.segments.as_deref(), &o.eval)?;
     let params = MetricParams {
         fps: manifest.fps,

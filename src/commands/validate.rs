@@ -33,7 +33,8 @@ pub fn run(dataset: &Path) -> Result<Report> {
         checked: vec![],
         violations: vec![],
     };
-    let mpath = dataset.join("momo.json");
+    let ds = crate::dataset::Dataset::at(dataset);
+    let mpath = ds.manifest_path();
     let manifest = match Manifest::read(&mpath) {
         Ok(m) => m,
         Err(e) => {
@@ -41,23 +42,19 @@ pub fn run(dataset: &Path) -> Result<Report> {
             return Ok(r);
         }
     };
-    r.checked.push("momo.json".into());
+    r.checked.push(crate::dataset::MANIFEST.into());
     check_manifest(&manifest, &mpath, &mut r.violations);
     if manifest.formats.iter().any(|f| f == "robomimic") {
-        r.checked.push("robomimic.hdf5".into());
-        check_robomimic(
-            &manifest,
-            &dataset.join("robomimic.hdf5"),
-            &mut r.violations,
-        );
+        r.checked.push(crate::dataset::ROBOMIMIC.into());
+        check_robomimic(&manifest, &ds.robomimic(), &mut r.violations);
     }
     if manifest.formats.iter().any(|f| f == "lerobot") {
-        r.checked.push("lerobot/".into());
-        check_lerobot(&manifest, &dataset.join("lerobot"), &mut r.violations);
+        r.checked.push(format!("{}/", crate::dataset::LEROBOT));
+        check_lerobot(&manifest, &ds.lerobot(), &mut r.violations);
     }
-    if dataset.join("features/chunks.parquet").is_file() {
-        r.checked.push("features/".into());
-        check_features(&manifest, &dataset.join("features"), &mut r.violations);
+    if ds.chunks().is_file() {
+        r.checked.push(format!("{}/", crate::dataset::FEATURES));
+        check_features(&manifest, &ds, &mut r.violations);
     }
     Ok(r)
 }
@@ -514,8 +511,8 @@ fn str_col(b: &RecordBatch, name: &str) -> Option<arrow_array::StringArray> {
         .cloned()
 }
 
-fn check_features(m: &Manifest, dir: &Path, v: &mut Vec<String>) {
-    let cp = dir.join("chunks.parquet");
+fn check_features(m: &Manifest, ds: &crate::dataset::Dataset, v: &mut Vec<String>) {
+    let cp = ds.chunks();
     let Some(chunks) = read_batches(&cp, v) else {
         return;
     };
@@ -560,7 +557,7 @@ fn check_features(m: &Manifest, dir: &Path, v: &mut Vec<String>) {
             info.insert(ids.value(r), (e, tasks.value(r).to_string(), mode));
         }
     }
-    let pp = dir.join("swap_pairs.parquet");
+    let pp = ds.swap_pairs();
     if !pp.is_file() {
         return;
     }

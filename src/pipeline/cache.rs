@@ -42,7 +42,7 @@ pub struct HashCache {
 impl HashCache {
     /// Load the cache of `workdir` (empty if absent or unreadable: it is only a cache).
     pub fn load(workdir: &Path) -> HashCache {
-        let path = workdir.join(".momo").join("hash-cache.json");
+        let path = workdir.join(crate::dataset::STAMPS).join("hash-cache.json");
         let entries = std::fs::read_to_string(&path)
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
@@ -129,7 +129,7 @@ impl HashCache {
                 Ok(Some(sha256_bytes(listing.as_bytes())))
             }
             Input::Manifest(p) => {
-                let dir_manifest = p.join("momo.json");
+                let dir_manifest = crate::dataset::Dataset::at(p).manifest_path();
                 let p = if p.is_dir() { &dir_manifest } else { p };
                 let text = std::fs::read_to_string(p).at(p)?;
                 let mut v: serde_json::Value = serde_json::from_str(&text)
@@ -150,7 +150,7 @@ fn walk(root: &Path, dir: &Path, out: &mut Vec<String>) -> Result<()> {
         let e = e.at(dir)?;
         let p = e.path();
         let name = e.file_name().to_string_lossy().into_owned();
-        if name == ".momo" || name.contains(".tmp-") {
+        if name == crate::dataset::STAMPS || name.contains(".tmp-") {
             continue;
         }
         if p.is_dir() {

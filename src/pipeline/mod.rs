@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use crate::cli::Command;
 use crate::commands::dispatch::{Outcome, dispatch};
+use crate::dataset::Dataset;
 use crate::error::{Error, IoContext, Result};
 use cache::{HashCache, Input, Stamp};
 pub use config::{Pipeline, Stage};
@@ -30,15 +31,16 @@ pub struct StageIo {
 }
 
 fn dataset_inputs(ds: &Path) -> [Input; 2] {
+    let ds = Dataset::at(ds);
     [
-        Input::File(ds.join("robomimic.hdf5")),
-        Input::Manifest(ds.join("momo.json")),
+        Input::File(ds.robomimic()),
+        Input::Manifest(ds.manifest_path()),
     ]
 }
 
 /// The I/O of a stage command.
 pub fn stage_io(cmd: &Command) -> StageIo {
-    let stamp = |dir: &Path, name: &str| dir.join(".momo").join(format!("{name}.json"));
+    let stamp = crate::dataset::stamp_path;
     match cmd {
         Command::Synth(a) => StageIo {
             inputs: vec![],
@@ -53,36 +55,36 @@ pub fn stage_io(cmd: &Command) -> StageIo {
             }
             StageIo {
                 inputs,
-                outputs: vec![a.out.join("momo.json")],
+                outputs: vec![Dataset::at(&a.out).manifest_path()],
                 owned: a.out.clone(),
                 stamp: stamp(&a.out, "ingest"),
             }
         }
         Command::Features(a) => {
-            let f = a.dataset.join("features");
+            let ds = Dataset::at(&a.dataset);
             StageIo {
                 inputs: dataset_inputs(&a.dataset).into(),
-                outputs: vec![f.join("chunks.parquet"), f.join("features.hdf5")],
-                owned: f,
+                outputs: vec![ds.chunks(), ds.feature_arrays()],
+                owned: ds.features_dir(),
                 stamp: stamp(&a.dataset, "features"),
             }
         }
         Command::PairSwaps(a) => {
-            let f = a.dataset.join("features");
+            let ds = Dataset::at(&a.dataset);
             let mut inputs: Vec<Input> = dataset_inputs(&a.dataset).into();
-            inputs.push(Input::File(f.join("chunks.parquet")));
+            inputs.push(Input::File(ds.chunks()));
             StageIo {
                 inputs,
-                outputs: vec![f.join("swap_pairs.parquet")],
-                owned: f.join("swap_pairs.parquet"),
+                outputs: vec![ds.swap_pairs(), ds.swap_pair_arrays()],
+                owned: ds.swap_pairs(),
                 stamp: stamp(&a.dataset, "pair-swaps"),
             }
         }
         Command::Train(a) => {
-            let f = a.dataset.join("features");
+            let ds = Dataset::at(&a.dataset);
             let mut inputs: Vec<Input> = dataset_inputs(&a.dataset).into();
-            inputs.push(Input::File(f.join("chunks.parquet")));
-            inputs.push(Input::Optional(f.join("swap_pairs.parquet")));
+            inputs.push(Input::File(ds.chunks()));
+            inputs.push(Input::Optional(ds.swap_pairs()));
             if let Some(e) = &a.encode {
                 inputs.extend(dataset_inputs(e));
             }
@@ -195,7 +197,7 @@ pub fn load(path: &Path) -> Result<Pipeline> {
 /// (if any) is the pipeline's own and runs the stage again.
 fn pending_marker(workdir: &Path, stage: &str) -> PathBuf {
     workdir
-        .join(".momo")
+        .join(crate::dataset::STAMPS)
         .join("pending")
         .join(format!("{stage}.json"))
 }
@@ -460,10 +462,9 @@ fn record_provenance(p: &Pipeline, s: &Stage, stamp: &Stamp, file: &Path) -> Res
         "ingest" | "features" | "pair-swaps" => s.output.clone(),
         _ => return Ok(()),
     };
-    let m_path = ds.join("momo.json");
-    let manifest = crate::manifest::Manifest::read(&m_path)?;
-    crate::commands::features::record_stage(
-        &ds,
+    let ds = Dataset::at(ds);
+    let manifest = ds.read_manifest()?;
+    ds.record_stage(
         manifest,
         crate::manifest::StageRecord {
             stage: format!("run:{}", s.name),

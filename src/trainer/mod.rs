@@ -20,6 +20,7 @@ use indicatif::ProgressBar;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+use crate::dataset::Dataset;
 use crate::error::{Error, IoContext, Result};
 use crate::manifest::Manifest;
 
@@ -423,13 +424,14 @@ fn s(p: &Path) -> String {
 /// The dataset paths a manifest names.
 pub fn dataset_paths(dir: &Path) -> Result<(DatasetPaths, Manifest)> {
     let dir = abs(dir)?;
-    let m = Manifest::read(&dir.join("momo.json"))?;
-    let rm = dir.join("robomimic.hdf5");
-    let le = dir.join("lerobot");
+    let ds = Dataset::at(&dir);
+    let m = ds.read_manifest()?;
+    let rm = ds.robomimic();
+    let le = ds.lerobot();
     Ok((
         DatasetPaths {
             dir: s(&dir),
-            momo_json: s(&dir.join("momo.json")),
+            momo_json: s(&ds.manifest_path()),
             robomimic: rm.is_file().then(|| s(&rm)),
             lerobot: le.is_dir().then(|| s(&le)),
             fps: m.fps,
@@ -461,18 +463,19 @@ impl From<Error> for Failure {
 pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
     // Everything that can be checked before the run directory exists is checked first.
     let (dataset, manifest) = dataset_paths(&o.dataset)?;
-    let fdir = Path::new(&dataset.dir).join("features");
-    let features = if fdir.join("chunks.parquet").is_file() {
+    let ds = Dataset::at(&dataset.dir);
+    let fdir = ds.features_dir();
+    let features = if ds.chunks().is_file() {
         let params = manifest
             .provenance
             .iter()
             .find(|r| r.stage == "features")
             .map(|r| r.parameters.clone())
             .unwrap_or(serde_json::Value::Null);
-        let sp = fdir.join("swap_pairs.parquet");
+        let sp = ds.swap_pairs();
         Some(FeaturePaths {
-            chunks: s(&fdir.join("chunks.parquet")),
-            arrays: s(&fdir.join("features.hdf5")),
+            chunks: s(&ds.chunks()),
+            arrays: s(&ds.feature_arrays()),
             swap_pairs: sp.is_file().then(|| s(&sp)),
             params,
         })
@@ -490,7 +493,7 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
             if features.is_none() {
                 return Err(Error::input(
                     &fdir,
-                    "chunks.parquet",
+                    crate::dataset::CHUNKS,
                     "missing: the rvq trainer encodes the feature chunks (run `momo-data features` first)",
                 ));
             }
@@ -697,7 +700,10 @@ fn artifact_path(run: &Path, p: &str) -> std::result::Result<(PathBuf, String), 
         .strip_prefix(run)
         .map_err(|_| format!("{p:?} is outside the run directory {}", run.display()))?;
     let rel_s = rel.to_string_lossy().into_owned();
-    if rel_s.is_empty() || RESERVED.contains(&rel_s.as_str()) || rel_s.starts_with(".momo") {
+    if rel_s.is_empty()
+        || RESERVED.contains(&rel_s.as_str())
+        || rel_s.starts_with(crate::dataset::STAMPS)
+    {
         return Err(format!(
             "{p:?} names a file momo-data owns, not an artifact"
         ));

@@ -24,7 +24,7 @@ use serde_json::json;
 use super::quantize::{FitParams, LevelReport, Quantizer};
 use super::{ArtifactKind, Event, EventLog, RunManifest};
 use crate::analysis::clusters::{Separation, separation};
-use crate::commands::features::{Demos, open_dataset};
+use crate::dataset::{Dataset, Demos};
 use crate::error::{Error, IoContext, Result};
 use crate::features::{ChunkParams, DeltaDct, window};
 use crate::manifest::{EpisodeEntry, Manifest};
@@ -380,7 +380,7 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     let p = RvqParams::from_map(&rm.params)?;
     let run = PathBuf::from(&rm.output_dir);
     let dir = PathBuf::from(&rm.dataset.dir);
-    let (manifest, demos) = open_dataset(&dir)?;
+    let (manifest, demos) = Dataset::at(&dir).open_demos()?;
     let cp = chunk_params(rm, &manifest)?;
     if p.pool > cp.chunk {
         return Err(Error::Usage(format!(
@@ -408,7 +408,7 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     let n_chunks = train_split.len();
     if n_chunks == 0 {
         return Err(Error::input(
-            dir.join("momo.json"),
+            Dataset::at(&dir).manifest_path(),
             "episodes",
             "no chunks to train on",
         ));
@@ -541,10 +541,10 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     let mut rollout_chunks = 0;
     if let Some(ev) = &rm.encode {
         let edir = PathBuf::from(&ev.dir);
-        let (em, edemos) = open_dataset(&edir)?;
+        let (em, edemos) = Dataset::at(&edir).open_demos()?;
         if em.joint_names.len() != joints {
             return Err(Error::input(
-                edir.join("momo.json"),
+                Dataset::at(&edir).manifest_path(),
                 "joint_names",
                 format!(
                     "{} joints, but the training dataset has {joints}",

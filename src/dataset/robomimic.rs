@@ -1,0 +1,105 @@
+//! `robomimic.hdf5` as the later stages read it: the demos of the file, each group resolved
+//! once, and their joint arrays checked (shape, the six arm joints, finiteness). Written by
+//! `sinks::robomimic`; checked by `validate`.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::manifest::EpisodeEntry;
+
+/// The demos of a Robomimic file, each group resolved once: looking `data/demo_N` up by name
+/// scans `/data`'s whole link list, which for thousands of demos makes per-demo lookups
+/// quadratic.
+pub struct Demos {
+    path: PathBuf,
+    groups: std::collections::HashMap<String, hdf5_pure::Group>,
+}
+
+impl Demos {
+    /// Index the `data/demo_*` groups of the Robomimic file at `path`.
+    pub fn open(path: &Path) -> Result<Demos> {
+        let f = crate::fsutil::open_hdf5_streaming(path)
+            .map_err(|e| Error::input(path, "file", e.to_string()))?;
+        let data = f
+            .group("data")
+            .map_err(|e| Error::input(path, "/data", format!("missing or unreadable: {e}")))?;
+        let groups = data
+            .iter_groups()
+            .map_err(|e| Error::input(path, "/data", e.to_string()))?
+            .collect();
+        Ok(Demos {
+            path: path.to_path_buf(),
+            groups,
+        })
+    }
+
+    /// Read one demo's `actions` (row-major, `len × joints`).
+    pub fn read_actions(&self, e: &EpisodeEntry) -> Result<(Vec<f32>, usize)> {
+        self.read_matrix(e, "actions")
+    }
+
+    /// Read the `actions` of a group of demos, each of which must have `joints` columns (as
+    /// its momo.json lists).
+    pub fn read_group(&self, group: &[EpisodeEntry], joints: usize) -> Result<Vec<Vec<f32>>> {
+        group
+            .iter()
+            .map(|e| {
+                let (a, j) = self.read_actions(e)?;
+                if j != joints {
+                    return Err(Error::input(
+                        &self.path,
+                        format!("/data/{}/actions", e.demo_key),
+                        format!("{j} joints but momo.json lists {joints}"),
+                    ));
+                }
+                Ok(a)
+            })
+            .collect()
+    }
+
+    /// Read one demo's `(T, J)` array at `rel` (`actions`, `obs/qpos`, …), row-major, with
+    /// at least the six arm joints per row.
+    pub fn read_matrix(&self, e: &EpisodeEntry, rel: &str) -> Result<(Vec<f32>, usize)> {
+        let path = &self.path;
+        let field = format!("/data/{}/{rel}", e.demo_key);
+        let ds = self
+            .groups
+            .get(&e.demo_key)
+            .ok_or_else(|| Error::input(path, format!("/data/{}", e.demo_key), "missing group"))?
+            .dataset(rel)
+            .map_err(|err| Error::input(path, &field, format!("missing or unreadable: {err}")))?;
+        let shape = ds
+            .shape()
+            .map_err(|err| Error::input(path, &field, err.to_string()))?;
+        if shape.len() != 2 || shape[0] == 0 {
+            return Err(Error::input(
+                path,
+                &field,
+                format!("expected a non-empty (T, J) array, found shape {shape:?}"),
+            ));
+        }
+        if shape[1] < 6 {
+            return Err(Error::input(
+                path,
+                &field,
+                format!(
+                    "{} joints; the motion metrics need the six arm joints",
+                    shape[1]
+                ),
+            ));
+        }
+        let data = ds
+            .read_f32()
+            .map_err(|err| Error::input(path, &field, err.to_string()))?;
+        let j = shape[1] as usize;
+        if let Some(why) = crate::episode::non_finite(&data, j) {
+            return Err(Error::input(path, &field, why));
+        }
+        Ok((data, j))
+    }
+
+    /// The Robomimic file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
