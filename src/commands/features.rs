@@ -106,6 +106,14 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
         &tasks,
         &manifest.joint_names,
     )?;
+    // Chunk ids come from the one numbering (rvq and the pairs use it too).
+    let (first_ids, _) = p.chunk_ids(manifest.episodes.iter().map(|e| e.length));
+    let first_id: std::collections::HashMap<usize, i64> = manifest
+        .episodes
+        .iter()
+        .zip(first_ids)
+        .map(|(e, id)| (e.index, id))
+        .collect();
     let mut next_id: i64 = 0;
     let mut skipped = Vec::new();
     let progress = crate::progress::bar(manifest.episodes.len() as u64, "features");
@@ -131,6 +139,14 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
                 continue;
             }
             let len = a.len() / joints;
+            if len != e.length {
+                return Err(Error::input(
+                    demos.path(),
+                    format!("/data/{}/actions", e.demo_key),
+                    format!("{len} frames but momo.json says {}", e.length),
+                ));
+            }
+            next_id = first_id[&e.index];
             let ti = tasks
                 .iter()
                 .position(|t| *t == e.task)

@@ -54,6 +54,24 @@ impl ChunkParams {
         Ok(())
     }
 
+    /// The one chunk numbering every stage shares (`features` writes it as `chunk_id`, `rvq`
+    /// and the pairs refer to it): episodes in the given (manifest) order, each episode's
+    /// chunks by start frame, numbered from 0 across the dataset. Returns the id of each
+    /// episode's first chunk and the total; episode `i`'s chunks are
+    /// `first[i] .. first[i] + starts(len_i).len()`.
+    pub fn chunk_ids(&self, lengths: impl IntoIterator<Item = usize>) -> (Vec<i64>, i64) {
+        let mut next = 0i64;
+        let first = lengths
+            .into_iter()
+            .map(|len| {
+                let at = next;
+                next += self.starts(len).len() as i64;
+                at
+            })
+            .collect();
+        (first, next)
+    }
+
     /// Start frames of the chunks of an episode of `len` frames.
     pub fn starts(&self, len: usize) -> Vec<usize> {
         if self.pad {
@@ -139,6 +157,24 @@ pub fn episode_chunks(
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn one_chunk_numbering_across_episodes() {
+        let p = ChunkParams {
+            chunk: 10,
+            stride: 5,
+            dct_coeffs: 4,
+            dct_norm: DctNorm::Ortho,
+            pad: false,
+            fps: 50.0,
+            pause_threshold: 0.05,
+        };
+        // 30 frames: starts 0, 5, 10, 15, 20; 9 frames: none; 10 frames: one
+        let (first, total) = p.chunk_ids([30, 9, 10, 12]);
+        assert_eq!(first, vec![0, 5, 5, 6]);
+        assert_eq!(total, 6 + p.starts(12).len() as i64);
+    }
+
     use super::*;
 
     fn params(pad: bool) -> ChunkParams {

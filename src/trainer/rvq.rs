@@ -282,17 +282,14 @@ fn read_pairs(path: &Path, n_chunks: usize) -> Result<Vec<(i64, i64)>> {
     Ok(out)
 }
 
-/// The episodes in batches, each with the index of its first chunk (chunks are numbered
-/// across the dataset in features' order before any is read).
+/// The episodes in batches, each with the id of its first chunk (the dataset's one chunk
+/// numbering, [`ChunkParams::chunk_ids`], known before any episode is read).
 fn batches<'a>(m: &'a Manifest, p: &ChunkParams) -> Vec<(&'a [EpisodeEntry], i64)> {
-    let mut first = 0i64;
+    let (first, _) = p.chunk_ids(m.episodes.iter().map(|e| e.length));
     m.episodes
         .chunks(BATCH_EPISODES)
-        .map(|g| {
-            let at = first;
-            first += g.iter().map(|e| p.starts(e.length).len()).sum::<usize>() as i64;
-            (g, at)
-        })
+        .enumerate()
+        .map(|(b, g)| (g, first[b * BATCH_EPISODES]))
         .collect()
 }
 
