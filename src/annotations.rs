@@ -43,8 +43,9 @@ const COLUMNS: [&str; 7] = [
 impl CsvAnnotations {
     /// Read and check a CSV; every bad row is reported at once.
     pub fn read(path: &Path) -> Result<Self> {
-        let (mut rdr, headers) = open_csv(path)?;
-        let col = |name: &str| headers.iter().position(|h| h == name);
+        let csv = CsvReader::open(path)?;
+        let headers = csv.headers.clone();
+        let col = |name: &str| csv.column(name);
         for h in headers.iter() {
             if !COLUMNS.contains(&h) {
                 return Err(Error::input(
@@ -70,21 +71,12 @@ impl CsvAnnotations {
             dir
         };
         let mut rows = BTreeMap::new();
-        let mut problems = Vec::new();
-        for (i, rec) in rdr.records().enumerate() {
-            let line = i + 2;
-            let rec = match rec {
-                Ok(r) => r,
-                Err(e) => {
-                    problems.push(format!("line {line}: {e}"));
-                    continue;
-                }
-            };
+        csv.rows("annotation", |line, rec, problems| {
             let get = |c: Option<usize>| c.and_then(|c| rec.get(c)).filter(|s| !s.is_empty());
             let episode = get(Some(c_ep)).unwrap_or("").to_string();
             if episode.is_empty() {
                 problems.push(format!("line {line}: empty episode"));
-                continue;
+                return;
             }
             let mode = match get(c_mode) {
                 None => None,
@@ -93,7 +85,7 @@ impl CsvAnnotations {
                         Some(m) => Some(m),
                         None => {
                             problems.push(format!("line {line} ({episode}): mode: unknown mode {m:?} (expected A or B)"));
-                            continue;
+                            return;
                         }
                     }
                 }
@@ -105,7 +97,7 @@ impl CsvAnnotations {
                         Ok(v) if (0.0..=1.0).contains(&v) => Some(v),
                         _ => {
                             problems.push(format!("line {line} ({episode}): mode_scaler: {s:?} is not a number in [0, 1]"));
-                            continue;
+                            return;
                         }
                     }
                 }
@@ -118,7 +110,7 @@ impl CsvAnnotations {
                         problems.push(format!(
                             "line {line} ({episode}): split: {s:?} is not train or valid"
                         ));
-                        continue;
+                        return;
                     }
                 },
             };
@@ -126,7 +118,7 @@ impl CsvAnnotations {
                 Ok(seg) => seg,
                 Err(why) => {
                     problems.push(format!("line {line} ({episode}): {why}"));
-                    continue;
+                    return;
                 }
             };
             let file = dir.join(&episode);
@@ -137,7 +129,7 @@ impl CsvAnnotations {
                         "line {line}: episode file {} does not exist",
                         file.display()
                     ));
-                    continue;
+                    return;
                 }
             };
             let task = get(Some(c_task)).map(str::to_string);
@@ -145,7 +137,7 @@ impl CsvAnnotations {
                 && let Err(why) = crate::episode::check_name(t)
             {
                 problems.push(format!("line {line} ({episode}): task: {why}"));
-                continue;
+                return;
             }
             let row = CsvRow {
                 line,
@@ -162,17 +154,7 @@ impl CsvAnnotations {
                     prev.line
                 ));
             }
-        }
-        if !problems.is_empty() {
-            return Err(Error::Many {
-                summary: format!(
-                    "{}: {} bad annotation row(s)",
-                    path.display(),
-                    problems.len()
-                ),
-                list: problems,
-            });
-        }
+        })?;
         Ok(CsvAnnotations {
             path: path.to_path_buf(),
             dir,
@@ -181,18 +163,107 @@ impl CsvAnnotations {
     }
 }
 
-/// Open a CSV the way every momo-data CSV is read: cells trimmed, `#` lines are comments.
-pub fn open_csv(path: &Path) -> Result<(csv::Reader<std::fs::File>, csv::StringRecord)> {
-    let mut rdr = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_path(path)
-        .map_err(|e| Error::input(path, "file", e.to_string()))?;
-    let headers = rdr
-        .headers()
-        .map_err(|e| Error::input(path, "header", e.to_string()))?
-        .clone();
-    Ok((rdr, headers))
+/// A CSV read the way every momo-data CSV is read: cells trimmed, `#` lines are comments, rows
+/// numbered by the line they start on, every bad row reported at once.
+pub struct CsvReader {
+    path: PathBuf,
+    rdr: csv::Reader<std::fs::File>,
+    /// The header row.
+    pub headers: csv::StringRecord,
+}
+
+impl CsvReader {
+    /// Open `path` and read its header.
+    pub fn open(path: &Path) -> Result<Self> {
+        let mut rdr = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .comment(Some(b'#'))
+            .from_path(path)
+            .map_err(|e| Error::input(path, "file", e.to_string()))?;
+        let headers = rdr
+            .headers()
+            .map_err(|e| Error::input(path, "header", e.to_string()))?
+            .clone();
+        Ok(CsvReader {
+            path: path.to_path_buf(),
+            rdr,
+            headers,
+        })
+    }
+
+    /// The position of column `name`, if the header has it.
+    pub fn column(&self, name: &str) -> Option<usize> {
+        self.headers.iter().position(|h| h == name)
+    }
+
+    /// The positions of the columns `need`, all required.
+    pub fn columns(&self, need: &[&str]) -> Result<Vec<usize>> {
+        need.iter()
+            .map(|n| {
+                self.column(n).ok_or_else(|| {
+                    Error::input(
+                        &self.path,
+                        "header",
+                        format!("missing column {n:?} (expected {})", need.join(",")),
+                    )
+                })
+            })
+            .collect()
+    }
+
+    /// Call `each(line, row, problems)` for every row (a row that does not parse is a problem
+    /// of its line); then fail with every problem at once as "`N` bad `what` row(s)".
+    pub fn rows(
+        mut self,
+        what: &str,
+        mut each: impl FnMut(usize, &csv::StringRecord, &mut Vec<String>),
+    ) -> Result<()> {
+        let mut problems = Vec::new();
+        // The reader's position of a record is where it started reading, before the comment
+        // and blank lines it skipped: step over those in the raw bytes for the record's line.
+        let raw = std::fs::read(&self.path).unwrap_or_default();
+        let line_of = |p: &csv::Position| {
+            let (mut at, mut line) = (p.byte() as usize, p.line() as usize);
+            while at < raw.len() {
+                let end = raw[at..]
+                    .iter()
+                    .position(|b| *b == b'\n')
+                    .map_or(raw.len(), |k| at + k);
+                let text = String::from_utf8_lossy(&raw[at..end]);
+                let t = text.trim();
+                if !(t.is_empty() || t.starts_with('#')) {
+                    break;
+                }
+                at = end + 1;
+                line += 1;
+            }
+            line
+        };
+        for rec in self.rdr.records() {
+            match rec {
+                Ok(r) => {
+                    let line = r.position().map_or(0, line_of);
+                    each(line, &r, &mut problems);
+                }
+                Err(e) => {
+                    let line = e.position().map_or(0, line_of);
+                    problems.push(format!("line {line}: {e}"));
+                }
+            }
+        }
+        if problems.is_empty() {
+            Ok(())
+        } else {
+            Err(Error::Many {
+                summary: format!(
+                    "{}: {} bad {what} row(s)",
+                    self.path.display(),
+                    problems.len()
+                ),
+                list: problems,
+            })
+        }
+    }
 }
 
 /// A `[start, end)` frame range from the `segment_start` / `segment_end` cells (both or neither).
@@ -372,6 +443,28 @@ pub fn resolve_with_metadata(
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn rows_are_numbered_by_their_line_in_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.csv");
+        std::fs::write(&p, "a,b\n# a comment\n\n1,2\nx,\n").unwrap();
+        let mut seen = Vec::new();
+        let err = CsvReader::open(&p)
+            .unwrap()
+            .rows("test", |line, rec, problems| {
+                seen.push(line);
+                if rec.get(1) == Some("") {
+                    problems.push(format!("line {line}: empty b"));
+                }
+            })
+            .unwrap_err();
+        assert_eq!(seen, [4, 5]);
+        assert!(
+            err.to_string().contains("1 bad test row(s)") && err.to_string().contains("line 5")
+        );
+    }
+
     use super::*;
 
     fn row(task: Option<&str>, mode: Option<Mode>, s: Option<f64>) -> CsvRow {

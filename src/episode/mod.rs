@@ -151,6 +151,18 @@ pub struct Annotation {
     pub segment: Option<(usize, usize)>,
 }
 
+/// ALOHA joint names of one arm, in vector order: the one list (sources map onto it, sinks
+/// name their columns after it).
+pub const ARM_JOINTS: [&str; 7] = [
+    "waist",
+    "shoulder",
+    "elbow",
+    "forearm_roll",
+    "wrist_angle",
+    "wrist_rotate",
+    "gripper",
+];
+
 /// Check a task or camera name where it enters (CSV, MCAP metadata, directories, `--tasks`):
 /// names become HDF5 paths, file and figure names, and filter keys, so no separators, no `.` or
 /// `..`, no control characters. `Err(cause)`.

@@ -6,8 +6,8 @@
 use std::collections::{BTreeMap, HashSet};
 use std::path::Path;
 
-use crate::annotations::open_csv;
-use crate::error::{Error, Result};
+use crate::annotations::CsvReader;
+use crate::error::Result;
 
 /// One rating row, as written.
 #[derive(Debug, Clone, PartialEq)]
@@ -19,27 +19,6 @@ pub struct RatingRow {
     pub task_completion: f64,
 }
 
-fn columns(path: &Path, headers: &csv::StringRecord, need: &[&str]) -> Result<Vec<usize>> {
-    need.iter()
-        .map(|n| {
-            headers.iter().position(|h| h == *n).ok_or_else(|| {
-                Error::input(
-                    path,
-                    "header",
-                    format!("missing column {n:?} (expected {})", need.join(",")),
-                )
-            })
-        })
-        .collect()
-}
-
-fn many(path: &Path, what: &str, problems: Vec<String>) -> Error {
-    Error::Many {
-        summary: format!("{}: {} bad {what} row(s)", path.display(), problems.len()),
-        list: problems,
-    }
-}
-
 /// Normalize a rollout name for matching (`./a/b.hdf5` and `a/b.hdf5` are the same).
 pub fn normalize(name: &str) -> String {
     name.trim().trim_start_matches("./").replace('\\', "/")
@@ -47,26 +26,17 @@ pub fn normalize(name: &str) -> String {
 
 /// Read a ratings CSV.
 pub fn read_ratings(path: &Path) -> Result<Vec<RatingRow>> {
-    let (mut rdr, headers) = open_csv(path)?;
+    let csv = CsvReader::open(path)?;
     let need = ["rater", "rollout", "style_adhesion", "task_completion"];
-    let c = columns(path, &headers, &need)?;
+    let c = csv.columns(&need)?;
     let mut rows = Vec::new();
-    let mut problems = Vec::new();
     let mut seen: HashSet<(String, String)> = HashSet::new();
-    for (i, rec) in rdr.records().enumerate() {
-        let line = i + 2;
-        let rec = match rec {
-            Ok(r) => r,
-            Err(e) => {
-                problems.push(format!("line {line}: {e}"));
-                continue;
-            }
-        };
+    csv.rows("rating", |line, rec, problems| {
         let get = |k: usize| rec.get(c[k]).unwrap_or("");
         let (rater, rollout) = (get(0).to_string(), normalize(get(1)));
         if rater.is_empty() || rollout.is_empty() {
             problems.push(format!("line {line}: empty rater or rollout"));
-            continue;
+            return;
         }
         let score = |k: usize| -> std::result::Result<f64, String> {
             let s = get(k);
@@ -84,7 +54,7 @@ pub fn read_ratings(path: &Path) -> Result<Vec<RatingRow>> {
                     problems.push(format!(
                         "line {line}: rater {rater:?} rates {rollout} a second time"
                     ));
-                    continue;
+                    return;
                 }
                 rows.push(RatingRow {
                     line,
@@ -99,10 +69,7 @@ pub fn read_ratings(path: &Path) -> Result<Vec<RatingRow>> {
                 problems.extend(b.err());
             }
         }
-    }
-    if !problems.is_empty() {
-        return Err(many(path, "rating", problems));
-    }
+    })?;
     Ok(rows)
 }
 
@@ -111,32 +78,20 @@ pub type SegmentsByEpisode = BTreeMap<String, Vec<(usize, usize, usize)>>;
 
 /// Read a segments CSV: episode → its `[start, end)` ranges, in file order.
 pub fn read_segments(path: &Path) -> Result<SegmentsByEpisode> {
-    let (mut rdr, headers) = open_csv(path)?;
-    let c = columns(path, &headers, &["episode", "segment_start", "segment_end"])?;
+    let csv = CsvReader::open(path)?;
+    let c = csv.columns(&["episode", "segment_start", "segment_end"])?;
     let mut out = SegmentsByEpisode::new();
-    let mut problems = Vec::new();
-    for (i, rec) in rdr.records().enumerate() {
-        let line = i + 2;
-        let rec = match rec {
-            Ok(r) => r,
-            Err(e) => {
-                problems.push(format!("line {line}: {e}"));
-                continue;
-            }
-        };
+    csv.rows("segment", |line, rec, problems| {
         let get = |k: usize| rec.get(c[k]).filter(|s| !s.is_empty());
         let Some(ep) = get(0) else {
             problems.push(format!("line {line}: empty episode"));
-            continue;
+            return;
         };
         match crate::annotations::parse_segment(get(1), get(2)) {
             Ok(Some((a, b))) => out.entry(normalize(ep)).or_default().push((line, a, b)),
             Ok(None) => problems.push(format!("line {line} ({ep}): no segment_start/segment_end")),
             Err(why) => problems.push(format!("line {line} ({ep}): {why}")),
         }
-    }
-    if !problems.is_empty() {
-        return Err(many(path, "segment", problems));
-    }
+    })?;
     Ok(out)
 }

@@ -20,16 +20,7 @@ pub enum ArmSelect {
     Both,
 }
 
-/// ALOHA joint names of one arm, in vector order.
-pub const ARM_JOINTS: [&str; 7] = [
-    "waist",
-    "shoulder",
-    "elbow",
-    "forearm_roll",
-    "wrist_angle",
-    "wrist_rotate",
-    "gripper",
-];
+pub use crate::episode::ARM_JOINTS;
 
 /// How to read episodes.
 #[derive(Debug, Clone)]

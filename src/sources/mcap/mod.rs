@@ -27,17 +27,19 @@ pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
 /// The joint names an Interbotix arm driver publishes in `JointState.name`: six arm joints
 /// (in ALOHA vector order), the gripper joint (rad) and the two finger positions (m).
-pub const INTERBOTIX_JOINT_NAMES: [&str; 9] = [
-    "waist",
-    "shoulder",
-    "elbow",
-    "forearm_roll",
-    "wrist_angle",
-    "wrist_rotate",
-    "gripper",
-    "left_finger",
-    "right_finger",
-];
+pub const INTERBOTIX_JOINT_NAMES: [&str; 9] = {
+    // ALOHA's vector order (the one list), then the two finger positions.
+    let arm = crate::episode::ARM_JOINTS;
+    let mut out = [""; 9];
+    let mut i = 0;
+    while i < arm.len() {
+        out[i] = arm[i];
+        i += 1;
+    }
+    out[7] = "left_finger";
+    out[8] = "right_finger";
+    out
+};
 
 /// ALOHA 2 (Interbotix `aloha/constants.py`) gripper constants.
 pub mod gripper {
@@ -557,7 +559,8 @@ fn decode_message(
                         field(&format!("message stamped {t} ns")),
                         format!(
                             "non-finite {what} {} of joint {}",
-                            vals[k], INTERBOTIX_JOINT_NAMES[k]
+                            vals[k],
+                            crate::episode::ARM_JOINTS[k]
                         ),
                     ));
                 }
