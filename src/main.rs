@@ -3,7 +3,6 @@
 
 use std::process::ExitCode;
 
-use anyhow::Context;
 use clap::Parser;
 use momo_data::cli::{Cli, Command, Common};
 use momo_data::commands::dispatch::Outcome;
@@ -24,6 +23,7 @@ fn main() -> ExitCode {
     momo_data::interrupt::install();
     let cli = Cli::parse();
     let common = cli.command.common().clone();
+    let name = cli.command.name();
     let outcome = run(cli.command, &common);
     let code = match outcome {
         _ if momo_data::interrupt::requested() => {
@@ -38,12 +38,8 @@ fn main() -> ExitCode {
             ExitCode::from(1)
         }
         Err(e) => {
-            let usage = e.chain().any(|c| {
-                c.downcast_ref::<momo_data::error::Error>()
-                    .is_some_and(|e| e.is_usage())
-            });
-            eprintln!("momo-data: error: {}", message(&e));
-            ExitCode::from(if usage { 2 } else { 1 })
+            eprintln!("momo-data: error: {name}: {}", message(&e));
+            ExitCode::from(if e.is_usage() { 2 } else { 1 })
         }
     };
     // A signal while the summary was printed still makes it an interrupted run (flushed
@@ -57,10 +53,12 @@ fn main() -> ExitCode {
 
 /// The error and its causes, each said once: a library error that shows its source in its
 /// own text (an I/O error on a path) does not repeat it.
-fn message(e: &anyhow::Error) -> String {
+fn message(e: &momo_data::error::Error) -> String {
     let mut out = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
+    let mut cause: Option<&dyn std::error::Error> = Some(e);
+    while let Some(c) = cause {
+        cause = c.source();
+        let text = c.to_string();
         if out.is_empty() {
             out = text;
         } else if !out.contains(&text) {
@@ -92,16 +90,16 @@ fn print_outcome(common: &Common, text: &str, json: &serde_json::Value) {
     }
 }
 
-fn run(command: Command, common: &Common) -> anyhow::Result<Outcome> {
+fn run(command: Command, common: &Common) -> momo_data::error::Result<Outcome> {
+    use momo_data::error::Error;
     if let Some(n) = common.jobs {
         if n == 0 {
-            return Err(momo_data::error::Error::Usage("--jobs must be at least 1".into()).into());
+            return Err(Error::Usage("--jobs must be at least 1".into()));
         }
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build_global()
-            .context("starting the worker threads")?;
+            .map_err(|e| Error::io("(worker threads)", std::io::Error::other(e.to_string())))?;
     }
-    let name = command.name();
-    momo_data::commands::dispatch::dispatch(command).with_context(|| name)
+    momo_data::commands::dispatch::dispatch(command)
 }

@@ -199,10 +199,15 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
     }
     progress.finish_and_clear();
     if next_id == 0 {
-        return Err(Error::Usage(format!(
-            "no chunks: every episode is shorter than --chunk {} and --no-pad was given",
-            p.chunk
-        )));
+        // The data's condition, not the command line's: exit 1.
+        return Err(Error::input(
+            ds.manifest_path(),
+            "episodes",
+            format!(
+                "no chunks: every episode is shorter than --chunk {} and --no-pad was given",
+                p.chunk
+            ),
+        ));
     }
     writer.close().map_err(pq_err)?;
 

@@ -3,7 +3,7 @@
 //! written in order, so memory is bounded and bytes do not depend on the thread count.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
@@ -487,9 +487,17 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
     tasks.sort();
     tasks.dedup();
 
-    let first = planned
-        .first()
-        .ok_or_else(|| Error::Usage("no episodes to ingest".into()))?;
+    let first = planned.first().ok_or_else(|| {
+        // What the inputs hold, not how the command was typed: exit 1.
+        Error::input(
+            opts.inputs
+                .first()
+                .map(PathBuf::as_path)
+                .unwrap_or(Path::new(".")),
+            "inputs",
+            "no episodes to ingest (no ALOHA .hdf5 or ROS 2 .mcap recording found)",
+        )
+    })?;
     // The first episode fixes what every episode must share (joint count, streams, cameras).
     let first_ep = read_one(first, &ropts, &mopts)?;
     let dof_in = match &first_ep.recording {

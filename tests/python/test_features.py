@@ -194,13 +194,15 @@ def test_features_and_pairs_are_deterministic_for_any_jobs(synthetic, tmp_path):
 
 
 def test_bad_input(random_dataset, tmp_path):
-    for args, needle in [
-        (["--stride", "0"], "--stride"),
-        (["--dct-coeffs", "100"], "--dct-coeffs"),
-        (["--no-pad", "--chunk", "500"], "shorter than --chunk 500"),
+    # bad values are usage errors (2); a dataset too short for the chunk is the data's (1)
+    for args, needle, code in [
+        (["--stride", "0"], "--stride", 2),
+        (["--dct-coeffs", "100"], "--dct-coeffs", 2),
+        (["--no-pad", "--chunk", "500"], "shorter than --chunk 500", 1),
     ]:
         p = momo("features", random_dataset, "--force", *args, check=False)
-        assert p.returncode == 2 and needle in p.stderr, (args, p.stderr)
+        assert p.returncode == code and needle in p.stderr, (args, p.stderr)
+        assert "momo.json" in p.stderr or code == 2
     broken = tmp_path / "broken"
     shutil.copytree(random_dataset, broken)
     shutil.rmtree(broken / "features", ignore_errors=True)
