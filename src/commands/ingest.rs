@@ -219,6 +219,14 @@ fn plan(opts: &IngestOptions, notes: &mut Vec<String>) -> Result<Vec<Planned>> {
         }
     }
     assign_splits(&mut planned, opts.valid_fraction, opts.seed);
+    if !planned.is_empty() && planned.iter().all(|p| p.split != Split::Valid) {
+        notes.push(format!(
+            "no validation episode: robomimic's filter_by_attribute=\"valid\" and validate=True need \
+             one (give --valid-fraction > 0 with at least 2 episodes in some task × mode cell, \
+             or a split column in the annotations CSV); --valid-fraction is {}",
+            opts.valid_fraction
+        ));
+    }
     Ok(planned)
 }
 
@@ -240,8 +248,16 @@ fn assign_splits(planned: &mut [Planned], fraction: f64, seed: u64) {
         );
         Rng::derive(seed, &label).shuffle(&mut idx);
         // Never the whole cell: a task–mode pair with one demo must stay in training coverage.
-        let n_valid =
-            ((idx.len() as f64 * fraction).round() as usize).min(idx.len().saturating_sub(1));
+        // But with any fraction asked for, a cell of two or more gets at least one: rounding
+        // n × 0.1 to zero for every cell of < 5 episodes left robomimic without a validation
+        // set (`filter_by_attribute="valid"` → KeyError, `validate=True` → 0 samples).
+        let wanted = (idx.len() as f64 * fraction).round() as usize;
+        let wanted = if fraction > 0.0 {
+            wanted.max(1)
+        } else {
+            wanted
+        };
+        let n_valid = wanted.min(idx.len().saturating_sub(1));
         for (k, i) in idx.into_iter().enumerate() {
             planned[i].split = if k < n_valid {
                 Split::Valid

@@ -3,6 +3,7 @@ pandas, jsonschema. Input: the bundled samples (synthetic) and h5py-written ALOH
 
 import io
 import json
+import shutil
 from pathlib import Path
 
 import h5py
@@ -267,3 +268,32 @@ def test_resized_frames_match_opencv(tmp_path, compress, size):
                 assert diff.max() <= 6 and diff.mean() < 0.6, (cam, diff.max(), diff.mean())
             else:  # weights quantized to 1/256: rounding only
                 assert diff.max() <= 1 and diff.mean() < 0.2, (cam, diff.max(), diff.mean())
+
+
+def test_default_ingest_gives_robomimic_a_validation_set(tmp_path, bin_path):
+    """With the defaults (--valid-fraction 0.1), every task × mode cell of two or more episodes
+    keeps one for validation, so robomimic's filter_by_attribute="valid" has data; a dataset
+    where no cell can spare one says so."""
+    import robomimic.utils.obs_utils as ObsUtils
+    from robomimic.utils.dataset import SequenceDataset
+
+    rec = tmp_path / "rec"
+    momo("synth", "--out", rec, "--episodes", "2", "--duration", "3", "--no-images")
+    ds = tmp_path / "ds"
+    out = momo("ingest", rec, "--annotations", rec / "annotations.csv", "--out", ds)
+    m = json.loads((ds / "momo.json").read_text())
+    cells = {}
+    for e in m["episodes"]:
+        cells.setdefault((e["task"], e["mode"]), []).append(e["split"])
+    assert all(s.count("valid") == 1 for s in cells.values() if len(s) >= 2), cells
+    assert "no validation episode" not in out.stderr + out.stdout
+    ObsUtils.initialize_obs_utils_with_obs_specs({"obs": {"low_dim": ["qpos"]}})
+    sd = SequenceDataset(hdf5_path=str(ds / "robomimic.hdf5"), obs_keys=("qpos",),
+                         dataset_keys=("actions",), seq_length=10, hdf5_cache_mode=None,
+                         load_next_obs=False, filter_by_attribute="valid")
+    assert len(sd) == sum(e["length"] for e in m["episodes"] if e["split"] == "valid") > 0
+    # one episode per cell: nothing to spare, and ingest says so
+    shutil.rmtree(rec)
+    momo("synth", "--out", rec, "--episodes", "1", "--duration", "3", "--no-images")
+    out = momo("ingest", rec, "--annotations", rec / "annotations.csv", "--out", tmp_path / "one")
+    assert "no validation episode" in out.stderr + out.stdout
