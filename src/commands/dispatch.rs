@@ -192,9 +192,18 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
         Command::Validate(a) => {
             let r = validate::run(&a.dataset)?;
             let json = json(&r);
+            let warnings: String = r
+                .warnings
+                .iter()
+                .map(|w| format!("warning: {w}\n"))
+                .collect();
             if r.ok() {
                 Outcome::Ok(
-                    format!("{}: ok ({})\n", a.dataset.display(), r.checked.join(", ")),
+                    format!(
+                        "{}: ok ({})\n{warnings}",
+                        a.dataset.display(),
+                        r.checked.join(", ")
+                    ),
                     json,
                 )
             } else {
@@ -206,6 +215,7 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
                 for v in &r.violations {
                     text.push_str(&format!("  - {v}\n"));
                 }
+                text.push_str(&warnings);
                 Outcome::Failed(text, json)
             }
         }

@@ -18,6 +18,8 @@ pub struct Report {
     pub dataset: PathBuf,
     pub checked: Vec<String>,
     pub violations: Vec<String>,
+    /// What is valid but will bite a trainer (e.g. actions outside robomimic's [-1, 1]).
+    pub warnings: Vec<String>,
 }
 
 impl Report {
@@ -32,6 +34,7 @@ pub fn run(dataset: &Path) -> Result<Report> {
         dataset: dataset.to_path_buf(),
         checked: vec![],
         violations: vec![],
+        warnings: vec![],
     };
     let ds = crate::dataset::Dataset::at(dataset);
     let mpath = ds.manifest_path();
@@ -46,7 +49,10 @@ pub fn run(dataset: &Path) -> Result<Report> {
     check_manifest(&manifest, &mpath, &mut r.violations);
     if manifest.formats.iter().any(|f| f == "robomimic") {
         r.checked.push(crate::dataset::ROBOMIMIC.into());
-        check_robomimic(&manifest, &ds.robomimic(), &mut r.violations);
+        let range = check_robomimic(&manifest, &ds.robomimic(), &mut r.violations);
+        if let Some(w) = range.warning(&ds.robomimic()) {
+            r.warnings.push(w);
+        }
     }
     if manifest.formats.iter().any(|f| f == "lerobot") {
         r.checked.push(format!("{}/", crate::dataset::LEROBOT));
@@ -102,27 +108,63 @@ fn check_manifest(m: &Manifest, path: &Path, v: &mut Vec<String>) {
     }
 }
 
-fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) {
+/// How many action entries leave [-1, 1], of how many, and the largest magnitude.
+#[derive(Debug, Default)]
+struct ActionRange {
+    outside: usize,
+    total: usize,
+    max_abs: f32,
+}
+
+impl ActionRange {
+    fn add(&mut self, x: &[f32]) {
+        self.total += x.len();
+        for a in x.iter().map(|v| v.abs()) {
+            if a > 1.0 {
+                self.outside += 1;
+            }
+            self.max_abs = self.max_abs.max(a);
+        }
+    }
+
+    fn warning(&self, path: &Path) -> Option<String> {
+        (self.outside > 0).then(|| {
+            format!(
+                "{}: /data/*/actions: {} of {} entries ({:.1} %) are outside [-1, 1] (largest |a| {:.2}); \
+                 robomimic's BC and BC-RNN squash their output with tanh and cannot produce them — \
+                 rescale the actions for those policies",
+                path.display(),
+                self.outside,
+                self.total,
+                100.0 * self.outside as f64 / self.total.max(1) as f64,
+                self.max_abs
+            )
+        })
+    }
+}
+
+fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) -> ActionRange {
+    let mut range = ActionRange::default();
     let p = path.display().to_string();
     let f = match crate::fsutil::open_hdf5_streaming(path) {
         Ok(f) => f,
         Err(e) => {
             v.push(format!("{p}: cannot be opened: {e}"));
-            return;
+            return range;
         }
     };
     let data = match f.group("data") {
         Ok(g) => g,
         Err(e) if e.to_string().contains("not found") => {
             v.push(format!("{p}: /data: missing group"));
-            return;
+            return range;
         }
         // A damaged or truncated file is not one without demos.
         Err(e) => {
             v.push(format!(
                 "{p}: /data: unreadable (damaged or truncated file?): {e}"
             ));
-            return;
+            return range;
         }
     };
     // Resolve every demo group in one pass (name lookups scan the whole link list).
@@ -130,7 +172,7 @@ fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) {
         Ok(it) => it.collect(),
         Err(e) => {
             v.push(format!("{p}: /data: unreadable: {e}"));
-            return;
+            return range;
         }
     };
     let demos: BTreeSet<String> = groups.keys().cloned().collect();
@@ -207,6 +249,8 @@ fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) {
                             Ok(x) => {
                                 if let Some(why) = crate::episode::non_finite(&x, s[1]) {
                                     v.push(format!("{p}: {field}: {why}"));
+                                } else if k == "actions" {
+                                    range.add(&x);
                                 }
                             }
                             Err(err) => v.push(format!("{p}: {field}: unreadable: {err}")),
@@ -291,6 +335,7 @@ fn check_robomimic(m: &Manifest, path: &Path, v: &mut Vec<String>) {
             Err(e) => v.push(format!("{p}: {field}: unreadable: {e}")),
         }
     }
+    range
 }
 
 fn read_batches(path: &Path, v: &mut Vec<String>) -> Option<Vec<RecordBatch>> {

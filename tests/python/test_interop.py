@@ -297,3 +297,22 @@ def test_default_ingest_gives_robomimic_a_validation_set(tmp_path, bin_path):
     momo("synth", "--out", rec, "--episodes", "1", "--duration", "3", "--no-images")
     out = momo("ingest", rec, "--annotations", rec / "annotations.csv", "--out", tmp_path / "one")
     assert "no validation episode" in out.stderr + out.stdout
+
+
+def test_validate_warns_when_actions_leave_robomimics_range(tmp_path, bin_path):
+    rec = tmp_path / "rec"
+    momo("synth", "--out", rec, "--episodes", "1", "--duration", "4", "--no-images", "--tasks", "pick")
+    ds = tmp_path / "ds"
+    momo("ingest", rec, "--annotations", rec / "annotations.csv", "--out", ds)
+    with h5py.File(ds / "robomimic.hdf5", "r") as f:
+        a = np.concatenate([f[f"data/{k}/actions"][:].ravel() for k in f["data"]])
+    outside = int((np.abs(a) > 1).sum())
+    assert outside > 0  # synth joint angles reach past 1 rad
+    p = momo("validate", ds, "--json")
+    w = json.loads(p.stdout)["warnings"]
+    assert len(w) == 1 and f"{outside} of {a.size} entries" in w[0] and "tanh" in w[0], w
+    # in range: no warning
+    ep = tmp_path / "in" / "pick" / "mode_a" / "e.hdf5"
+    write_aloha_episode(ep, T=30, dof=7, cams=())
+    momo("ingest", tmp_path / "in", "--out", tmp_path / "ds2")
+    assert json.loads(momo("validate", tmp_path / "ds2", "--json").stdout)["warnings"] == []
