@@ -26,6 +26,13 @@
 //! # Ok(()) }
 //! ```
 //!
+//! Every file of the dataset directory is reached through [`dataset::Dataset`] (its paths,
+//! the Robomimic demo reader, the provenance of later stages). Every output is committed one
+//! way ([`fsutil`]: a locked hidden sibling renamed into place with `renameat2`, stale siblings
+//! of dead runs removed), and a signal only sets the flag in [`interrupt`] that work checks
+//! between episodes, batches and stages, so an interrupted run exits 130 with the old output or
+//! the new one, never a mix.
+//!
 //! Later stages: `commands::features` (chunks, DCT, motion metrics), `commands::pair_swaps`
 //! (swap donors), `commands::report` (the evaluation report: `report` holds its model and
 //! renderers, `analysis` the numerics — Spearman, PCA, mean ± SEM — checked against scipy and
