@@ -264,16 +264,16 @@ def test_two_force_runs_forced_to_interleave_end_with_one_complete_output(rec, t
     assert m["episodes"], m
 
 
-def test_run_resumes_after_sigkill_at_every_rename(tmp_path, bin_path):
-    pipe = tmp_path / "p.toml"
-    pipe.write_text(textwrap.dedent("""
+def small_pipeline(tmp_path, duration, pairs):
+    """synth → ingest → features (→ pair-swaps): a pipeline small enough to kill everywhere."""
+    text = textwrap.dedent(f"""
         [pipeline]
         name = "small"
         [stage.recordings]
         run = "synth"
         out = "w/rec"
         episodes = 1
-        duration = 4.0
+        duration = {duration}
         no_images = true
         tasks = "pick,wipe"
         [stage.dataset]
@@ -286,10 +286,16 @@ def test_run_resumes_after_sigkill_at_every_rename(tmp_path, bin_path):
         dataset = "@dataset"
         chunk = 50
         stride = 10
-        [stage.pairs]
-        run = "pair-swaps"
-        dataset = "@features"
-    """))
+    """)
+    if pairs:
+        text += '[stage.pairs]\nrun = "pair-swaps"\ndataset = "@features"\n'
+    pipe = tmp_path / "p.toml"
+    pipe.write_text(text)
+    return pipe
+
+
+def test_run_resumes_after_sigkill_at_every_rename(tmp_path, bin_path):
+    pipe = small_pipeline(tmp_path, duration=4.0, pairs=True)
     clean = tmp_path / "clean"
     momo("run", pipe, "--workdir", clean)
     want = tree(clean / "w")
@@ -427,28 +433,7 @@ def test_sigterm_at_writes_of_force_replacements_keeps_old_or_new(rec, featured,
 
 
 def test_sigint_at_writes_of_run_then_resume_is_byte_identical(tmp_path, bin_path):
-    pipe = tmp_path / "p.toml"
-    pipe.write_text(textwrap.dedent("""
-        [pipeline]
-        name = "small"
-        [stage.recordings]
-        run = "synth"
-        out = "w/rec"
-        episodes = 1
-        duration = 3.0
-        no_images = true
-        tasks = "pick,wipe"
-        [stage.dataset]
-        run = "ingest"
-        inputs = ["@recordings"]
-        annotations = "@recordings/annotations.csv"
-        out = "w/dataset"
-        [stage.features]
-        run = "features"
-        dataset = "@dataset"
-        chunk = 50
-        stride = 10
-    """))
+    pipe = small_pipeline(tmp_path, duration=3.0, pairs=False)
     momo("run", pipe, "--workdir", tmp_path / "clean")
     want = tree(tmp_path / "clean" / "w")
     total = count_calls(["run", pipe, "--workdir", tmp_path / "count"], "write")

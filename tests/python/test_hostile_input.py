@@ -97,6 +97,15 @@ def test_option_values_are_bounded(tmp_path):
     assert not (tmp_path / "ds" / "features").exists()
 
 
+def small_dataset(tmp_path):
+    """A 3 s one-task synth dataset at tmp_path/ds."""
+    momo("synth", "--out", tmp_path / "rec", "--episodes", "1", "--duration", "3", "--no-images",
+         "--tasks", "pick")
+    ds = tmp_path / "ds"
+    momo("ingest", tmp_path / "rec", "--annotations", tmp_path / "rec" / "annotations.csv", "--out", ds)
+    return ds
+
+
 # -- 7: non-finite values -----------------------------------------------------------------------
 
 def test_non_finite_joint_values_are_rejected_on_every_source(tmp_path):
@@ -115,10 +124,7 @@ def test_non_finite_joint_values_are_rejected_on_every_source(tmp_path):
 
 
 def test_validate_and_features_reject_non_finite_arrays(tmp_path):
-    momo("synth", "--out", tmp_path / "rec", "--episodes", "1", "--duration", "3", "--no-images",
-         "--tasks", "pick")
-    ds = tmp_path / "ds"
-    momo("ingest", tmp_path / "rec", "--annotations", tmp_path / "rec" / "annotations.csv", "--out", ds)
+    ds = small_dataset(tmp_path)
     with h5py.File(ds / "robomimic.hdf5", "a") as f:
         a = f["data/demo_0/actions"][:]
         a[10, 2] = np.inf
@@ -171,10 +177,7 @@ def test_a_damaged_images_group_is_never_read_as_no_cameras(tmp_path):
 
 
 def test_validate_names_a_truncated_robomimic_file_as_damaged(tmp_path):
-    momo("synth", "--out", tmp_path / "rec", "--episodes", "1", "--duration", "3", "--no-images",
-         "--tasks", "pick")
-    ds = tmp_path / "ds"
-    momo("ingest", tmp_path / "rec", "--annotations", tmp_path / "rec" / "annotations.csv", "--out", ds)
+    ds = small_dataset(tmp_path)
     rm = ds / "robomimic.hdf5"
     rm.write_bytes(rm.read_bytes()[: rm.stat().st_size // 3])
     p = run("validate", ds)
@@ -200,10 +203,7 @@ def test_task_names_are_checked_where_they_enter(tmp_path, task):
 
 
 def test_a_trainer_artifact_linking_outside_the_run_is_refused(tmp_path):
-    momo("synth", "--out", tmp_path / "rec", "--episodes", "1", "--duration", "3", "--no-images",
-         "--tasks", "pick")
-    ds = tmp_path / "ds"
-    momo("ingest", tmp_path / "rec", "--annotations", tmp_path / "rec" / "annotations.csv", "--out", ds)
+    ds = small_dataset(tmp_path)
     script = tmp_path / "link.py"
     script.write_text(textwrap.dedent("""
         import json, os
