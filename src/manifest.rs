@@ -9,6 +9,8 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::episode::{Mode, Split};
+// Per-episode recording provenance is the episode's; the manifest lists it.
+pub use crate::episode::{RecordingInfo, TopicStats};
 use crate::error::{Error, IoContext, Result};
 
 /// Version of the `momo.json` layout.
@@ -100,43 +102,6 @@ pub struct EpisodeEntry {
     /// How a timestamped recording (MCAP) was put on the frame grid; absent for ALOHA HDF5.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recording: Option<RecordingInfo>,
-}
-
-/// Provenance of an episode resampled from timestamped topics.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RecordingInfo {
-    /// `mcap`.
-    pub format: String,
-    /// Time of frame 0 (ns, the topics' stamp clock).
-    pub grid_start_ns: i64,
-    pub grid_fps: f64,
-    pub frames: usize,
-    /// The gap limit the episode was checked against (s).
-    pub max_gap_s: f64,
-    /// Every topic the episode was built from.
-    pub topics: Vec<TopicStats>,
-    /// The stamp range `[start, end]` (ns) this episode was cut from, when `--split-at-gaps`
-    /// split the recording at a gap.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub window_ns: Option<[i64; 2]>,
-}
-
-/// One topic of a resampled recording.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct TopicStats {
-    pub topic: String,
-    /// `follower_left`, `leader_right`, `camera.cam_high`, …
-    pub role: String,
-    pub messages: usize,
-    pub rate_hz: f64,
-    /// Largest interval between consecutive messages (s).
-    pub max_gap_s: f64,
-    /// Messages missing by the topic's median period.
-    pub dropped_estimate: usize,
-    /// First message relative to frame 0 (s; ≤ 0: every required topic covers the grid).
-    pub start_offset_s: f64,
 }
 
 /// Which task × mode cells have demonstrations.

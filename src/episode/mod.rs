@@ -1,5 +1,6 @@
 //! The canonical in-memory episode every source produces and every sink consumes.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// Motion mode of a demonstration: steady (A) or dynamic (B).
@@ -255,7 +256,7 @@ pub struct Episode {
     /// Camera streams, in the dataset's camera order.
     pub cameras: Vec<Camera>,
     /// How a timestamped recording was resampled (MCAP); `None` for frame-indexed files.
-    pub recording: Option<crate::manifest::RecordingInfo>,
+    pub recording: Option<RecordingInfo>,
 }
 
 impl Episode {
@@ -266,4 +267,41 @@ impl Episode {
     pub fn is_empty(&self) -> bool {
         self.qpos.rows == 0
     }
+}
+
+/// Provenance of an episode resampled from timestamped topics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RecordingInfo {
+    /// `mcap`.
+    pub format: String,
+    /// Time of frame 0 (ns, the topics' stamp clock).
+    pub grid_start_ns: i64,
+    pub grid_fps: f64,
+    pub frames: usize,
+    /// The gap limit the episode was checked against (s).
+    pub max_gap_s: f64,
+    /// Every topic the episode was built from.
+    pub topics: Vec<TopicStats>,
+    /// The stamp range `[start, end]` (ns) this episode was cut from, when `--split-at-gaps`
+    /// split the recording at a gap.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_ns: Option<[i64; 2]>,
+}
+
+/// One topic of a resampled recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TopicStats {
+    pub topic: String,
+    /// `follower_left`, `leader_right`, `camera.cam_high`, …
+    pub role: String,
+    pub messages: usize,
+    pub rate_hz: f64,
+    /// Largest interval between consecutive messages (s).
+    pub max_gap_s: f64,
+    /// Messages missing by the topic's median period.
+    pub dropped_estimate: usize,
+    /// First message relative to frame 0 (s; ≤ 0: every required topic covers the grid).
+    pub start_offset_s: f64,
 }
