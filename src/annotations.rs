@@ -163,6 +163,15 @@ impl CsvAnnotations {
     }
 }
 
+/// What a recording says of itself (an MCAP file's `momo` metadata record: `task`, `mode`,
+/// `mode_scaler`), the third annotation source beside the CSV and the directory convention.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MetaAnnotation {
+    pub task: Option<String>,
+    pub mode: Option<Mode>,
+    pub mode_scaler: Option<f64>,
+}
+
 /// A CSV read the way every momo-data CSV is read: cells trimmed, `#` lines are comments, rows
 /// numbered by the line they start on, every bad row reported at once.
 pub struct CsvReader {
@@ -322,7 +331,7 @@ pub fn resolve(
 pub fn resolve_with_metadata(
     csv: Option<&CsvRow>,
     dir: Option<(String, Mode)>,
-    meta: Option<&crate::sources::mcap::MetaAnnotation>,
+    meta: Option<&MetaAnnotation>,
 ) -> std::result::Result<Annotation, String> {
     let mut csv_owned = csv.cloned();
     if let Some(m) = meta {

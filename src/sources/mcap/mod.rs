@@ -295,13 +295,7 @@ fn indexed_metadata(path: &Path) -> Option<BTreeMap<String, BTreeMap<String, Str
     Some(out)
 }
 
-/// Annotation keys of the `momo` metadata record.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct MetaAnnotation {
-    pub task: Option<String>,
-    pub mode: Option<Mode>,
-    pub mode_scaler: Option<f64>,
-}
+pub use crate::annotations::MetaAnnotation;
 
 /// The `momo` metadata record of a file (`task`, `mode`, `mode_scaler`), if it has one.
 /// Ingest calls this for every file while planning, so it reads only the summary when it can.
