@@ -11,12 +11,13 @@ use crate::annotations::{self, CsvAnnotations};
 use crate::dataset::Dataset;
 use crate::episode::{Annotation, Episode, Mode, Split};
 use crate::error::{Error, IoContext, Result};
-use crate::fsutil::{self, StagedDir};
+use crate::fsutil::StagedDir;
 use crate::manifest::{Coverage, Embodiment, EpisodeEntry, Manifest, SCHEMA_VERSION, StageRecord};
 use crate::rng::Rng;
 use crate::sinks::Layout;
 use crate::sinks::lerobot::{self, LeRobotWriter, PreparedEpisode};
 use crate::sinks::robomimic::{RobomimicOptions, RobomimicWriter};
+use crate::sources::SourceOptions;
 use crate::sources::aloha_hdf5::{self, ARM_JOINTS, ArmSelect, ReadOptions};
 use crate::sources::{self, InputFile};
 
@@ -79,15 +80,15 @@ struct Planned {
 }
 
 /// How sources read, from the options.
-fn read_options(opts: &IngestOptions) -> (ReadOptions, sources::mcap::McapOptions) {
-    (
-        ReadOptions {
+fn read_options(opts: &IngestOptions) -> SourceOptions {
+    SourceOptions {
+        read: ReadOptions {
             arm: opts.arm,
             cameras: opts.cameras.clone(),
             image_size: opts.image_size,
             frames_per_read: 32,
         },
-        sources::mcap::McapOptions {
+        mcap: sources::mcap::McapOptions {
             fps: opts.fps,
             max_gap: opts.max_gap,
             topics: opts.topics.clone(),
@@ -96,7 +97,7 @@ fn read_options(opts: &IngestOptions) -> (ReadOptions, sources::mcap::McapOption
             window: None,
             stamps_only: false,
         },
-    )
+    }
 }
 
 fn plan(opts: &IngestOptions, notes: &mut Vec<String>) -> Result<Vec<Planned>> {
@@ -115,16 +116,13 @@ fn plan(opts: &IngestOptions, notes: &mut Vec<String>) -> Result<Vec<Planned>> {
         let canon = file.path.canonicalize().at(&file.path)?;
         let row = csv.as_ref().and_then(|c| c.rows.get(&canon));
         let dir = annotations::from_directory(&canon);
-        let meta = if sources::is_mcap(&file.path) {
-            match sources::mcap::meta_annotation(&file.path) {
-                Ok(m) => m,
-                Err(e) => {
-                    unreadable.push(e.to_string());
-                    continue;
-                }
+        let source_fmt = sources::source_for(&file.path)?;
+        let meta = match source_fmt.self_annotation(&file.path) {
+            Ok(m) => m,
+            Err(e) => {
+                unreadable.push(e.to_string());
+                continue;
             }
-        } else {
-            None
         };
         match annotations::resolve_with_metadata(row, dir, meta.as_ref()) {
             Ok(annotation) => {
@@ -133,10 +131,13 @@ fn plan(opts: &IngestOptions, notes: &mut Vec<String>) -> Result<Vec<Planned>> {
                     None => file.name.clone(),
                 };
                 let mut windows = vec![None];
-                if opts.split_at_gaps && sources::is_mcap(&file.path) {
-                    let (ro, mo) = read_options(opts);
-                    let (keep, short) = match sources::mcap::parts(&file.path, &ro, &mo, MIN_PART_S)
-                    {
+                let split = if opts.split_at_gaps {
+                    source_fmt.split_parts(&file.path, &read_options(opts), MIN_PART_S)
+                } else {
+                    Ok(None)
+                };
+                if let Some(split) = split.transpose() {
+                    let (keep, short) = match split {
                         Ok(p) => p,
                         Err(e) => {
                             unreadable.push(e.to_string());
@@ -290,23 +291,16 @@ fn joint_names(dof: usize, arm: ArmSelect) -> (Vec<String>, Vec<String>) {
     }
 }
 
-fn read_one(
-    p: &Planned,
-    ropts: &ReadOptions,
-    mopts: &sources::mcap::McapOptions,
-) -> Result<Episode> {
+fn read_one(p: &Planned, sopts: &SourceOptions) -> Result<Episode> {
     let mut a = p.annotation.clone();
     a.split = Some(p.split);
-    let ep = if sources::is_mcap(&p.file.path) {
-        let mo = sources::mcap::McapOptions {
-            window: p.window,
-            ..mopts.clone()
-        };
-        sources::mcap::read(&p.file.path, ropts, &mo, p.source.clone(), a)?
-    } else {
-        let sha = fsutil::sha256_file(&p.file.path)?;
-        aloha_hdf5::read(&p.file.path, ropts, p.source.clone(), sha, a)?
-    };
+    let ep = sources::source_for(&p.file.path)?.read(
+        &p.file.path,
+        p.window,
+        sopts,
+        p.source.clone(),
+        a,
+    )?;
     if let Some((_, end)) = ep.annotation.segment
         && end > ep.len()
     {
@@ -496,7 +490,7 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
     let planned = plan(opts, &mut notes)?;
     let staged = StagedDir::begin(&opts.out, opts.force)?;
     let root = staged.path().to_path_buf();
-    let (ropts, mopts) = read_options(opts);
+    let sopts = read_options(opts);
     let want_rm = opts.formats.contains(&Format::Robomimic);
     let want_lr = opts.formats.contains(&Format::Lerobot);
     let mut tasks: Vec<String> = planned.iter().map(|p| p.annotation.task.clone()).collect();
@@ -515,7 +509,7 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
         )
     })?;
     // The first episode fixes what every episode must share (joint count, streams, cameras).
-    let first_ep = read_one(first, &ropts, &mopts)?;
+    let first_ep = read_one(first, &sopts)?;
     let dof_in = match &first_ep.recording {
         // MCAP: arms come from topics; an explicit --arm names the side even for one arm
         Some(_) if first_ep.qpos.cols == 14 || opts.arm != ArmSelect::Both => 14,
@@ -576,7 +570,7 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
                 return Ok(first.take().expect("episode 0 is read once"));
             }
             let p = &planned[idx];
-            let ep = read_one(p, &ropts, &mopts)?;
+            let ep = read_one(p, &sopts)?;
             layout.check(&ep, &p.file.path)?;
             Ok(prepare(idx, ep))
         },

@@ -52,25 +52,26 @@ pub fn run(path: &Path) -> Result<Value> {
             "neither a dataset directory (momo.json) nor a training run (status.json, manifest.json)",
         ));
     }
-    if crate::sources::is_mcap(path) {
-        let info = crate::sources::mcap::info(path)?;
-        return Ok(json!({"kind": "mcap", "path": path, "recording": info}));
-    }
+    use crate::sources::Source;
     if !hdf5_pure::is_hdf5(path).map_err(|e| Error::io(path, e))? {
-        return Err(Error::input(
-            path,
-            "file",
-            "not an HDF5 file or dataset directory",
-        ));
+        // Not HDF5: a recording of another format, by the registry.
+        return match crate::sources::source_for(path) {
+            Ok(src) => src.inspect(path),
+            Err(_) => Err(Error::input(
+                path,
+                "file",
+                "not an HDF5 file or dataset directory",
+            )),
+        };
     }
+    // HDF5 is both a recording format (ALOHA) and an output (Robomimic): told apart by content.
     let f = crate::fsutil::open_hdf5_streaming(path)
         .map_err(|e| Error::input(path, "file", format!("cannot be read as HDF5: {e}")))?;
     if f.group("data").is_ok() {
         return robomimic(path, &f);
     }
     if f.dataset("observations/qpos").is_ok() {
-        let info = aloha_hdf5::info(path)?;
-        return Ok(json!({"kind": "aloha_episode", "path": path, "episode": info}));
+        return aloha_hdf5::AlohaHdf5.inspect(path);
     }
     Err(Error::input(
         path,

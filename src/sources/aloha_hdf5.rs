@@ -442,3 +442,32 @@ fn read_camera(
         frames: out,
     })
 }
+
+/// The ALOHA HDF5 episode format as a [`super::Source`].
+pub struct AlohaHdf5;
+
+impl super::Source for AlohaHdf5 {
+    fn name(&self) -> &'static str {
+        "aloha_episode"
+    }
+
+    fn extensions(&self) -> &'static [&'static str] {
+        &["hdf5", "h5"]
+    }
+
+    fn read(
+        &self,
+        path: &Path,
+        _window: Option<super::StampRange>,
+        opts: &super::SourceOptions,
+        source: String,
+        annotation: Annotation,
+    ) -> Result<Episode> {
+        let sha = crate::fsutil::sha256_file(path)?;
+        read(path, &opts.read, source, sha, annotation)
+    }
+
+    fn inspect(&self, path: &Path) -> Result<serde_json::Value> {
+        Ok(serde_json::json!({"kind": self.name(), "path": path, "episode": info(path)?}))
+    }
+}

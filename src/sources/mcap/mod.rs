@@ -901,8 +901,7 @@ fn required_topics<'a>(
     Ok((required, arms, cams))
 }
 
-/// `[start, end]` stamps (ns).
-pub type StampRange = (i64, i64);
+pub use super::StampRange;
 
 /// The stamp ranges `[start, end]` of a recording between its gaps: where every required topic
 /// has messages no more than `opts.max_gap` apart. Ranges shorter than `min_s` are left out
@@ -1177,6 +1176,51 @@ pub fn info(path: &Path) -> Result<McapInfo> {
         metadata: md,
         dof: 7 * followers,
     })
+}
+
+/// ROS 2 MCAP recordings as a [`super::Source`].
+pub struct Mcap;
+
+impl super::Source for Mcap {
+    fn name(&self) -> &'static str {
+        "mcap"
+    }
+
+    fn extensions(&self) -> &'static [&'static str] {
+        &["mcap"]
+    }
+
+    fn self_annotation(&self, path: &Path) -> Result<Option<MetaAnnotation>> {
+        meta_annotation(path)
+    }
+
+    fn split_parts(
+        &self,
+        path: &Path,
+        opts: &super::SourceOptions,
+        min_s: f64,
+    ) -> Result<Option<(Vec<StampRange>, Vec<StampRange>)>> {
+        parts(path, &opts.read, &opts.mcap, min_s).map(Some)
+    }
+
+    fn read(
+        &self,
+        path: &Path,
+        window: Option<StampRange>,
+        opts: &super::SourceOptions,
+        source: String,
+        annotation: Annotation,
+    ) -> Result<Episode> {
+        let mo = McapOptions {
+            window,
+            ..opts.mcap.clone()
+        };
+        read(path, &opts.read, &mo, source, annotation)
+    }
+
+    fn inspect(&self, path: &Path) -> Result<serde_json::Value> {
+        Ok(serde_json::json!({"kind": self.name(), "path": path, "recording": info(path)?}))
+    }
 }
 
 #[cfg(test)]
