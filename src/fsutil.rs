@@ -230,7 +230,8 @@ fn replace(new: &Path, target: &Path) -> Result<()> {
     #[cfg(target_os = "linux")]
     match renameat2(new, target, libc::RENAME_EXCHANGE) {
         Ok(()) => {
-            // `new` now names the old output (still under our lock): remove it.
+            // `new` now names the old output (our lock went with the new one into place): remove
+            // it; a kill here leaves it as a stale sibling the next run removes.
             return remove_any(new).at(new);
         }
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {

@@ -455,6 +455,10 @@ impl super::Source for AlohaHdf5 {
         &["hdf5", "h5"]
     }
 
+    fn sniff(&self, head: &[u8]) -> bool {
+        head.starts_with(b"\x89HDF\r\n\x1a\n")
+    }
+
     fn read(
         &self,
         path: &Path,

@@ -38,6 +38,12 @@ pub trait Source: Sync {
             .is_some_and(|e| self.extensions().contains(&e.to_ascii_lowercase().as_str()))
     }
 
+    /// Whether a file's first bytes are this format's (for a file named on the command line
+    /// whose ending no source claims).
+    fn sniff(&self, _head: &[u8]) -> bool {
+        false
+    }
+
     /// The annotation the recording carries itself, if the format has one.
     fn self_annotation(&self, _path: &Path) -> Result<Option<MetaAnnotation>> {
         Ok(None)
@@ -76,15 +82,27 @@ pub fn source_in(sources: &[&'static dyn Source], path: &Path) -> Option<&'stati
     sources.iter().copied().find(|s| s.probe(path))
 }
 
-/// The source that reads `path`.
+/// The source that reads `path`: by its ending, else (a file named on the command line) by
+/// its first bytes.
 pub fn source_for(path: &Path) -> Result<&'static dyn Source> {
-    source_in(SOURCES, path).ok_or_else(|| {
-        Error::input(
-            path,
-            "file",
-            format!("not a recording (expected {})", endings(SOURCES)),
-        )
-    })
+    if let Some(s) = source_in(SOURCES, path) {
+        return Ok(s);
+    }
+    let mut head = [0u8; 8];
+    let n = std::fs::File::open(path)
+        .and_then(|mut f| std::io::Read::read(&mut f, &mut head))
+        .at(path)?;
+    SOURCES
+        .iter()
+        .copied()
+        .find(|s| s.sniff(&head[..n]))
+        .ok_or_else(|| {
+            Error::input(
+                path,
+                "file",
+                format!("not a recording (expected {})", endings(SOURCES)),
+            )
+        })
 }
 
 fn endings(sources: &[&dyn Source]) -> String {
@@ -286,6 +304,13 @@ mod tests {
         all.sort();
         assert_eq!(all, ["h5", "hdf5", "mcap"]);
         assert!(source_for(Path::new("x.MCAP")).is_ok_and(|s| s.name() == "mcap"));
-        assert!(source_for(Path::new("x.txt")).is_err());
+        assert!(source_for(Path::new("missing.txt")).is_err());
+        // a file named on the command line is recognized by its first bytes too
+        let dir = tempfile::tempdir().unwrap();
+        let odd = dir.path().join("episode.data");
+        std::fs::write(&odd, b"\x89HDF\r\n\x1a\n rest").unwrap();
+        assert_eq!(source_for(&odd).unwrap().name(), "aloha_episode");
+        std::fs::write(&odd, b"not a recording").unwrap();
+        assert!(source_for(&odd).is_err());
     }
 }

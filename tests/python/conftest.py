@@ -22,6 +22,15 @@ def momo(*args, check=True):
     return p
 
 
+def wait_for_file(path, timeout=20):
+    """Wait until `path` exists (a child process announcing itself); True if it did."""
+    import time
+    deadline = time.time() + timeout
+    while not path.exists() and time.time() < deadline:
+        time.sleep(0.05)
+    return path.exists()
+
+
 @pytest.fixture(scope="session")
 def bin_path():
     assert BIN.exists(), f"{BIN} missing: run `cargo build --release` first (tests/run.sh does)"

@@ -18,7 +18,7 @@ import time
 
 import pytest
 
-from conftest import BIN, ROOT, momo
+from conftest import BIN, ROOT, momo, wait_for_file
 
 STRACE = shutil.which("strace")
 if STRACE is None and os.environ.get("MOMO_REQUIRE_STRACE") == "1":
@@ -329,10 +329,7 @@ def test_sigkill_of_train_kills_the_trainer_and_inspect_says_it_died(rec, tmp_pa
     run = tmp_path / "run"
     proc = subprocess.Popen([str(BIN), "train", ds, "--trainer", spec, "--out", run],
                             stderr=subprocess.DEVNULL)
-    deadline = time.time() + 30
-    while not pidfile.exists() and time.time() < deadline:
-        time.sleep(0.05)
-    assert pidfile.exists()
+    assert wait_for_file(pidfile)
     time.sleep(0.2)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=10)

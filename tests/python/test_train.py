@@ -18,7 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 from sklearn.metrics import normalized_mutual_info_score
 
-from conftest import BIN, ROOT, momo
+from conftest import BIN, ROOT, momo, wait_for_file
 
 EXAMPLE = ROOT / "pipelines" / "trainers" / "example.toml"
 
@@ -268,10 +268,7 @@ def test_ctrl_c_stops_the_trainer_and_marks_the_run_failed(data, tmp_path):
     out = tmp_path / "run_slow"
     proc = subprocess.Popen([str(BIN), "train", data / "ds", "--trainer", s, "--out", out],
                             stderr=subprocess.PIPE, text=True, env=env_with_python())
-    deadline = time.time() + 20
-    while not pidfile.exists() and time.time() < deadline:
-        time.sleep(0.05)
-    assert pidfile.exists()
+    assert wait_for_file(pidfile)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=20)

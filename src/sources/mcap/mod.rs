@@ -1190,6 +1190,10 @@ impl super::Source for Mcap {
         &["mcap"]
     }
 
+    fn sniff(&self, head: &[u8]) -> bool {
+        head.starts_with(MAGIC)
+    }
+
     fn self_annotation(&self, path: &Path) -> Result<Option<MetaAnnotation>> {
         meta_annotation(path)
     }
