@@ -4,10 +4,10 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
-use crate::commands::ingest::Format;
 use crate::features::DctNorm;
+use crate::ingest::Settings;
+use crate::ingest::plan_file::Emit;
 use crate::pairing::Strategy;
-use crate::sources::aloha_hdf5::ArmSelect;
 use crate::synth::Compress;
 
 /// Turn robot teleoperation recordings into training-ready datasets for
@@ -56,6 +56,20 @@ Examples:
   momo-data ingest run.mcap --annotations a.csv --out ds --topic camera.cam_high=/front/image_raw/compressed
   momo-data ingest bags/ --out dataset --max-gap 0.2 --split-at-gaps     # a dropout starts a new episode")]
     Ingest(IngestArgs),
+    /// Plan a sharded ingest: episodes, names, splits, tasks, lengths and N shard ranges → PLAN.json.
+    #[command(after_help = "\
+Examples:
+  momo-data plan recordings --annotations recordings/annotations.csv --shards 8 --out plan.json
+  for k in $(seq 0 7); do momo-data ingest --plan plan.json --shard $k/8 --out parts/part-$k; done
+  momo-data merge plan.json parts --out dataset                  # byte-identical to one `ingest`
+  momo-data plan bags/ --shards 100 --out plan.json --emit slurm  # + plan.slurm.sh (array + merge)")]
+    Plan(PlanArgs),
+    /// Merge the parts of a sharded ingest into one dataset (identical to a one-machine ingest).
+    #[command(after_help = "\
+Examples:
+  momo-data merge plan.json parts --out dataset
+  momo-data merge plan.json parts --out dataset --force --json")]
+    Merge(MergeArgs),
     /// Chunk index, DCT features of joint deltas and motion metrics → DATASET/features/.
     #[command(after_help = "\
 Examples:
@@ -191,57 +205,90 @@ pub struct SynthArgs {
 
 #[derive(Debug, Args)]
 pub struct IngestArgs {
-    /// Recording files or directories (searched recursively for .hdf5/.h5).
+    /// Recording files or directories (searched recursively for .hdf5/.h5 and .mcap).
+    #[arg(value_name = "INPUT", required_unless_present = "plan")]
+    pub inputs: Vec<PathBuf>,
+    /// Output dataset directory (must not exist unless --force); with --shard, the part
+    /// directory PARTS/part-K.
+    #[arg(long, value_name = "DATASET")]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub settings: Settings,
+    /// Ingest one shard of a plan written by `momo-data plan` (inputs and options come from
+    /// the plan); needs --shard.
+    #[arg(long, value_name = "PLAN.json", requires = "shard")]
+    pub plan: Option<PathBuf>,
+    /// Which shard of --plan: K/N with K in 0..N (Slurm's $SLURM_ARRAY_TASK_ID/N).
+    #[arg(long, value_name = "K/N", requires = "plan", value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// Replace an existing output directory.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// Parse `--shard K/N`.
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (k, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("{s:?} is not K/N (e.g. 0/4)"))?;
+    let k: usize = k
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?}: K is not a number"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?}: N is not a number"))?;
+    if n == 0 || k >= n {
+        return Err(format!("{s:?}: K must be in 0..N (0-based)"));
+    }
+    Ok((k, n))
+}
+
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// Recording files or directories, as for `ingest`.
     #[arg(required = true, value_name = "INPUT")]
     pub inputs: Vec<PathBuf>,
+    /// The plan file to write.
+    #[arg(long, value_name = "PLAN.json")]
+    pub out: PathBuf,
+    /// Number of shards (contiguous episode ranges balanced on input bytes).
+    #[arg(long, value_name = "N")]
+    pub shards: usize,
+    #[command(flatten)]
+    pub settings: Settings,
+    /// Also write the recipe of a job engine beside the plan (slurm: PLAN.slurm.sh, the shard
+    /// job array and the merge after it).
+    #[arg(long, value_enum)]
+    pub emit: Option<Emit>,
+    /// With --emit: where the shards write their parts (default: parts/ beside the plan).
+    #[arg(long, value_name = "DIR")]
+    pub parts: Option<PathBuf>,
+    /// With --emit: where the merge writes the dataset (default: dataset/ beside the plan).
+    #[arg(long, value_name = "DIR")]
+    pub dataset: Option<PathBuf>,
+    /// Replace an existing plan file.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// The plan the parts were ingested from.
+    #[arg(value_name = "PLAN.json")]
+    pub plan: PathBuf,
+    /// The directory holding part-0 … part-(N-1).
+    #[arg(value_name = "PARTS")]
+    pub parts: PathBuf,
     /// Output dataset directory (must not exist unless --force).
     #[arg(long, value_name = "DATASET")]
     pub out: PathBuf,
-    /// Annotations CSV: episode,task[,mode][,mode_scaler][,split] (episode relative to the CSV).
-    #[arg(long, value_name = "CSV")]
-    pub annotations: Option<PathBuf>,
-    /// Frame rate of the recordings.
-    #[arg(long, default_value_t = 50.0)]
-    pub fps: f64,
-    /// Which arm(s) of 14-dof recordings to keep.
-    #[arg(long, value_enum, default_value_t = ArmSelect::Both)]
-    pub arm: ArmSelect,
-    /// Comma-separated cameras to keep (default: all).
-    #[arg(long, value_delimiter = ',')]
-    pub cameras: Option<Vec<String>>,
-    /// Resize images to HxW (area averaging when shrinking).
-    #[arg(long, value_name = "HxW", value_parser = parse_size)]
-    pub image_size: Option<(usize, usize)>,
-    /// Comma-separated output formats.
-    #[arg(
-        long,
-        value_enum,
-        value_delimiter = ',',
-        default_value = "robomimic,lerobot"
-    )]
-    pub formats: Vec<Format>,
-    /// Fraction of each task × mode cell put in the `valid` split.
-    #[arg(long, default_value_t = 0.1)]
-    pub valid_fraction: f64,
-    /// Seed of the validation split.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Also write robomimic `next_obs/` (needed by robomimic's default hdf5_load_next_obs=True).
-    #[arg(long)]
-    pub next_obs: bool,
-    /// MCAP: a required topic silent for longer than this many seconds inside the episode is
-    /// an error (never bridged by interpolation).
-    #[arg(long, value_name = "SECONDS", default_value_t = 0.25)]
-    pub max_gap: f64,
-    /// MCAP: map a topic to a role, ROLE=TOPIC; roles follower_left, follower_right,
-    /// leader_left, leader_right, camera.<name> (default: the ALOHA ROS 2 topic names).
-    #[arg(long = "topic", value_name = "ROLE=TOPIC", value_parser = parse_topic)]
-    pub topics: Vec<(String, String)>,
-    /// MCAP: split a recording at every gap longer than --max-gap into episodes NAME#0,
-    /// NAME#1, … (parts shorter than 1 s are left out, and said so) instead of failing.
-    #[arg(long)]
-    pub split_at_gaps: bool,
-    /// Replace an existing output directory.
+    /// Replace an existing dataset.
     #[arg(long)]
     pub force: bool,
     #[command(flatten)]
@@ -303,7 +350,8 @@ pub struct PairSwapsArgs {
     pub common: Common,
 }
 
-fn parse_topic(s: &str) -> Result<(String, String), String> {
+/// Parse `--topic ROLE=TOPIC`.
+pub(crate) fn parse_topic(s: &str) -> Result<(String, String), String> {
     let (role, topic) = s
         .split_once('=')
         .ok_or_else(|| format!("{s:?} is not ROLE=TOPIC"))?;
@@ -466,6 +514,8 @@ impl Command {
         match self {
             Command::Synth(a) => &a.common,
             Command::Ingest(a) => &a.common,
+            Command::Plan(a) => &a.common,
+            Command::Merge(a) => &a.common,
             Command::Features(a) => &a.common,
             Command::PairSwaps(a) => &a.common,
             Command::Train(a) => &a.common,
@@ -483,6 +533,8 @@ impl Command {
         match self {
             Command::Synth(_) => "synth",
             Command::Ingest(_) => "ingest",
+            Command::Plan(_) => "plan",
+            Command::Merge(_) => "merge",
             Command::Features(_) => "features",
             Command::PairSwaps(_) => "pair-swaps",
             Command::Train(_) => "train",

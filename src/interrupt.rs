@@ -50,6 +50,28 @@ extern "C" fn on_signal(_sig: libc::c_int) {
     request();
 }
 
+/// Have the kernel send this process SIGTERM when its parent dies (Linux `PR_SET_PDEATHSIG`;
+/// a no-op elsewhere): a shard whose worker was killed stops through the ordinary interrupt
+/// path (staging removed, exit 130) instead of running on as an orphan. If the parent is
+/// already gone (we were reparented before asking), stop now.
+pub fn stop_with_parent() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: prctl(PR_SET_PDEATHSIG) and getppid(2) take no pointers.
+    unsafe {
+        let parent = libc::getppid();
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGTERM as libc::c_ulong,
+            0,
+            0,
+            0,
+        );
+        if libc::getppid() != parent {
+            request();
+        }
+    }
+}
+
 /// Ask the running work to stop (what the signal handler does; tests call it directly).
 /// Async-signal-safe: atomics and kill(2) only.
 pub fn request() {

@@ -7,7 +7,7 @@
 //! one at a time; `commands::*` wire them together for each subcommand.
 //!
 //! ```no_run
-//! use momo_data::{commands::ingest, sources::aloha_hdf5::ArmSelect, synth};
+//! use momo_data::{ingest, synth};
 //! # fn main() -> Result<(), momo_data::error::Error> {
 //! let rec = synth::run(&synth::SynthOptions {
 //!     out: "recordings".into(), tasks: None, episodes: 2, dof: 7,
@@ -15,12 +15,12 @@
 //!     compress: synth::Compress::Jpeg, mode_scaler: vec![], duration_s: None, seed: 0,
 //!     format: synth::RecordingFormat::Aloha, force: true,
 //! })?;
+//! let settings = ingest::Settings {
+//!     annotations: Some(rec.annotations),
+//!     ..ingest::Settings::defaults()
+//! };
 //! let ds = ingest::run(&ingest::IngestOptions {
-//!     inputs: vec![rec.out.clone()], out: "dataset".into(), annotations: Some(rec.annotations),
-//!     fps: 50.0, arm: ArmSelect::Both, cameras: None, image_size: None,
-//!     formats: vec![ingest::Format::Robomimic, ingest::Format::Lerobot],
-//!     valid_fraction: 0.1, seed: 0, next_obs: false, max_gap: 0.25,
-//!     topics: Default::default(), split_at_gaps: false, force: true,
+//!     inputs: vec![rec.out.clone()], out: "dataset".into(), settings, force: true,
 //! })?;
 //! println!("{} episodes, {} frames", ds.episodes, ds.frames);
 //! # Ok(()) }
@@ -54,6 +54,7 @@ pub mod fsutil;
 #[doc(hidden)]
 pub mod fuzzing;
 pub mod imaging;
+pub mod ingest;
 pub mod interrupt;
 pub mod manifest;
 pub mod pairing;

@@ -5,10 +5,10 @@ use serde::Serialize;
 
 use crate::cli::Command;
 use crate::commands::{
-    features, ingest, inspect, pair_swaps, report, run as pipeline_run, schemas, stats, train,
-    validate,
+    features, inspect, pair_swaps, report, run as pipeline_run, schemas, stats, train, validate,
 };
 use crate::error::Result;
+use crate::ingest;
 use crate::synth;
 
 /// What a command wants printed.
@@ -29,6 +29,19 @@ impl Outcome {
 
 fn json<T: Serialize>(v: &T) -> serde_json::Value {
     serde_json::to_value(v).expect("summaries serialize")
+}
+
+/// The coverage lines and notes under an ingest or merge summary.
+fn coverage_text(s: &ingest::IngestSummary) -> String {
+    let mut text = String::new();
+    for (task, cells) in &s.coverage.matrix {
+        let cells: Vec<String> = cells.iter().map(|(m, n)| format!("{m}: {n}")).collect();
+        text.push_str(&format!("  {task:<10} {}\n", cells.join(", ")));
+    }
+    for n in &s.notes {
+        text.push_str(&format!("note: {n}\n"));
+    }
+    text
 }
 
 /// Run one command.
@@ -60,40 +73,113 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
             Outcome::Ok(text, json(&s))
         }
         Command::Ingest(a) => {
-            let opts = ingest::IngestOptions {
+            let started = std::time::Instant::now();
+            if let Some(plan) = a.plan {
+                let (shard, shards) = a.shard.expect("clap: --plan requires --shard");
+                if !a.inputs.is_empty() || a.settings != ingest::Settings::defaults() {
+                    return Err(crate::error::Error::Usage(
+                        "--plan takes the inputs and every ingest option from the plan: pass only --plan, --shard, --out (and --force)".into(),
+                    ));
+                }
+                let s = ingest::shard::run(&ingest::shard::ShardOptions {
+                    plan,
+                    shard,
+                    shards,
+                    out: a.out,
+                    force: a.force,
+                })?;
+                let text = if s.already_done {
+                    format!(
+                        "shard {}/{}: {} already holds it (finished for this plan); nothing to do\n",
+                        s.shard,
+                        s.shards,
+                        s.out.display()
+                    )
+                } else {
+                    format!(
+                        "shard {}/{}: ingested {} episodes ({} frames) into {} in {:.1} s\n",
+                        s.shard,
+                        s.shards,
+                        s.episodes,
+                        s.frames,
+                        s.out.display(),
+                        started.elapsed().as_secs_f64()
+                    )
+                };
+                return Ok(Outcome::Ok(text, json(&s)));
+            }
+            let s = ingest::run(&ingest::IngestOptions {
                 inputs: a.inputs,
                 out: a.out,
-                annotations: a.annotations,
-                fps: a.fps,
-                arm: a.arm,
-                cameras: a.cameras,
-                image_size: a.image_size,
-                formats: a.formats,
-                valid_fraction: a.valid_fraction,
-                seed: a.seed,
-                next_obs: a.next_obs,
-                max_gap: a.max_gap,
-                topics: a.topics.into_iter().collect(),
-                split_at_gaps: a.split_at_gaps,
+                settings: a.settings,
                 force: a.force,
-            };
-            let started = std::time::Instant::now();
-            let s = ingest::run(&opts)?;
-            let mut text = format!(
+            })?;
+            let text = format!(
                 "ingested {} episodes ({} frames, {} tasks) into {} in {:.1} s\n",
                 s.episodes,
                 s.frames,
                 s.tasks.len(),
                 s.out.display(),
                 started.elapsed().as_secs_f64()
+            ) + &coverage_text(&s);
+            Outcome::Ok(text, json(&s))
+        }
+        Command::Plan(a) => {
+            let s = ingest::plan_file::run(&ingest::plan_file::PlanOptions {
+                inputs: a.inputs,
+                settings: a.settings,
+                shards: a.shards,
+                out: a.out,
+                emit: a.emit,
+                parts: a.parts,
+                dataset: a.dataset,
+                force: a.force,
+            })?;
+            let mut text = format!(
+                "planned {} episodes ({} frames) in {} shards into {} (plan {})\n",
+                s.episodes,
+                s.frames,
+                s.shards.len(),
+                s.out.display(),
+                &s.plan_hash[..12]
             );
-            for (task, cells) in &s.coverage.matrix {
-                let cells: Vec<String> = cells.iter().map(|(m, n)| format!("{m}: {n}")).collect();
-                text.push_str(&format!("  {task:<10} {}\n", cells.join(", ")));
+            for sh in &s.shards {
+                text.push_str(&format!(
+                    "  shard {:<4} episodes {}..{} ({} frames, {:.1} MB in, ~{:.0} MB memory)\n",
+                    sh.shard,
+                    sh.from,
+                    sh.to,
+                    sh.frames,
+                    sh.bytes as f64 / 1e6,
+                    sh.memory_bytes as f64 / 1e6
+                ));
+            }
+            if let Some(p) = &s.slurm {
+                text.push_str(&format!("slurm: bash {}\n", p.display()));
             }
             for n in &s.notes {
                 text.push_str(&format!("note: {n}\n"));
             }
+            Outcome::Ok(text, json(&s))
+        }
+        Command::Merge(a) => {
+            let started = std::time::Instant::now();
+            let s = ingest::merge::run(&ingest::merge::MergeOptions {
+                plan: a.plan,
+                parts: a.parts,
+                out: a.out,
+                force: a.force,
+            })?;
+            let d = &s.dataset;
+            let text = format!(
+                "merged {} parts: {} episodes ({} frames, {} tasks) into {} in {:.1} s\n",
+                s.parts,
+                d.episodes,
+                d.frames,
+                d.tasks.len(),
+                d.out.display(),
+                started.elapsed().as_secs_f64()
+            ) + &coverage_text(d);
             Outcome::Ok(text, json(&s))
         }
         Command::Features(a) => {

@@ -2,7 +2,6 @@
 
 pub mod dispatch;
 pub mod features;
-pub mod ingest;
 pub mod inspect;
 pub mod pair_swaps;
 pub mod report;

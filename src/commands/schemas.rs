@@ -9,6 +9,7 @@ use crate::error::{Error, IoContext, Result};
 pub fn all() -> Vec<(&'static str, serde_json::Value)> {
     let mut all = vec![
         ("momo.schema.json", crate::manifest::schema()),
+        ("plan.schema.json", crate::ingest::plan_file::schema()),
         (
             "chunks.table.json",
             table(

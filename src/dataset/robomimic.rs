@@ -4,8 +4,10 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::episode::{Annotation, Camera, Episode, Matrix};
 use crate::error::{Error, Result};
 use crate::manifest::EpisodeEntry;
+use crate::sinks::Layout;
 
 /// The demos of a Robomimic file, each group resolved once: looking `data/demo_N` up by name
 /// scans `/data`'s whole link list, which for thousands of demos makes per-demo lookups
@@ -96,6 +98,75 @@ impl Demos {
             return Err(Error::input(path, &field, why));
         }
         Ok((data, j))
+    }
+
+    /// Read a whole demo back as the episode it was written from (obs, actions, cameras of
+    /// `layout`; annotation and provenance from its momo.json entry): how `merge` copies a
+    /// shard's demos into the dataset through the one writer.
+    pub fn read_episode(&self, e: &EpisodeEntry, layout: &Layout) -> Result<Episode> {
+        let path = &self.path;
+        let group = self
+            .groups
+            .get(&e.demo_key)
+            .ok_or_else(|| Error::input(path, format!("/data/{}", e.demo_key), "missing group"))?;
+        let n = e.length;
+        let dof = layout.joint_names.len();
+        let field = |rel: &str| format!("/data/{}/{rel}", e.demo_key);
+        let dataset = |rel: &str, want: &[u64]| -> Result<hdf5_pure::Dataset> {
+            let ds = group.dataset(rel).map_err(|err| {
+                Error::input(path, field(rel), format!("missing or unreadable: {err}"))
+            })?;
+            let shape = ds
+                .shape()
+                .map_err(|err| Error::input(path, field(rel), err.to_string()))?;
+            if shape != want {
+                return Err(Error::input(
+                    path,
+                    field(rel),
+                    format!("shape {shape:?}, expected {want:?}"),
+                ));
+            }
+            Ok(ds)
+        };
+        let matrix = |rel: &str| -> Result<Matrix> {
+            let data = dataset(rel, &[n as u64, dof as u64])?
+                .read_f32()
+                .map_err(|err| Error::input(path, field(rel), err.to_string()))?;
+            Ok(Matrix::new(n, dof, data))
+        };
+        let mut cameras = Vec::new();
+        for c in &layout.cameras {
+            let rel = format!("obs/{}_image", c.name);
+            let frames = dataset(&rel, &[n as u64, c.height as u64, c.width as u64, 3])?
+                .read_u8()
+                .map_err(|err| Error::input(path, field(&rel), err.to_string()))?;
+            cameras.push(Camera {
+                name: c.name.clone(),
+                height: c.height,
+                width: c.width,
+                frames,
+            });
+        }
+        Ok(Episode {
+            source: e.source.clone(),
+            source_sha256: e.source_sha256.clone(),
+            annotation: Annotation {
+                task: e.task.clone(),
+                mode: e.mode,
+                mode_scaler: e.mode_scaler,
+                split: Some(e.split),
+                segment: e.segment.map(|[a, b]| (a, b)),
+            },
+            qpos: matrix("obs/qpos")?,
+            qvel: layout.has_qvel.then(|| matrix("obs/qvel")).transpose()?,
+            effort: layout
+                .has_effort
+                .then(|| matrix("obs/effort"))
+                .transpose()?,
+            action: matrix("actions")?,
+            cameras,
+            recording: e.recording.clone(),
+        })
     }
 
     /// The Robomimic file.

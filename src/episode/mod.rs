@@ -142,7 +142,8 @@ impl Camera {
 }
 
 /// What the annotations say about an episode.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct Annotation {
     pub task: String,
     pub mode: Option<Mode>,

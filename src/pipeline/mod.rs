@@ -50,7 +50,7 @@ pub fn stage_io(cmd: &Command) -> StageIo {
         },
         Command::Ingest(a) => {
             let mut inputs: Vec<Input> = a.inputs.iter().map(|p| Input::Tree(p.clone())).collect();
-            if let Some(c) = &a.annotations {
+            if let Some(c) = &a.settings.annotations {
                 inputs.push(Input::File(c.clone()));
             }
             StageIo {

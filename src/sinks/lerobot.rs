@@ -156,6 +156,33 @@ fn column_stats(values: impl Iterator<Item = f64>, n: usize) -> FeatureStats {
     stats::matrix_stats(&Matrix::new(n, 1, data))
 }
 
+impl PreparedEpisode {
+    /// An episode as a part wrote it: its data-file columns (all but `index`, as
+    /// [`data_schema`] orders them) and the statistics [`prepare`] computed.
+    pub fn restore(row: PartEpisode, columns: Vec<ArrayRef>) -> PreparedEpisode {
+        PreparedEpisode {
+            episode_index: row.episode_index,
+            task: row.task,
+            length: row.length,
+            columns,
+            stats: row.stats,
+        }
+    }
+}
+
+/// One episode of a shard's part, as `partial.json` lists it: where its rows are and its
+/// per-episode statistics (all but `index`'s, which the merge recomputes).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartEpisode {
+    pub episode_index: usize,
+    pub task: String,
+    pub length: usize,
+    /// Global frame index of its first row.
+    pub from: u64,
+    pub stats: Vec<(String, FeatureStats)>,
+}
+
 /// Prepare `ep` as LeRobot episode `episode_index` with task index `task_index`.
 pub fn prepare(
     layout: &Layout,
@@ -312,6 +339,28 @@ impl LeRobotWriter {
             index: 0,
             rows: Vec::new(),
         })
+    }
+
+    /// Number the first frame written `index` (a part's first global frame).
+    pub fn start_at(&mut self, index: u64) {
+        self.index = index;
+    }
+
+    /// Close the data file of a shard's part and return its episodes (no metadata is
+    /// written: the merge writes it for the whole dataset).
+    pub fn finish_part(mut self) -> Result<Vec<PartEpisode>> {
+        self.close_data()?;
+        Ok(self
+            .rows
+            .into_iter()
+            .map(|r| PartEpisode {
+                episode_index: r.episode_index,
+                task: r.task,
+                length: r.length,
+                from: r.from,
+                stats: r.stats.into_iter().filter(|(k, _)| k != "index").collect(),
+            })
+            .collect())
     }
 
     /// The index of `task`.
@@ -551,4 +600,167 @@ impl LeRobotWriter {
             .map_err(|e| pq_err(path, e))?;
         write_table(path, &batch)
     }
+}
+
+/// Reads a part's data files back episode by episode, in order, as the columns
+/// [`LeRobotWriter::write_episode`] takes: the merge re-writes them through the one writer, so
+/// rows, row groups and file cuts are those of one-machine ingest.
+pub struct PartReader {
+    files: std::vec::IntoIter<PathBuf>,
+    reader: Option<(
+        PathBuf,
+        parquet::arrow::arrow_reader::ParquetRecordBatchReader,
+    )>,
+    pending: Option<(PathBuf, RecordBatch)>,
+    schema: SchemaRef,
+}
+
+/// Rows per batch read back: a few PNG frames each, so a part never sits in memory whole.
+const READ_BATCH: usize = 64;
+
+impl PartReader {
+    /// Open the data files under a part's `lerobot/` directory, for `layout`.
+    pub fn open(root: &Path, layout: &Layout) -> Result<PartReader> {
+        let mut files = Vec::new();
+        let data = root.join("data");
+        if data.is_dir() {
+            let mut chunks: Vec<PathBuf> = std::fs::read_dir(&data)
+                .at(&data)?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.is_dir())
+                .collect();
+            chunks.sort();
+            for c in chunks {
+                let mut f: Vec<PathBuf> = std::fs::read_dir(&c)
+                    .at(&c)?
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|p| p.extension().is_some_and(|e| e == "parquet"))
+                    .collect();
+                f.sort();
+                files.extend(f);
+            }
+        }
+        Ok(PartReader {
+            files: files.into_iter(),
+            reader: None,
+            pending: None,
+            schema: data_schema(layout),
+        })
+    }
+
+    fn next_batch(&mut self) -> Result<Option<(PathBuf, RecordBatch)>> {
+        use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+        if let Some(p) = self.pending.take() {
+            return Ok(Some(p));
+        }
+        loop {
+            if let Some((path, r)) = self.reader.as_mut() {
+                match r.next() {
+                    Some(b) => {
+                        let b = b.map_err(|e| read_err(path, e))?;
+                        return Ok(Some((path.clone(), b)));
+                    }
+                    None => self.reader = None,
+                }
+            }
+            let Some(path) = self.files.next() else {
+                return Ok(None);
+            };
+            let f = File::open(&path).at(&path)?;
+            let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| read_err(&path, e))?;
+            if b.schema().fields() != self.schema.fields() {
+                return Err(Error::input(
+                    &path,
+                    "schema",
+                    "columns differ from the dataset's layout (written for another plan?)",
+                ));
+            }
+            let r = b
+                .with_batch_size(READ_BATCH)
+                .build()
+                .map_err(|e| read_err(&path, e))?;
+            self.reader = Some((path, r));
+        }
+    }
+
+    /// The next episode, which must be `row`: its columns (all but `index`) with the rows'
+    /// `episode_index` and `index` checked against it.
+    pub fn next_episode(&mut self, row: PartEpisode) -> Result<PreparedEpisode> {
+        let mut parts: Vec<RecordBatch> = Vec::new();
+        let mut got = 0;
+        let mut path = PathBuf::new();
+        while got < row.length {
+            let Some((p, b)) = self.next_batch()? else {
+                return Err(Error::input(
+                    if path.as_os_str().is_empty() {
+                        Path::new("data")
+                    } else {
+                        &path
+                    },
+                    "rows",
+                    format!(
+                        "ends inside episode {} ({got} of its {} rows)",
+                        row.episode_index, row.length
+                    ),
+                ));
+            };
+            let take = (row.length - got).min(b.num_rows());
+            if take < b.num_rows() {
+                self.pending = Some((p.clone(), b.slice(take, b.num_rows() - take)));
+            }
+            parts.push(b.slice(0, take));
+            got += take;
+            path = p;
+        }
+        let batch = arrow_select::concat::concat_batches(&self.schema, &parts)
+            .map_err(|e| read_err(&path, e))?;
+        let col = |name: &str| -> Result<Vec<i64>> {
+            let c = batch.column(self.schema.index_of(name).expect("schema column"));
+            let a = c
+                .as_any()
+                .downcast_ref::<Int64Array>()
+                .ok_or_else(|| Error::input(&path, name, "not int64"))?;
+            if a.null_count() > 0 {
+                return Err(Error::input(&path, name, "has nulls"));
+            }
+            Ok(a.values().to_vec())
+        };
+        let want = |v: &[i64], expect: &dyn Fn(usize) -> i64| {
+            v.iter().enumerate().all(|(i, x)| *x == expect(i))
+        };
+        if !want(&col("episode_index")?, &|_| row.episode_index as i64) {
+            return Err(Error::input(
+                &path,
+                "episode_index",
+                format!("rows are not those of episode {}", row.episode_index),
+            ));
+        }
+        let from = row.from as i64;
+        if !want(&col("index")?, &|i| from + i as i64) {
+            return Err(Error::input(
+                &path,
+                "index",
+                format!(
+                    "episode {} is not numbered from global frame {from}",
+                    row.episode_index
+                ),
+            ));
+        }
+        let at = self.schema.index_of("index").expect("schema has index");
+        let mut columns = batch.columns().to_vec();
+        columns.remove(at);
+        Ok(PreparedEpisode::restore(row, columns))
+    }
+
+    /// Whether rows are left after the last episode (a part must hold exactly its own).
+    pub fn has_more(&mut self) -> Result<bool> {
+        let next = self.next_batch()?;
+        let more = next.as_ref().is_some_and(|(_, b)| b.num_rows() > 0);
+        self.pending = next;
+        Ok(more)
+    }
+}
+
+fn read_err(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::input(path, "parquet", format!("reading failed: {e}"))
 }

@@ -43,7 +43,8 @@ use crate::manifest::{CameraEntry, KeyInfo};
 use std::path::Path;
 
 /// What every episode of a dataset must share: fixed by the first episode, checked for the rest.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct Layout {
     pub fps: f64,
     pub joint_names: Vec<String>,

@@ -15,8 +15,10 @@ pub const QUANTILES: [(f64, &str); 5] = [
     (0.99, "q99"),
 ];
 
-/// Statistics of one feature, per dimension (per channel for images).
-#[derive(Debug, Clone, PartialEq)]
+/// Statistics of one feature, per dimension (per channel for images). Serialized (exactly:
+/// serde_json's `float_roundtrip`) in a shard's `partial.json`, so the merge aggregates the
+/// very numbers one-machine ingest would.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FeatureStats {
     pub min: Vec<f64>,
     pub max: Vec<f64>,

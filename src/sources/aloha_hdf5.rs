@@ -12,7 +12,17 @@ use crate::error::{Error, H5Context, Result};
 use crate::imaging;
 
 /// Which arm(s) of a bimanual recording to keep.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    clap::ValueEnum,
+    Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum ArmSelect {
     Left,
@@ -469,6 +479,15 @@ impl super::Source for AlohaHdf5 {
     ) -> Result<Episode> {
         let sha = crate::fsutil::sha256_file(path)?;
         read(path, &opts.read, source, sha, annotation)
+    }
+
+    fn frames(
+        &self,
+        path: &Path,
+        _window: Option<super::StampRange>,
+        _opts: &super::SourceOptions,
+    ) -> Result<usize> {
+        Ok(info(path)?.frames)
     }
 
     fn inspect(&self, path: &Path) -> Result<serde_json::Value> {

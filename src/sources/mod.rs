@@ -70,6 +70,26 @@ pub trait Source: Sync {
         annotation: Annotation,
     ) -> Result<Episode>;
 
+    /// The frames [`Source::read`] would give `path` (or its `window`), found without decoding
+    /// images: what `momo-data plan` numbers frames by. By default, a full read.
+    fn frames(
+        &self,
+        path: &Path,
+        window: Option<StampRange>,
+        opts: &SourceOptions,
+    ) -> Result<usize> {
+        let annotation = Annotation {
+            task: String::new(),
+            mode: None,
+            mode_scaler: 0.5,
+            split: None,
+            segment: None,
+        };
+        Ok(self
+            .read(path, window, opts, String::new(), annotation)?
+            .len())
+    }
+
     /// `inspect`'s summary of one recording.
     fn inspect(&self, path: &Path) -> Result<serde_json::Value>;
 }

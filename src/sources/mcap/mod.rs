@@ -797,14 +797,7 @@ pub fn read(
     );
     let mut x = x?;
     drop(buf);
-    if let Some((a, b)) = opts.window {
-        for (_, v) in x.joints.values_mut() {
-            v.retain(|m| m.t >= a && m.t <= b);
-        }
-        for (_, v) in x.images.values_mut() {
-            v.retain(|m| m.t >= a && m.t <= b);
-        }
-    }
+    cut_to_window(&mut x, opts.window);
     let (required, arms, cams) = required_topics(path, &x, ropts)?;
     let required: Vec<(Role, &str, Vec<i64>)> = required;
     let grid = grid_over(path, &required, opts.fps)?;
@@ -815,6 +808,37 @@ pub fn read(
     decode_on_grid(
         path, ropts, opts, source, annotation, sha256, &x, &required, &arms, &cams, grid,
     )
+}
+
+/// Drop the samples outside `window` (one part of a recording split at its gaps).
+fn cut_to_window(x: &mut Extracted, window: Option<(i64, i64)>) {
+    if let Some((a, b)) = window {
+        for (_, v) in x.joints.values_mut() {
+            v.retain(|m| m.t >= a && m.t <= b);
+        }
+        for (_, v) in x.images.values_mut() {
+            v.retain(|m| m.t >= a && m.t <= b);
+        }
+    }
+}
+
+/// The frames [`read`] gives the recording (its `opts.window`): the same grid, from a
+/// stamps-only pass that decodes no image.
+pub fn frames(
+    path: &Path,
+    ropts: &super::aloha_hdf5::ReadOptions,
+    opts: &McapOptions,
+) -> Result<usize> {
+    let buf = load(path)?;
+    let o = McapOptions {
+        stamps_only: true,
+        ..opts.clone()
+    };
+    let mut x = extract(path, &buf, &o)?;
+    drop(buf);
+    cut_to_window(&mut x, opts.window);
+    let (required, _, _) = required_topics(path, &x, ropts)?;
+    Ok(grid_over(path, &required, opts.fps)?.frames)
 }
 
 /// The grid over the time every required topic covers.
@@ -1220,6 +1244,19 @@ impl super::Source for Mcap {
             ..opts.mcap.clone()
         };
         read(path, &opts.read, &mo, source, annotation)
+    }
+
+    fn frames(
+        &self,
+        path: &Path,
+        window: Option<StampRange>,
+        opts: &super::SourceOptions,
+    ) -> Result<usize> {
+        let mo = McapOptions {
+            window,
+            ..opts.mcap.clone()
+        };
+        frames(path, &opts.read, &mo)
     }
 
     fn inspect(&self, path: &Path) -> Result<serde_json::Value> {

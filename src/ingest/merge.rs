@@ -1,0 +1,237 @@
+//! `momo-data merge PLAN.json PARTS --out DATASET`: the shards' parts into one dataset,
+//! byte-identical to one-machine `ingest` of the same plan. Every part is checked first
+//! (present once, same plan and version, same layout, exactly its range of the plan) and every
+//! problem is reported with the part it is in, before anything is written. Then the parts'
+//! episodes go, in global order, through the same writers one-machine ingest uses: Robomimic
+//! demos are copied array by array, LeRobot rows column by column (already PNG-encoded), and
+//! the per-episode statistics come from the parts, so nothing is decoded or encoded again.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::Format;
+use super::IngestSummary;
+use super::plan_file::PlanFile;
+use super::shard::{PARTIAL, Partial};
+use super::writers::{Context, Role, Writers};
+use crate::dataset::{Dataset, Demos};
+use crate::error::{Error, Result};
+use crate::fsutil::StagedDir;
+use crate::sinks::lerobot::PartReader;
+
+/// Everything `merge` needs.
+#[derive(Debug, Clone)]
+pub struct MergeOptions {
+    pub plan: PathBuf,
+    pub parts: PathBuf,
+    pub out: PathBuf,
+    pub force: bool,
+}
+
+/// What `merge` wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct MergeSummary {
+    #[serde(flatten)]
+    pub dataset: IngestSummary,
+    pub parts: usize,
+    /// Stale staging directories of killed shard attempts that were removed.
+    pub removed: Vec<String>,
+}
+
+/// The directory of part `k`.
+pub fn part_dir(parts: &Path, k: usize) -> PathBuf {
+    parts.join(format!("part-{k}"))
+}
+
+/// Check every part against the plan; all problems at once, each naming its part.
+fn check_parts(plan: &PlanFile, parts: &Path) -> Result<Vec<Partial>> {
+    let n = plan.shards.len();
+    let mut problems = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(parts) {
+        let mut extra: Vec<String> = entries
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|name| {
+                name.strip_prefix("part-")
+                    .is_some_and(|k| k.parse::<usize>().map_or(true, |k| k >= n))
+            })
+            .collect();
+        extra.sort();
+        for name in extra {
+            problems.push(format!(
+                "{}: not a part of this plan (it has {n} shards: part-0 … part-{})",
+                parts.join(&name).display(),
+                n - 1
+            ));
+        }
+    } else {
+        return Err(Error::input(
+            parts,
+            "directory",
+            "missing or unreadable (the shards write PARTS/part-K)",
+        ));
+    }
+    let formats = plan.settings.formats();
+    let mut found = Vec::new();
+    for (k, sp) in plan.shards.iter().enumerate() {
+        let dir = part_dir(parts, k);
+        let name = dir.display();
+        if !dir.is_dir() {
+            problems.push(format!(
+                "{name}: missing (momo-data ingest --plan PLAN --shard {k}/{n} --out {name})"
+            ));
+            continue;
+        }
+        let p = match Partial::read(&dir) {
+            Ok(p) => p,
+            Err(e) => {
+                problems.push(format!(
+                    "{name}: unfinished or damaged, no readable {PARTIAL} ({e}); run its shard again"
+                ));
+                continue;
+            }
+        };
+        let mut bad = |why: String| problems.push(format!("{name}: {why}"));
+        if p.tool_version != plan.tool_version {
+            bad(format!(
+                "written by momo-data {}, the plan by {}",
+                p.tool_version, plan.tool_version
+            ));
+            continue;
+        }
+        if p.plan_hash != plan.plan_hash {
+            bad(format!(
+                "belongs to another plan (its plan hash {}…, this plan's {}…)",
+                &p.plan_hash.get(..12).unwrap_or(&p.plan_hash),
+                &plan.plan_hash[..12]
+            ));
+            continue;
+        }
+        if (p.shard, p.shards) != (k, n) {
+            bad(format!(
+                "holds shard {}/{} (a copy of part-{}?), not {k}/{n}",
+                p.shard, p.shards, p.shard
+            ));
+            continue;
+        }
+        if p.shape != plan.shape {
+            bad("its layout (joints, streams, cameras) differs from the plan's".into());
+            continue;
+        }
+        if p.formats != formats {
+            bad(format!(
+                "holds formats {:?}, the plan asks for {formats:?}",
+                p.formats
+            ));
+            continue;
+        }
+        let lr_rows = if formats.contains(&Format::Lerobot) {
+            sp.to - sp.from
+        } else {
+            0
+        };
+        let covers = (p.from, p.to) == (sp.from, sp.to)
+            && p.episodes.len() == sp.to - sp.from
+            && p.lerobot.len() == lr_rows
+            && p.episodes.iter().enumerate().all(|(i, e)| {
+                let idx = sp.from + i;
+                e.index == idx
+                    && e.source == plan.episodes[idx].source
+                    && e.split == plan.episodes[idx].split
+                    && Some(e.length) == plan.episodes[idx].frames
+            })
+            && p.lerobot
+                .iter()
+                .enumerate()
+                .all(|(i, r)| r.episode_index == sp.from + i);
+        if !covers {
+            bad(format!(
+                "does not hold exactly episodes {}..{} of the plan (it lists {} episodes from {})",
+                sp.from,
+                sp.to,
+                p.episodes.len(),
+                p.from
+            ));
+            continue;
+        }
+        found.push(p);
+    }
+    if !problems.is_empty() {
+        return Err(Error::Many {
+            summary: format!(
+                "{} problem(s) with the parts in {}",
+                problems.len(),
+                parts.display()
+            ),
+            list: problems,
+        });
+    }
+    Ok(found)
+}
+
+/// Run `merge`.
+pub fn run(opts: &MergeOptions) -> Result<MergeSummary> {
+    let plan = PlanFile::read(&opts.plan)?;
+    if opts.out.exists() && !opts.force {
+        return Err(Error::Exists {
+            path: opts.out.clone(),
+        });
+    }
+    let partials = check_parts(&plan, &opts.parts)?;
+    // Attempts that were killed (SIGKILL, a lost node) leave unlocked staging siblings.
+    let mut removed = Vec::new();
+    for k in 0..plan.shards.len() {
+        removed.extend(crate::fsutil::clean_stale(&part_dir(&opts.parts, k))?);
+    }
+    let staged = StagedDir::begin(&opts.out, opts.force)?;
+    let ctx = Context {
+        settings: &plan.settings,
+        shape: &plan.shape,
+        tasks: &plan.tasks,
+        planned: &plan.episodes,
+    };
+    let mut w = Writers::create(staged.path(), &ctx, Role::Dataset, 0, plan.episodes.len())?;
+    let layout = &plan.shape.layout;
+    for (k, p) in partials.into_iter().enumerate() {
+        let dir = Dataset::at(part_dir(&opts.parts, k));
+        let demos = if p.formats.contains(&Format::Robomimic) {
+            Some(Demos::open(&dir.robomimic())?)
+        } else {
+            None
+        };
+        let mut rows = if p.formats.contains(&Format::Lerobot) {
+            Some(PartReader::open(&dir.lerobot(), layout)?)
+        } else {
+            None
+        };
+        let mut lerobot = p.lerobot.into_iter();
+        for entry in p.episodes {
+            let ep = demos
+                .as_ref()
+                .map(|d| d.read_episode(&entry, layout))
+                .transpose()?;
+            let prepared = match (rows.as_mut(), lerobot.next()) {
+                (Some(r), Some(row)) => Some(r.next_episode(row)?),
+                _ => None,
+            };
+            w.write(entry, ep.as_ref(), prepared)?;
+        }
+        if let Some(r) = rows.as_mut()
+            && r.has_more()?
+        {
+            return Err(Error::input(
+                dir.lerobot(),
+                "data",
+                "holds rows past the part's last episode",
+            ));
+        }
+    }
+    let dataset = w.finish_dataset(&ctx, opts.out.clone(), plan.notes.clone())?;
+    staged.commit()?;
+    Ok(MergeSummary {
+        dataset,
+        parts: plan.shards.len(),
+        removed,
+    })
+}
