@@ -75,14 +75,18 @@ Examples:
 Examples:
   momo-data features dataset                         # T=100, stride 10, 16 DCT coefficients (paper)
   momo-data features dataset --dct-norm ortho --no-pad --force
-  momo-data features dataset --chunk 50 --stride 5 --dct-coeffs 8 --json")]
+  momo-data features dataset --chunk 50 --stride 5 --dct-coeffs 8 --json
+  momo-data features dataset --shard 0/4 --out fparts/part-0     # one of 4 shards (any host) …
+  momo-data features dataset --merge fparts                      # … merged: the same bytes")]
     Features(FeaturesArgs),
     /// Same-task, opposite-mode swap donors for every chunk → DATASET/features/swap_pairs.parquet.
     #[command(after_help = "\
 Examples:
   momo-data pair-swaps dataset                       # DTW matching, one donor per chunk
   momo-data pair-swaps dataset --strategy phase --donors 3 --force
-  momo-data pair-swaps dataset --band 0.2 --seed 7 --json")]
+  momo-data pair-swaps dataset --band 0.2 --seed 7 --json
+  momo-data pair-swaps dataset --shard 1/3 --out pparts/part-1   # tasks balanced on DTW cost
+  momo-data pair-swaps dataset --merge pparts")]
     PairSwaps(PairSwapsArgs),
     /// Train a tokenizer on a dataset: the built-in `rvq` or an external trainer (SPEC.toml)
     /// speaking the JSON-lines protocol → RUN/ (manifest.json, events.jsonl, status.json,
@@ -228,6 +232,22 @@ pub struct IngestArgs {
     pub common: Common,
 }
 
+/// `--shard K/N --out PARTS/part-K` and `--merge PARTS` of `features` and `pair-swaps`.
+#[derive(Debug, Args)]
+pub struct StageShardArgs {
+    /// Compute one shard: K/N with K in 0..N (features: 256-episode batches balanced on
+    /// frames; pair-swaps: tasks balanced on estimated DTW cost); then `--merge` the parts.
+    #[arg(long, value_name = "K/N", value_parser = parse_shard, requires = "out", conflicts_with = "merge")]
+    pub shard: Option<(usize, usize)>,
+    /// With --shard: the part directory to write (PARTS/part-K).
+    #[arg(long, value_name = "DIR", requires = "shard")]
+    pub out: Option<PathBuf>,
+    /// Merge the parts under PARTS (part-0 … part-(N-1)) into the dataset; give the same
+    /// options as the shards.
+    #[arg(long, value_name = "PARTS")]
+    pub merge: Option<PathBuf>,
+}
+
 /// Parse `--shard K/N`.
 fn parse_shard(s: &str) -> Result<(usize, usize), String> {
     let (k, n) = s
@@ -320,6 +340,8 @@ pub struct FeaturesArgs {
     /// Joint speed (rad/s) below which a step counts as a pause.
     #[arg(long, default_value_t = 0.05)]
     pub pause_threshold: f64,
+    #[command(flatten)]
+    pub sharding: StageShardArgs,
     /// Replace existing features (and the swap pairs built on them).
     #[arg(long)]
     pub force: bool,
@@ -343,6 +365,8 @@ pub struct PairSwapsArgs {
     /// Seed of the donor-episode sample.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    #[command(flatten)]
+    pub sharding: StageShardArgs,
     /// Replace existing swap pairs.
     #[arg(long)]
     pub force: bool,

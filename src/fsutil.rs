@@ -300,6 +300,11 @@ impl StagedDir {
         &self.staging
     }
 
+    /// Where the directory goes on commit.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
     /// Move the finished directory into place (replacing the old one under `--force`).
     /// Refused once an interrupt was asked for: the staging directory is then removed.
     pub fn commit(mut self) -> Result<PathBuf> {

@@ -62,6 +62,7 @@ pub mod pipeline;
 pub mod progress;
 pub mod report;
 pub mod rng;
+pub mod shards;
 pub mod sinks;
 pub mod sources;
 pub mod synth;

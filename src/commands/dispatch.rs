@@ -31,6 +31,30 @@ fn json<T: Serialize>(v: &T) -> serde_json::Value {
     serde_json::to_value(v).expect("summaries serialize")
 }
 
+/// What a shard of `features` or `pair-swaps` did.
+fn part_text(s: &crate::shards::PartSummary) -> String {
+    if s.already_done {
+        format!(
+            "{} shard {}/{}: {} already holds it; nothing to do\n",
+            s.stage,
+            s.shard,
+            s.shards,
+            s.out.display()
+        )
+    } else {
+        format!(
+            "{} shard {}/{}: units {}..{}, {} rows → {}\n",
+            s.stage,
+            s.shard,
+            s.shards,
+            s.from,
+            s.to,
+            s.rows,
+            s.out.display()
+        )
+    }
+}
+
 /// The coverage lines and notes under an ingest or merge summary.
 fn coverage_text(s: &ingest::IngestSummary) -> String {
     let mut text = String::new();
@@ -192,7 +216,15 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
                 fps: 50.0, // replaced by the dataset's fps
                 pause_threshold: a.pause_threshold,
             };
-            let s = features::run(&a.dataset, p, a.force)?;
+            if let (Some((shard, shards)), Some(out)) = (a.sharding.shard, a.sharding.out) {
+                let target = crate::shards::ShardTarget { shard, shards, out };
+                let s = features::run_shard(&a.dataset, p, &target, a.force)?;
+                return Ok(Outcome::Ok(part_text(&s), json(&s)));
+            }
+            let s = match &a.sharding.merge {
+                Some(parts) => features::run_merge(&a.dataset, p, parts, a.force)?,
+                None => features::run(&a.dataset, p, a.force)?,
+            };
             let text = format!(
                 "{} chunks from {} episodes → {}\n",
                 s.chunks,
@@ -210,7 +242,15 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
                 band: a.band,
                 seed: a.seed,
             };
-            let s = pair_swaps::run(&a.dataset, p, a.force)?;
+            if let (Some((shard, shards)), Some(out)) = (a.sharding.shard, a.sharding.out) {
+                let target = crate::shards::ShardTarget { shard, shards, out };
+                let s = pair_swaps::run_shard(&a.dataset, p, &target, a.force)?;
+                return Ok(Outcome::Ok(part_text(&s), json(&s)));
+            }
+            let s = match &a.sharding.merge {
+                Some(parts) => pair_swaps::run_merge(&a.dataset, p, parts, a.force)?,
+                None => pair_swaps::run(&a.dataset, p, a.force)?,
+            };
             let mut text = format!("{} swap pairs ({})\n", s.pairs, a.strategy.as_str());
             for (t, tp) in &s.per_task {
                 text.push_str(&format!(

@@ -75,65 +75,97 @@ fn props() -> WriterProperties {
     crate::sinks::parquet_properties_with(Some(&["task", "mode", "split"]), &["dct.list.item"])
 }
 
-/// Run `features` on `dataset`.
-pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummary> {
-    p.check()?;
-    let ds = Dataset::at(dataset);
-    let (manifest, demos) = ds.open_demos()?;
-    let p = ChunkParams {
-        fps: manifest.fps,
-        ..p
-    };
-    let out_dir = ds.features_dir();
-    let staged = StagedDir::begin(&out_dir, force)?;
-    let joints = manifest.joint_names.len();
-    let dct_len = (p.dct_coeffs * joints) as i32;
-    let schema = chunks_schema(dct_len);
-    let pq_path = staged.path().join(crate::dataset::CHUNKS);
-    let file = File::create(&pq_path).at(&pq_path)?;
-    let pq_err =
-        |e: parquet::errors::ParquetError| Error::input(&pq_path, "parquet", e.to_string());
-    let mut writer = ArrowWriter::try_new(file, schema.clone(), Some(props())).map_err(pq_err)?;
+/// Episodes per batch: one row group of `chunks.parquet` and one append of `features.hdf5`
+/// each. Fixed, so bytes never depend on the thread count, and the unit shards are cut in.
+const BATCH: usize = 256;
 
-    let mut tasks: Vec<String> = manifest.episodes.iter().map(|e| e.task.clone()).collect();
-    tasks.sort();
-    tasks.dedup();
-    // features.hdf5 grows batch by batch (appendable datasets), so memory holds one batch.
-    let mut arrays = ChunkArrays::create(
-        &staged.path().join(crate::dataset::FEATURE_ARRAYS),
-        &p,
-        joints,
-        &tasks,
-        &manifest.joint_names,
-    )?;
-    // Chunk ids come from the one numbering (rvq and the pairs use it too).
-    let (first_ids, _) = p.chunk_ids(manifest.episodes.iter().map(|e| e.length));
-    let first_id: std::collections::HashMap<usize, i64> = manifest
-        .episodes
-        .iter()
-        .zip(first_ids)
-        .map(|(e, id)| (e.index, id))
-        .collect();
-    let mut next_id: i64 = 0;
-    let mut skipped = Vec::new();
-    let progress = crate::progress::bar(manifest.episodes.len() as u64, "features");
-    // A fixed batch: row groups (and so the bytes) must not depend on the thread count.
-    let batch = 256;
-    // Compute one batch of episodes (read in order, chunks in parallel) into a record batch.
-    let mut compute = |group: &[EpisodeEntry]| -> Result<Option<(RecordBatch, ArraysBatch)>> {
+/// What every form of `features` (whole, shard, merge) works from.
+struct Job {
+    ds: Dataset,
+    manifest: crate::manifest::Manifest,
+    demos: crate::dataset::Demos,
+    p: ChunkParams,
+    joints: usize,
+    dct_len: i32,
+    schema: SchemaRef,
+    tasks: Vec<String>,
+    first_id: std::collections::HashMap<usize, i64>,
+}
+
+/// One batch computed: its rows (if any chunk) and the episodes too short for a chunk.
+struct Computed {
+    batch: Option<RecordBatch>,
+    skipped: Vec<usize>,
+}
+
+impl Job {
+    fn open(dataset: &Path, p: ChunkParams) -> Result<Job> {
+        p.check()?;
+        let ds = Dataset::at(dataset);
+        let (manifest, demos) = ds.open_demos()?;
+        let p = ChunkParams {
+            fps: manifest.fps,
+            ..p
+        };
+        let joints = manifest.joint_names.len();
+        let dct_len = (p.dct_coeffs * joints) as i32;
+        let mut tasks: Vec<String> = manifest.episodes.iter().map(|e| e.task.clone()).collect();
+        tasks.sort();
+        tasks.dedup();
+        // Chunk ids come from the one numbering (rvq and the pairs use it too).
+        let (first_ids, _) = p.chunk_ids(manifest.episodes.iter().map(|e| e.length));
+        let first_id = manifest
+            .episodes
+            .iter()
+            .zip(first_ids)
+            .map(|(e, id)| (e.index, id))
+            .collect();
+        Ok(Job {
+            schema: chunks_schema(dct_len),
+            ds,
+            manifest,
+            demos,
+            p,
+            joints,
+            dct_len,
+            tasks,
+            first_id,
+        })
+    }
+
+    /// The episode batches, in order: the units of the output (and of shards).
+    fn groups(&self) -> Vec<&[EpisodeEntry]> {
+        self.manifest.episodes.chunks(BATCH).collect()
+    }
+
+    /// What a part was computed from: the dataset's episodes, rate and joints.
+    fn input_id(&self) -> String {
+        crate::shards::input_id(&(
+            self.manifest.fps,
+            &self.manifest.joint_names,
+            &self.manifest.episodes,
+        ))
+    }
+
+    fn params_json(&self) -> serde_json::Value {
+        serde_json::to_value(self.p).expect("json")
+    }
+
+    /// Compute one batch of episodes (read in order, chunks in parallel).
+    fn compute(&self, group: &[EpisodeEntry]) -> Result<Computed> {
         crate::interrupt::check()?;
-        let actions = demos.read_group(group, joints)?;
+        let (p, joints) = (&self.p, self.joints);
+        let actions = self.demos.read_group(group, joints)?;
         let feats: Vec<Vec<ChunkFeatures>> = actions
             .par_iter()
             .map_init(
                 || DeltaDct::new(p.chunk, p.dct_coeffs, p.dct_norm),
-                |dct, a| episode_chunks(a, joints, &p, dct),
+                |dct, a| episode_chunks(a, joints, p, dct),
             )
             .collect();
         let mut cols = ColumnBuffers::default();
-        let mut arr = ArraysBatch::default();
+        let mut skipped = Vec::new();
         for ((e, a), chunks) in group.iter().zip(&actions).zip(&feats) {
-            progress.inc(1);
             if chunks.is_empty() {
                 skipped.push(e.index);
                 continue;
@@ -141,96 +173,304 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
             let len = a.len() / joints;
             if len != e.length {
                 return Err(Error::input(
-                    demos.path(),
+                    self.demos.path(),
                     format!("/data/{}/actions", e.demo_key),
                     format!("{len} frames but momo.json says {}", e.length),
                 ));
             }
-            next_id = first_id[&e.index];
-            let ti = tasks
-                .iter()
-                .position(|t| *t == e.task)
-                .expect("task listed") as i64;
-            let mut buf = Vec::new();
-            for c in chunks {
-                cols.push(next_id, e, c, len);
-                crate::features::window(a, joints, c.start, p.chunk, &mut buf);
-                arr.actions
-                    .extend(buf.iter().flat_map(|v| (*v as f32).to_le_bytes()));
-                arr.dct
-                    .extend(c.dct.iter().flat_map(|v| (*v as f32).to_le_bytes()));
-                arr.ids.push(next_id);
-                arr.episodes.push(e.index as i64);
-                arr.starts.push(c.start as i64);
-                arr.tasks.push(ti);
-                arr.scalers.push(e.mode_scaler);
-                next_id += 1;
+            let first = self.first_id[&e.index];
+            for (k, c) in chunks.iter().enumerate() {
+                cols.push(first + k as i64, e, c, len);
             }
         }
-        if cols.ids.is_empty() {
-            return Ok(None);
+        let batch = if cols.ids.is_empty() {
+            None
+        } else {
+            Some(
+                cols.finish(self.schema.clone(), self.dct_len)
+                    .map_err(|e| Error::input(self.ds.chunks(), "arrow", e.to_string()))?,
+            )
+        };
+        Ok(Computed { batch, skipped })
+    }
+
+    /// `features.hdf5`'s arrays of a batch of `chunks.parquet` rows: the action windows are
+    /// cut from the Robomimic file again (cheap, and the same whether the batch was just
+    /// computed or read back from a shard's part).
+    fn arrays(&self, batch: &RecordBatch) -> Result<ArraysBatch> {
+        let path = self.ds.chunks();
+        let int = |name: &str| -> Result<Int64Array> {
+            batch
+                .column_by_name(name)
+                .and_then(|c| c.as_any().downcast_ref::<Int64Array>().cloned())
+                .ok_or_else(|| Error::input(&path, name, "missing or not int64"))
+        };
+        let (ids, eps, starts) = (int("chunk_id")?, int("episode_index")?, int("start_frame")?);
+        let task = batch
+            .column_by_name("task")
+            .and_then(|c| c.as_any().downcast_ref::<StringArray>().cloned())
+            .ok_or_else(|| Error::input(&path, "task", "missing or not a string"))?;
+        let scaler = batch
+            .column_by_name("mode_scaler")
+            .and_then(|c| c.as_any().downcast_ref::<Float64Array>().cloned())
+            .ok_or_else(|| Error::input(&path, "mode_scaler", "missing or not float64"))?;
+        let dct = batch
+            .column_by_name("dct")
+            .and_then(|c| c.as_any().downcast_ref::<FixedSizeListArray>().cloned())
+            .ok_or_else(|| Error::input(&path, "dct", "missing or not a fixed-size list"))?;
+        let dct_values = dct
+            .values()
+            .as_any()
+            .downcast_ref::<Float64Array>()
+            .ok_or_else(|| Error::input(&path, "dct", "not float64"))?
+            .clone();
+        let mut arr = ArraysBatch::default();
+        let mut buf = Vec::new();
+        let mut current: Option<(usize, Vec<f32>)> = None;
+        let by_index: std::collections::HashMap<usize, &EpisodeEntry> = self
+            .manifest
+            .episodes
+            .iter()
+            .map(|e| (e.index, e))
+            .collect();
+        let width = self.dct_len as usize;
+        for r in 0..batch.num_rows() {
+            let ep = eps.value(r) as usize;
+            if current.as_ref().is_none_or(|(i, _)| *i != ep) {
+                let e = by_index.get(&ep).ok_or_else(|| {
+                    Error::input(&path, "episode_index", format!("{ep} is not in momo.json"))
+                })?;
+                current = Some((ep, self.demos.read_actions(e)?.0));
+            }
+            let a = &current.as_ref().expect("read").1;
+            crate::features::window(
+                a,
+                self.joints,
+                starts.value(r) as usize,
+                self.p.chunk,
+                &mut buf,
+            );
+            arr.actions
+                .extend(buf.iter().flat_map(|v| (*v as f32).to_le_bytes()));
+            arr.dct.extend(
+                dct_values.values()[r * width..(r + 1) * width]
+                    .iter()
+                    .flat_map(|v| (*v as f32).to_le_bytes()),
+            );
+            arr.ids.push(ids.value(r));
+            arr.episodes.push(ep as i64);
+            arr.starts.push(starts.value(r));
+            let t = task.value(r);
+            arr.tasks
+                .push(self.tasks.iter().position(|x| x == t).ok_or_else(|| {
+                    Error::input(&path, "task", format!("{t:?} is not a task of the dataset"))
+                })? as i64);
+            arr.scalers.push(scaler.value(r));
         }
-        let batch = cols
-            .finish(schema.clone(), dct_len)
-            .map_err(|e| Error::input(&pq_path, "arrow", e.to_string()))?;
-        Ok(Some((batch, arr)))
+        Ok(arr)
+    }
+}
+
+/// The outputs of `features` being written batch by batch.
+struct Output {
+    writer: ArrowWriter<File>,
+    arrays: ChunkArrays,
+    pq_path: PathBuf,
+    chunks: usize,
+}
+
+impl Output {
+    fn create(dir: &Path, job: &Job) -> Result<Output> {
+        let pq_path = dir.join(crate::dataset::CHUNKS);
+        let file = File::create(&pq_path).at(&pq_path)?;
+        let writer = ArrowWriter::try_new(file, job.schema.clone(), Some(props()))
+            .map_err(|e| Error::input(&pq_path, "parquet", e.to_string()))?;
+        // features.hdf5 grows batch by batch (appendable datasets), so memory holds one batch.
+        let arrays = ChunkArrays::create(
+            &dir.join(crate::dataset::FEATURE_ARRAYS),
+            &job.p,
+            job.joints,
+            &job.tasks,
+            &job.manifest.joint_names,
+        )?;
+        Ok(Output {
+            writer,
+            arrays,
+            pq_path,
+            chunks: 0,
+        })
+    }
+
+    /// Write one batch: one row group, one append.
+    fn write(&mut self, batch: &RecordBatch, arr: &ArraysBatch) -> Result<()> {
+        let pq_err = |e: parquet::errors::ParquetError| {
+            Error::input(&self.pq_path, "parquet", e.to_string())
+        };
+        // One row group per batch: the writer holds no more than a batch.
+        self.writer.write(batch).map_err(pq_err)?;
+        self.writer.flush().map_err(pq_err)?;
+        self.chunks += batch.num_rows();
+        self.arrays.append(arr)
+    }
+
+    /// Close both files (`Err` when there is no chunk at all).
+    fn close(self, job: &Job) -> Result<usize> {
+        if self.chunks == 0 {
+            // The data's condition, not the command line's: exit 1.
+            return Err(Error::input(
+                job.ds.manifest_path(),
+                "episodes",
+                format!(
+                    "no chunks: every episode is shorter than --chunk {} and --no-pad was given",
+                    job.p.chunk
+                ),
+            ));
+        }
+        let pq_path = self.pq_path.clone();
+        self.writer
+            .close()
+            .map_err(|e| Error::input(&pq_path, "parquet", e.to_string()))?;
+        self.arrays.close()?;
+        Ok(self.chunks)
+    }
+}
+
+/// Commit the features directory and record the stage (whole run and merge alike).
+fn commit(
+    job: Job,
+    staged: StagedDir,
+    chunks: usize,
+    skipped: Vec<usize>,
+) -> Result<FeaturesSummary> {
+    staged.commit()?;
+    let summary = FeaturesSummary {
+        dataset: job.ds.root().to_path_buf(),
+        chunks,
+        episodes: job.manifest.episodes.len() - skipped.len(),
+        skipped_episodes: skipped,
+        params: job.p,
     };
-    // Batch k is encoded and written while batch k + 1 is computed.
-    let mut pending: Option<(RecordBatch, ArraysBatch)> = None;
-    let groups: Vec<&[EpisodeEntry]> = manifest.episodes.chunks(batch).collect();
+    job.ds.record_stage(
+        job.manifest,
+        StageRecord {
+            stage: "features".into(),
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+            parameters: serde_json::to_value(job.p).expect("json"),
+            inputs: vec![crate::dataset::rel::ROBOMIMIC.into()],
+        },
+    )?;
+    Ok(summary)
+}
+
+/// Run `features` on `dataset`.
+pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummary> {
+    let job = Job::open(dataset, p)?;
+    let staged = StagedDir::begin(&job.ds.features_dir(), force)?;
+    let mut out = Output::create(staged.path(), &job)?;
+    let mut skipped = Vec::new();
+    let groups = job.groups();
+    let progress = crate::progress::bar(groups.len() as u64, "features");
+    // Batch k is written while batch k + 1 is computed.
+    let mut pending: Option<RecordBatch> = None;
     for k in 0..=groups.len() {
         let to_write = pending.take();
         let (next, written) = rayon::join(
-            || groups.get(k).map(|g| compute(g)),
+            || groups.get(k).map(|g| job.compute(g)),
             || match to_write {
-                Some((b, arr)) => {
-                    // One row group per batch: the writer holds no more than a batch.
-                    writer.write(&b).map_err(pq_err)?;
-                    writer.flush().map_err(pq_err)?;
-                    arrays.append(&arr)
+                Some(b) => {
+                    let arr = job.arrays(&b)?;
+                    out.write(&b, &arr)
                 }
                 None => Ok(()),
             },
         );
         written?;
         if let Some(next) = next {
-            pending = next?;
+            let c = next?;
+            skipped.extend(c.skipped);
+            pending = c.batch;
+            progress.inc(1);
         }
     }
     progress.finish_and_clear();
-    if next_id == 0 {
-        // The data's condition, not the command line's: exit 1.
-        return Err(Error::input(
-            ds.manifest_path(),
-            "episodes",
-            format!(
-                "no chunks: every episode is shorter than --chunk {} and --no-pad was given",
-                p.chunk
-            ),
-        ));
-    }
-    writer.close().map_err(pq_err)?;
+    let chunks = out.close(&job)?;
+    commit(job, staged, chunks, skipped)
+}
 
-    arrays.close()?;
-    staged.commit()?;
-
-    let summary = FeaturesSummary {
-        dataset: dataset.to_path_buf(),
-        chunks: next_id as usize,
-        episodes: manifest.episodes.len() - skipped.len(),
-        skipped_episodes: skipped,
-        params: p,
+/// Run `features --shard K/N --out PARTS/part-K`: batches of episodes, balanced on frames.
+pub fn run_shard(
+    dataset: &Path,
+    p: ChunkParams,
+    target: &crate::shards::ShardTarget,
+    force: bool,
+) -> Result<crate::shards::PartSummary> {
+    let job = Job::open(dataset, p)?;
+    let groups = job.groups();
+    let frames: Vec<u64> = groups
+        .iter()
+        .map(|g| g.iter().map(|e| e.length as u64).sum())
+        .collect();
+    let (from, to) = crate::ingest::plan::balance(&frames, target.shards)[target.shard];
+    let Some(mut part) = crate::shards::PartWriter::begin(
+        target,
+        "features",
+        job.input_id(),
+        job.params_json(),
+        (from, to),
+        job.schema.clone(),
+        props(),
+        force,
+    )?
+    else {
+        return crate::shards::already_done(target, "features");
     };
-    ds.record_stage(
-        manifest,
-        StageRecord {
-            stage: "features".into(),
-            tool_version: env!("CARGO_PKG_VERSION").into(),
-            parameters: serde_json::to_value(p).expect("json"),
-            inputs: vec![crate::dataset::rel::ROBOMIMIC.into()],
-        },
+    let mut skipped = Vec::new();
+    for g in &groups[from..to] {
+        let c = job.compute(g)?;
+        skipped.extend(c.skipped);
+        if let Some(b) = c.batch {
+            part.write(&b)?;
+        }
+    }
+    part.finish(serde_json::json!({ "skipped_episodes": skipped }))
+}
+
+/// Run `features --merge PARTS`: the parts' batches, in order, through the one writer.
+pub fn run_merge(
+    dataset: &Path,
+    p: ChunkParams,
+    parts: &Path,
+    force: bool,
+) -> Result<FeaturesSummary> {
+    let job = Job::open(dataset, p)?;
+    let found = crate::shards::check_parts(
+        parts,
+        "features",
+        &job.input_id(),
+        &job.params_json(),
+        job.groups().len(),
     )?;
-    Ok(summary)
+    let staged = StagedDir::begin(&job.ds.features_dir(), force)?;
+    let mut out = Output::create(staged.path(), &job)?;
+    let mut skipped = Vec::new();
+    for (dir, part) in &found {
+        crate::interrupt::check()?;
+        for b in crate::shards::read_units(dir, part)? {
+            let arr = job.arrays(&b)?;
+            out.write(&b, &arr)?;
+        }
+        let s: Vec<usize> = serde_json::from_value(part.extra["skipped_episodes"].clone())
+            .map_err(|e| {
+                Error::input(
+                    dir.join(crate::shards::PART),
+                    "extra.skipped_episodes",
+                    e.to_string(),
+                )
+            })?;
+        skipped.extend(s);
+    }
+    let chunks = out.close(&job)?;
+    commit(job, staged, chunks, skipped)
 }
 
 #[derive(Default)]

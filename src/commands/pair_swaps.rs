@@ -174,69 +174,139 @@ fn read_chunks(path: &Path) -> Result<Vec<(i64, usize, usize)>> {
     Ok(out)
 }
 
-/// Run `pair-swaps` on `dataset` (after `features`).
-pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
-    if p.donors == 0 {
-        return Err(Error::Usage("--donors must be at least 1".into()));
-    }
-    if !(p.band > 0.0 && p.band <= 1.0) {
-        return Err(Error::Usage(format!(
-            "--band must be in (0, 1], not {}",
-            p.band
-        )));
-    }
-    let ds = Dataset::at(dataset);
-    let (manifest, demos) = ds.open_demos()?;
-    let chunks_path = ds.chunks();
-    if !chunks_path.is_file() {
-        return Err(Error::input(
-            &chunks_path,
-            "file",
-            "missing: run `momo-data features` first",
-        ));
-    }
-    let out_path = ds.swap_pairs();
-    if out_path.exists() && !force {
-        return Err(Error::Exists { path: out_path });
-    }
-    let chunk_len = manifest
-        .provenance
-        .iter()
-        .find(|r| r.stage == "features")
-        .and_then(|r| r.parameters.get("chunk"))
-        .and_then(|c| c.as_u64())
-        .ok_or_else(|| {
-            Error::input(
-                ds.manifest_path(),
-                "provenance[features].parameters.chunk",
-                "missing: run `momo-data features` first",
-            )
-        })? as usize;
+/// What every form of `pair-swaps` (whole, shard, merge) works from.
+struct Job {
+    ds: Dataset,
+    manifest: crate::manifest::Manifest,
+    demos: crate::dataset::Demos,
+    p: PairParams,
+    chunk_len: usize,
+    per_episode: BTreeMap<usize, Vec<ChunkRef>>,
+    coverage: Coverage,
+    mode_of: BTreeMap<usize, Mode>,
+    /// SHA-256 of `chunks.parquet`, for the parts' input identity.
+    chunks_sha256: String,
+}
 
-    // Chunks per episode.
-    let mut per_episode: BTreeMap<usize, Vec<ChunkRef>> = BTreeMap::new();
-    for (id, ep, start) in read_chunks(&chunks_path)? {
-        per_episode
-            .entry(ep)
-            .or_default()
-            .push(ChunkRef { id, start });
+impl Job {
+    fn open(dataset: &Path, p: PairParams) -> Result<Job> {
+        if p.donors == 0 {
+            return Err(Error::Usage("--donors must be at least 1".into()));
+        }
+        if !(p.band > 0.0 && p.band <= 1.0) {
+            return Err(Error::Usage(format!(
+                "--band must be in (0, 1], not {}",
+                p.band
+            )));
+        }
+        let ds = Dataset::at(dataset);
+        let (manifest, demos) = ds.open_demos()?;
+        let chunks_path = ds.chunks();
+        if !chunks_path.is_file() {
+            return Err(Error::input(
+                &chunks_path,
+                "file",
+                "missing: run `momo-data features` first",
+            ));
+        }
+        let chunk_len = manifest
+            .provenance
+            .iter()
+            .find(|r| r.stage == "features")
+            .and_then(|r| r.parameters.get("chunk"))
+            .and_then(|c| c.as_u64())
+            .ok_or_else(|| {
+                Error::input(
+                    ds.manifest_path(),
+                    "provenance[features].parameters.chunk",
+                    "missing: run `momo-data features` first",
+                )
+            })? as usize;
+        let mut per_episode: BTreeMap<usize, Vec<ChunkRef>> = BTreeMap::new();
+        for (id, ep, start) in read_chunks(&chunks_path)? {
+            per_episode
+                .entry(ep)
+                .or_default()
+                .push(ChunkRef { id, start });
+        }
+        let coverage =
+            Coverage::compute(manifest.episodes.iter().map(|e| (e.task.as_str(), e.mode)));
+        let mode_of = manifest
+            .episodes
+            .iter()
+            .filter_map(|e| e.mode.map(|m| (e.index, m)))
+            .collect();
+        Ok(Job {
+            chunks_sha256: crate::fsutil::sha256_file(&chunks_path)?,
+            ds,
+            manifest,
+            demos,
+            p,
+            chunk_len,
+            per_episode,
+            coverage,
+            mode_of,
+        })
     }
-    let coverage = Coverage::compute(manifest.episodes.iter().map(|e| (e.task.as_str(), e.mode)));
-    let joints = manifest.joint_names.len();
-    let mut all: Vec<(String, Vec<Pair>)> = Vec::new();
-    let mut dtw_alignments = 0usize;
-    let progress = crate::progress::bar(coverage.both_modes.len() as u64, "pairing");
-    for task in &coverage.both_modes {
-        // This task's moded episodes with chunks, and their actions (one task in memory at a time).
+
+    /// The tasks with both modes, in order: the units of the output (and of shards).
+    fn tasks(&self) -> &[String] {
+        &self.coverage.both_modes
+    }
+
+    fn input_id(&self) -> String {
+        crate::shards::input_id(&(
+            self.manifest.fps,
+            &self.manifest.joint_names,
+            &self.manifest.episodes,
+            &self.chunks_sha256,
+            self.chunk_len,
+        ))
+    }
+
+    fn params_json(&self) -> serde_json::Value {
+        serde_json::to_value(self.p).expect("json")
+    }
+
+    /// A task's estimated matching cost: every base episode aligned with its donors (DTW is
+    /// O(len_base × band × len_donor)), for balancing shards.
+    fn cost(&self, task: &str) -> u64 {
+        let eps: Vec<_> = self
+            .manifest
+            .episodes
+            .iter()
+            .filter(|e| e.task == task && e.mode.is_some())
+            .collect();
+        let mean = |m: Mode| {
+            let l: Vec<f64> = eps
+                .iter()
+                .filter(|e| e.mode == Some(m))
+                .map(|e| e.length as f64)
+                .collect();
+            (l.len(), l.iter().sum::<f64>() / l.len().max(1) as f64)
+        };
+        let (a, b) = (mean(Mode::A), mean(Mode::B));
+        eps.iter()
+            .map(|e| {
+                let (n, len) = if e.mode == Some(Mode::A) { b } else { a };
+                (n.min(self.p.donors) as f64 * e.length as f64 * len * self.p.band) as u64 + 1
+            })
+            .sum()
+    }
+
+    /// The pairs of one task (and how many DTW alignments they took).
+    fn compute(&self, task: &str) -> Result<(Option<RecordBatch>, usize)> {
+        let (p, chunk_len) = (&self.p, self.chunk_len);
+        let joints = self.manifest.joint_names.len();
         let mut eps: Vec<EpisodeChunks> = Vec::new();
         let mut actions: BTreeMap<usize, Vec<f32>> = BTreeMap::new();
-        for e in manifest.episodes.iter().filter(|e| &e.task == task) {
-            let (Some(mode), Some(chunks)) = (e.mode, per_episode.get(&e.index)) else {
+        for e in self.manifest.episodes.iter().filter(|e| e.task == task) {
+            let (Some(mode), Some(chunks)) = (e.mode, self.per_episode.get(&e.index)) else {
                 continue;
             };
             let mut chunks = chunks.clone();
             chunks.sort_by_key(|c| c.start);
-            let (a, _) = demos.read_actions(e)?;
+            let (a, _) = self.demos.read_actions(e)?;
             actions.insert(e.index, a);
             eps.push(EpisodeChunks {
                 episode: e.index,
@@ -257,7 +327,6 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
                 } else {
                     &mode_a
                 };
-                // The donor episodes: a seeded sample, the same for both strategies.
                 let mut pool: Vec<&EpisodeChunks> = donors_pool.clone();
                 Rng::derive(p.seed, &format!("donors/{}", base.episode)).shuffle(&mut pool);
                 pool.truncate(p.donors);
@@ -302,48 +371,31 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
             })
             .collect();
         let mut pairs = Vec::new();
+        let mut dtw_alignments = 0;
         for (p, a) in results {
             pairs.extend(p);
             dtw_alignments += a;
         }
         pairs.sort_by_key(|x| (x.base, x.rank));
-        all.push((task.clone(), pairs));
-        progress.inc(1);
         crate::interrupt::check()?;
+        Ok((self.batch(task, &pairs)?, dtw_alignments))
     }
-    progress.finish_and_clear();
 
-    // Write the table (one row group per task) and the index arrays.
-    let tmp = crate::fsutil::TempPath::for_dest(&out_path)?;
-    let file = File::create(tmp.path()).at(tmp.path())?;
-    let pq_err =
-        |e: parquet::errors::ParquetError| Error::input(&out_path, "parquet", e.to_string());
-    let schema = pairs_schema();
-    let props =
-        crate::sinks::parquet_properties(Some(&["task", "base_mode", "donor_mode", "strategy"]));
-    let mut w = ArrowWriter::try_new(file, schema.clone(), Some(props)).map_err(pq_err)?;
-    let mode_of: BTreeMap<usize, Mode> = manifest
-        .episodes
-        .iter()
-        .filter_map(|e| e.mode.map(|m| (e.index, m)))
-        .collect();
-    let mut per_task = BTreeMap::new();
-    let mut costs = Vec::new();
-    let (mut h_base, mut h_donor, mut h_cost) = (Vec::new(), Vec::new(), Vec::new());
-    for (task, pairs) in &all {
+    /// One task's pairs as rows of `swap_pairs.parquet` (`None` when it has none).
+    fn batch(&self, task: &str, pairs: &[Pair]) -> Result<Option<RecordBatch>> {
         if pairs.is_empty() {
-            continue;
+            return Ok(None);
         }
         let n = pairs.len();
         let modes = |ep: &dyn Fn(&Pair) -> usize| -> ArrayRef {
             Arc::new(StringArray::from_iter_values(
-                pairs.iter().map(|x| mode_of[&ep(x)].as_str()),
+                pairs.iter().map(|x| self.mode_of[&ep(x)].as_str()),
             ))
         };
         let cols: Vec<ArrayRef> = vec![
             Arc::new(Int64Array::from_iter_values(pairs.iter().map(|x| x.base))),
             Arc::new(Int64Array::from_iter_values(pairs.iter().map(|x| x.donor))),
-            Arc::new(StringArray::from(vec![task.as_str(); n])),
+            Arc::new(StringArray::from(vec![task; n])),
             modes(&|x| x.base_episode),
             modes(&|x| x.donor_episode),
             Arc::new(Int64Array::from_iter_values(
@@ -362,60 +414,223 @@ pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
             Arc::new(Int64Array::from_iter_values(
                 pairs.iter().map(|x| x.rank as i64),
             )),
-            Arc::new(StringArray::from(vec![p.strategy.as_str(); n])),
+            Arc::new(StringArray::from(vec![self.p.strategy.as_str(); n])),
         ];
-        let batch = RecordBatch::try_new(schema.clone(), cols)
-            .map_err(|e| Error::input(&out_path, "arrow", e.to_string()))?;
-        w.write(&batch).map_err(pq_err)?;
-        let tc: Vec<f64> = pairs.iter().map(|x| x.cost).collect();
-        per_task.insert(
-            task.clone(),
+        RecordBatch::try_new(pairs_schema(), cols)
+            .map(Some)
+            .map_err(|e| Error::input(self.ds.swap_pairs(), "arrow", e.to_string()))
+    }
+}
+
+fn pairs_props() -> parquet::file::properties::WriterProperties {
+    crate::sinks::parquet_properties(Some(&["task", "base_mode", "donor_mode", "strategy"]))
+}
+
+/// `swap_pairs.parquet` and the arrays of `swap_pairs.hdf5`, written task by task.
+struct Output {
+    out_path: PathBuf,
+    tmp: crate::fsutil::TempPath,
+    w: ArrowWriter<File>,
+    per_task: BTreeMap<String, TaskPairs>,
+    costs: Vec<f64>,
+    h_base: Vec<i64>,
+    h_donor: Vec<i64>,
+    dtw_alignments: usize,
+}
+
+impl Output {
+    fn create(job: &Job, force: bool) -> Result<Output> {
+        let out_path = job.ds.swap_pairs();
+        if out_path.exists() && !force {
+            return Err(Error::Exists { path: out_path });
+        }
+        let tmp = crate::fsutil::TempPath::for_dest(&out_path)?;
+        let file = File::create(tmp.path()).at(tmp.path())?;
+        let w = ArrowWriter::try_new(file, pairs_schema(), Some(pairs_props()))
+            .map_err(|e| Error::input(&out_path, "parquet", e.to_string()))?;
+        Ok(Output {
+            out_path,
+            tmp,
+            w,
+            per_task: BTreeMap::new(),
+            costs: Vec::new(),
+            h_base: Vec::new(),
+            h_donor: Vec::new(),
+            dtw_alignments: 0,
+        })
+    }
+
+    /// Write one task's rows (computed now or read back from a part).
+    fn write(&mut self, batch: &RecordBatch) -> Result<()> {
+        let path = self.out_path.clone();
+        let col = |name: &str| {
+            batch
+                .column_by_name(name)
+                .ok_or_else(|| Error::input(&path, name, "missing column"))
+        };
+        let int = |name: &str| -> Result<Int64Array> {
+            col(name)?
+                .as_any()
+                .downcast_ref::<Int64Array>()
+                .cloned()
+                .ok_or_else(|| Error::input(&path, name, "not int64"))
+        };
+        let cost = col("cost")?
+            .as_any()
+            .downcast_ref::<Float64Array>()
+            .cloned()
+            .ok_or_else(|| Error::input(&path, "cost", "not float64"))?;
+        let task = col("task")?
+            .as_any()
+            .downcast_ref::<StringArray>()
+            .map(|t| t.value(0).to_string())
+            .ok_or_else(|| Error::input(&path, "task", "not a string"))?;
+        self.w
+            .write(batch)
+            .map_err(|e| Error::input(&path, "parquet", e.to_string()))?;
+        let tc: Vec<f64> = cost.values().to_vec();
+        let n = tc.len();
+        self.per_task.insert(
+            task,
             TaskPairs {
                 pairs: n,
                 mean_cost: tc.iter().sum::<f64>() / n as f64,
             },
         );
-        costs.extend(tc);
-        h_base.extend(pairs.iter().map(|x| x.base));
-        h_donor.extend(pairs.iter().map(|x| x.donor));
-        h_cost.extend(pairs.iter().map(|x| x.cost));
+        self.costs.extend(tc);
+        self.h_base.extend(int("base_chunk")?.values().iter());
+        self.h_donor.extend(int("donor_chunk")?.values().iter());
+        Ok(())
     }
-    w.close().map_err(pq_err)?;
-    // The arrays go to a file of their own: features.hdf5 belongs to `features`.
-    let h5_path = ds.swap_pair_arrays();
-    let h5_tmp = crate::fsutil::TempPath::for_dest(&h5_path)?;
-    write_hdf5_pairs(h5_tmp.path(), &h5_path, &h_base, &h_donor, &h_cost)?;
-    // Commit: both files, then the provenance; a signal from here on is seen by the binary.
-    crate::interrupt::check()?;
-    h5_tmp.persist(&h5_path)?;
-    tmp.persist(&out_path)?;
 
-    let summary = PairSummary {
-        dataset: dataset.to_path_buf(),
-        params: p,
-        pairs: costs.len(),
-        per_task,
-        cost: CostStats::of(&mut costs),
-        transfer_targets: coverage
-            .single_mode
-            .iter()
-            .map(|(t, m)| (t.clone(), if *m == Mode::A { Mode::B } else { Mode::A }))
-            .collect(),
-        dtw_alignments,
+    /// Close both files, commit them and record the stage.
+    fn finish(mut self, job: Job) -> Result<PairSummary> {
+        let out_path = self.out_path.clone();
+        self.w
+            .close()
+            .map_err(|e| Error::input(&out_path, "parquet", e.to_string()))?;
+        // The arrays go to a file of their own: features.hdf5 belongs to `features`.
+        let h5_path = job.ds.swap_pair_arrays();
+        let h5_tmp = crate::fsutil::TempPath::for_dest(&h5_path)?;
+        write_hdf5_pairs(
+            h5_tmp.path(),
+            &h5_path,
+            &self.h_base,
+            &self.h_donor,
+            &self.costs,
+        )?;
+        // Commit: both files, then the provenance; a signal from here on is seen by the binary.
+        crate::interrupt::check()?;
+        h5_tmp.persist(&h5_path)?;
+        self.tmp.persist(&out_path)?;
+        let p = job.p;
+        let summary = PairSummary {
+            dataset: job.ds.root().to_path_buf(),
+            params: p,
+            pairs: self.costs.len(),
+            per_task: self.per_task,
+            cost: CostStats::of(&mut self.costs),
+            transfer_targets: job
+                .coverage
+                .single_mode
+                .iter()
+                .map(|(t, m)| (t.clone(), if *m == Mode::A { Mode::B } else { Mode::A }))
+                .collect(),
+            dtw_alignments: self.dtw_alignments,
+        };
+        job.ds.record_stage(
+            job.manifest,
+            StageRecord {
+                stage: "pair-swaps".into(),
+                tool_version: env!("CARGO_PKG_VERSION").into(),
+                parameters: serde_json::to_value(p).expect("json"),
+                inputs: vec![
+                    crate::dataset::rel::CHUNKS.into(),
+                    crate::dataset::rel::ROBOMIMIC.into(),
+                ],
+            },
+        )?;
+        Ok(summary)
+    }
+}
+
+/// Run `pair-swaps` on `dataset`.
+pub fn run(dataset: &Path, p: PairParams, force: bool) -> Result<PairSummary> {
+    let job = Job::open(dataset, p)?;
+    let mut out = Output::create(&job, force)?;
+    let progress = crate::progress::bar(job.tasks().len() as u64, "pairing");
+    for task in job.tasks() {
+        let (batch, aligned) = job.compute(task)?;
+        out.dtw_alignments += aligned;
+        if let Some(b) = batch {
+            out.write(&b)?;
+        }
+        progress.inc(1);
+    }
+    progress.finish_and_clear();
+    out.finish(job)
+}
+
+/// Run `pair-swaps --shard K/N --out PARTS/part-K`: a contiguous range of tasks, balanced on
+/// their estimated DTW cost.
+pub fn run_shard(
+    dataset: &Path,
+    p: PairParams,
+    target: &crate::shards::ShardTarget,
+    force: bool,
+) -> Result<crate::shards::PartSummary> {
+    let job = Job::open(dataset, p)?;
+    let costs: Vec<u64> = job.tasks().iter().map(|t| job.cost(t)).collect();
+    let (from, to) = crate::ingest::plan::balance(&costs, target.shards)[target.shard];
+    let Some(mut part) = crate::shards::PartWriter::begin(
+        target,
+        "pair-swaps",
+        job.input_id(),
+        job.params_json(),
+        (from, to),
+        pairs_schema(),
+        pairs_props(),
+        force,
+    )?
+    else {
+        return crate::shards::already_done(target, "pair-swaps");
     };
-    ds.record_stage(
-        manifest,
-        StageRecord {
-            stage: "pair-swaps".into(),
-            tool_version: env!("CARGO_PKG_VERSION").into(),
-            parameters: serde_json::to_value(p).expect("json"),
-            inputs: vec![
-                crate::dataset::rel::CHUNKS.into(),
-                crate::dataset::rel::ROBOMIMIC.into(),
-            ],
-        },
+    let mut dtw_alignments = 0;
+    for task in &job.tasks()[from..to] {
+        let (batch, aligned) = job.compute(task)?;
+        dtw_alignments += aligned;
+        if let Some(b) = batch {
+            part.write(&b)?;
+        }
+    }
+    part.finish(serde_json::json!({ "dtw_alignments": dtw_alignments }))
+}
+
+/// Run `pair-swaps --merge PARTS`: the parts' tasks, in order, through the one writer.
+pub fn run_merge(dataset: &Path, p: PairParams, parts: &Path, force: bool) -> Result<PairSummary> {
+    let job = Job::open(dataset, p)?;
+    let found = crate::shards::check_parts(
+        parts,
+        "pair-swaps",
+        &job.input_id(),
+        &job.params_json(),
+        job.tasks().len(),
     )?;
-    Ok(summary)
+    let mut out = Output::create(&job, force)?;
+    for (dir, part) in &found {
+        crate::interrupt::check()?;
+        for b in crate::shards::read_units(dir, part)? {
+            out.write(&b)?;
+        }
+        out.dtw_alignments += part.extra["dtw_alignments"].as_u64().ok_or_else(|| {
+            Error::input(
+                dir.join(crate::shards::PART),
+                "extra.dtw_alignments",
+                "missing",
+            )
+        })? as usize;
+    }
+    out.finish(job)
 }
 
 /// Write `swap_pairs/{base_chunk,donor_chunk,cost}` to a new HDF5 file at `path` (errors name

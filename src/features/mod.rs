@@ -11,7 +11,7 @@ pub use dct::{DctNorm, DeltaDct};
 pub use metrics::{MetricParams, Metrics, ee_poses, metrics, metrics_with_poses};
 
 /// How chunks are cut and described.
-#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ChunkParams {
     /// Frames per chunk (T).
     pub chunk: usize,

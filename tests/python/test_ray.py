@@ -83,6 +83,9 @@ def recordings(tmp_path_factory):
          "--image-size", "96x128", "--duration", "3")
     momo("ingest", d / "rec", "--annotations", d / "rec" / "annotations.csv", "--valid-fraction", "0.34",
          "--out", d / "one")
+    shutil.copytree(d / "one", d / "one_pairs")
+    momo("features", d / "one_pairs")
+    momo("pair-swaps", d / "one_pairs")
     return d
 
 
@@ -95,11 +98,13 @@ def driver(cluster, rec, work, out, *extra):
 
 
 def test_three_shards_on_two_workers_are_byte_identical(cluster, recordings, tmp_path):
-    p = driver(cluster, recordings, tmp_path / "work", tmp_path / "ds")
+    p = driver(cluster, recordings, tmp_path / "work", tmp_path / "ds", "--pair-swaps")
     out, err = p.communicate(timeout=300)
     assert p.returncode == 0, err
-    assert_same_tree(recordings / "one", tmp_path / "ds")
-    assert err.count("shard ") >= 3 and "[3/3]" in err, err
+    # ingest, features and pair-swaps, each in 3 shards: the one-machine bytes
+    assert_same_tree(recordings / "one_pairs", tmp_path / "ds")
+    for stage in ("ingest", "features", "pair-swaps"):
+        assert f"{stage} [3/3]" in err, err
     # re-running skips every finished part
     p = driver(cluster, recordings, tmp_path / "work", tmp_path / "ds2")
     _, err = p.communicate(timeout=300)
@@ -178,6 +183,6 @@ def test_data_errors_are_not_retried_and_every_failing_shard_is_named(cluster, r
     p = driver(cluster, rec, work, tmp_path / "ds")
     _, err = p.communicate(timeout=300)
     assert p.returncode == 1, err
-    assert "2 of 3 shards failed" in err and "shard 0:" in err and "shard 2:" in err, err
+    assert "2 of 3 ingest shards failed" in err and "shard 0:" in err and "shard 2:" in err, err
     assert "changed since it was planned" in err
     assert not (tmp_path / "ds").exists()

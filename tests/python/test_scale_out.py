@@ -258,3 +258,69 @@ def test_emitted_slurm_script(tmp_path, aloha14):
     subprocess.run(["bash", "-n", str(script)], check=True)
     assert "--array=0-3" in text and "afterok" in text and "--shard \\${SLURM_ARRAY_TASK_ID}/4" in text
     assert str(tmp_path / "parts") in text and str(tmp_path / "ds") in text
+
+
+@pytest.fixture(scope="module")
+def big_dataset(tmp_path_factory):
+    """300 short episodes without images (more than one 256-episode features batch), with
+    features and pairs computed on one machine."""
+    d = tmp_path_factory.mktemp("big")
+    momo("synth", "--out", d / "rec", "--tasks", "pick,place,pour", "--episodes", "50", "--no-images",
+         "--duration", "1", "--dof", "7")
+    momo("ingest", d / "rec", "--annotations", d / "rec" / "annotations.csv", "--out", d / "ds")
+    shutil.copytree(d / "ds", d / "bare")
+    momo("features", d / "ds", "--chunk", "20", "--stride", "5")
+    momo("pair-swaps", d / "ds", "--donors", "2")
+    return d
+
+
+def stage_sharded(ds, stage, n, parts, opts=()):
+    for k in range(n):
+        momo(stage, ds, *opts, "--shard", f"{k}/{n}", "--out", parts / f"part-{k}")
+    return momo(stage, ds, *opts, "--merge", parts)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_sharded_features_and_pairs_are_byte_identical(tmp_path, big_dataset, n):
+    ds = tmp_path / "ds"
+    shutil.copytree(big_dataset / "bare", ds)
+    stage_sharded(ds, "features", n, tmp_path / "fparts", ["--chunk", "20", "--stride", "5"])
+    stage_sharded(ds, "pair-swaps", n, tmp_path / "pparts", ["--donors", "2"])
+    assert_same_tree(big_dataset / "ds", ds)
+    units = [json.loads((tmp_path / "fparts" / f"part-{k}" / "part.json").read_text()) for k in range(n)]
+    assert units[-1]["to"] == 2 and sum(u["to"] - u["from"] for u in units) == 2  # 300 episodes = 2 batches
+    tasks = [json.loads((tmp_path / "pparts" / f"part-{k}" / "part.json").read_text()) for k in range(n)]
+    assert sum(t["to"] - t["from"] for t in tasks) == 3
+
+
+def test_broken_stage_parts_are_refused(tmp_path, big_dataset):
+    ds = tmp_path / "ds"
+    shutil.copytree(big_dataset / "bare", ds)
+    parts = tmp_path / "fparts"
+    for k in range(2):
+        momo("features", ds, "--shard", f"{k}/2", "--out", parts / f"part-{k}")
+    # a re-run of a finished shard is a no-op
+    p = momo("features", ds, "--shard", "1/2", "--out", parts / "part-1", "--json")
+    assert json.loads(p.stdout)["already_done"] is True
+    # other parameters than the shards'
+    p = momo("features", ds, "--chunk", "50", "--merge", parts, check=False)
+    assert p.returncode == 1 and "part-0: computed with other parameters" in p.stderr, p.stderr
+    # a missing part
+    shutil.move(parts / "part-1", tmp_path / "aside")
+    p = momo("features", ds, "--merge", parts, check=False)
+    assert p.returncode == 1 and "part-1: missing" in p.stderr, p.stderr
+    assert not (ds / "features").exists()
+    shutil.move(tmp_path / "aside", parts / "part-1")
+    # features parts are not pair-swaps parts
+    momo("features", ds, "--merge", parts)
+    p = momo("pair-swaps", ds, "--merge", parts, check=False)
+    assert p.returncode == 1 and "a part of `features`, not of `pair-swaps`" in p.stderr, p.stderr
+    # parts of features computed before the dataset changed
+    momo("features", ds, "--merge", parts, "--force")
+    m = json.loads((ds / "momo.json").read_text())
+    m["episodes"][0]["mode_scaler"] = 0.8
+    (ds / "momo.json").write_text(json.dumps(m))
+    p = momo("features", ds, "--merge", parts, "--force", check=False)
+    assert p.returncode == 1 and "computed from another dataset" in p.stderr, p.stderr
+    p = momo("features", ds, "--shard", "0/2", check=False)
+    assert p.returncode == 2 and "--out" in p.stderr

@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Run a sharded momo-data ingest on a Ray cluster: plan -> one Ray task per shard -> merge.
+"""Run a sharded momo-data ingest on a Ray cluster: plan -> one Ray task per shard -> merge
+(-> sharded features -> merge -> sharded pair-swaps -> merge).
 
     python tools/ray/momo_ray.py RECORDINGS... --work WORK --out DATASET --shards N \
         [--address HOST:PORT] [--momo /shared/bin/momo-data] [--cpus-per-shard 1] \
@@ -96,8 +97,10 @@ def main(argv=None):
                     help="the momo-data binary, on a path every node sees")
     ap.add_argument("--cpus-per-shard", type=int, default=1)
     ap.add_argument("--max-retries", type=int, default=3, help="per shard, for worker death")
-    ap.add_argument("--features", action="store_true", help="then run `features` on the dataset")
-    ap.add_argument("--pair-swaps", action="store_true", help="then run `pair-swaps` (implies --features)")
+    ap.add_argument("--features", action="store_true",
+                    help="then `features`, sharded the same way (default parameters)")
+    ap.add_argument("--pair-swaps", action="store_true",
+                    help="then `pair-swaps`, sharded by task (implies --features)")
     ap.add_argument("--force", action="store_true", help="replace an existing dataset")
     args, extra = ap.parse_known_args(argv)
     extra = [a for a in extra if a != "--"]
@@ -122,18 +125,66 @@ def main(argv=None):
         print(f"error: {plan} has {n} shards, not {args.shards} (remove it to plan again)", file=sys.stderr)
         return 2
 
-    # 2. one task per shard, sized from the plan
+    # 2. one ingest task per shard, sized from the plan
     ray.init(address=args.address, log_to_driver=False)
-    pending = {}
+    tasks = {}
     for s in doc["shards"]:
         k = s["shard"]
         mem = s["memory_bytes"] * args.cpus_per_shard  # the plan's estimate is for one thread
-        ref = ingest_shard.options(
+        tasks[k] = ingest_shard.options(
             num_cpus=args.cpus_per_shard, memory=mem, max_retries=args.max_retries,
-            retry_exceptions=[ShardCrashed], name=f"momo-shard-{k}",
+            retry_exceptions=[ShardCrashed], name=f"momo-ingest-{k}",
         ).remote(momo, str(plan), k, n, str(parts / f"part-{k}"), args.cpus_per_shard)
-        pending[ref] = k
-    failed, done = {}, 0
+    if not wait_all("ingest", tasks):
+        return 1
+
+    # 3. merge on the cluster (skipped when the dataset is already there, unless --force)
+    out = str(args.out.resolve())
+    if args.out.exists() and not args.force:
+        print(f"merge: {out} exists; skipping (pass --force to merge again)", file=sys.stderr)
+        summary = {"out": out, "parts": n, "skipped": True}
+    else:
+        merge = ["merge", str(plan), str(parts), "--out", out] + (["--force"] if args.force else [])
+        summary = ray.get(run_stage.remote(momo, merge))
+        print(f"merged {summary['parts']} parts: {summary['episodes']} episodes into {out}", file=sys.stderr)
+
+    # 4. features and pair-swaps, sharded the same way (their shards are independent of the plan's)
+    stages = (["features"] if args.features or args.pair_swaps else []) + (["pair-swaps"] if args.pair_swaps else [])
+    for stage in stages:
+        stage_parts = work / f"{stage}-parts"
+        tasks = {k: stage_shard.options(num_cpus=args.cpus_per_shard, max_retries=args.max_retries,
+                                        retry_exceptions=[ShardCrashed], name=f"momo-{stage}-{k}")
+                 .remote(momo, stage, out, k, n, str(stage_parts / f"part-{k}"), args.cpus_per_shard)
+                 for k in range(n)}
+        if not wait_all(stage, tasks):
+            return 1
+        ray.get(run_stage.remote(momo, [stage, out, "--merge", str(stage_parts), "--force"]))
+        print(f"{stage}: merged {n} parts into {out}", file=sys.stderr)
+    print(json.dumps(summary))
+    return 0
+
+
+@ray.remote
+def stage_shard(momo, stage, dataset, k, n, out, jobs):
+    started = time.time()
+    code, stdout, stderr = run_momo([momo, stage, dataset, "--shard", f"{k}/{n}", "--out", out,
+                                     "--jobs", str(jobs), "--json"])
+    if code == 0:
+        summary = json.loads(stdout)
+        summary.update(seconds=time.time() - started, node=os.uname().nodename,
+                       episodes=summary["to"] - summary["from"])
+        return summary
+    if code in (1, 2):
+        raise ShardFailed(k, code, stderr)
+    raise ShardCrashed(f"{stage} shard {k}: momo-data exited {code}: {stderr.strip()}")
+
+
+def wait_all(stage, tasks):
+    """Wait for every shard task, printing each as it ends; False (after listing every failing
+    shard) if any failed."""
+    pending = {ref: k for k, ref in tasks.items()}
+    n, done, failed = len(tasks), 0, {}
+    unit = "episodes" if stage == "ingest" else "units"
     while pending:
         ready, _ = ray.wait(list(pending), num_returns=1)
         for ref in ready:
@@ -141,28 +192,18 @@ def main(argv=None):
             try:
                 s = ray.get(ref)
                 done += 1
-                what = "already done" if s["already_done"] else f"{s['episodes']} episodes, {s['seconds']:.1f} s on {s['node']}"
-                print(f"[{done}/{n}] shard {k}: {what}", file=sys.stderr, flush=True)
+                what = "already done" if s["already_done"] else f"{s['episodes']} {unit}, {s['seconds']:.1f} s on {s['node']}"
+                print(f"{stage} [{done}/{n}] shard {k}: {what}", file=sys.stderr, flush=True)
             except Exception as e:  # noqa: BLE001 - every failure is reported below
                 f = cause(e)
                 failed[k] = f.stderr.strip() if f else str(e).strip().splitlines()[-1]
-                print(f"[{done}/{n}] shard {k}: FAILED", file=sys.stderr, flush=True)
+                print(f"{stage} [{done}/{n}] shard {k}: FAILED", file=sys.stderr, flush=True)
     if failed:
-        print(f"error: {len(failed)} of {n} shards failed; not merging:", file=sys.stderr)
+        print(f"error: {len(failed)} of {n} {stage} shards failed; not merging:", file=sys.stderr)
         for k in sorted(failed):
             print(f"  shard {k}: {failed[k]}", file=sys.stderr)
-        return 1
-
-    # 3. merge (and the later stages) as tasks on the cluster
-    merge = ["merge", str(plan), str(parts), "--out", str(args.out.resolve())] + (["--force"] if args.force else [])
-    summary = ray.get(run_stage.remote(momo, merge))
-    print(f"merged {summary['parts']} parts: {summary['episodes']} episodes into {summary['out']}", file=sys.stderr)
-    if args.features or args.pair_swaps:
-        ray.get(run_stage.remote(momo, ["features", str(args.out.resolve()), "--force"]))
-    if args.pair_swaps:
-        ray.get(run_stage.remote(momo, ["pair-swaps", str(args.out.resolve()), "--force"]))
-    print(json.dumps(summary))
-    return 0
+        return False
+    return True
 
 
 if __name__ == "__main__":
