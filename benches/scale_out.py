@@ -21,11 +21,15 @@ ROOT = Path(__file__).resolve().parents[1]
 BIN = ROOT / "target" / "release" / "momo-data"
 
 
-def run(*args):
+def run(*args, sync=True):
+    """Wall time of one momo-data command, including the writeback of what it wrote (`sync`),
+    so no step pays for an earlier one's dirty pages."""
     t0 = time.perf_counter()
     p = subprocess.run([str(BIN), *map(str, args)], capture_output=True, text=True)
     if p.returncode != 0:
         sys.exit(f"momo-data {args} failed: {p.stderr}")
+    if sync:
+        subprocess.run(["sync"], check=True)
     return time.perf_counter() - t0
 
 
@@ -59,6 +63,7 @@ def main():
     w.mkdir(parents=True)
     run("synth", "--out", w / "rec", "--tasks", "pick,place,pour", "--episodes", a.episodes,
         "--image-size", "480x640", "--duration", "8")
+    subprocess.run(["sync"], check=True)
     opts = ["--annotations", w / "rec" / "annotations.csv", "--image-size", "128x128"]
     n_eps = 6 * a.episodes
     t_one = run("ingest", w / "rec", *opts, "--out", w / "one", "--jobs", a.workers)
@@ -68,8 +73,9 @@ def main():
     with ThreadPoolExecutor(a.workers) as pool:
         times = list(pool.map(
             lambda k: run("ingest", "--plan", w / "plan.json", "--shard", f"{k}/{a.shards}",
-                          "--out", w / "parts" / f"part-{k}", "--jobs", 1),
+                          "--out", w / "parts" / f"part-{k}", "--jobs", 1, sync=False),
             range(a.shards)))
+    subprocess.run(["sync"], check=True)
     t_shards = time.perf_counter() - t0
     t_merge = run("merge", w / "plan.json", w / "parts", "--out", w / "merged")
     t0 = time.perf_counter()
