@@ -456,7 +456,10 @@ impl LeRobotWriter {
         }
         let mut stats_json = serde_json::Map::new();
         for (k, parts) in &per_feature {
-            if let Some(agg) = stats::aggregate(parts) {
+            if let Some(mut agg) = stats::aggregate(parts) {
+                if !agg.image && agg.count > 0 {
+                    agg.quantiles = self.exact_quantiles(k, agg.mean.len(), agg.count)?;
+                }
                 stats_json.insert(k.clone(), agg.to_json());
             }
         }
@@ -490,6 +493,99 @@ impl LeRobotWriter {
         )
         .at(&p)?;
         Ok(())
+    }
+
+    /// The data files written, in order.
+    fn data_files(&self) -> Vec<PathBuf> {
+        let mut files: Vec<PathBuf> = Vec::new();
+        for r in &self.rows {
+            let p = self.root.join(data_path(r.chunk, r.file));
+            if files.last() != Some(&p) {
+                files.push(p);
+            }
+        }
+        files
+    }
+
+    /// Feed every value of column `name` of the data files to `sink` as `(dim, key)`.
+    fn scan_column(&self, name: &str, sink: &mut dyn FnMut(usize, u64)) -> Result<()> {
+        use super::quantiles::{key_f32, key_f64};
+        use parquet::arrow::ProjectionMask;
+        use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+        for path in self.data_files() {
+            let f = File::open(&path).at(&path)?;
+            let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| read_err(&path, e))?;
+            let at = b.schema().index_of(name).map_err(|e| read_err(&path, e))?;
+            let mask = ProjectionMask::roots(b.parquet_schema(), [at]);
+            let reader = b
+                .with_projection(mask)
+                .with_batch_size(8192)
+                .build()
+                .map_err(|e| read_err(&path, e))?;
+            for batch in reader {
+                let batch = batch.map_err(|e| read_err(&path, e))?;
+                let col = batch.column(0);
+                if let Some(l) = col.as_any().downcast_ref::<FixedSizeListArray>() {
+                    let w = l.value_length() as usize;
+                    let v = l
+                        .values()
+                        .as_any()
+                        .downcast_ref::<Float32Array>()
+                        .ok_or_else(|| Error::input(&path, name, "not a float32 list"))?;
+                    let base = l.offset() * w;
+                    for (i, x) in v.values()[base..base + l.len() * w].iter().enumerate() {
+                        sink(i % w, key_f32(*x));
+                    }
+                } else if let Some(v) = col.as_any().downcast_ref::<Float32Array>() {
+                    v.values().iter().for_each(|x| sink(0, key_f32(*x)));
+                } else if let Some(v) = col.as_any().downcast_ref::<Int64Array>() {
+                    v.values().iter().for_each(|x| sink(0, key_f64(*x as f64)));
+                } else {
+                    return Err(Error::input(&path, name, "unexpected column type"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The exact numpy-linear quantiles of `feature` over every frame of the dataset, read back
+    /// from the data files (a few passes over one column; memory independent of the frames).
+    fn exact_quantiles(&self, feature: &str, dims: usize, n: u64) -> Result<Vec<Vec<f64>>> {
+        use super::quantiles::{linear_ranks, select_keys, value_f32, value_f64};
+        let float32 = feature != "frame_index"
+            && feature != "episode_index"
+            && feature != "index"
+            && feature != "task_index";
+        let ranks: Vec<u64> = stats::QUANTILES
+            .iter()
+            .flat_map(|(q, _)| {
+                let (lo, hi, _) = linear_ranks(*q, n);
+                [lo, hi]
+            })
+            .collect();
+        let keys = select_keys(dims, &ranks, if float32 { 32 } else { 64 }, |sink| {
+            self.scan_column(feature, sink)
+        })?;
+        let value = |k: u64| {
+            if float32 {
+                value_f32(k) as f64
+            } else {
+                value_f64(k)
+            }
+        };
+        Ok(stats::QUANTILES
+            .iter()
+            .enumerate()
+            .map(|(i, (q, _))| {
+                let (_, _, w) = linear_ranks(*q, n);
+                (0..dims)
+                    .map(|d| {
+                        let (lo, hi) = (value(keys[d][2 * i]), value(keys[d][2 * i + 1]));
+                        lo + (hi - lo) * w
+                    })
+                    .collect()
+            })
+            .collect())
     }
 
     fn write_tasks(&self, path: &Path) -> Result<()> {

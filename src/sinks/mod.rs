@@ -2,6 +2,7 @@
 //! statistics LeRobot stores.
 
 pub mod lerobot;
+pub mod quantiles;
 pub mod robomimic;
 pub mod stats;
 

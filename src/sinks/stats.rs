@@ -1,6 +1,8 @@
 //! Normalization statistics in LeRobot's form (`meta/stats.json`): min, max, mean, std, count
-//! and the q01 q10 q50 q90 q99 quantiles, per episode and aggregated over episodes the way
-//! LeRobot's `aggregate_stats` does.
+//! and the q01 q10 q50 q90 q99 quantiles, per episode, and aggregated over episodes: min, max,
+//! mean, std and count exactly; quantiles as LeRobot 0.4's `aggregate_feature_stats` does (the
+//! count-weighted mean of the episodes' quantiles), which the LeRobot writer then replaces by
+//! the exact quantiles over all frames for every non-image feature (`sinks::quantiles`).
 
 use serde_json::{Value, json};
 
@@ -148,8 +150,9 @@ pub fn image_stats(cam: &Camera, len: usize) -> FeatureStats {
 }
 
 /// Aggregate per-episode statistics: min of mins, max of maxes, count-weighted mean, pooled
-/// (parallel-variance) std, summed count; quantiles as LeRobot does it (q ≤ 0.5: the minimum
-/// over episodes, q > 0.5: the maximum).
+/// (parallel-variance) std, summed count; quantiles as LeRobot 0.4 does it, the count-weighted
+/// mean of the per-episode quantiles (not the quantile of the union: see the LeRobot writer
+/// for the exact ones).
 pub fn aggregate(parts: &[FeatureStats]) -> Option<FeatureStats> {
     let first = parts.first()?;
     let dims = first.mean.len();
@@ -174,13 +177,12 @@ pub fn aggregate(parts: &[FeatureStats]) -> Option<FeatureStats> {
             / total;
         out.mean[j] = mean;
         out.std[j] = var.sqrt();
-        for (k, (q, _)) in QUANTILES.iter().enumerate() {
-            let vals = parts.iter().map(|p| p.quantiles[k][j]);
-            out.quantiles[k][j] = if *q <= 0.5 {
-                vals.fold(f64::INFINITY, f64::min)
-            } else {
-                vals.fold(f64::NEG_INFINITY, f64::max)
-            };
+        for k in 0..QUANTILES.len() {
+            out.quantiles[k][j] = parts
+                .iter()
+                .map(|p| p.quantiles[k][j] * p.count as f64)
+                .sum::<f64>()
+                / total;
         }
     }
     Some(out)

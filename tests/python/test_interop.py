@@ -162,10 +162,19 @@ def test_stats_match_numpy(dataset):
     assert np.allclose(s["std"], state.std(0), atol=1e-6)
     assert np.allclose(s["min"], state.min(0)) and np.allclose(s["max"], state.max(0))
     assert s["count"] == [len(state)]
-    for q in ["q01", "q10", "q50", "q90", "q99"]:
-        assert len(s[q]) == 7
-    assert np.all(np.array(s["q01"]) <= np.array(s["q50"])) and np.all(np.array(s["q50"]) <= np.array(s["q99"]))
+    # quantiles are exact over every frame (numpy's linear method on the stored values), for
+    # every non-image feature — not LeRobot's count-weighted mean of per-episode quantiles
+    levels = {"q01": 0.01, "q10": 0.10, "q50": 0.50, "q90": 0.90, "q99": 0.99}
+    for feature, st in stats.items():
+        if feature.startswith("observation.images."):
+            continue
+        col = t[feature].to_numpy(zero_copy_only=False)
+        vals = (np.stack(col) if col.dtype == object else col[:, None]).astype(np.float64)
+        for q, level in levels.items():
+            assert st[q] == list(np.quantile(vals, level, axis=0)), (feature, q)
+    # images: the count-weighted mean of the episodes' quantiles (LeRobot's aggregate)
     img = stats["observation.images.cam_high"]
+    assert np.array(img["q50"]).shape == (3, 1, 1)
     assert np.array(img["mean"]).shape == (3, 1, 1)
     assert 0.0 <= np.array(img["min"]).min() <= np.array(img["max"]).max() <= 1.0
 
