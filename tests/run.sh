@@ -18,6 +18,18 @@ if [ ! -x "$venv/bin/python" ] || ! cmp -s "$req" "$stamp"; then
   "$venv/bin/pip" install --quiet --disable-pip-version-check --no-deps robomimic==0.3.0
   cp "$req" "$stamp"
 fi
+# The real LeRobot (with torch, ~8 min to install the first time) and robomimic's training loop
+# run in a venv of their own, kept under ~/.cache between runs (recreated when missing).
+lerobot_venv="${MOMO_LEROBOT_VENV:-$HOME/.cache/momo-data/lerobot-0.4.4}"
+lreq=tests/python/requirements-lerobot.txt
+if [ ! -x "$lerobot_venv/bin/python" ] || ! cmp -s "$lreq" "$lerobot_venv/.momo-requirements"; then
+  echo "== setting up $lerobot_venv (lerobot 0.4.4 + torch, for test_lerobot.py)"
+  python3 -m venv "$lerobot_venv"
+  "$lerobot_venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$lreq"
+  "$lerobot_venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps robomimic==0.3.0
+  cp "$lreq" "$lerobot_venv/.momo-requirements"
+fi
+export MOMO_LEROBOT_PYTHON="$lerobot_venv/bin/python"
 echo "== cargo test"
 cargo test --release
 echo "== python interop tests"

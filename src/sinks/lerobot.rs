@@ -2,7 +2,6 @@
 //! `meta/tasks.parquet`, `meta/episodes/…parquet`, `meta/stats.json` and the per-frame
 //! `data/chunk-XXX/file-YYY.parquet`, images embedded as PNG (`image` features).
 
-use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -33,6 +32,9 @@ pub const CODEBASE_VERSION: &str = "v3.0";
 pub const CHUNKS_SIZE: usize = 1000;
 /// A data file is closed once it reaches this size (`DEFAULT_DATA_FILE_SIZE_IN_MB`).
 pub const DATA_FILE_SIZE_MB: usize = 100;
+
+/// The child field of every list column, as Hugging Face `datasets` (LeRobot's writer) names it.
+const LIST_ITEM: &str = "element";
 
 const DATA_PATH: &str = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet";
 
@@ -80,7 +82,10 @@ pub fn data_schema(layout: &Layout) -> SchemaRef {
     for f in vector_features(layout) {
         fields.push(Field::new(
             f,
-            DataType::FixedSizeList(Arc::new(Field::new("item", DataType::Float32, true)), dof),
+            DataType::FixedSizeList(
+                Arc::new(Field::new(LIST_ITEM, DataType::Float32, true)),
+                dof,
+            ),
             true,
         ));
     }
@@ -100,35 +105,186 @@ pub fn data_schema(layout: &Layout) -> SchemaRef {
     for k in ["frame_index", "episode_index", "index", "task_index"] {
         fields.push(Field::new(k, DataType::Int64, true));
     }
-    Arc::new(Schema::new(fields))
+    let hf = hf_features(&fields);
+    Arc::new(Schema::new_with_metadata(
+        fields,
+        std::collections::HashMap::from([("huggingface".to_string(), hf)]),
+    ))
 }
 
-/// The `features` object of `info.json`.
-pub fn info_features(layout: &Layout) -> Value {
-    let mut m = serde_json::Map::new();
+/// The `huggingface` schema metadata LeRobot's writer (Hugging Face `datasets`) stores in every
+/// data file: the features as `datasets` types, so `load_dataset("parquet")` shows images as
+/// `Image` features rather than `{bytes, path}` structs.
+fn hf_features(fields: &[Field]) -> String {
+    let value = |t: &DataType| match t {
+        DataType::Float32 => "float32",
+        DataType::Int64 => "int64",
+        _ => unreachable!("data columns are float32 or int64"),
+    };
+    let scalar = |t: &DataType| {
+        Doc::obj(vec![
+            ("dtype", json!(value(t)).into()),
+            ("_type", json!("Value").into()),
+        ])
+    };
+    let features = fields
+        .iter()
+        .map(|f| {
+            let v = match f.data_type() {
+                DataType::FixedSizeList(item, n) => Doc::obj(vec![
+                    ("feature", scalar(item.data_type())),
+                    ("length", json!(n).into()),
+                    ("_type", json!("List").into()),
+                ]),
+                DataType::Struct(_) => Doc::obj(vec![("_type", json!("Image").into())]),
+                t => scalar(t),
+            };
+            (f.name().clone(), v)
+        })
+        .collect();
+    Doc::obj(vec![(
+        "info",
+        Doc::obj(vec![("features", Doc::Obj(features))]),
+    )])
+    .render(None)
+}
+
+/// A JSON document whose objects keep their key order: LeRobot's files list keys as Python
+/// wrote them (serde_json's maps sort theirs).
+#[derive(Debug, Clone)]
+pub enum Doc {
+    Obj(Vec<(String, Doc)>),
+    Val(Value),
+}
+
+impl From<Value> for Doc {
+    fn from(v: Value) -> Doc {
+        Doc::Val(v)
+    }
+}
+
+impl Doc {
+    /// An object of `entries`, in this order.
+    pub fn obj(entries: Vec<(&str, Doc)>) -> Doc {
+        Doc::Obj(
+            entries
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+        )
+    }
+
+    /// As Python's `json.dumps` writes it: `indent` spaces per level (`json.dump(indent=4)`),
+    /// or on one line with `", "` and `": "` between items.
+    pub fn render(&self, indent: Option<usize>) -> String {
+        let mut out = String::new();
+        self.write(indent, 0, &mut out);
+        out
+    }
+
+    fn write(&self, indent: Option<usize>, depth: usize, out: &mut String) {
+        fn seq<T>(
+            items: &[T],
+            (open, close): (char, char),
+            indent: Option<usize>,
+            depth: usize,
+            out: &mut String,
+            mut each: impl FnMut(&T, &mut String),
+        ) {
+            out.push(open);
+            if items.is_empty() {
+                out.push(close);
+                return;
+            }
+            for (i, x) in items.iter().enumerate() {
+                if i > 0 {
+                    out.push_str(if indent.is_some() { "," } else { ", " });
+                }
+                if let Some(n) = indent {
+                    out.push('\n');
+                    out.push_str(&" ".repeat(n * (depth + 1)));
+                }
+                each(x, out);
+            }
+            if let Some(n) = indent {
+                out.push('\n');
+                out.push_str(&" ".repeat(n * depth));
+            }
+            out.push(close);
+        }
+        match self {
+            Doc::Obj(entries) => seq(entries, ('{', '}'), indent, depth, out, |(k, v), out| {
+                out.push_str(&serde_json::to_string(k).expect("json"));
+                out.push_str(": ");
+                v.write(indent, depth + 1, out);
+            }),
+            Doc::Val(Value::Array(a)) => seq(a, ('[', ']'), indent, depth, out, |x, out| {
+                Doc::Val(x.clone()).write(indent, depth + 1, out)
+            }),
+            Doc::Val(Value::Object(m)) => {
+                let entries: Vec<(String, Doc)> = m
+                    .iter()
+                    .map(|(k, v)| (k.clone(), Doc::Val(v.clone())))
+                    .collect();
+                Doc::Obj(entries).write(indent, depth, out)
+            }
+            Doc::Val(v) => out.push_str(&serde_json::to_string(v).expect("json")),
+        }
+    }
+}
+
+/// Whether `feature` is one of LeRobot's int64 columns (whose min and max are stored as
+/// integers).
+fn is_int(feature: &str) -> bool {
+    matches!(
+        feature,
+        "frame_index" | "episode_index" | "index" | "task_index"
+    )
+}
+
+/// The `features` object of `info.json`, in data-column order (each `dtype`, `shape`, `names`,
+/// as LeRobot's own features are written).
+pub fn info_features(layout: &Layout) -> Doc {
+    let feature = |dtype: &str, shape: Value, names: Value| {
+        Doc::obj(vec![
+            ("dtype", json!(dtype).into()),
+            ("shape", shape.into()),
+            ("names", names.into()),
+        ])
+    };
+    let mut m: Vec<(String, Doc)> = Vec::new();
     for f in vector_features(layout) {
-        m.insert(f.into(), json!({"dtype": "float32", "shape": [layout.joint_names.len()], "names": layout.joint_names}));
+        m.push((
+            f.into(),
+            feature(
+                "float32",
+                json!([layout.joint_names.len()]),
+                json!(layout.joint_names),
+            ),
+        ));
     }
     for c in &layout.cameras {
-        m.insert(image_key(&c.name), json!({
-            "dtype": "image", "shape": [c.height, c.width, 3], "names": ["height", "width", "channels"]
-        }));
+        m.push((
+            image_key(&c.name),
+            feature(
+                "image",
+                json!([c.height, c.width, 3]),
+                json!(["height", "width", "channels"]),
+            ),
+        ));
     }
-    m.insert(
+    m.push((
         "observation.mode_scaler".into(),
-        json!({"dtype": "float32", "shape": [1], "names": null}),
-    );
-    m.insert(
+        feature("float32", json!([1]), Value::Null),
+    ));
+    m.push((
         "timestamp".into(),
-        json!({"dtype": "float32", "shape": [1], "names": null}),
-    );
+        feature("float32", json!([1]), Value::Null),
+    ));
     for k in ["frame_index", "episode_index", "index", "task_index"] {
-        m.insert(
-            k.into(),
-            json!({"dtype": "int64", "shape": [1], "names": null}),
-        );
+        m.push((k.into(), feature("int64", json!([1]), Value::Null)));
     }
-    Value::Object(m)
+    Doc::Obj(m)
 }
 
 /// One episode turned into data-file columns (all but `index`) and statistics. This is the
@@ -144,7 +300,7 @@ pub struct PreparedEpisode {
 fn fixed_list(m: &Matrix) -> ArrayRef {
     let values = Arc::new(Float32Array::from(m.data.clone()));
     Arc::new(FixedSizeListArray::new(
-        Arc::new(Field::new("item", DataType::Float32, true)),
+        Arc::new(Field::new(LIST_ITEM, DataType::Float32, true)),
         m.cols as i32,
         values,
         None,
@@ -447,51 +603,50 @@ impl LeRobotWriter {
         self.write_tasks(&meta.join("tasks.parquet"))?;
         self.write_episodes(&meta.join("episodes/chunk-000/file-000.parquet"))?;
 
-        // Dataset statistics: aggregate the per-episode ones, feature by feature.
-        let mut per_feature: BTreeMap<String, Vec<FeatureStats>> = BTreeMap::new();
-        for r in &self.rows {
-            for (k, s) in &r.stats {
-                per_feature.entry(k.clone()).or_default().push(s.clone());
-            }
-        }
-        let mut stats_json = serde_json::Map::new();
-        for (k, parts) in &per_feature {
-            if let Some(mut agg) = stats::aggregate(parts) {
+        // Dataset statistics: aggregate the per-episode ones, feature by feature, in
+        // data-column order (as LeRobot lists them).
+        let mut stats_json: Vec<(String, Doc)> = Vec::new();
+        for k in self.schema.fields().iter().map(|f| f.name()) {
+            let parts: Vec<FeatureStats> = self
+                .rows
+                .iter()
+                .filter_map(|r| r.stats.iter().find(|(n, _)| n == k).map(|(_, s)| s.clone()))
+                .collect();
+            if let Some(mut agg) = stats::aggregate(&parts) {
                 if !agg.image && agg.count > 0 {
                     agg.quantiles = self.exact_quantiles(k, agg.mean.len(), agg.count)?;
                 }
-                stats_json.insert(k.clone(), agg.to_json());
+                let entries = agg.entries(is_int(k));
+                stats_json.push((
+                    k.clone(),
+                    Doc::obj(entries.into_iter().map(|(n, v)| (n, v.into())).collect()),
+                ));
             }
         }
         let p = meta.join("stats.json");
-        std::fs::write(
-            &p,
-            serde_json::to_string_pretty(&Value::Object(stats_json)).expect("json"),
-        )
-        .at(&p)?;
+        std::fs::write(&p, Doc::Obj(stats_json).render(Some(4))).at(&p)?;
 
         let total_frames: usize = self.rows.iter().map(|r| r.length).sum();
-        let info = json!({
-            "codebase_version": CODEBASE_VERSION,
-            "robot_type": self.robot_type,
-            "total_episodes": self.rows.len(),
-            "total_frames": total_frames,
-            "total_tasks": self.tasks.len(),
-            "chunks_size": CHUNKS_SIZE,
-            "data_files_size_in_mb": DATA_FILE_SIZE_MB,
-            "video_files_size_in_mb": 200,
-            "fps": self.layout.fps.round() as i64,
-            "splits": {"train": format!("0:{}", self.rows.len())},
-            "data_path": DATA_PATH,
-            "video_path": null,
-            "features": info_features(&self.layout),
-        });
+        let n = self.rows.len();
+        let info = Doc::obj(vec![
+            ("codebase_version", json!(CODEBASE_VERSION).into()),
+            ("robot_type", json!(self.robot_type).into()),
+            ("total_episodes", json!(n).into()),
+            ("total_frames", json!(total_frames).into()),
+            ("total_tasks", json!(self.tasks.len()).into()),
+            ("chunks_size", json!(CHUNKS_SIZE).into()),
+            ("data_files_size_in_mb", json!(DATA_FILE_SIZE_MB).into()),
+            ("video_files_size_in_mb", json!(200).into()),
+            ("fps", json!(self.layout.fps.round() as i64).into()),
+            // LeRobot splits are episode ranges; momo's validation episodes are spread over
+            // the dataset (stratified), so the split lives in momo.json and robomimic's masks.
+            ("splits", json!({"train": format!("0:{n}")}).into()),
+            ("data_path", json!(DATA_PATH).into()),
+            ("video_path", Value::Null.into()),
+            ("features", info_features(&self.layout)),
+        ]);
         let p = meta.join("info.json");
-        std::fs::write(
-            &p,
-            serde_json::to_string_pretty(&info).expect("json") + "\n",
-        )
-        .at(&p)?;
+        std::fs::write(&p, info.render(Some(4))).at(&p)?;
         Ok(())
     }
 
@@ -552,10 +707,7 @@ impl LeRobotWriter {
     /// from the data files (a few passes over one column; memory independent of the frames).
     fn exact_quantiles(&self, feature: &str, dims: usize, n: u64) -> Result<Vec<Vec<f64>>> {
         use super::quantiles::{linear_ranks, select_keys, value_f32, value_f64};
-        let float32 = feature != "frame_index"
-            && feature != "episode_index"
-            && feature != "index"
-            && feature != "task_index";
+        let float32 = !is_int(feature);
         let ranks: Vec<u64> = stats::QUANTILES
             .iter()
             .flat_map(|(q, _)| {
@@ -620,12 +772,13 @@ impl LeRobotWriter {
     }
 
     fn write_episodes(&self, path: &Path) -> Result<()> {
+        let item = |t: DataType| Arc::new(Field::new(LIST_ITEM, t, true));
         let int = |f: &dyn Fn(&EpisodeRow) -> i64| -> ArrayRef {
             Arc::new(Int64Array::from_iter_values(self.rows.iter().map(f)))
         };
         let mut fields = vec![Field::new("episode_index", DataType::Int64, true)];
         let mut cols: Vec<ArrayRef> = vec![int(&|r| r.episode_index as i64)];
-        let mut tasks = ListBuilder::new(StringBuilder::new());
+        let mut tasks = ListBuilder::new(StringBuilder::new()).with_field(item(DataType::Utf8));
         for r in &self.rows {
             tasks.values().append_value(&r.task);
             tasks.append(true);
@@ -634,67 +787,118 @@ impl LeRobotWriter {
         fields.push(Field::new("tasks", tasks.data_type().clone(), true));
         cols.push(Arc::new(tasks));
         type IntColumn<'a> = (&'a str, &'a dyn Fn(&EpisodeRow) -> i64);
-        let ints: [IntColumn; 8] = [
+        let ints: [IntColumn; 5] = [
             ("length", &|r| r.length as i64),
             ("data/chunk_index", &|r| r.chunk as i64),
             ("data/file_index", &|r| r.file as i64),
             ("dataset_from_index", &|r| r.from as i64),
             ("dataset_to_index", &|r| r.to as i64),
-            ("meta/episodes/chunk_index", &|_| 0),
-            ("meta/episodes/file_index", &|_| 0),
-            ("task_index", &|r| self.task_index(&r.task) as i64),
         ];
         for (name, f) in ints {
             fields.push(Field::new(name, DataType::Int64, true));
             cols.push(int(f));
         }
-        // Flattened per-episode statistics of the non-image features: `stats/<feature>/<stat>`.
-        if let Some(first) = self.rows.first() {
-            for (fi, (feature, fs)) in first.stats.iter().enumerate() {
-                if fs.image {
-                    continue;
-                }
-                type StatColumn = (String, Box<dyn Fn(&FeatureStats) -> Vec<f64>>);
-                let mut stat_cols: Vec<StatColumn> = vec![
-                    ("min".into(), Box::new(|s| s.min.clone())),
-                    ("max".into(), Box::new(|s| s.max.clone())),
-                    ("mean".into(), Box::new(|s| s.mean.clone())),
-                    ("std".into(), Box::new(|s| s.std.clone())),
-                ];
-                for (qi, (_, qn)) in stats::QUANTILES.iter().enumerate() {
-                    stat_cols.push((qn.to_string(), Box::new(move |s| s.quantiles[qi].clone())));
-                }
-                for (sname, get) in stat_cols {
-                    let mut b = ListBuilder::new(Float64Builder::new());
-                    for r in &self.rows {
-                        b.values().append_slice(&get(&r.stats[fi].1));
-                        b.append(true);
-                    }
-                    let a = b.finish();
-                    fields.push(Field::new(
-                        format!("stats/{feature}/{sname}"),
-                        a.data_type().clone(),
-                        true,
-                    ));
-                    cols.push(Arc::new(a));
-                }
-                let mut b = ListBuilder::new(Int64Builder::new());
-                for r in &self.rows {
-                    b.values().append_value(r.stats[fi].1.count as i64);
-                    b.append(true);
-                }
-                let a = b.finish();
+        // Flattened per-episode statistics of every feature, in data-column order, as
+        // LeRobot's writer flattens them: `stats/<feature>/<stat>`, images as (C, 1, 1).
+        for feature in self.schema.fields().iter().map(|f| f.name()) {
+            let per_row: Vec<&FeatureStats> = self
+                .rows
+                .iter()
+                .filter_map(|r| r.stats.iter().find(|(n, _)| n == feature).map(|(_, s)| s))
+                .collect();
+            if per_row.len() != self.rows.len() || per_row.is_empty() {
+                continue;
+            }
+            let image = per_row[0].image;
+            let ints = is_int(feature);
+            type Get = Box<dyn Fn(&FeatureStats) -> Vec<f64>>;
+            let mut stat_cols: Vec<(String, Get, bool)> = vec![
+                ("min".into(), Box::new(|s| s.min.clone()), ints),
+                ("max".into(), Box::new(|s| s.max.clone()), ints),
+                ("mean".into(), Box::new(|s| s.mean.clone()), false),
+                ("std".into(), Box::new(|s| s.std.clone()), false),
+            ];
+            let mut quantile_cols: Vec<(String, Get, bool)> = Vec::new();
+            for (qi, (_, qn)) in stats::QUANTILES.iter().enumerate() {
+                quantile_cols.push((
+                    qn.to_string(),
+                    Box::new(move |s| s.quantiles[qi].clone()),
+                    false,
+                ));
+            }
+            let mut push = |name: String, a: ArrayRef| {
                 fields.push(Field::new(
-                    format!("stats/{feature}/count"),
+                    format!("stats/{feature}/{name}"),
                     a.data_type().clone(),
                     true,
                 ));
-                cols.push(Arc::new(a));
+                cols.push(a);
+            };
+            for (sname, get, as_int) in stat_cols.drain(..) {
+                push(sname, self.stat_column(&per_row, &get, image, as_int));
             }
+            let mut b = ListBuilder::new(Int64Builder::new()).with_field(item(DataType::Int64));
+            for s in &per_row {
+                b.values().append_value(s.count as i64);
+                b.append(true);
+            }
+            push("count".into(), Arc::new(b.finish()));
+            for (sname, get, _) in quantile_cols {
+                push(sname, self.stat_column(&per_row, &get, image, false));
+            }
+        }
+        for name in ["meta/episodes/chunk_index", "meta/episodes/file_index"] {
+            fields.push(Field::new(name, DataType::Int64, true));
+            cols.push(int(&|_| 0));
         }
         let batch = RecordBatch::try_new(Arc::new(Schema::new(fields)), cols)
             .map_err(|e| pq_err(path, e))?;
         write_table(path, &batch)
+    }
+
+    /// One per-episode statistic as a list column: `list<double>`, `list<int64>` for the
+    /// extremes of int64 features, `list<list<list<double>>>` (C, 1, 1) for images.
+    fn stat_column(
+        &self,
+        per_row: &[&FeatureStats],
+        get: &dyn Fn(&FeatureStats) -> Vec<f64>,
+        image: bool,
+        as_int: bool,
+    ) -> ArrayRef {
+        let item = |t: DataType| Arc::new(Field::new(LIST_ITEM, t, true));
+        if as_int {
+            let mut b = ListBuilder::new(Int64Builder::new()).with_field(item(DataType::Int64));
+            for s in per_row {
+                b.values()
+                    .append_slice(&get(s).iter().map(|v| *v as i64).collect::<Vec<_>>());
+                b.append(true);
+            }
+            return Arc::new(b.finish());
+        }
+        if image {
+            let inner =
+                || ListBuilder::new(Float64Builder::new()).with_field(item(DataType::Float64));
+            let middle_field = item(DataType::List(item(DataType::Float64)));
+            let outer_field = item(DataType::List(middle_field.clone()));
+            let mut b = ListBuilder::new(ListBuilder::new(inner()).with_field(middle_field))
+                .with_field(outer_field);
+            for s in per_row {
+                for v in get(s) {
+                    let c = b.values();
+                    c.values().values().append_value(v);
+                    c.values().append(true);
+                    c.append(true);
+                }
+                b.append(true);
+            }
+            return Arc::new(b.finish());
+        }
+        let mut b = ListBuilder::new(Float64Builder::new()).with_field(item(DataType::Float64));
+        for s in per_row {
+            b.values().append_slice(&get(s));
+            b.append(true);
+        }
+        Arc::new(b.finish())
     }
 }
 

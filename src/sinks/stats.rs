@@ -189,26 +189,35 @@ pub fn aggregate(parts: &[FeatureStats]) -> Option<FeatureStats> {
 }
 
 impl FeatureStats {
-    fn shaped(&self, v: &[f64]) -> Value {
-        if self.image {
-            Value::Array(v.iter().map(|x| json!([[x]])).collect())
-        } else {
-            json!(v)
-        }
-    }
-
-    /// The JSON object LeRobot's `stats.json` holds for one feature.
-    pub fn to_json(&self) -> Value {
-        let mut m = serde_json::Map::new();
-        m.insert("min".into(), self.shaped(&self.min));
-        m.insert("max".into(), self.shaped(&self.max));
-        m.insert("mean".into(), self.shaped(&self.mean));
-        m.insert("std".into(), self.shaped(&self.std));
-        m.insert("count".into(), json!([self.count]));
+    /// The statistics' names and values in LeRobot's order (`min`, `max`, `mean`, `std`,
+    /// `count`, `q01` … `q99`): per channel as (C, 1, 1) for images; `min` and `max` as
+    /// integers for LeRobot's int64 columns (`ints`).
+    pub fn entries(&self, ints: bool) -> Vec<(&'static str, Value)> {
+        let shaped = |v: &[f64]| -> Value {
+            if self.image {
+                Value::Array(v.iter().map(|x| json!([[x]])).collect())
+            } else {
+                json!(v)
+            }
+        };
+        let extreme = |v: &[f64]| -> Value {
+            if ints {
+                json!(v.iter().map(|x| *x as i64).collect::<Vec<_>>())
+            } else {
+                shaped(v)
+            }
+        };
+        let mut out = vec![
+            ("min", extreme(&self.min)),
+            ("max", extreme(&self.max)),
+            ("mean", shaped(&self.mean)),
+            ("std", shaped(&self.std)),
+            ("count", json!([self.count])),
+        ];
         for (k, (_, name)) in QUANTILES.iter().enumerate() {
-            m.insert((*name).into(), self.shaped(&self.quantiles[k]));
+            out.push((name, shaped(&self.quantiles[k])));
         }
-        Value::Object(m)
+        out
     }
 }
 

@@ -1,0 +1,127 @@
+"""LeRobot's own operations on a momo-data LeRobot dataset, run with the real lerobot 0.4.4 and
+torch (in their own venv: tests/run.sh makes it). Invoked by test_lerobot.py as
+
+    python lerobot_ops.py OP ARGS…   → prints one JSON object on stdout
+
+OPs: load ROOT; epoch ROOT; delete ROOT OUT; split ROOT OUT; append ROOT; aggregate ROOT1 ROOT2 OUT;
+twin ROOT OUT (write the same episodes with LeRobotDataset.create + add_frame + save_episode +
+finalize, so the test can compare the two on disk).
+"""
+
+import io
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+
+def open_ds(root):
+    return LeRobotDataset(repo_id=f"momo/{Path(root).name}", root=root)
+
+
+def summary(ds):
+    stats = ds.meta.stats
+    return {
+        "episodes": ds.meta.total_episodes,
+        "frames": ds.meta.total_frames,
+        "len": len(ds),
+        "features": sorted(ds.features),
+        "stats": sorted(stats),
+        "camera_stats": sorted(k for k in stats if k.startswith("observation.images.")),
+        "tasks": sorted(ds.meta.tasks.index.tolist()),
+    }
+
+
+def frame_of(item, features):
+    """A frame for add_frame from a dataset item (images back to HWC uint8)."""
+    out = {"task": item["task"]}
+    for k, v in features.items():
+        if k in ("timestamp", "frame_index", "episode_index", "index", "task_index"):
+            continue
+        x = item[k].numpy()
+        if v["dtype"] == "image":
+            x = (np.clip(x, 0, 1) * 255).round().astype(np.uint8).transpose(1, 2, 0)
+        else:
+            x = x.astype(np.float32).reshape(v["shape"])
+        out[k] = x
+    return out
+
+
+def main():
+    op, args = sys.argv[1], sys.argv[2:]
+    if op == "load":
+        ds = open_ds(args[0])
+        item = ds[0]
+        s = summary(ds)
+        s["item_keys"] = sorted(item)
+        s["state0"] = item["observation.state"].tolist()
+        s["task0"] = item["task"]
+    elif op == "epoch":
+        import torch
+        ds = open_ds(args[0])
+        fps = ds.meta.fps
+        ds = LeRobotDataset(repo_id="momo/e", root=args[0],
+                            delta_timestamps={"action": [t / fps for t in range(10)]})
+        loader = torch.utils.data.DataLoader(ds, batch_size=16, shuffle=True, num_workers=0)
+        n = 0
+        shapes = None
+        for batch in loader:
+            n += batch["action"].shape[0]
+            shapes = {k: list(v.shape) for k, v in batch.items() if hasattr(v, "shape")}
+        s = {"samples": n, "len": len(ds), "shapes": shapes}
+    elif op == "delete":
+        from lerobot.datasets.dataset_tools import delete_episodes
+        ds = open_ds(args[0])
+        new = delete_episodes(ds, [0, 2], output_dir=args[1], repo_id="momo/deleted")
+        s = summary(open_ds(args[1]))
+        s["returned"] = new.meta.total_episodes
+    elif op == "split":
+        from lerobot.datasets.dataset_tools import split_dataset
+        ds = open_ds(args[0])
+        parts = split_dataset(ds, {"train": 0.75, "val": 0.25}, output_dir=args[1])
+        s = {name: summary(open_ds(p.root)) for name, p in parts.items()}
+    elif op == "append":
+        ds = open_ds(args[0])
+        before = ds.meta.total_episodes
+        items = [ds[i] for i in range(ds.meta.episodes[0]["length"])]
+        for it in items:
+            ds.add_frame(frame_of(it, ds.features))
+        ds.save_episode()
+        ds.finalize()
+        s = summary(open_ds(args[0]))
+        s["before"] = before
+    elif op == "aggregate":
+        from lerobot.datasets.aggregate import aggregate_datasets
+        a, b, out = args
+        aggregate_datasets(repo_ids=["momo/a", "momo/b"], aggr_repo_id="momo/ab",
+                           roots=[Path(a), Path(b)], aggr_root=Path(out))
+        s = summary(open_ds(out))
+    elif op == "twin":
+        src = open_ds(args[0])
+        feats = {k: dict(v) for k, v in src.features.items()
+                 if k not in ("timestamp", "frame_index", "episode_index", "index", "task_index")}
+        for v in feats.values():
+            v["shape"] = tuple(v["shape"])
+        twin = LeRobotDataset.create(repo_id="momo/twin", fps=src.meta.fps, features=feats, root=args[1],
+                                     robot_type=src.meta.robot_type, use_videos=False,
+                                     image_writer_threads=0)
+        ep = None
+        for i in range(len(src)):
+            it = src[i]
+            if ep is not None and int(it["episode_index"]) != ep:
+                twin.save_episode()
+            ep = int(it["episode_index"])
+            twin.add_frame(frame_of(it, src.features))
+        twin.save_episode()
+        twin.finalize()
+        s = summary(open_ds(args[1]))
+    else:
+        sys.exit(f"unknown op {op}")
+    print(json.dumps(s))
+
+
+if __name__ == "__main__":
+    main()

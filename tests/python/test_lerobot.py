@@ -1,0 +1,134 @@
+"""momo-data's LeRobot v3 datasets in the real LeRobot 0.4.4 (with torch), and next to the
+same episodes written by LeRobot's own writer: load, a DataLoader epoch with action chunks,
+delete_episodes, split_dataset, add_frame + save_episode + finalize, aggregate_datasets — each
+reloads, keeps every camera's statistics, and gives the same on-disk schema (data and
+meta/episodes, column by column, child names included) as the LeRobot-written twin.
+
+Also robomimic 0.3.0's own train() with real torch (BC, validate=True) on a default ingest.
+
+LeRobot (and robomimic with real torch) run in their own venv (tests/run.sh creates it:
+`MOMO_LEROBOT_PYTHON`); without it the tests are skipped, unless MOMO_REQUIRE_LEROBOT=1 (CI)."""
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from conftest import momo
+
+HERE = Path(__file__).resolve().parent
+PY = os.environ.get("MOMO_LEROBOT_PYTHON")
+
+
+def lerobot_python_or_skip():
+    if not PY or not Path(PY).exists():
+        if os.environ.get("MOMO_REQUIRE_LEROBOT") == "1":
+            pytest.fail(f"MOMO_LEROBOT_PYTHON={PY!r}: no lerobot venv (tests/run.sh makes it)")
+        pytest.skip("no lerobot venv (set MOMO_LEROBOT_PYTHON; tests/run.sh makes one)")
+
+
+def lerobot(*args):
+    lerobot_python_or_skip()
+    env = dict(os.environ, HF_HUB_OFFLINE="1", HF_DATASETS_OFFLINE="1", TOKENIZERS_PARALLELISM="false")
+    p = subprocess.run([PY, str(HERE / "lerobot_ops.py"), *map(str, args)], capture_output=True,
+                       text=True, env=env)
+    assert p.returncode == 0, f"lerobot {args}:\n{p.stderr[-4000:]}"
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def schema(path):
+    """[(name, type with child names, nullable)] of a Parquet file."""
+    s = pq.ParquetFile(path).schema_arrow
+    return [(f.name, str(f.type), f.nullable) for f in s]
+
+
+def assert_same_layout(ours, theirs):
+    for rel in ("data/chunk-000/file-000.parquet", "meta/episodes/chunk-000/file-000.parquet"):
+        a, b = schema(ours / rel), schema(theirs / rel)
+        assert a == b, f"{rel}:\n ours   {[x for x in a if x not in b]}\n theirs {[x for x in b if x not in a]}"
+    hf = lambda p: json.loads(pq.ParquetFile(p / "data/chunk-000/file-000.parquet").schema_arrow.metadata[b"huggingface"])["info"]
+    assert hf(ours) == hf(theirs)
+    ia, ib = (json.loads((p / "meta/info.json").read_text()) for p in (ours, theirs))
+    assert list(ia) == list(ib) and list(ia["features"]) == list(ib["features"])
+
+
+@pytest.fixture(scope="module")
+def ds(tmp_path_factory):
+    d = tmp_path_factory.mktemp("lerobot")
+    momo("synth", "--out", d / "rec", "--tasks", "pick,pour", "--episodes", "2", "--image-size", "24x32",
+         "--duration", "1.5")
+    momo("ingest", d / "rec", "--annotations", d / "rec" / "annotations.csv", "--out", d / "ds")
+    return d / "ds" / "lerobot"
+
+
+@pytest.fixture(scope="module")
+def twin(ds, tmp_path_factory):
+    out = tmp_path_factory.mktemp("twin") / "twin"
+    lerobot("twin", ds, out)
+    return out
+
+
+def test_load_and_a_dataloader_epoch(ds):
+    s = lerobot("load", ds)
+    info = json.loads((ds / "meta/info.json").read_text())
+    assert s["episodes"] == info["total_episodes"] == 8 and s["len"] == info["total_frames"]
+    assert s["camera_stats"] == ["observation.images.cam_high", "observation.images.cam_left_wrist"]
+    t = pq.read_table(ds / "data/chunk-000/file-000.parquet", columns=["observation.state"])
+    assert np.allclose(s["state0"], t["observation.state"][0].as_py())
+    e = lerobot("epoch", ds)
+    assert e["samples"] == e["len"] == s["len"]
+    assert e["shapes"]["action"][1:] == [10, 7] and e["shapes"]["observation.images.cam_high"][1:] == [3, 24, 32]
+
+
+def test_the_twin_written_by_lerobot_has_our_layout(ds, twin):
+    assert_same_layout(ds, twin)
+
+
+@pytest.mark.parametrize("root", ["ours", "twin"])
+def test_delete_and_split_keep_every_camera_stat(ds, twin, tmp_path, root):
+    src = ds if root == "ours" else twin
+    d = lerobot("delete", src, tmp_path / "deleted")
+    assert d["episodes"] == 6 and d["camera_stats"] == ["observation.images.cam_high", "observation.images.cam_left_wrist"]
+    sp = lerobot("split", src, tmp_path / "split")
+    assert sp["train"]["episodes"] + sp["val"]["episodes"] == 8
+    for part in sp.values():
+        assert len(part["camera_stats"]) == 2, part
+    if root == "ours":
+        # the edited copies keep the layout LeRobot's own edit gives its own dataset
+        lerobot("delete", twin, tmp_path / "twin_deleted")
+        assert_same_layout(tmp_path / "deleted", tmp_path / "twin_deleted")
+
+
+def test_append_and_aggregate_reload(ds, twin, tmp_path):
+    mine = tmp_path / "mine"
+    shutil.copytree(ds, mine)
+    a = lerobot("append", mine)
+    assert a["before"] == 8 and a["episodes"] == 9 and len(a["camera_stats"]) == 2
+    # the appended episodes file keeps one schema for old and new rows
+    eps = pq.read_table(sorted((mine / "meta/episodes").rglob("*.parquet")))
+    assert eps.num_rows == 9
+    other = tmp_path / "other"
+    shutil.copytree(ds, other)
+    g = lerobot("aggregate", ds, other, tmp_path / "ab")
+    assert g["episodes"] == 16 and g["frames"] == 2 * lerobot("load", ds)["frames"]
+    assert len(g["camera_stats"]) == 2
+    lerobot("aggregate", twin, twin, tmp_path / "twin_ab")
+    assert_same_layout(tmp_path / "ab", tmp_path / "twin_ab")
+
+
+def test_robomimic_trains_bc_with_validation_on_a_default_ingest(tmp_path):
+    """robomimic 0.3.0's train() with real torch: BC, validate=True on the `valid` filter key of a
+    default ingest of a small synthetic set (no empty validation set)."""
+    lerobot_python_or_skip()
+    momo("synth", "--out", tmp_path / "rec", "--tasks", "pick,pour", "--episodes", "2", "--no-images",
+         "--duration", "1")
+    momo("ingest", tmp_path / "rec", "--annotations", tmp_path / "rec" / "annotations.csv", "--out", tmp_path / "ds")
+    p = subprocess.run([PY, str(HERE / "robomimic_train.py"), str(tmp_path / "ds" / "robomimic.hdf5"),
+                        str(tmp_path / "run")], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-4000:]
+    assert "Validation Epoch 2" in p.stdout and "filter_key=valid" in p.stdout, p.stdout[-3000:]
