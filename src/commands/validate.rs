@@ -368,7 +368,7 @@ fn int_col<'a>(b: &'a RecordBatch, name: &str) -> Option<&'a Int64Array> {
 }
 
 fn check_lerobot(m: &Manifest, root: &Path, v: &mut Vec<String>) {
-    let info_path = root.join("meta/info.json");
+    let info_path = root.join(crate::dataset::lerobot::INFO);
     let ip = info_path.display().to_string();
     let info: serde_json::Value = match std::fs::read_to_string(&info_path)
         .map_err(|e| e.to_string())
@@ -399,7 +399,7 @@ fn check_lerobot(m: &Manifest, root: &Path, v: &mut Vec<String>) {
         return;
     };
     // Episodes metadata → which data files to read, and each episode's global range.
-    let ep_path = root.join("meta/episodes/chunk-000/file-000.parquet");
+    let ep_path = root.join(crate::dataset::lerobot::EPISODES);
     let Some(eps) = read_batches(&ep_path, v) else {
         return;
     };
@@ -517,7 +517,7 @@ fn check_lerobot(m: &Manifest, root: &Path, v: &mut Vec<String>) {
             root.display()
         ));
     }
-    let tp = root.join("meta/tasks.parquet");
+    let tp = root.join(crate::dataset::lerobot::TASKS);
     if let Some(tb) = read_batches(&tp, v) {
         let n: usize = tb.iter().map(|b| b.num_rows()).sum();
         if n != tasks.len() {
@@ -528,7 +528,7 @@ fn check_lerobot(m: &Manifest, root: &Path, v: &mut Vec<String>) {
             ));
         }
     }
-    let sp = root.join("meta/stats.json");
+    let sp = root.join(crate::dataset::lerobot::STATS);
     match std::fs::read_to_string(&sp)
         .ok()
         .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())

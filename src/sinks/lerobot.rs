@@ -36,11 +36,8 @@ pub const DATA_FILE_SIZE_MB: usize = 100;
 /// The child field of every list column, as Hugging Face `datasets` (LeRobot's writer) names it.
 const LIST_ITEM: &str = "element";
 
-const DATA_PATH: &str = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet";
-
-fn data_path(chunk: usize, file: usize) -> String {
-    format!("data/chunk-{chunk:03}/file-{file:03}.parquet")
-}
+use crate::dataset::lerobot as files;
+use crate::dataset::lerobot::{DATA_PATH, data_path};
 
 /// The per-frame vector features and the episode stream each comes from.
 fn vector_features(layout: &Layout) -> Vec<&'static str> {
@@ -482,7 +479,7 @@ impl LeRobotWriter {
         robot_type: &str,
         tasks: Vec<String>,
     ) -> Result<Self> {
-        std::fs::create_dir_all(root.join("meta")).at(root)?;
+        std::fs::create_dir_all(root.join(files::INFO).parent().expect("meta/")).at(root)?;
         let schema = data_schema(&layout);
         Ok(LeRobotWriter {
             root: root.to_path_buf(),
@@ -599,9 +596,8 @@ impl LeRobotWriter {
     /// Close the data file and write the metadata files.
     pub fn finish(mut self) -> Result<()> {
         self.close_data()?;
-        let meta = self.root.join("meta");
-        self.write_tasks(&meta.join("tasks.parquet"))?;
-        self.write_episodes(&meta.join("episodes/chunk-000/file-000.parquet"))?;
+        self.write_tasks(&self.root.join(files::TASKS))?;
+        self.write_episodes(&self.root.join(files::EPISODES))?;
 
         // Dataset statistics: aggregate the per-episode ones, feature by feature, in
         // data-column order (as LeRobot lists them).
@@ -623,7 +619,7 @@ impl LeRobotWriter {
                 ));
             }
         }
-        let p = meta.join("stats.json");
+        let p = self.root.join(files::STATS);
         std::fs::write(&p, Doc::Obj(stats_json).render(Some(4))).at(&p)?;
 
         let total_frames: usize = self.rows.iter().map(|r| r.length).sum();
@@ -645,7 +641,7 @@ impl LeRobotWriter {
             ("video_path", Value::Null.into()),
             ("features", info_features(&self.layout)),
         ]);
-        let p = meta.join("info.json");
+        let p = self.root.join(files::INFO);
         std::fs::write(&p, info.render(Some(4))).at(&p)?;
         Ok(())
     }
@@ -847,8 +843,9 @@ impl LeRobotWriter {
                 push(sname, self.stat_column(&per_row, &get, image, false));
             }
         }
-        for name in ["meta/episodes/chunk_index", "meta/episodes/file_index"] {
-            fields.push(Field::new(name, DataType::Int64, true));
+        for name in ["chunk_index", "file_index"].map(|c| format!("{}/{c}", files::EPISODES_PREFIX))
+        {
+            fields.push(Field::new(&name, DataType::Int64, true));
             cols.push(int(&|_| 0));
         }
         let batch = RecordBatch::try_new(Arc::new(Schema::new(fields)), cols)
@@ -922,7 +919,7 @@ impl PartReader {
     /// Open the data files under a part's `lerobot/` directory, for `layout`.
     pub fn open(root: &Path, layout: &Layout) -> Result<PartReader> {
         let mut files = Vec::new();
-        let data = root.join("data");
+        let data = root.join(files::DATA_DIR);
         if data.is_dir() {
             let mut chunks: Vec<PathBuf> = std::fs::read_dir(&data)
                 .at(&data)?
