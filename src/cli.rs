@@ -4,10 +4,8 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
-use crate::features::DctNorm;
 use crate::ingest::Settings;
 use crate::ingest::plan_file::Emit;
-use crate::pairing::Strategy;
 use crate::synth::Compress;
 
 /// Turn robot teleoperation recordings into training-ready datasets for
@@ -319,27 +317,8 @@ pub struct MergeArgs {
 pub struct FeaturesArgs {
     /// A dataset directory written by `ingest`.
     pub dataset: PathBuf,
-    /// Frames per chunk (T).
-    #[arg(long, default_value_t = 100)]
-    pub chunk: usize,
-    /// Frames between chunk starts.
-    #[arg(long, default_value_t = 10)]
-    pub stride: usize,
-    /// DCT coefficients kept per joint (C ≤ T − 1).
-    #[arg(long, default_value_t = 16)]
-    pub dct_coeffs: usize,
-    /// Coefficient scaling: `paper` (eq. 1, scipy dct / 2) or `ortho` (scipy norm="ortho").
-    #[arg(long, value_enum, default_value_t = DctNorm::Paper)]
-    pub dct_norm: DctNorm,
-    /// Chunks running past the end repeat the last frame, like robomimic's pad_seq_length (default).
-    #[arg(long, overrides_with = "no_pad")]
-    pub pad: bool,
-    /// Only full chunks.
-    #[arg(long)]
-    pub no_pad: bool,
-    /// Joint speed (rad/s) below which a step counts as a pause.
-    #[arg(long, default_value_t = 0.05)]
-    pub pause_threshold: f64,
+    #[command(flatten)]
+    pub options: crate::features::ChunkOptions,
     #[command(flatten)]
     pub sharding: StageShardArgs,
     /// Replace existing features (and the swap pairs built on them).
@@ -353,18 +332,8 @@ pub struct FeaturesArgs {
 pub struct PairSwapsArgs {
     /// A dataset directory with `features/` (run `momo-data features` first).
     pub dataset: PathBuf,
-    /// How donors are matched in task progress.
-    #[arg(long, value_enum, default_value_t = Strategy::Dtw)]
-    pub strategy: Strategy,
-    /// Donors per base chunk, from distinct donor episodes.
-    #[arg(long, default_value_t = 1)]
-    pub donors: usize,
-    /// Sakoe–Chiba band of the DTW, as a fraction of the longer episode.
-    #[arg(long, default_value_t = 0.1)]
-    pub band: f64,
-    /// Seed of the donor-episode sample.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub params: crate::commands::pair_swaps::PairParams,
     #[command(flatten)]
     pub sharding: StageShardArgs,
     /// Replace existing swap pairs.

@@ -207,15 +207,7 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
             Outcome::Ok(text, json(&s))
         }
         Command::Features(a) => {
-            let p = crate::features::ChunkParams {
-                chunk: a.chunk,
-                stride: a.stride,
-                dct_coeffs: a.dct_coeffs,
-                dct_norm: a.dct_norm,
-                pad: !a.no_pad,
-                fps: 50.0, // replaced by the dataset's fps
-                pause_threshold: a.pause_threshold,
-            };
+            let p = &a.options;
             if let (Some((shard, shards)), Some(out)) = (a.sharding.shard, a.sharding.out) {
                 let target = crate::shards::ShardTarget { shard, shards, out };
                 let s = features::run_shard(&a.dataset, p, &target, a.force)?;
@@ -236,12 +228,7 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
             Outcome::Ok(text, json(&s))
         }
         Command::PairSwaps(a) => {
-            let p = pair_swaps::PairParams {
-                strategy: a.strategy,
-                donors: a.donors,
-                band: a.band,
-                seed: a.seed,
-            };
+            let p = a.params;
             if let (Some((shard, shards)), Some(out)) = (a.sharding.shard, a.sharding.out) {
                 let target = crate::shards::ShardTarget { shard, shards, out };
                 let s = pair_swaps::run_shard(&a.dataset, p, &target, a.force)?;
@@ -251,7 +238,7 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
                 Some(parts) => pair_swaps::run_merge(&a.dataset, p, parts, a.force)?,
                 None => pair_swaps::run(&a.dataset, p, a.force)?,
             };
-            let mut text = format!("{} swap pairs ({})\n", s.pairs, a.strategy.as_str());
+            let mut text = format!("{} swap pairs ({})\n", s.pairs, p.strategy.as_str());
             for (t, tp) in &s.per_task {
                 text.push_str(&format!(
                     "  {t:<10} {} pairs, mean cost {:.4}\n",

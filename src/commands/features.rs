@@ -18,7 +18,7 @@ use serde::Serialize;
 
 use crate::dataset::Dataset;
 use crate::error::{Error, IoContext, Result};
-use crate::features::{ChunkFeatures, ChunkParams, DeltaDct, episode_chunks};
+use crate::features::{ChunkFeatures, ChunkOptions, ChunkParams, DeltaDct, episode_chunks};
 use crate::fsutil::StagedDir;
 use crate::manifest::{EpisodeEntry, StageRecord};
 
@@ -99,14 +99,12 @@ struct Computed {
 }
 
 impl Job {
-    fn open(dataset: &Path, p: ChunkParams) -> Result<Job> {
-        p.check()?;
+    fn open(dataset: &Path, o: &ChunkOptions) -> Result<Job> {
+        // the rate is checked with the options, before the dataset is opened
+        o.params(50.0).check()?;
         let ds = Dataset::at(dataset);
         let (manifest, demos) = ds.open_demos()?;
-        let p = ChunkParams {
-            fps: manifest.fps,
-            ..p
-        };
+        let p = o.params(manifest.fps);
         let joints = manifest.joint_names.len();
         let dct_len = (p.dct_coeffs * joints) as i32;
         let mut tasks: Vec<String> = manifest.episodes.iter().map(|e| e.task.clone()).collect();
@@ -363,8 +361,8 @@ fn commit(
 }
 
 /// Run `features` on `dataset`.
-pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummary> {
-    let job = Job::open(dataset, p)?;
+pub fn run(dataset: &Path, o: &ChunkOptions, force: bool) -> Result<FeaturesSummary> {
+    let job = Job::open(dataset, o)?;
     let staged = StagedDir::begin(&job.ds.features_dir(), force)?;
     let mut out = Output::create(staged.path(), &job)?;
     let mut skipped = Vec::new();
@@ -400,11 +398,11 @@ pub fn run(dataset: &Path, p: ChunkParams, force: bool) -> Result<FeaturesSummar
 /// Run `features --shard K/N --out PARTS/part-K`: batches of episodes, balanced on frames.
 pub fn run_shard(
     dataset: &Path,
-    p: ChunkParams,
+    o: &ChunkOptions,
     target: &crate::shards::ShardTarget,
     force: bool,
 ) -> Result<crate::shards::PartSummary> {
-    let job = Job::open(dataset, p)?;
+    let job = Job::open(dataset, o)?;
     let groups = job.groups();
     let frames: Vec<u64> = groups
         .iter()
@@ -438,11 +436,11 @@ pub fn run_shard(
 /// Run `features --merge PARTS`: the parts' batches, in order, through the one writer.
 pub fn run_merge(
     dataset: &Path,
-    p: ChunkParams,
+    o: &ChunkOptions,
     parts: &Path,
     force: bool,
 ) -> Result<FeaturesSummary> {
-    let job = Job::open(dataset, p)?;
+    let job = Job::open(dataset, o)?;
     let found = crate::shards::check_parts(
         parts,
         "features",

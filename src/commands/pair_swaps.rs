@@ -21,14 +21,20 @@ use crate::manifest::{Coverage, StageRecord};
 use crate::pairing::{Strategy, chunk_cost, dtw_map, nearest_phase, nearest_start};
 use crate::rng::Rng;
 
-/// Parameters of `pair-swaps`.
-#[derive(Debug, Clone, Copy, Serialize)]
+/// Parameters of `pair-swaps` (its command line, a pipeline stage's keys, its provenance).
+#[derive(Debug, Clone, Copy, Serialize, clap::Args)]
 pub struct PairParams {
+    /// How donors are matched in task progress.
+    #[arg(long, value_enum, default_value_t = Strategy::Dtw)]
     pub strategy: Strategy,
-    /// Donors per base chunk (from distinct donor episodes).
+    /// Donors per base chunk, from distinct donor episodes.
+    #[arg(long, default_value_t = 1)]
     pub donors: usize,
-    /// Sakoe–Chiba band, as a fraction of the longer episode (dtw).
+    /// Sakoe–Chiba band of the DTW, as a fraction of the longer episode.
+    #[arg(long, default_value_t = 0.1)]
     pub band: f64,
+    /// Seed of the donor-episode sample.
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
 }
 

@@ -27,6 +27,48 @@ pub struct ChunkParams {
     pub pause_threshold: f64,
 }
 
+/// How `features` cuts and describes chunks, as its command line (and a pipeline's features
+/// stage) says it; the frame rate comes from the dataset ([`ChunkOptions::params`]).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ChunkOptions {
+    /// Frames per chunk (T).
+    #[arg(long, default_value_t = 100)]
+    pub chunk: usize,
+    /// Frames between chunk starts.
+    #[arg(long, default_value_t = 10)]
+    pub stride: usize,
+    /// DCT coefficients kept per joint (C ≤ T − 1).
+    #[arg(long, default_value_t = 16)]
+    pub dct_coeffs: usize,
+    /// Coefficient scaling: `paper` (eq. 1, scipy dct / 2) or `ortho` (scipy norm="ortho").
+    #[arg(long, value_enum, default_value_t = DctNorm::Paper)]
+    pub dct_norm: DctNorm,
+    /// Chunks running past the end repeat the last frame, like robomimic's pad_seq_length (default).
+    #[arg(long, overrides_with = "no_pad")]
+    pub pad: bool,
+    /// Only full chunks.
+    #[arg(long)]
+    pub no_pad: bool,
+    /// Joint speed (rad/s) below which a step counts as a pause.
+    #[arg(long, default_value_t = 0.05)]
+    pub pause_threshold: f64,
+}
+
+impl ChunkOptions {
+    /// The parameters for a dataset recorded at `fps`.
+    pub fn params(&self, fps: f64) -> ChunkParams {
+        ChunkParams {
+            chunk: self.chunk,
+            stride: self.stride,
+            dct_coeffs: self.dct_coeffs,
+            dct_norm: self.dct_norm,
+            pad: !self.no_pad,
+            fps,
+            pause_threshold: self.pause_threshold,
+        }
+    }
+}
+
 /// The longest chunk `features` builds (a DCT and its buffers are allocated per chunk):
 /// 20 000 frames is 400 s at 50 Hz.
 pub const MAX_CHUNK: usize = 20_000;
