@@ -3,6 +3,7 @@
 //! renderers (`render`: HTML and Markdown through templates, `figures`: SVG and PNG through
 //! plotters). Reading the inputs lives in `latents`, `ratings` and `commands/report.rs`.
 
+pub mod build;
 pub mod figures;
 pub mod latents;
 pub mod ratings;
