@@ -155,8 +155,14 @@ impl Settings {
         Ok(())
     }
 
-    /// The `parameters` of ingest's provenance record in momo.json.
+    /// The `parameters` of ingest's provenance record in momo.json: every setting that shapes
+    /// the data (the annotations file is listed among the inputs).
     fn provenance(&self) -> serde_json::Value {
+        let topics: std::collections::BTreeMap<&str, &str> = self
+            .topics
+            .iter()
+            .map(|(r, t)| (r.as_str(), t.as_str()))
+            .collect();
         serde_json::json!({
             "fps": self.fps,
             "arm": self.arm,
@@ -166,6 +172,9 @@ impl Settings {
             "valid_fraction": self.valid_fraction,
             "seed": self.seed,
             "next_obs": self.next_obs,
+            "max_gap": self.max_gap,
+            "topics": topics,
+            "split_at_gaps": self.split_at_gaps,
         })
     }
 }

@@ -384,6 +384,9 @@ def test_split_at_gaps(tmp_path, bin_path):
     m = json.loads((tmp_path / "ds" / "momo.json").read_text())
     eps = {e["source"]: e for e in m["episodes"]}
     assert set(eps) == {"drop.mcap#0", "drop.mcap#1", "blip.mcap#0", "blip.mcap#1"}, set(eps)
+    # provenance records every setting that shaped the data
+    prov = m["provenance"][0]["parameters"]
+    assert prov["split_at_gaps"] is True and prov["max_gap"] == 0.25 and prov["topics"] == {}
     assert eps["drop.mcap#0"]["length"] == 100 and eps["drop.mcap#1"]["length"] == 170
     assert eps["blip.mcap#1"]["length"] == 300 - 185
     assert all(e["task"] == "pick" for s, e in eps.items() if s.startswith("drop"))
