@@ -92,10 +92,12 @@ struct Job {
     first_id: std::collections::HashMap<usize, i64>,
 }
 
-/// One batch computed: its rows (if any chunk) and the episodes too short for a chunk.
+/// One batch computed: its rows (if any chunk), the episodes too short for a chunk, and the
+/// actions read for it (so the arrays of `features.hdf5` need not read them again).
 struct Computed {
     batch: Option<RecordBatch>,
     skipped: Vec<usize>,
+    actions: std::collections::HashMap<usize, Vec<f32>>,
 }
 
 impl Job {
@@ -189,13 +191,22 @@ impl Job {
                     .map_err(|e| Error::input(self.ds.chunks(), "arrow", e.to_string()))?,
             )
         };
-        Ok(Computed { batch, skipped })
+        let actions = group.iter().map(|e| e.index).zip(actions).collect();
+        Ok(Computed {
+            batch,
+            skipped,
+            actions,
+        })
     }
 
-    /// `features.hdf5`'s arrays of a batch of `chunks.parquet` rows: the action windows are
-    /// cut from the Robomimic file again (cheap, and the same whether the batch was just
-    /// computed or read back from a shard's part).
-    fn arrays(&self, batch: &RecordBatch) -> Result<ArraysBatch> {
+    /// `features.hdf5`'s arrays of a batch of `chunks.parquet` rows, the same whether the batch
+    /// was just computed (its episodes' `actions` at hand) or read back from a shard's part
+    /// (the actions are read from the Robomimic file again).
+    fn arrays(
+        &self,
+        batch: &RecordBatch,
+        actions: Option<&std::collections::HashMap<usize, Vec<f32>>>,
+    ) -> Result<ArraysBatch> {
         let path = self.ds.chunks();
         let int = |name: &str| -> Result<Int64Array> {
             batch
@@ -225,22 +236,22 @@ impl Job {
         let mut arr = ArraysBatch::default();
         let mut buf = Vec::new();
         let mut current: Option<(usize, Vec<f32>)> = None;
-        let by_index: std::collections::HashMap<usize, &EpisodeEntry> = self
-            .manifest
-            .episodes
-            .iter()
-            .map(|e| (e.index, e))
-            .collect();
         let width = self.dct_len as usize;
         for r in 0..batch.num_rows() {
             let ep = eps.value(r) as usize;
-            if current.as_ref().is_none_or(|(i, _)| *i != ep) {
-                let e = by_index.get(&ep).ok_or_else(|| {
-                    Error::input(&path, "episode_index", format!("{ep} is not in momo.json"))
-                })?;
+            let known = actions.and_then(|m| m.get(&ep));
+            if known.is_none() && current.as_ref().is_none_or(|(i, _)| *i != ep) {
+                let e = (self.manifest.episodes.get(ep).filter(|e| e.index == ep))
+                    .or_else(|| self.manifest.episodes.iter().find(|e| e.index == ep))
+                    .ok_or_else(|| {
+                        Error::input(&path, "episode_index", format!("{ep} is not in momo.json"))
+                    })?;
                 current = Some((ep, self.demos.read_actions(e)?.0));
             }
-            let a = &current.as_ref().expect("read").1;
+            let a: &[f32] = match known {
+                Some(a) => a,
+                None => &current.as_ref().expect("read").1,
+            };
             crate::features::window(
                 a,
                 self.joints,
@@ -369,24 +380,28 @@ pub fn run(dataset: &Path, o: &ChunkOptions, force: bool) -> Result<FeaturesSumm
     let groups = job.groups();
     let progress = crate::progress::bar(groups.len() as u64, "features");
     // Batch k is written while batch k + 1 is computed.
-    let mut pending: Option<RecordBatch> = None;
+    let mut pending: Option<Computed> = None;
     for k in 0..=groups.len() {
         let to_write = pending.take();
         let (next, written) = rayon::join(
             || groups.get(k).map(|g| job.compute(g)),
             || match to_write {
-                Some(b) => {
-                    let arr = job.arrays(&b)?;
+                Some(Computed {
+                    batch: Some(b),
+                    actions,
+                    ..
+                }) => {
+                    let arr = job.arrays(&b, Some(&actions))?;
                     out.write(&b, &arr)
                 }
-                None => Ok(()),
+                _ => Ok(()),
             },
         );
         written?;
         if let Some(next) = next {
-            let c = next?;
-            skipped.extend(c.skipped);
-            pending = c.batch;
+            let mut c = next?;
+            skipped.append(&mut c.skipped);
+            pending = Some(c);
             progress.inc(1);
         }
     }
@@ -454,7 +469,7 @@ pub fn run_merge(
     for (dir, part) in &found {
         crate::interrupt::check()?;
         for b in crate::shards::read_units(dir, part)? {
-            let arr = job.arrays(&b)?;
+            let arr = job.arrays(&b, None)?;
             out.write(&b, &arr)?;
         }
         let s: Vec<usize> = serde_json::from_value(part.extra["skipped_episodes"].clone())

@@ -124,6 +124,11 @@ pub fn run(opts: &ShardOptions) -> Result<ShardSummary> {
         sp.to - sp.from,
     )?
     .first_episode(sp.from);
+    // A recording split at its gaps is planned as several episodes, each charged its share.
+    let mut parts_of: std::collections::HashMap<&Path, u64> = std::collections::HashMap::new();
+    for p in &plan.episodes {
+        *parts_of.entry(p.path.as_path()).or_default() += 1;
+    }
     let workers = rayon::current_num_threads().max(1);
     stream_in_order(
         sp.from,
@@ -133,13 +138,7 @@ pub fn run(opts: &ShardOptions) -> Result<ShardSummary> {
         |idx| {
             let p = &plan.episodes[idx];
             let size = std::fs::metadata(&p.path).at(&p.path)?.len();
-            let parts = plan
-                .episodes
-                .iter()
-                .filter(|q| q.path == p.path)
-                .count()
-                .max(1) as u64;
-            if size / parts != p.bytes {
+            if size / parts_of[p.path.as_path()] != p.bytes {
                 return Err(Error::input(
                     &p.path,
                     "file",
