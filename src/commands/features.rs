@@ -2,37 +2,20 @@
 //! dataset → `features/chunks.parquet` (one row per chunk) and `features/features.hdf5` (the
 //! same chunks as arrays for trainers).
 
-use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
-use arrow_array::{
-    ArrayRef, FixedSizeListArray, Float64Array, Int64Array, RecordBatch, StringArray,
-};
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
-use hdf5_pure::{AttrValue, MaxExtent};
-use parquet::arrow::ArrowWriter;
-use parquet::file::properties::WriterProperties;
+use arrow_array::{FixedSizeListArray, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow_schema::SchemaRef;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::dataset::Dataset;
-use crate::error::{Error, IoContext, Result};
+pub use crate::dataset::features::METRIC_COLUMNS;
+use crate::dataset::features::{ArraysBatch, ColumnBuffers, FeatureWriter, chunks_schema, props};
+use crate::error::{Error, Result};
 use crate::features::{ChunkFeatures, ChunkOptions, ChunkParams, DeltaDct, episode_chunks};
 use crate::fsutil::StagedDir;
 use crate::manifest::{EpisodeEntry, StageRecord};
-
-/// The motion-metric columns of `chunks.parquet`, in order.
-pub const METRIC_COLUMNS: [&str; 8] = [
-    "speed_mean",
-    "accel_mean",
-    "jerk_mean",
-    "pause_fraction",
-    "path_length",
-    "pitch_mean",
-    "pitch_end",
-    "ee_speed_mean",
-];
 
 /// What `features` wrote.
 #[derive(Debug, Clone, Serialize)]
@@ -42,37 +25,6 @@ pub struct FeaturesSummary {
     pub episodes: usize,
     pub skipped_episodes: Vec<usize>,
     pub params: ChunkParams,
-}
-
-/// Arrow schema of `features/chunks.parquet`.
-pub fn chunks_schema(dct_len: i32) -> SchemaRef {
-    let mut fields = vec![
-        Field::new("chunk_id", DataType::Int64, false),
-        Field::new("episode_index", DataType::Int64, false),
-        Field::new("start_frame", DataType::Int64, false),
-        Field::new("padded_frames", DataType::Int64, false),
-        Field::new("phase", DataType::Float64, false),
-        Field::new("task", DataType::Utf8, false),
-        Field::new("mode", DataType::Utf8, true),
-        Field::new("mode_scaler", DataType::Float64, false),
-        Field::new("split", DataType::Utf8, false),
-        Field::new(
-            "dct",
-            DataType::FixedSizeList(
-                Arc::new(Field::new("item", DataType::Float64, false)),
-                dct_len,
-            ),
-            false,
-        ),
-    ];
-    for m in METRIC_COLUMNS {
-        fields.push(Field::new(m, DataType::Float64, false));
-    }
-    Arc::new(Schema::new(fields))
-}
-
-fn props() -> WriterProperties {
-    crate::sinks::parquet_properties_with(Some(&["task", "mode", "split"]), &["dct.list.item"])
 }
 
 /// Episodes per batch: one row group of `chunks.parquet` and one append of `features.hdf5`
@@ -280,70 +232,6 @@ impl Job {
     }
 }
 
-/// The outputs of `features` being written batch by batch.
-struct Output {
-    writer: ArrowWriter<File>,
-    arrays: ChunkArrays,
-    pq_path: PathBuf,
-    chunks: usize,
-}
-
-impl Output {
-    fn create(dir: &Path, job: &Job) -> Result<Output> {
-        let pq_path = dir.join(crate::dataset::CHUNKS);
-        let file = File::create(&pq_path).at(&pq_path)?;
-        let writer = ArrowWriter::try_new(file, job.schema.clone(), Some(props()))
-            .map_err(|e| Error::input(&pq_path, "parquet", e.to_string()))?;
-        // features.hdf5 grows batch by batch (appendable datasets), so memory holds one batch.
-        let arrays = ChunkArrays::create(
-            &dir.join(crate::dataset::FEATURE_ARRAYS),
-            &job.p,
-            job.joints,
-            &job.tasks,
-            &job.manifest.joint_names,
-        )?;
-        Ok(Output {
-            writer,
-            arrays,
-            pq_path,
-            chunks: 0,
-        })
-    }
-
-    /// Write one batch: one row group, one append.
-    fn write(&mut self, batch: &RecordBatch, arr: &ArraysBatch) -> Result<()> {
-        let pq_err = |e: parquet::errors::ParquetError| {
-            Error::input(&self.pq_path, "parquet", e.to_string())
-        };
-        // One row group per batch: the writer holds no more than a batch.
-        self.writer.write(batch).map_err(pq_err)?;
-        self.writer.flush().map_err(pq_err)?;
-        self.chunks += batch.num_rows();
-        self.arrays.append(arr)
-    }
-
-    /// Close both files (`Err` when there is no chunk at all).
-    fn close(self, job: &Job) -> Result<usize> {
-        if self.chunks == 0 {
-            // The data's condition, not the command line's: exit 1.
-            return Err(Error::input(
-                job.ds.manifest_path(),
-                "episodes",
-                format!(
-                    "no chunks: every episode is shorter than --chunk {} and --no-pad was given",
-                    job.p.chunk
-                ),
-            ));
-        }
-        let pq_path = self.pq_path.clone();
-        self.writer
-            .close()
-            .map_err(|e| Error::input(&pq_path, "parquet", e.to_string()))?;
-        self.arrays.close()?;
-        Ok(self.chunks)
-    }
-}
-
 /// Commit the features directory and record the stage (whole run and merge alike).
 fn commit(
     job: Job,
@@ -375,7 +263,13 @@ fn commit(
 pub fn run(dataset: &Path, o: &ChunkOptions, force: bool) -> Result<FeaturesSummary> {
     let job = Job::open(dataset, o)?;
     let staged = StagedDir::begin(&job.ds.features_dir(), force)?;
-    let mut out = Output::create(staged.path(), &job)?;
+    let mut out = FeatureWriter::create(
+        staged.path(),
+        job.schema.clone(),
+        &job.p,
+        &job.tasks,
+        &job.manifest.joint_names,
+    )?;
     let mut skipped = Vec::new();
     let groups = job.groups();
     let progress = crate::progress::bar(groups.len() as u64, "features");
@@ -406,7 +300,7 @@ pub fn run(dataset: &Path, o: &ChunkOptions, force: bool) -> Result<FeaturesSumm
         }
     }
     progress.finish_and_clear();
-    let chunks = out.close(&job)?;
+    let chunks = out.close(&job.ds.manifest_path(), job.p.chunk)?;
     commit(job, staged, chunks, skipped)
 }
 
@@ -464,7 +358,13 @@ pub fn run_merge(
         job.groups().len(),
     )?;
     let staged = StagedDir::begin(&job.ds.features_dir(), force)?;
-    let mut out = Output::create(staged.path(), &job)?;
+    let mut out = FeatureWriter::create(
+        staged.path(),
+        job.schema.clone(),
+        &job.p,
+        &job.tasks,
+        &job.manifest.joint_names,
+    )?;
     let mut skipped = Vec::new();
     for (dir, part) in &found {
         crate::interrupt::check()?;
@@ -482,219 +382,6 @@ pub fn run_merge(
             })?;
         skipped.extend(s);
     }
-    let chunks = out.close(&job)?;
+    let chunks = out.close(&job.ds.manifest_path(), job.p.chunk)?;
     commit(job, staged, chunks, skipped)
-}
-
-#[derive(Default)]
-struct ColumnBuffers {
-    ids: Vec<i64>,
-    eps: Vec<i64>,
-    starts: Vec<i64>,
-    padded: Vec<i64>,
-    phase: Vec<f64>,
-    task: Vec<String>,
-    mode: Vec<Option<&'static str>>,
-    s: Vec<f64>,
-    split: Vec<&'static str>,
-    dct: Vec<f64>,
-    metrics: [Vec<f64>; 8],
-}
-
-impl ColumnBuffers {
-    fn push(&mut self, id: i64, e: &EpisodeEntry, c: &ChunkFeatures, len: usize) {
-        self.ids.push(id);
-        self.eps.push(e.index as i64);
-        self.starts.push(c.start as i64);
-        self.padded.push(c.padded as i64);
-        self.phase.push(if len > 1 {
-            c.start as f64 / (len - 1) as f64
-        } else {
-            0.0
-        });
-        self.task.push(e.task.clone());
-        self.mode.push(e.mode.map(|m| m.as_str()));
-        self.s.push(e.mode_scaler);
-        self.split.push(e.split.as_str());
-        self.dct.extend_from_slice(&c.dct);
-        let m = &c.metrics;
-        let vals = [
-            m.speed_mean,
-            m.accel_mean,
-            m.jerk_mean,
-            m.pause_fraction,
-            m.path_length,
-            m.pitch_mean,
-            m.pitch_end,
-            m.ee_speed_mean,
-        ];
-        for (col, v) in self.metrics.iter_mut().zip(vals) {
-            col.push(v);
-        }
-    }
-
-    fn finish(
-        self,
-        schema: SchemaRef,
-        dct_len: i32,
-    ) -> std::result::Result<RecordBatch, arrow_schema::ArrowError> {
-        let dct = FixedSizeListArray::try_new(
-            Arc::new(Field::new("item", DataType::Float64, false)),
-            dct_len,
-            Arc::new(Float64Array::from(self.dct)),
-            None,
-        )?;
-        let mut cols: Vec<ArrayRef> = vec![
-            Arc::new(Int64Array::from(self.ids)),
-            Arc::new(Int64Array::from(self.eps)),
-            Arc::new(Int64Array::from(self.starts)),
-            Arc::new(Int64Array::from(self.padded)),
-            Arc::new(Float64Array::from(self.phase)),
-            Arc::new(StringArray::from(self.task)),
-            Arc::new(StringArray::from(self.mode)),
-            Arc::new(Float64Array::from(self.s)),
-            Arc::new(StringArray::from(self.split)),
-            Arc::new(dct),
-        ];
-        for m in self.metrics {
-            cols.push(Arc::new(Float64Array::from(m)));
-        }
-        RecordBatch::try_new(schema, cols)
-    }
-}
-
-/// One batch of chunk arrays for `features.hdf5`, little-endian bytes for the array-typed ones.
-#[derive(Default)]
-struct ArraysBatch {
-    actions: Vec<u8>,
-    dct: Vec<u8>,
-    ids: Vec<i64>,
-    episodes: Vec<i64>,
-    starts: Vec<i64>,
-    tasks: Vec<i64>,
-    scalers: Vec<f64>,
-}
-
-/// `features.hdf5`, written as it goes. `actions` and `dct` are one-dimensional datasets of
-/// HDF5 array elements (float32[T][J], float32[C][J]): appendable batch by batch, and read by
-/// h5py as N × T × J and N × C × J arrays (`ds[:]`, `ds[i:j]`), with `ds.shape == (N,)` and
-/// `ds.dtype.shape == (T, J)`.
-struct ChunkArrays {
-    path: PathBuf,
-    file: hdf5_pure::File,
-    sets: Vec<hdf5_pure::Dataset>,
-}
-
-impl ChunkArrays {
-    fn create(
-        path: &Path,
-        p: &ChunkParams,
-        joints: usize,
-        tasks: &[String],
-        joint_names: &[String],
-    ) -> Result<Self> {
-        let err = |field: &str, e: hdf5_pure::Error| {
-            Error::input(path, field, format!("writing failed: {e}"))
-        };
-        let access =
-            hdf5_pure::FileAccessProperties::new().with_sync_policy(hdf5_pure::SyncPolicy::OnClose);
-        let file = hdf5_pure::File::create_with_options(
-            path,
-            hdf5_pure::FileCreateProperties::new(),
-            access,
-        )
-        .map_err(|e| err("file", e))?;
-        let root = file.root();
-        let attrs = [
-            ("chunk", AttrValue::I64(p.chunk as i64)),
-            ("stride", AttrValue::I64(p.stride as i64)),
-            ("dct_coeffs", AttrValue::I64(p.dct_coeffs as i64)),
-            (
-                "dct_norm",
-                AttrValue::VarLenString(format!("{:?}", p.dct_norm).to_lowercase()),
-            ),
-            ("fps", AttrValue::F64(p.fps)),
-            ("pad", AttrValue::I64(p.pad as i64)),
-            ("tasks", AttrValue::VarLenStringArray(tasks.to_vec())),
-            (
-                "joint_names",
-                AttrValue::VarLenStringArray(joint_names.to_vec()),
-            ),
-        ];
-        for (name, v) in attrs {
-            root.set_attr(name, v)
-                .map_err(|e| err(&format!("/.attrs[{name}]"), e))?;
-        }
-        let f32t = hdf5_pure::make_f32_type;
-        let unlimited = [MaxExtent::Unlimited];
-        let mut sets = Vec::new();
-        let arrays: [(&str, [u32; 2], u64); 2] = [
-            ("actions", [p.chunk as u32, joints as u32], 64),
-            ("dct", [p.dct_coeffs as u32, joints as u32], 512),
-        ];
-        for (name, dims, chunk) in arrays {
-            sets.push(
-                root.create_dataset(name, |b| {
-                    b.with_array_data(f32t(), &dims, vec![], 0)
-                        .with_shape(&[0])
-                        .with_maxshape(&unlimited)
-                        .with_chunks(&[chunk]);
-                })
-                .map_err(|e| err(name, e))?,
-            );
-        }
-        for name in ["chunk_id", "episode_index", "start_frame", "task_index"] {
-            sets.push(
-                root.create_dataset(name, |b| {
-                    b.with_i64_data(&[])
-                        .with_shape(&[0])
-                        .with_maxshape(&unlimited)
-                        .with_chunks(&[4096]);
-                })
-                .map_err(|e| err(name, e))?,
-            );
-        }
-        sets.push(
-            root.create_dataset("mode_scaler", |b| {
-                b.with_f64_data(&[])
-                    .with_shape(&[0])
-                    .with_maxshape(&unlimited)
-                    .with_chunks(&[4096]);
-            })
-            .map_err(|e| err("mode_scaler", e))?,
-        );
-        file.commit().map_err(|e| err("file", e))?;
-        Ok(ChunkArrays {
-            path: path.to_path_buf(),
-            file,
-            sets,
-        })
-    }
-
-    fn append(&mut self, b: &ArraysBatch) -> Result<()> {
-        if b.ids.is_empty() {
-            return Ok(());
-        }
-        let path = self.path.clone();
-        let err =
-            |e: hdf5_pure::Error| Error::input(&path, "append", format!("writing failed: {e}"));
-        let [actions, dct, ids, eps, starts, tasks, scalers] = &mut self.sets[..] else {
-            unreachable!("seven datasets are created")
-        };
-        actions.append_raw(&b.actions).map_err(err)?;
-        dct.append_raw(&b.dct).map_err(err)?;
-        ids.append(&b.ids).map_err(err)?;
-        eps.append(&b.episodes).map_err(err)?;
-        starts.append(&b.starts).map_err(err)?;
-        tasks.append(&b.tasks).map_err(err)?;
-        scalers.append(&b.scalers).map_err(err)?;
-        Ok(())
-    }
-
-    fn close(self) -> Result<()> {
-        drop(self.sets);
-        self.file
-            .close()
-            .map_err(|e| Error::input(&self.path, "file", format!("closing failed: {e}")))
-    }
 }

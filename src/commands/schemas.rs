@@ -15,7 +15,7 @@ pub fn all() -> Vec<(&'static str, serde_json::Value)> {
             table(
                 "features/chunks.parquet",
                 "One row per chunk; `dct` holds C × J values, coefficient-major.",
-                &super::features::chunks_schema(1),
+                &crate::dataset::features::chunks_schema(1),
             ),
         ),
         (

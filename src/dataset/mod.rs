@@ -9,11 +9,12 @@
 //!   momo.json              manifest (crate::manifest)
 //!   robomimic.hdf5         written by sinks::robomimic, read through dataset::robomimic
 //!   lerobot/               written by sinks::lerobot (file names: dataset::lerobot)
-//!   features/              chunks.parquet + features.hdf5 (features),
+//!   features/              chunks.parquet + features.hdf5 (dataset::features),
 //!                          swap_pairs.parquet + swap_pairs.hdf5 (pair-swaps)
 //!   .momo/                 pipeline stamps
 //! ```
 
+pub mod features;
 pub mod lerobot;
 pub mod robomimic;
 
