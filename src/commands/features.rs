@@ -85,6 +85,17 @@ impl Job {
         })
     }
 
+    /// The writer of `features/`'s two files, in the staged directory `dir`.
+    fn writer(&self, dir: &Path) -> Result<FeatureWriter> {
+        FeatureWriter::create(
+            dir,
+            self.schema.clone(),
+            &self.p,
+            &self.tasks,
+            &self.manifest.joint_names,
+        )
+    }
+
     /// The episode batches, in order: the units of the output (and of shards).
     fn groups(&self) -> Vec<&[EpisodeEntry]> {
         self.manifest.episodes.chunks(BATCH).collect()
@@ -263,13 +274,7 @@ fn commit(
 pub fn run(dataset: &Path, o: &ChunkOptions, force: bool) -> Result<FeaturesSummary> {
     let job = Job::open(dataset, o)?;
     let staged = StagedDir::begin(&job.ds.features_dir(), force)?;
-    let mut out = FeatureWriter::create(
-        staged.path(),
-        job.schema.clone(),
-        &job.p,
-        &job.tasks,
-        &job.manifest.joint_names,
-    )?;
+    let mut out = job.writer(staged.path())?;
     let mut skipped = Vec::new();
     let groups = job.groups();
     let progress = crate::progress::bar(groups.len() as u64, "features");
@@ -358,13 +363,7 @@ pub fn run_merge(
         job.groups().len(),
     )?;
     let staged = StagedDir::begin(&job.ds.features_dir(), force)?;
-    let mut out = FeatureWriter::create(
-        staged.path(),
-        job.schema.clone(),
-        &job.p,
-        &job.tasks,
-        &job.manifest.joint_names,
-    )?;
+    let mut out = job.writer(staged.path())?;
     let mut skipped = Vec::new();
     for (dir, part) in &found {
         crate::interrupt::check()?;
