@@ -351,13 +351,13 @@ pub fn no_episodes(inputs: &[PathBuf]) -> Error {
 /// shard k ends at the first episode where the running total reaches k/n of all bytes. With
 /// more shards than episodes some ranges are empty.
 pub fn balance(bytes: &[u64], n: usize) -> Vec<(usize, usize)> {
-    let total: u128 = bytes.iter().map(|&b| b as u128).sum::<u128>().max(1);
+    // every episode weighs at least one byte, so empty files still spread over the shards
     let mut prefix = Vec::with_capacity(bytes.len() + 1);
     prefix.push(0u128);
     for &b in bytes {
         prefix.push(prefix.last().expect("non-empty") + b.max(1) as u128);
     }
-    let total = total.max(*prefix.last().expect("non-empty"));
+    let total = (*prefix.last().expect("non-empty")).max(1);
     let mut bounds = vec![0usize];
     for k in 1..n {
         // the first boundary i with prefix[i] * n >= k * total, never before the last one

@@ -516,14 +516,6 @@ impl LeRobotWriter {
             .collect())
     }
 
-    /// The index of `task`.
-    pub fn task_index(&self, task: &str) -> usize {
-        self.tasks
-            .iter()
-            .position(|t| t == task)
-            .expect("tasks are known up front")
-    }
-
     fn open_data(&mut self) -> Result<&mut OpenData> {
         if self.data.is_none() {
             let (chunk, file) = self.next;
