@@ -517,6 +517,7 @@ fn check_lerobot(m: &Manifest, root: &Path, v: &mut Vec<String>) {
             root.display()
         ));
     }
+    crate::sinks::lerobot::videos::check(root, &info, &eps, v);
     let tp = root.join(crate::dataset::lerobot::TASKS);
     if let Some(tb) = read_batches(&tp, v) {
         let n: usize = tb.iter().map(|b| b.num_rows()).sum();

@@ -20,3 +20,13 @@ pub const DATA_DIR: &str = "data";
 pub fn data_path(chunk: usize, file: usize) -> String {
     format!("{DATA_DIR}/chunk-{chunk:03}/file-{file:03}.parquet")
 }
+
+/// `info.json`'s `video_path` template.
+pub const VIDEO_PATH: &str = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4";
+/// The directory of the video files.
+pub const VIDEO_DIR: &str = "videos";
+
+/// `videos/<key>/chunk-CCC/file-FFF.mp4`, relative to `lerobot/`.
+pub fn video_path(key: &str, chunk: usize, file: usize) -> String {
+    format!("{VIDEO_DIR}/{key}/chunk-{chunk:03}/file-{file:03}.mp4")
+}

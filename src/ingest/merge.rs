@@ -201,7 +201,11 @@ pub fn run(opts: &MergeOptions) -> Result<MergeSummary> {
             None
         };
         let mut rows = if p.formats.contains(&Format::Lerobot) {
-            Some(PartReader::open(&dir.lerobot(), layout)?)
+            Some(PartReader::open(
+                &dir.lerobot(),
+                layout,
+                plan.settings.lerobot_images,
+            )?)
         } else {
             None
         };

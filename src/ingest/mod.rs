@@ -25,6 +25,8 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::fsutil::StagedDir;
 use crate::manifest::Coverage;
+use crate::sinks::lerobot::Images;
+use crate::sinks::lerobot::videos::VIDEO_FILE_SIZE_MB;
 use crate::sources::aloha_hdf5::ArmSelect;
 pub use plan::{Planned, Shape};
 pub(crate) use stream::stream_in_order;
@@ -99,6 +101,21 @@ pub struct Settings {
     /// NAME#1, … (parts shorter than 1 s are left out, and said so) instead of failing.
     #[arg(long)]
     pub split_at_gaps: bool,
+    /// LeRobot: store cameras as lossless PNG in the data files, or as H.264 MP4 video files
+    /// (LeRobot's recording default; ~20x smaller, lossy; needs an integer --fps and even
+    /// image sizes).
+    #[arg(long, value_enum, value_name = "HOW", default_value_t = Images::Png)]
+    #[serde(default)]
+    pub lerobot_images: Images,
+    /// LeRobot video: start a camera's next video file when the episode would take the
+    /// current one to this size (LeRobot's `video_files_size_in_mb`).
+    #[arg(long, value_name = "MB", default_value_t = VIDEO_FILE_SIZE_MB)]
+    #[serde(default = "default_video_file_mb")]
+    pub lerobot_video_file_mb: f64,
+}
+
+fn default_video_file_mb() -> f64 {
+    VIDEO_FILE_SIZE_MB
 }
 
 impl Settings {
@@ -147,6 +164,18 @@ impl Settings {
                 self.max_gap
             )));
         }
+        if self.lerobot_images == Images::Video && self.fps.fract() != 0.0 {
+            return Err(Error::Usage(format!(
+                "--lerobot-images video needs a whole-number --fps (LeRobot's video timing), not {}",
+                self.fps
+            )));
+        }
+        if !(self.lerobot_video_file_mb > 0.0 && self.lerobot_video_file_mb.is_finite()) {
+            return Err(Error::Usage(format!(
+                "--lerobot-video-file-mb must be a positive size, not {}",
+                self.lerobot_video_file_mb
+            )));
+        }
         if self.formats.is_empty() {
             return Err(Error::Usage(
                 "--formats needs at least one of robomimic, lerobot".into(),
@@ -175,6 +204,8 @@ impl Settings {
             "max_gap": self.max_gap,
             "topics": topics,
             "split_at_gaps": self.split_at_gaps,
+            "lerobot_images": self.lerobot_images,
+            "lerobot_video_file_mb": self.lerobot_video_file_mb,
         })
     }
 }
@@ -246,7 +277,7 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
     // Episodes are read + encoded in parallel and written in order while later ones are read;
     // one more in flight than there are workers keeps them all busy while one is written.
     let workers = rayon::current_num_threads().max(1);
-    let first_item = std::sync::Mutex::new(Some(ctx.prepare(0, first_ep)));
+    let first_item = std::sync::Mutex::new(Some(ctx.prepare(0, first_ep)?));
     stream_in_order(
         0,
         planned.len(),
@@ -260,7 +291,7 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
             let p = &planned[idx];
             let ep = plan::read_one(p, &sopts)?;
             shape.layout.check(&ep, &p.path)?;
-            Ok(ctx.prepare(idx, ep))
+            ctx.prepare(idx, ep)
         },
         |item| w.write_read(item, &ctx),
     )?;

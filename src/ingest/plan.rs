@@ -18,6 +18,8 @@ use crate::episode::{ARM_JOINTS, Annotation, Episode, Mode, Split};
 use crate::error::{Error, IoContext, Result};
 use crate::rng::Rng;
 use crate::sinks::Layout;
+use crate::sinks::lerobot::Images;
+use crate::sinks::video;
 use crate::sources::aloha_hdf5::{self, ArmSelect};
 use crate::sources::{self, SourceOptions};
 
@@ -307,6 +309,13 @@ pub fn shape_of(first: &Planned, first_ep: &Episode, s: &Settings) -> Result<Sha
         None => aloha_hdf5::info(&first.path)?.dof,
     };
     let (joint_names, arms) = joint_names(dof_in, s.arm);
+    if s.lerobot_images == Images::Video && s.formats.contains(&super::Format::Lerobot) {
+        for c in &first_ep.cameras {
+            if let Some(why) = video::unsupported_size(c.height, c.width) {
+                return Err(Error::input(&first.path, format!("camera {}", c.name), why));
+            }
+        }
+    }
     Ok(Shape {
         layout: Layout::of(first_ep, s.fps, joint_names),
         dof_in,

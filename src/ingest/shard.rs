@@ -158,7 +158,7 @@ pub fn run(opts: &ShardOptions) -> Result<ShardSummary> {
                     ),
                 ));
             }
-            Ok(ctx.prepare(idx, ep))
+            ctx.prepare(idx, ep)
         },
         |item| w.write_read(item, &ctx),
     )?;

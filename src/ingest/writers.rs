@@ -33,16 +33,20 @@ impl Context<'_> {
     }
 
     /// Encode `ep` (global index `idx`) for the sinks: the CPU-heavy part, done in parallel.
-    pub fn prepare(&self, idx: usize, ep: Episode) -> Item {
-        let prepared = self.wants(Format::Lerobot).then(|| {
-            let ti = self
-                .tasks
-                .iter()
-                .position(|t| *t == ep.annotation.task)
-                .expect("task listed");
-            lerobot::prepare(&self.shape.layout, &ep, idx, ti)
-        });
-        (idx, ep, prepared)
+    pub fn prepare(&self, idx: usize, ep: Episode) -> Result<Item> {
+        let prepared = self
+            .wants(Format::Lerobot)
+            .then(|| {
+                let ti = self
+                    .tasks
+                    .iter()
+                    .position(|t| *t == ep.annotation.task)
+                    .expect("task listed");
+                let images = self.settings.lerobot_images;
+                lerobot::prepare(&self.shape.layout, images, &ep, idx, ti)
+            })
+            .transpose()?;
+        Ok((idx, ep, prepared))
     }
 }
 
@@ -93,6 +97,10 @@ impl Writers {
                 ctx.shape.layout.clone(),
                 ctx.shape.robot_type(),
                 ctx.tasks.to_vec(),
+                lerobot::CameraStorage {
+                    images: ctx.settings.lerobot_images,
+                    video_file_mb: ctx.settings.lerobot_video_file_mb,
+                },
             )?;
             w.start_at(first_frame);
             Some(w)

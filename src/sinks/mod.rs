@@ -2,9 +2,11 @@
 //! statistics LeRobot stores.
 
 pub mod lerobot;
+pub mod mp4;
 pub mod quantiles;
 pub mod robomimic;
 pub mod stats;
+pub mod video;
 
 use crate::episode::Episode;
 use parquet::basic::Compression;

@@ -5,7 +5,12 @@ torch (in their own venv: tests/run.sh makes it). Invoked by test_lerobot.py as
 
 OPs: load ROOT; epoch ROOT; delete ROOT OUT; split ROOT OUT; append ROOT; aggregate ROOT1 ROOT2 OUT;
 twin ROOT OUT (write the same episodes with LeRobotDataset.create + add_frame + save_episode +
-finalize, so the test can compare the two on disk).
+finalize, so the test can compare the two on disk; video cameras encoded by LeRobot as H.264);
+frames ROOT ROBOMIMIC (decode every camera frame at every timestamp, with a ±2-frame
+delta_timestamps window, and compare it with the Robomimic file's frame: PSNR).
+
+Videos decode with LeRobot's PyAV backend: its default, torchcodec, needs the system's FFmpeg
+libraries, which this machine lacks.
 """
 
 import io
@@ -18,8 +23,8 @@ import numpy as np
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 
-def open_ds(root):
-    return LeRobotDataset(repo_id=f"momo/{Path(root).name}", root=root)
+def open_ds(root, **kw):
+    return LeRobotDataset(repo_id=f"momo/{Path(root).name}", root=root, video_backend="pyav", **kw)
 
 
 def summary(ds):
@@ -42,7 +47,7 @@ def frame_of(item, features):
         if k in ("timestamp", "frame_index", "episode_index", "index", "task_index"):
             continue
         x = item[k].numpy()
-        if v["dtype"] == "image":
+        if v["dtype"] in ("image", "video"):
             x = (np.clip(x, 0, 1) * 255).round().astype(np.uint8).transpose(1, 2, 0)
         else:
             x = x.astype(np.float32).reshape(v["shape"])
@@ -63,8 +68,7 @@ def main():
         import torch
         ds = open_ds(args[0])
         fps = ds.meta.fps
-        ds = LeRobotDataset(repo_id="momo/e", root=args[0],
-                            delta_timestamps={"action": [t / fps for t in range(10)]})
+        ds = open_ds(args[0], delta_timestamps={"action": [t / fps for t in range(10)]})
         loader = torch.utils.data.DataLoader(ds, batch_size=16, shuffle=True, num_workers=0)
         n = 0
         shapes = None
@@ -105,9 +109,12 @@ def main():
                  if k not in ("timestamp", "frame_index", "episode_index", "index", "task_index")}
         for v in feats.values():
             v["shape"] = tuple(v["shape"])
+        video = any(v["dtype"] == "video" for v in feats.values())
+        for v in feats.values():
+            v.pop("info", None)
         twin = LeRobotDataset.create(repo_id="momo/twin", fps=src.meta.fps, features=feats, root=args[1],
-                                     robot_type=src.meta.robot_type, use_videos=False,
-                                     image_writer_threads=0)
+                                     robot_type=src.meta.robot_type, use_videos=video,
+                                     image_writer_threads=0, vcodec="h264", video_backend="pyav")
         ep = None
         for i in range(len(src)):
             it = src[i]
@@ -118,6 +125,40 @@ def main():
         twin.save_episode()
         twin.finalize()
         s = summary(open_ds(args[1]))
+    elif op == "frames":
+        import h5py
+        root, rm = args
+        base = open_ds(root)
+        fps = base.meta.fps
+        cams = base.meta.video_keys or base.meta.camera_keys
+        window = [k / fps for k in (-2, -1, 0, 1, 2)]
+        ds = open_ds(root, delta_timestamps={c: window for c in cams})
+        f = h5py.File(rm, "r")
+        psnr, misplaced, checked = [], 0, 0
+        for i in range(len(ds)):
+            it = ds[i]
+            ep, fi = int(it["episode_index"]), int(it["frame_index"])
+            n = f[f"data/demo_{ep}"].attrs["num_samples"]
+            for c in cams:
+                src = f[f"data/demo_{ep}/obs/{c.removeprefix('observation.images.')}_image"]
+                got = it[c].numpy()  # (5, C, H, W) in [0, 1]
+                for w, d in enumerate((-2, -1, 0, 1, 2)):
+                    t = min(max(fi + d, 0), n - 1)
+                    g = got[w].transpose(1, 2, 0) * 255.0
+                    p = lambda k: 10 * np.log10(255.0 ** 2 / max(((g - src[k].astype(np.float64)) ** 2).mean(), 1e-10))
+                    psnr.append(p(t))
+                    # a timing error: where a neighbour source frame differs from this one by
+                    # more than the coding noise, it must not match the decoded frame better
+                    for k in (t - 1, t + 1):
+                        if 0 <= k < n:
+                            apart = 10 * np.log10(255.0 ** 2 / max(((src[k].astype(np.float64) - src[t]) ** 2).mean(), 1e-10))
+                            if apart < psnr[-1] - 3 and p(k) >= psnr[-1]:
+                                misplaced += 1
+                            checked += apart < psnr[-1] - 3
+        files = {c: sorted({(int(e[f"videos/{c}/chunk_index"]), int(e[f"videos/{c}/file_index"]))
+                            for e in base.meta.episodes}) for c in base.meta.video_keys}
+        s = {"frames": len(psnr), "misplaced": misplaced, "timing_checked": int(checked), "min_psnr": float(np.min(psnr)), "mean_psnr": float(np.mean(psnr)),
+             "files": {c: len(v) for c, v in files.items()}, "len": len(ds)}
     else:
         sys.exit(f"unknown op {op}")
     print(json.dumps(s))

@@ -132,3 +132,55 @@ def test_robomimic_trains_bc_with_validation_on_a_default_ingest(tmp_path):
                         str(tmp_path / "run")], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr[-4000:]
     assert "Validation Epoch 2" in p.stdout and "filter_key=valid" in p.stdout, p.stdout[-3000:]
+
+
+# --- cameras as video (`--lerobot-images video`) ---------------------------------------------
+
+# PSNR of every decoded frame against the Robomimic file's (the same source frames). H.264 at
+# momo-data's constant QP 26, 4:2:0, measured on these synthetic 48x64 scenes: min ~32 dB,
+# mean ~37 dB (~42 dB at 480x640, BENCHMARKS.md). The floor leaves 2 dB for other encoder
+# builds; that a frame is the one of its timestamp is checked apart ("misplaced": a neighbour
+# frame matching better).
+PSNR_FLOOR_DB = 30.0
+
+
+@pytest.fixture(scope="module")
+def vds(tmp_path_factory):
+    d = tmp_path_factory.mktemp("lerobot_video")
+    momo("synth", "--out", d / "rec", "--tasks", "pick,pour", "--episodes", "2", "--image-size", "48x64",
+         "--duration", "1.5")
+    # small video files, so episodes spread over several files per camera
+    momo("ingest", d / "rec", "--annotations", d / "rec" / "annotations.csv", "--out", d / "ds",
+         "--lerobot-images", "video", "--lerobot-video-file-mb", "0.03")
+    return d / "ds"
+
+
+def test_video_frames_decode_at_every_timestamp_close_to_the_source(vds):
+    root = vds / "lerobot"
+    info = json.loads((root / "meta/info.json").read_text())
+    cam = info["features"]["observation.images.cam_high"]
+    assert cam["dtype"] == "video" and cam["info"]["video.codec"] == "h264"
+    assert info["video_path"] == "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+    s = lerobot("frames", root, vds / "robomimic.hdf5")
+    assert s["len"] == info["total_frames"] and s["frames"] == s["len"] * 2 * 5
+    assert all(n >= 2 for n in s["files"].values()), s["files"]
+    print(f"\nvideo PSNR vs source over {s['frames']} decoded frames: min {s['min_psnr']:.2f} dB, "
+          f"mean {s['mean_psnr']:.2f} dB (floor {PSNR_FLOOR_DB} dB)")
+    assert s["min_psnr"] >= PSNR_FLOOR_DB, s
+    assert s["misplaced"] == 0 and s["timing_checked"] > s["frames"] / 4, s
+    momo("validate", vds)
+
+
+def test_video_dataset_loads_trains_and_has_lerobots_layout(vds, tmp_path):
+    root = vds / "lerobot"
+    s = lerobot("load", root)
+    assert s["episodes"] == 8 and s["camera_stats"] == ["observation.images.cam_high",
+                                                       "observation.images.cam_left_wrist"]
+    e = lerobot("epoch", root)
+    assert e["samples"] == s["len"] and e["shapes"]["observation.images.cam_high"][1:] == [3, 48, 64]
+    lerobot("twin", root, tmp_path / "twin")
+    assert_same_layout(root, tmp_path / "twin")
+    # LeRobot's own edit re-cuts the videos and keeps every camera's statistics
+    d = lerobot("delete", root, tmp_path / "deleted")
+    assert d["episodes"] == 6 and len(d["camera_stats"]) == 2
+    assert lerobot("load", tmp_path / "deleted")["len"] == d["frames"]  # ds[0] decodes a frame

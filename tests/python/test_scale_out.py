@@ -71,6 +71,8 @@ def test_sharded_ingest_is_byte_identical_to_one_machine(tmp_path, aloha14, n):
     ["--formats", "robomimic", "--next-obs", "--arm", "left"],
     ["--formats", "lerobot", "--cameras", "cam_high"],
     ["--image-size", "16x16", "--seed", "3", "--valid-fraction", "0.5"],
+    # video files cut every few episodes: the merge remuxes the parts' samples unchanged
+    ["--lerobot-images", "video", "--lerobot-video-file-mb", "0.01"],
 ])
 def test_format_subsets_and_options_shard_identically(tmp_path, aloha14, opts):
     opts = ["--annotations", aloha14 / "annotations.csv", *opts]

@@ -1,6 +1,14 @@
 //! Writer of the LeRobot v3.0 dataset layout (`reference/formats.md` §3): `meta/info.json`,
 //! `meta/tasks.parquet`, `meta/episodes/…parquet`, `meta/stats.json` and the per-frame
-//! `data/chunk-XXX/file-YYY.parquet`, images embedded as PNG (`image` features).
+//! `data/chunk-XXX/file-YYY.parquet`, cameras embedded as PNG (`image` features) or encoded as
+//! H.264 MP4 under `videos/` (`video` features, [`videos`]).
+
+mod doc;
+mod part;
+pub mod videos;
+
+pub use doc::Doc;
+pub use part::PartReader;
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -10,8 +18,8 @@ use arrow_array::builder::{
     BinaryBuilder, Float64Builder, Int64Builder, ListBuilder, StringBuilder,
 };
 use arrow_array::{
-    Array, ArrayRef, FixedSizeListArray, Float32Array, Int64Array, RecordBatch, StringArray,
-    StructArray,
+    Array, ArrayRef, FixedSizeListArray, Float32Array, Float64Array, Int64Array, RecordBatch,
+    StringArray, StructArray,
 };
 use arrow_buffer::NullBuffer;
 use arrow_schema::{DataType, Field, Fields, Schema, SchemaRef};
@@ -25,6 +33,31 @@ use super::stats::{self, FeatureStats};
 use crate::episode::{Episode, Matrix};
 use crate::error::{Error, IoContext, Result};
 use crate::imaging;
+use crate::sinks::video::{self, EncodedVideo};
+use videos::{Placed, VideoFiles};
+
+/// How a LeRobot dataset stores camera frames (`ingest --lerobot-images`).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    clap::ValueEnum,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Images {
+    /// Lossless PNG in the data files (`image` features): frames bit-equal to the Robomimic
+    /// file's, decodable without FFmpeg.
+    #[default]
+    Png,
+    /// H.264 MP4 files under `videos/` (`video` features), as LeRobot records by default.
+    Video,
+}
 
 /// LeRobot's `CODEBASE_VERSION`.
 pub const CODEBASE_VERSION: &str = "v3.0";
@@ -32,6 +65,17 @@ pub const CODEBASE_VERSION: &str = "v3.0";
 pub const CHUNKS_SIZE: usize = 1000;
 /// A data file is closed once it reaches this size (`DEFAULT_DATA_FILE_SIZE_IN_MB`).
 pub const DATA_FILE_SIZE_MB: usize = 100;
+
+/// A `videos/<key>/…_timestamp` column: its name and what it takes from a placement.
+type TimeColumn = (&'static str, fn(Placed) -> f64);
+
+/// How the cameras of a LeRobot dataset are stored.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraStorage {
+    pub images: Images,
+    /// Video files are cut at this size (MiB).
+    pub video_file_mb: f64,
+}
 
 /// The child field of every list column, as Hugging Face `datasets` (LeRobot's writer) names it.
 const LIST_ITEM: &str = "element";
@@ -72,8 +116,29 @@ fn image_struct_fields() -> Fields {
     ])
 }
 
-/// The Arrow schema of the data files.
-pub fn data_schema(layout: &Layout) -> SchemaRef {
+/// Every feature of the dataset, in `info.json` order (the data columns' order, with video
+/// cameras in their place although the data files do not hold them).
+fn feature_keys(layout: &Layout) -> Vec<String> {
+    let mut keys: Vec<String> = vector_features(layout)
+        .into_iter()
+        .map(String::from)
+        .collect();
+    keys.extend(layout.cameras.iter().map(|c| image_key(&c.name)));
+    for k in [
+        "observation.mode_scaler",
+        "timestamp",
+        "frame_index",
+        "episode_index",
+        "index",
+        "task_index",
+    ] {
+        keys.push(k.into());
+    }
+    keys
+}
+
+/// The Arrow schema of the data files (video cameras live in `videos/`, not here).
+pub fn data_schema(layout: &Layout, images: Images) -> SchemaRef {
     let dof = layout.joint_names.len() as i32;
     let mut fields = Vec::new();
     for f in vector_features(layout) {
@@ -86,7 +151,7 @@ pub fn data_schema(layout: &Layout) -> SchemaRef {
             true,
         ));
     }
-    for c in &layout.cameras {
+    for c in layout.cameras.iter().filter(|_| images == Images::Png) {
         fields.push(Field::new(
             image_key(&c.name),
             DataType::Struct(image_struct_fields()),
@@ -146,90 +211,6 @@ fn hf_features(fields: &[Field]) -> String {
     .render(None)
 }
 
-/// A JSON document whose objects keep their key order: LeRobot's files list keys as Python
-/// wrote them (serde_json's maps sort theirs).
-#[derive(Debug, Clone)]
-pub enum Doc {
-    Obj(Vec<(String, Doc)>),
-    Val(Value),
-}
-
-impl From<Value> for Doc {
-    fn from(v: Value) -> Doc {
-        Doc::Val(v)
-    }
-}
-
-impl Doc {
-    /// An object of `entries`, in this order.
-    pub fn obj(entries: Vec<(&str, Doc)>) -> Doc {
-        Doc::Obj(
-            entries
-                .into_iter()
-                .map(|(k, v)| (k.to_string(), v))
-                .collect(),
-        )
-    }
-
-    /// As Python's `json.dumps` writes it: `indent` spaces per level (`json.dump(indent=4)`),
-    /// or on one line with `", "` and `": "` between items.
-    pub fn render(&self, indent: Option<usize>) -> String {
-        let mut out = String::new();
-        self.write(indent, 0, &mut out);
-        out
-    }
-
-    fn write(&self, indent: Option<usize>, depth: usize, out: &mut String) {
-        fn seq<T>(
-            items: &[T],
-            (open, close): (char, char),
-            indent: Option<usize>,
-            depth: usize,
-            out: &mut String,
-            mut each: impl FnMut(&T, &mut String),
-        ) {
-            out.push(open);
-            if items.is_empty() {
-                out.push(close);
-                return;
-            }
-            for (i, x) in items.iter().enumerate() {
-                if i > 0 {
-                    out.push_str(if indent.is_some() { "," } else { ", " });
-                }
-                if let Some(n) = indent {
-                    out.push('\n');
-                    out.push_str(&" ".repeat(n * (depth + 1)));
-                }
-                each(x, out);
-            }
-            if let Some(n) = indent {
-                out.push('\n');
-                out.push_str(&" ".repeat(n * depth));
-            }
-            out.push(close);
-        }
-        match self {
-            Doc::Obj(entries) => seq(entries, ('{', '}'), indent, depth, out, |(k, v), out| {
-                out.push_str(&serde_json::to_string(k).expect("json"));
-                out.push_str(": ");
-                v.write(indent, depth + 1, out);
-            }),
-            Doc::Val(Value::Array(a)) => seq(a, ('[', ']'), indent, depth, out, |x, out| {
-                Doc::Val(x.clone()).write(indent, depth + 1, out)
-            }),
-            Doc::Val(Value::Object(m)) => {
-                let entries: Vec<(String, Doc)> = m
-                    .iter()
-                    .map(|(k, v)| (k.clone(), Doc::Val(v.clone())))
-                    .collect();
-                Doc::Obj(entries).write(indent, depth, out)
-            }
-            Doc::Val(v) => out.push_str(&serde_json::to_string(v).expect("json")),
-        }
-    }
-}
-
 /// Whether `feature` is one of LeRobot's int64 columns (whose min and max are stored as
 /// integers).
 fn is_int(feature: &str) -> bool {
@@ -240,8 +221,8 @@ fn is_int(feature: &str) -> bool {
 }
 
 /// The `features` object of `info.json`, in data-column order (each `dtype`, `shape`, `names`,
-/// as LeRobot's own features are written).
-pub fn info_features(layout: &Layout) -> Doc {
+/// as LeRobot's own features are written; a video's `info` as LeRobot reads it off the file).
+pub fn info_features(layout: &Layout, images: Images) -> Doc {
     let feature = |dtype: &str, shape: Value, names: Value| {
         Doc::obj(vec![
             ("dtype", json!(dtype).into()),
@@ -261,14 +242,29 @@ pub fn info_features(layout: &Layout) -> Doc {
         ));
     }
     for c in &layout.cameras {
-        m.push((
-            image_key(&c.name),
-            feature(
-                "image",
-                json!([c.height, c.width, 3]),
-                json!(["height", "width", "channels"]),
-            ),
-        ));
+        let shape = json!([c.height, c.width, 3]);
+        let names = json!(["height", "width", "channels"]);
+        let f = match images {
+            Images::Png => feature("image", shape, names),
+            Images::Video => {
+                let Doc::Obj(mut entries) = feature("video", shape, names) else {
+                    unreachable!("feature is an object")
+                };
+                let info = Doc::obj(vec![
+                    ("video.height", json!(c.height).into()),
+                    ("video.width", json!(c.width).into()),
+                    ("video.codec", json!(video::CODEC).into()),
+                    ("video.pix_fmt", json!(video::PIX_FMT).into()),
+                    ("video.is_depth_map", json!(false).into()),
+                    ("video.fps", json!(layout.fps.round() as i64).into()),
+                    ("video.channels", json!(3).into()),
+                    ("has_audio", json!(false).into()),
+                ]);
+                entries.push(("info".into(), info));
+                Doc::Obj(entries)
+            }
+        };
+        m.push((image_key(&c.name), f));
     }
     m.push((
         "observation.mode_scaler".into(),
@@ -284,13 +280,15 @@ pub fn info_features(layout: &Layout) -> Doc {
     Doc::Obj(m)
 }
 
-/// One episode turned into data-file columns (all but `index`) and statistics. This is the
-/// CPU-heavy part (PNG encoding), done in parallel before the sequential write.
+/// One episode turned into data-file columns (all but `index`), videos and statistics. This is
+/// the CPU-heavy part (PNG or H.264 encoding), done in parallel before the sequential write.
 pub struct PreparedEpisode {
     pub episode_index: usize,
     pub task: String,
     pub length: usize,
     columns: Vec<ArrayRef>,
+    /// One per camera when cameras are stored as video.
+    videos: Vec<EncodedVideo>,
     stats: Vec<(String, FeatureStats)>,
 }
 
@@ -311,13 +309,18 @@ fn column_stats(values: impl Iterator<Item = f64>, n: usize) -> FeatureStats {
 
 impl PreparedEpisode {
     /// An episode as a part wrote it: its data-file columns (all but `index`, as
-    /// [`data_schema`] orders them) and the statistics [`prepare`] computed.
-    pub fn restore(row: PartEpisode, columns: Vec<ArrayRef>) -> PreparedEpisode {
+    /// [`data_schema`] orders them), its videos and the statistics [`prepare`] computed.
+    pub fn restore(
+        row: PartEpisode,
+        columns: Vec<ArrayRef>,
+        videos: Vec<EncodedVideo>,
+    ) -> PreparedEpisode {
         PreparedEpisode {
             episode_index: row.episode_index,
             task: row.task,
             length: row.length,
             columns,
+            videos,
             stats: row.stats,
         }
     }
@@ -339,10 +342,11 @@ pub struct PartEpisode {
 /// Prepare `ep` as LeRobot episode `episode_index` with task index `task_index`.
 pub fn prepare(
     layout: &Layout,
+    images: Images,
     ep: &Episode,
     episode_index: usize,
     task_index: usize,
-) -> PreparedEpisode {
+) -> Result<PreparedEpisode> {
     let n = ep.len();
     let mut columns: Vec<ArrayRef> = Vec::new();
     let mut st = Vec::new();
@@ -351,7 +355,21 @@ pub fn prepare(
         columns.push(fixed_list(m));
         st.push((f.to_string(), stats::matrix_stats(m)));
     }
+    let videos = match images {
+        Images::Png => Vec::new(),
+        Images::Video => ep
+            .cameras
+            .par_iter()
+            .map(|cam| {
+                video::encode(cam, n, layout.fps)
+                    .map_err(|why| Error::input(&ep.source, format!("camera {}", cam.name), why))
+            })
+            .collect::<Result<Vec<_>>>()?,
+    };
     for cam in &ep.cameras {
+        st.push((image_key(&cam.name), stats::image_stats(cam, n)));
+    }
+    for cam in ep.cameras.iter().filter(|_| images == Images::Png) {
         // A frame equal to the one before (a 30 Hz camera on a 50 Hz grid repeats two in five)
         // reuses its encoding: the same bytes, without deflating them again.
         let pngs: Vec<Option<Vec<u8>>> = (0..n)
@@ -381,7 +399,6 @@ pub fn prepare(
             vec![Arc::new(bytes.finish()) as ArrayRef, Arc::new(paths)],
             None::<NullBuffer>,
         )));
-        st.push((image_key(&cam.name), stats::image_stats(cam, n)));
     }
     let s = ep.annotation.mode_scaler as f32;
     columns.push(Arc::new(Float32Array::from(vec![s; n])));
@@ -410,13 +427,14 @@ pub fn prepare(
         "task_index".into(),
         column_stats(std::iter::repeat_n(task_index as f64, n), n),
     ));
-    PreparedEpisode {
+    Ok(PreparedEpisode {
         episode_index,
         task: ep.annotation.task.clone(),
         length: n,
         columns,
+        videos,
         stats: st,
-    }
+    })
 }
 
 struct OpenData {
@@ -434,6 +452,8 @@ struct EpisodeRow {
     file: usize,
     from: u64,
     to: u64,
+    /// One per camera when cameras are stored as video.
+    videos: Vec<Placed>,
     stats: Vec<(String, FeatureStats)>,
 }
 
@@ -443,8 +463,11 @@ pub struct LeRobotWriter {
     layout: Layout,
     robot_type: String,
     tasks: Vec<String>,
+    images: Images,
+    video_file_mb: f64,
     schema: SchemaRef,
     data: Option<OpenData>,
+    videos: Option<VideoFiles>,
     next: (usize, usize),
     index: u64,
     rows: Vec<EpisodeRow>,
@@ -478,16 +501,29 @@ impl LeRobotWriter {
         layout: Layout,
         robot_type: &str,
         tasks: Vec<String>,
+        storage: CameraStorage,
     ) -> Result<Self> {
+        let images = storage.images;
         std::fs::create_dir_all(root.join(files::INFO).parent().expect("meta/")).at(root)?;
-        let schema = data_schema(&layout);
+        let schema = data_schema(&layout, images);
+        let videos = (images == Images::Video).then(|| {
+            VideoFiles::new(
+                root,
+                &layout,
+                layout.fps.round() as u32,
+                storage.video_file_mb,
+            )
+        });
         Ok(LeRobotWriter {
             root: root.to_path_buf(),
             layout,
             robot_type: robot_type.into(),
             tasks,
+            images,
+            video_file_mb: storage.video_file_mb,
             schema,
             data: None,
+            videos,
             next: (0, 0),
             index: 0,
             rows: Vec::new(),
@@ -503,6 +539,9 @@ impl LeRobotWriter {
     /// written: the merge writes it for the whole dataset).
     pub fn finish_part(mut self) -> Result<Vec<PartEpisode>> {
         self.close_data()?;
+        if let Some(v) = self.videos.take() {
+            v.finish()?;
+        }
         Ok(self
             .rows
             .into_iter()
@@ -568,6 +607,10 @@ impl LeRobotWriter {
         d.writer.flush().map_err(|e| pq_err(&d.path, e))?;
         let (chunk, file) = (d.chunk, d.file);
         let full = d.writer.bytes_written() >= DATA_FILE_SIZE_MB * 1024 * 1024;
+        let videos = match self.videos.as_mut() {
+            Some(v) => v.write(&ep.videos)?,
+            None => Vec::new(),
+        };
         self.rows.push(EpisodeRow {
             episode_index: ep.episode_index,
             task: ep.task,
@@ -576,6 +619,7 @@ impl LeRobotWriter {
             file,
             from,
             to,
+            videos,
             stats: st,
         });
         self.index = to;
@@ -588,13 +632,16 @@ impl LeRobotWriter {
     /// Close the data file and write the metadata files.
     pub fn finish(mut self) -> Result<()> {
         self.close_data()?;
+        if let Some(v) = self.videos.take() {
+            v.finish()?;
+        }
         self.write_tasks(&self.root.join(files::TASKS))?;
         self.write_episodes(&self.root.join(files::EPISODES))?;
 
         // Dataset statistics: aggregate the per-episode ones, feature by feature, in
-        // data-column order (as LeRobot lists them).
+        // info.json order (as LeRobot lists them).
         let mut stats_json: Vec<(String, Doc)> = Vec::new();
-        for k in self.schema.fields().iter().map(|f| f.name()) {
+        for k in &feature_keys(&self.layout) {
             let parts: Vec<FeatureStats> = self
                 .rows
                 .iter()
@@ -624,14 +671,30 @@ impl LeRobotWriter {
             ("total_tasks", json!(self.tasks.len()).into()),
             ("chunks_size", json!(CHUNKS_SIZE).into()),
             ("data_files_size_in_mb", json!(DATA_FILE_SIZE_MB).into()),
-            ("video_files_size_in_mb", json!(200).into()),
+            (
+                "video_files_size_in_mb",
+                // LeRobot writes a whole number; a fraction only when asked for one.
+                if self.video_file_mb.fract() == 0.0 {
+                    json!(self.video_file_mb as i64)
+                } else {
+                    json!(self.video_file_mb)
+                }
+                .into(),
+            ),
             ("fps", json!(self.layout.fps.round() as i64).into()),
             // LeRobot splits are episode ranges; momo's validation episodes are spread over
             // the dataset (stratified), so the split lives in momo.json and robomimic's masks.
             ("splits", json!({"train": format!("0:{n}")}).into()),
             ("data_path", json!(DATA_PATH).into()),
-            ("video_path", Value::Null.into()),
-            ("features", info_features(&self.layout)),
+            (
+                "video_path",
+                match self.images {
+                    Images::Png => Value::Null,
+                    Images::Video => json!(files::VIDEO_PATH),
+                }
+                .into(),
+            ),
+            ("features", info_features(&self.layout, self.images)),
         ]);
         let p = self.root.join(files::INFO);
         std::fs::write(&p, info.render(Some(4))).at(&p)?;
@@ -786,9 +849,39 @@ impl LeRobotWriter {
             fields.push(Field::new(name, DataType::Int64, true));
             cols.push(int(f));
         }
-        // Flattened per-episode statistics of every feature, in data-column order, as
+        // Where each camera's video of the episode is, as LeRobot's writer lists it.
+        if self.images == Images::Video {
+            for (ci, cam) in self.layout.cameras.iter().enumerate() {
+                let key = image_key(&cam.name);
+                let place = |r: &EpisodeRow| r.videos[ci];
+                for (name, col) in [
+                    ("chunk_index", int(&|r| place(r).chunk as i64)),
+                    ("file_index", int(&|r| place(r).file as i64)),
+                ] {
+                    fields.push(Field::new(
+                        format!("videos/{key}/{name}"),
+                        DataType::Int64,
+                        true,
+                    ));
+                    cols.push(col);
+                }
+                let times: [TimeColumn; 2] =
+                    [("from_timestamp", |p| p.from), ("to_timestamp", |p| p.to)];
+                for (name, f) in times {
+                    fields.push(Field::new(
+                        format!("videos/{key}/{name}"),
+                        DataType::Float64,
+                        true,
+                    ));
+                    cols.push(Arc::new(Float64Array::from_iter_values(
+                        self.rows.iter().map(|r| f(place(r))),
+                    )));
+                }
+            }
+        }
+        // Flattened per-episode statistics of every feature, in info.json order, as
         // LeRobot's writer flattens them: `stats/<feature>/<stat>`, images as (C, 1, 1).
-        for feature in self.schema.fields().iter().map(|f| f.name()) {
+        for feature in &feature_keys(&self.layout) {
             let per_row: Vec<&FeatureStats> = self
                 .rows
                 .iter()
@@ -888,165 +981,6 @@ impl LeRobotWriter {
             b.append(true);
         }
         Arc::new(b.finish())
-    }
-}
-
-/// Reads a part's data files back episode by episode, in order, as the columns
-/// [`LeRobotWriter::write_episode`] takes: the merge re-writes them through the one writer, so
-/// rows, row groups and file cuts are those of one-machine ingest.
-pub struct PartReader {
-    files: std::vec::IntoIter<PathBuf>,
-    reader: Option<(
-        PathBuf,
-        parquet::arrow::arrow_reader::ParquetRecordBatchReader,
-    )>,
-    pending: Option<(PathBuf, RecordBatch)>,
-    schema: SchemaRef,
-}
-
-/// Rows per batch read back: a few PNG frames each, so a part never sits in memory whole.
-const READ_BATCH: usize = 64;
-
-impl PartReader {
-    /// Open the data files under a part's `lerobot/` directory, for `layout`.
-    pub fn open(root: &Path, layout: &Layout) -> Result<PartReader> {
-        let mut files = Vec::new();
-        let data = root.join(files::DATA_DIR);
-        if data.is_dir() {
-            let mut chunks: Vec<PathBuf> = std::fs::read_dir(&data)
-                .at(&data)?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.is_dir())
-                .collect();
-            chunks.sort();
-            for c in chunks {
-                let mut f: Vec<PathBuf> = std::fs::read_dir(&c)
-                    .at(&c)?
-                    .filter_map(|e| e.ok().map(|e| e.path()))
-                    .filter(|p| p.extension().is_some_and(|e| e == "parquet"))
-                    .collect();
-                f.sort();
-                files.extend(f);
-            }
-        }
-        Ok(PartReader {
-            files: files.into_iter(),
-            reader: None,
-            pending: None,
-            schema: data_schema(layout),
-        })
-    }
-
-    fn next_batch(&mut self) -> Result<Option<(PathBuf, RecordBatch)>> {
-        use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-        if let Some(p) = self.pending.take() {
-            return Ok(Some(p));
-        }
-        loop {
-            if let Some((path, r)) = self.reader.as_mut() {
-                match r.next() {
-                    Some(b) => {
-                        let b = b.map_err(|e| read_err(path, e))?;
-                        return Ok(Some((path.clone(), b)));
-                    }
-                    None => self.reader = None,
-                }
-            }
-            let Some(path) = self.files.next() else {
-                return Ok(None);
-            };
-            let f = File::open(&path).at(&path)?;
-            let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| read_err(&path, e))?;
-            if b.schema().fields() != self.schema.fields() {
-                return Err(Error::input(
-                    &path,
-                    "schema",
-                    "columns differ from the dataset's layout (written for another plan?)",
-                ));
-            }
-            let r = b
-                .with_batch_size(READ_BATCH)
-                .build()
-                .map_err(|e| read_err(&path, e))?;
-            self.reader = Some((path, r));
-        }
-    }
-
-    /// The next episode, which must be `row`: its columns (all but `index`) with the rows'
-    /// `episode_index` and `index` checked against it.
-    pub fn next_episode(&mut self, row: PartEpisode) -> Result<PreparedEpisode> {
-        let mut parts: Vec<RecordBatch> = Vec::new();
-        let mut got = 0;
-        let mut path = PathBuf::new();
-        while got < row.length {
-            let Some((p, b)) = self.next_batch()? else {
-                return Err(Error::input(
-                    if path.as_os_str().is_empty() {
-                        Path::new("data")
-                    } else {
-                        &path
-                    },
-                    "rows",
-                    format!(
-                        "ends inside episode {} ({got} of its {} rows)",
-                        row.episode_index, row.length
-                    ),
-                ));
-            };
-            let take = (row.length - got).min(b.num_rows());
-            if take < b.num_rows() {
-                self.pending = Some((p.clone(), b.slice(take, b.num_rows() - take)));
-            }
-            parts.push(b.slice(0, take));
-            got += take;
-            path = p;
-        }
-        let batch = arrow_select::concat::concat_batches(&self.schema, &parts)
-            .map_err(|e| read_err(&path, e))?;
-        let col = |name: &str| -> Result<Vec<i64>> {
-            let c = batch.column(self.schema.index_of(name).expect("schema column"));
-            let a = c
-                .as_any()
-                .downcast_ref::<Int64Array>()
-                .ok_or_else(|| Error::input(&path, name, "not int64"))?;
-            if a.null_count() > 0 {
-                return Err(Error::input(&path, name, "has nulls"));
-            }
-            Ok(a.values().to_vec())
-        };
-        let want = |v: &[i64], expect: &dyn Fn(usize) -> i64| {
-            v.iter().enumerate().all(|(i, x)| *x == expect(i))
-        };
-        if !want(&col("episode_index")?, &|_| row.episode_index as i64) {
-            return Err(Error::input(
-                &path,
-                "episode_index",
-                format!("rows are not those of episode {}", row.episode_index),
-            ));
-        }
-        let from = row.from as i64;
-        if !want(&col("index")?, &|i| from + i as i64) {
-            return Err(Error::input(
-                &path,
-                "index",
-                format!(
-                    "episode {} is not numbered from global frame {from}",
-                    row.episode_index
-                ),
-            ));
-        }
-        let at = self.schema.index_of("index").expect("schema has index");
-        let mut columns = batch.columns().to_vec();
-        columns.remove(at);
-        Ok(PreparedEpisode::restore(row, columns))
-    }
-
-    /// Whether rows are left after the last episode (a part must hold exactly its own).
-    pub fn has_more(&mut self) -> Result<bool> {
-        let next = self.next_batch()?;
-        let more = next.as_ref().is_some_and(|(_, b)| b.num_rows() > 0);
-        self.pending = next;
-        Ok(more)
     }
 }
 
