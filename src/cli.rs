@@ -333,7 +333,7 @@ pub struct PairSwapsArgs {
     /// A dataset directory with `features/` (run `momo-data features` first).
     pub dataset: PathBuf,
     #[command(flatten)]
-    pub params: crate::commands::pair_swaps::PairParams,
+    pub params: crate::pairing::donors::PairParams,
     #[command(flatten)]
     pub sharding: StageShardArgs,
     /// Replace existing swap pairs.

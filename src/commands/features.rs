@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use arrow_array::{FixedSizeListArray, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow_array::RecordBatch;
 use arrow_schema::SchemaRef;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -171,75 +171,19 @@ impl Job {
         actions: Option<&std::collections::HashMap<usize, Vec<f32>>>,
     ) -> Result<ArraysBatch> {
         let path = self.ds.chunks();
-        let int = |name: &str| -> Result<Int64Array> {
-            batch
-                .column_by_name(name)
-                .and_then(|c| c.as_any().downcast_ref::<Int64Array>().cloned())
-                .ok_or_else(|| Error::input(&path, name, "missing or not int64"))
-        };
-        let (ids, eps, starts) = (int("chunk_id")?, int("episode_index")?, int("start_frame")?);
-        let task = batch
-            .column_by_name("task")
-            .and_then(|c| c.as_any().downcast_ref::<StringArray>().cloned())
-            .ok_or_else(|| Error::input(&path, "task", "missing or not a string"))?;
-        let scaler = batch
-            .column_by_name("mode_scaler")
-            .and_then(|c| c.as_any().downcast_ref::<Float64Array>().cloned())
-            .ok_or_else(|| Error::input(&path, "mode_scaler", "missing or not float64"))?;
-        let dct = batch
-            .column_by_name("dct")
-            .and_then(|c| c.as_any().downcast_ref::<FixedSizeListArray>().cloned())
-            .ok_or_else(|| Error::input(&path, "dct", "missing or not a fixed-size list"))?;
-        let dct_values = dct
-            .values()
-            .as_any()
-            .downcast_ref::<Float64Array>()
-            .ok_or_else(|| Error::input(&path, "dct", "not float64"))?
-            .clone();
-        let mut arr = ArraysBatch::default();
-        let mut buf = Vec::new();
-        let mut current: Option<(usize, Vec<f32>)> = None;
-        let width = self.dct_len as usize;
-        for r in 0..batch.num_rows() {
-            let ep = eps.value(r) as usize;
-            let known = actions.and_then(|m| m.get(&ep));
-            if known.is_none() && current.as_ref().is_none_or(|(i, _)| *i != ep) {
-                let e = (self.manifest.episodes.get(ep).filter(|e| e.index == ep))
-                    .or_else(|| self.manifest.episodes.iter().find(|e| e.index == ep))
-                    .ok_or_else(|| {
-                        Error::input(&path, "episode_index", format!("{ep} is not in momo.json"))
-                    })?;
-                current = Some((ep, self.demos.read_actions(e)?.0));
+        let mut actions_of = |ep: usize| -> Result<Vec<f32>> {
+            if let Some(a) = actions.and_then(|m| m.get(&ep)) {
+                return Ok(a.clone());
             }
-            let a: &[f32] = match known {
-                Some(a) => a,
-                None => &current.as_ref().expect("read").1,
-            };
-            crate::features::window(
-                a,
-                self.joints,
-                starts.value(r) as usize,
-                self.p.chunk,
-                &mut buf,
-            );
-            arr.actions
-                .extend(buf.iter().flat_map(|v| (*v as f32).to_le_bytes()));
-            arr.dct.extend(
-                dct_values.values()[r * width..(r + 1) * width]
-                    .iter()
-                    .flat_map(|v| (*v as f32).to_le_bytes()),
-            );
-            arr.ids.push(ids.value(r));
-            arr.episodes.push(ep as i64);
-            arr.starts.push(starts.value(r));
-            let t = task.value(r);
-            arr.tasks
-                .push(self.tasks.iter().position(|x| x == t).ok_or_else(|| {
-                    Error::input(&path, "task", format!("{t:?} is not a task of the dataset"))
-                })? as i64);
-            arr.scalers.push(scaler.value(r));
-        }
-        Ok(arr)
+            let e = (self.manifest.episodes.get(ep).filter(|e| e.index == ep))
+                .or_else(|| self.manifest.episodes.iter().find(|e| e.index == ep))
+                .ok_or_else(|| {
+                    Error::input(&path, "episode_index", format!("{ep} is not in momo.json"))
+                })?;
+            Ok(self.demos.read_actions(e)?.0)
+        };
+        let shape = (self.p.chunk, self.joints, self.dct_len as usize);
+        ArraysBatch::of_rows(batch, &path, &self.tasks, shape, &mut actions_of)
     }
 }
 

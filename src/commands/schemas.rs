@@ -23,7 +23,7 @@ pub fn all() -> Vec<(&'static str, serde_json::Value)> {
             table(
                 "features/swap_pairs.parquet",
                 "One row per (base chunk, donor chunk) pair; rank orders a base's donors.",
-                &super::pair_swaps::pairs_schema(),
+                &crate::dataset::swap_pairs::schema(),
             ),
         ),
         (

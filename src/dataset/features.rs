@@ -11,7 +11,8 @@ use arrow_array::{
 };
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use hdf5_pure::{AttrValue, MaxExtent};
-use parquet::arrow::ArrowWriter;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::{ArrowWriter, ProjectionMask};
 use parquet::file::properties::WriterProperties;
 
 use crate::error::{Error, IoContext, Result};
@@ -227,6 +228,75 @@ pub struct ArraysBatch {
     pub scalers: Vec<f64>,
 }
 
+impl ArraysBatch {
+    /// The arrays of a batch of `chunks.parquet` rows (read from `path`): each row's action
+    /// window, cut from its episode's actions (`actions_of(episode)`, asked once per run of
+    /// rows of one episode), its DCT as float32, its id, episode, start, task index (its
+    /// position in `tasks`) and scaler. `shape` is (chunk length, joints, DCT width).
+    pub fn of_rows(
+        batch: &RecordBatch,
+        path: &Path,
+        tasks: &[String],
+        shape: (usize, usize, usize),
+        actions_of: &mut dyn FnMut(usize) -> Result<Vec<f32>>,
+    ) -> Result<ArraysBatch> {
+        let int = |name: &str| -> Result<Int64Array> {
+            batch
+                .column_by_name(name)
+                .and_then(|c| c.as_any().downcast_ref::<Int64Array>().cloned())
+                .ok_or_else(|| Error::input(path, name, "missing or not int64"))
+        };
+        let (ids, eps, starts) = (int("chunk_id")?, int("episode_index")?, int("start_frame")?);
+        let task = batch
+            .column_by_name("task")
+            .and_then(|c| c.as_any().downcast_ref::<StringArray>().cloned())
+            .ok_or_else(|| Error::input(path, "task", "missing or not a string"))?;
+        let scaler = batch
+            .column_by_name("mode_scaler")
+            .and_then(|c| c.as_any().downcast_ref::<Float64Array>().cloned())
+            .ok_or_else(|| Error::input(path, "mode_scaler", "missing or not float64"))?;
+        let dct = batch
+            .column_by_name("dct")
+            .and_then(|c| c.as_any().downcast_ref::<FixedSizeListArray>().cloned())
+            .ok_or_else(|| Error::input(path, "dct", "missing or not a fixed-size list"))?;
+        let dct_values = dct
+            .values()
+            .as_any()
+            .downcast_ref::<Float64Array>()
+            .ok_or_else(|| Error::input(path, "dct", "not float64"))?
+            .clone();
+        let mut arr = ArraysBatch::default();
+        let mut buf = Vec::new();
+        let mut current: Option<(usize, Vec<f32>)> = None;
+        let (chunk, joints, width) = shape;
+        for r in 0..batch.num_rows() {
+            let ep = eps.value(r) as usize;
+            if current.as_ref().is_none_or(|(i, _)| *i != ep) {
+                current = Some((ep, actions_of(ep)?));
+            }
+            let a: &[f32] = &current.as_ref().expect("read").1;
+            crate::features::window(a, joints, starts.value(r) as usize, chunk, &mut buf);
+            arr.actions
+                .extend(buf.iter().flat_map(|v| (*v as f32).to_le_bytes()));
+            arr.dct.extend(
+                dct_values.values()[r * width..(r + 1) * width]
+                    .iter()
+                    .flat_map(|v| (*v as f32).to_le_bytes()),
+            );
+            arr.ids.push(ids.value(r));
+            arr.episodes.push(ep as i64);
+            arr.starts.push(starts.value(r));
+            let t = task.value(r);
+            arr.tasks
+                .push(tasks.iter().position(|x| x == t).ok_or_else(|| {
+                    Error::input(path, "task", format!("{t:?} is not a task of the dataset"))
+                })? as i64);
+            arr.scalers.push(scaler.value(r));
+        }
+        Ok(arr)
+    }
+}
+
 /// `features.hdf5`, written as it goes. `actions` and `dct` are one-dimensional datasets of
 /// HDF5 array elements (float32[T][J], float32[C][J]): appendable batch by batch, and read by
 /// h5py as N × T × J and N × C × J arrays (`ds[:]`, `ds[i:j]`), with `ds.shape == (N,)` and
@@ -349,4 +419,48 @@ impl ChunkArrays {
             .close()
             .map_err(|e| Error::input(&self.path, "file", format!("closing failed: {e}")))
     }
+}
+
+/// `(chunk_id, episode_index, start_frame)` of every row of `chunks.parquet` at `path`.
+pub fn read_chunk_index(path: &Path) -> Result<Vec<(i64, usize, usize)>> {
+    let err = |e: String| Error::input(path, "parquet", e);
+    let f = File::open(path).at(path)?;
+    let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| err(e.to_string()))?;
+    let names = ["chunk_id", "episode_index", "start_frame"];
+    let idx: Vec<usize> = names
+        .iter()
+        .map(|n| {
+            b.schema().index_of(n).map_err(|_| {
+                Error::input(
+                    path,
+                    format!("column {n}"),
+                    "missing (re-run `momo-data features`)",
+                )
+            })
+        })
+        .collect::<Result<_>>()?;
+    let mask = ProjectionMask::roots(b.parquet_schema(), idx);
+    let reader = b
+        .with_projection(mask)
+        .build()
+        .map_err(|e| err(e.to_string()))?;
+    let mut out = Vec::new();
+    for batch in reader {
+        let batch = batch.map_err(|e| err(e.to_string()))?;
+        let col = |n: &str| -> Result<Int64Array> {
+            batch
+                .column_by_name(n)
+                .and_then(|c| c.as_any().downcast_ref::<Int64Array>().cloned())
+                .ok_or_else(|| Error::input(path, format!("column {n}"), "not int64"))
+        };
+        let (ids, eps, starts) = (col("chunk_id")?, col("episode_index")?, col("start_frame")?);
+        for r in 0..batch.num_rows() {
+            out.push((
+                ids.value(r),
+                eps.value(r) as usize,
+                starts.value(r) as usize,
+            ));
+        }
+    }
+    Ok(out)
 }

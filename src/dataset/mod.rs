@@ -17,6 +17,8 @@
 pub mod features;
 pub mod lerobot;
 pub mod robomimic;
+pub mod swap_pairs;
+pub mod tables;
 
 use std::path::{Path, PathBuf};
 

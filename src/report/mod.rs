@@ -6,8 +6,10 @@
 pub mod build;
 pub mod figures;
 pub mod latents;
+pub mod projections;
 pub mod ratings;
 pub mod render;
+pub mod segments;
 
 use std::collections::BTreeMap;
 

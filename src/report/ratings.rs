@@ -3,11 +3,14 @@
 //! frames, several rows per episode allowed). Rollouts and episodes are named as in the
 //! annotations (the manifest's `source`). Every bad row is reported at once.
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 use std::path::Path;
 
 use crate::annotations::CsvReader;
 use crate::error::Result;
+use crate::manifest::{EpisodeEntry, Manifest};
+use crate::report::Rating;
+use crate::report::figures::trim_float;
 
 /// One rating row, as written.
 #[derive(Debug, Clone, PartialEq)]
@@ -93,5 +96,56 @@ pub fn read_segments(path: &Path) -> Result<SegmentsByEpisode> {
             Err(why) => problems.push(format!("line {line} ({ep}): {why}")),
         }
     })?;
+    Ok(out)
+}
+
+/// The ratings CSV at `path` joined to the evaluation episodes (by rollout path), with a
+/// note for ratings of unknown rollouts and for cells no rating covers.
+pub fn rating_inputs(
+    path: &Path,
+    manifest: &Manifest,
+    cells: &[super::Cell],
+    notes: &mut Vec<String>,
+) -> Result<Vec<Rating>> {
+    let rows = read_ratings(path)?;
+    let by_source: HashMap<String, &EpisodeEntry> = manifest
+        .episodes
+        .iter()
+        .map(|e| (normalize(&e.source), e))
+        .collect();
+    let mut unknown = Vec::new();
+    let mut out = Vec::new();
+    for r in rows {
+        match by_source.get(&r.rollout) {
+            Some(e) => out.push(Rating {
+                task: e.task.clone(),
+                mode_scaler: e.mode_scaler,
+                style_adhesion: r.style_adhesion,
+                task_completion: r.task_completion,
+            }),
+            None => unknown.push(format!("{} (line {})", r.rollout, r.line)),
+        }
+    }
+    if !unknown.is_empty() {
+        notes.push(format!(
+            "{}: {} rating(s) name rollouts that are not in the evaluation dataset and are left out: {}",
+            path.display(),
+            unknown.len(),
+            unknown.join(", ")
+        ));
+    }
+    let rated: BTreeSet<(String, u64)> = out
+        .iter()
+        .map(|r| (r.task.clone(), r.mode_scaler.to_bits()))
+        .collect();
+    for c in cells {
+        if !rated.contains(&(c.task.clone(), c.mode_scaler.to_bits())) {
+            notes.push(format!(
+                "cell {} s={} has no ratings",
+                c.task,
+                trim_float(c.mode_scaler)
+            ));
+        }
+    }
     Ok(out)
 }

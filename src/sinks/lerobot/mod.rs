@@ -3,6 +3,7 @@
 //! `data/chunk-XXX/file-YYY.parquet`, cameras embedded as PNG (`image` features) or encoded as
 //! H.264 MP4 under `videos/` (`video` features, [`videos`]).
 
+pub mod check;
 mod doc;
 mod part;
 pub mod videos;

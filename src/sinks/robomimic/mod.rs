@@ -3,6 +3,8 @@
 //! and `env_args`. Demos are committed in batches of bounded size, so memory holds a few
 //! episodes, not the dataset.
 
+pub mod check;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 

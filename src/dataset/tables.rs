@@ -1,0 +1,47 @@
+//! Whole small Parquet tables read for `validate`'s checks, and typed column access; a table
+//! that cannot be read is a violation line, not an error.
+
+use std::fs::File;
+use std::path::Path;
+
+use arrow_array::{Int64Array, RecordBatch};
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+
+/// Every batch of the Parquet file at `path`, or `None` after pushing why it cannot be read.
+pub fn read_batches(path: &Path, v: &mut Vec<String>) -> Option<Vec<RecordBatch>> {
+    let open = || -> std::result::Result<Vec<RecordBatch>, String> {
+        let f = File::open(path).map_err(|e| e.to_string())?;
+        let reader = ParquetRecordBatchReaderBuilder::try_new(f)
+            .map_err(|e| e.to_string())?
+            .build()
+            .map_err(|e| e.to_string())?;
+        reader
+            .collect::<std::result::Result<Vec<_>, _>>()
+            .map_err(|e| e.to_string())
+    };
+    match open() {
+        Ok(b) => Some(b),
+        Err(e) => {
+            v.push(format!(
+                "{}: cannot be read as Parquet: {e}",
+                path.display()
+            ));
+            None
+        }
+    }
+}
+
+/// Column `name` of `b` as int64, if it is one.
+pub fn int_col<'a>(b: &'a RecordBatch, name: &str) -> Option<&'a Int64Array> {
+    b.column_by_name(name)?
+        .as_any()
+        .downcast_ref::<Int64Array>()
+}
+
+/// Column `name` of `b` as strings, if it is one.
+pub fn str_col(b: &RecordBatch, name: &str) -> Option<arrow_array::StringArray> {
+    b.column_by_name(name)?
+        .as_any()
+        .downcast_ref::<arrow_array::StringArray>()
+        .cloned()
+}
