@@ -3,8 +3,8 @@
 //!
 //! The data flows forward: a *source* (`sources::aloha_hdf5`, `sources::mcap` for ROS 2 MCAP
 //! bags, resampled onto the frame grid) reads one recording into the
-//! canonical [`episode::Episode`]; *sinks* (`sinks::robomimic`, `sinks::lerobot`) write episodes
-//! one at a time; `commands::*` wire them together for each subcommand.
+//! canonical [`episode::Episode`]; *sinks* (`sinks::robomimic`, `sinks::lerobot`, cameras as PNG
+//! or H.264 video) write episodes one at a time, and check what they wrote (`validate`); `commands::*` wire them together for each subcommand.
 //!
 //! ```no_run
 //! use momo_data::{ingest, synth};
@@ -33,10 +33,10 @@
 //! between episodes, batches and stages, so an interrupted run exits 130 with the old output or
 //! the new one, never a mix.
 //!
-//! Later stages: `commands::features` (chunks, DCT, motion metrics), `commands::pair_swaps`
-//! (swap donors), `commands::report` (the evaluation report: `report` holds its model and
-//! renderers, `analysis` the numerics — Spearman, PCA, mean ± SEM — checked against scipy and
-//! sklearn), `trainer` (the trainer protocol, the external-process runner and the built-in
+//! Later stages: `commands::features` (chunks, DCT, motion metrics: `features`), `commands::
+//! pair_swaps` (swap donors: `pairing`), `commands::report` (the evaluation report: `report`
+//! holds its model, sections and renderers, `analysis` the numerics — Spearman, PCA, mean ± SEM
+//! — checked against scipy and sklearn); the files each writes are owned by `dataset`; `trainer` (the trainer protocol, the external-process runner and the built-in
 //! `rvq` tokenizer) and `pipeline` (staged TOML pipelines with content-hash stamps).
 
 // Numeric kernels index several arrays in lockstep; iterator rewrites read worse there.

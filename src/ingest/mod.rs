@@ -8,7 +8,7 @@
 //! - [`merge`] is `momo-data merge`: the parts, checked, through the same writers in global
 //!   order, so the dataset is byte-identical to the one-machine run's.
 //!
-//! Episodes stream through ([`stream`]): read and encoded in parallel, written in order, so
+//! Episodes stream through (`stream`): read and encoded in parallel, written in order, so
 //! memory is bounded and bytes do not depend on the thread count.
 
 pub mod merge;

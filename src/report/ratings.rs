@@ -27,6 +27,15 @@ pub fn normalize(name: &str) -> String {
     name.trim().trim_start_matches("./").replace('\\', "/")
 }
 
+/// The episodes of `manifest` by their normalized source path (how CSVs name rollouts).
+pub fn by_source(manifest: &Manifest) -> HashMap<String, &EpisodeEntry> {
+    manifest
+        .episodes
+        .iter()
+        .map(|e| (normalize(&e.source), e))
+        .collect()
+}
+
 /// Read a ratings CSV.
 pub fn read_ratings(path: &Path) -> Result<Vec<RatingRow>> {
     let csv = CsvReader::open(path)?;
@@ -108,11 +117,7 @@ pub fn rating_inputs(
     notes: &mut Vec<String>,
 ) -> Result<Vec<Rating>> {
     let rows = read_ratings(path)?;
-    let by_source: HashMap<String, &EpisodeEntry> = manifest
-        .episodes
-        .iter()
-        .map(|e| (normalize(&e.source), e))
-        .collect();
+    let by_source = by_source(manifest);
     let mut unknown = Vec::new();
     let mut out = Vec::new();
     for r in rows {

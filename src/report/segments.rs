@@ -2,7 +2,7 @@
 //! (the whole episode, its annotated segment, or the rows of a segments CSV, each checked
 //! against the episode's length), and their motion metrics, read in bounded batches.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use rayon::prelude::*;
@@ -27,11 +27,7 @@ pub fn plan(
         Some(p) => Some((p, ratings::read_segments(p)?)),
         None => None,
     };
-    let by_source: HashMap<String, &EpisodeEntry> = manifest
-        .episodes
-        .iter()
-        .map(|e| (normalize(&e.source), e))
-        .collect();
+    let by_source = ratings::by_source(manifest);
     let mut problems = Vec::new();
     if let Some((p, map)) = &from_csv {
         for (ep, rows) in map {

@@ -16,7 +16,7 @@ use crate::sinks::mp4;
 use crate::sinks::video::EncodedVideo;
 
 /// Reads a part's data files back episode by episode, in order, as the columns
-/// [`LeRobotWriter::write_episode`] takes: the merge re-writes them through the one writer, so
+/// [`super::LeRobotWriter::write_episode`] takes: the merge re-writes them through the one writer, so
 /// rows, row groups and file cuts are those of one-machine ingest.
 pub struct PartReader {
     files: std::vec::IntoIter<PathBuf>,
