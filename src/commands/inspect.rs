@@ -124,7 +124,18 @@ fn training_run(path: &Path) -> Result<Value> {
 }
 
 fn dataset(path: &Path) -> Result<Value> {
-    let m = crate::dataset::Dataset::at(path).read_manifest()?;
+    let ds = crate::dataset::Dataset::at(path);
+    let m = ds.read_manifest()?;
+    // What will bite a robomimic trainer, as `validate` words it.
+    let mut warnings = Vec::new();
+    if m.formats.iter().any(|f| f == "robomimic") {
+        let demos = crate::dataset::Demos::open(&ds.robomimic())?;
+        let mut range = crate::sinks::robomimic::check::ActionRange::default();
+        for e in &m.episodes {
+            range.add(&demos.read_actions(e)?.0);
+        }
+        warnings.extend(range.warning(&ds.robomimic()));
+    }
     let lengths: Vec<usize> = m.episodes.iter().map(|e| e.length).collect();
     let mut splits: BTreeMap<&str, usize> = BTreeMap::new();
     for e in &m.episodes {
@@ -144,6 +155,7 @@ fn dataset(path: &Path) -> Result<Value> {
         "formats": m.formats,
         "splits": splits,
         "coverage": m.coverage,
+        "warnings": warnings,
     }))
 }
 

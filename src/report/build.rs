@@ -29,7 +29,18 @@ pub fn file_stem(s: &str) -> String {
     }
 }
 
+/// Every figure of the report with the section it belongs to, in the order the report shows
+/// them: cells, PCA maps, ratings, trajectories.
 pub fn all(r: &Report, segments: &[Segment]) -> std::result::Result<Vec<(String, Figure)>, String> {
+    let mut figs = cells(r)?;
+    figs.extend(projections(r)?);
+    figs.extend(ratings(r)?);
+    figs.extend(trajectories(r, segments)?);
+    Ok(figs)
+}
+
+/// The per-metric bar panels of the cells, commanded and executed.
+fn cells(r: &Report) -> std::result::Result<Vec<(String, Figure)>, String> {
     let mut figs = Vec::new();
     let task_idx = |t: &str| r.tasks.iter().position(|x| x == t).unwrap_or(0);
     let bar_panel = |metric: &str, title: &str, unit: &str| BarPanel {
@@ -84,6 +95,13 @@ pub fn all(r: &Report, segments: &[Segment]) -> std::result::Result<Vec<(String,
             )?,
         ));
     }
+    Ok(figs)
+}
+
+/// Each PCA stream's maps: by task, by scaler, and each task's rollouts over the training points.
+fn projections(r: &Report) -> std::result::Result<Vec<(String, Figure)>, String> {
+    let mut figs = Vec::new();
+    let task_idx = |t: &str| r.tasks.iter().position(|x| x == t).unwrap_or(0);
     for p in &r.pca {
         let pt = |q: &model::PcaPoint, color| Point {
             x: q.pc1,
@@ -227,6 +245,14 @@ pub fn all(r: &Report, segments: &[Segment]) -> std::result::Result<Vec<(String,
             }
         }
     }
+    Ok(figs)
+}
+
+/// The human ratings' bar panels (none without ratings).
+fn ratings(r: &Report) -> std::result::Result<Vec<(String, Figure)>, String> {
+    let mut figs = Vec::new();
+    let task_idx = |t: &str| r.tasks.iter().position(|x| x == t).unwrap_or(0);
+    let hatch_legend = r.cells.iter().any(|c| c.transfer);
     if !r.ratings.is_empty() {
         let panel = |title: &str, f: &dyn Fn(&model::RatingCell) -> (f64, f64)| BarPanel {
             title: title.into(),
@@ -274,6 +300,15 @@ pub fn all(r: &Report, segments: &[Segment]) -> std::result::Result<Vec<(String,
             )?,
         ));
     }
+    Ok(figs)
+}
+
+/// Each task's end-effector paths per scaler, coloured by speed.
+fn trajectories(
+    r: &Report,
+    segments: &[Segment],
+) -> std::result::Result<Vec<(String, Figure)>, String> {
+    let mut figs = Vec::new();
     for task in &r.tasks {
         let panels: Vec<(String, Vec<figures::Path2>)> = r
             .scalers

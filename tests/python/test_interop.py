@@ -308,7 +308,7 @@ def test_default_ingest_gives_robomimic_a_validation_set(tmp_path, bin_path):
     assert "no validation episode" in out.stderr + out.stdout
 
 
-def test_validate_warns_when_actions_leave_robomimics_range(tmp_path, bin_path):
+def test_validate_and_inspect_warn_when_actions_leave_robomimics_range(tmp_path, bin_path):
     rec = tmp_path / "rec"
     momo("synth", "--out", rec, "--episodes", "1", "--duration", "4", "--no-images", "--tasks", "pick")
     ds = tmp_path / "ds"
@@ -320,8 +320,24 @@ def test_validate_warns_when_actions_leave_robomimics_range(tmp_path, bin_path):
     p = momo("validate", ds, "--json")
     w = json.loads(p.stdout)["warnings"]
     assert len(w) == 1 and f"{outside} of {a.size} entries" in w[0] and "tanh" in w[0], w
+    # inspect says the same of the dataset
+    assert json.loads(momo("inspect", ds, "--json").stdout)["warnings"] == w
+    # the README's rescaling recipe, run on a copy, leaves nothing to warn about
+    fixed = tmp_path / "fixed"
+    shutil.copytree(ds, fixed)
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    recipe = readme.split("this recipe runs in the tests):\n\n```python\n")[1].split("```")[0]
+    exec(recipe.replace("dataset/robomimic.hdf5", str(fixed / "robomimic.hdf5")), {})
+    v = json.loads(momo("validate", fixed, "--json").stdout)
+    assert v["violations"] == [] and v["warnings"] == [], v
+    with h5py.File(fixed / "robomimic.hdf5", "r") as f:
+        lo, hi = f["data"].attrs["action_min"], f["data"].attrs["action_max"]
+        back = (f["data/demo_0/actions"][:] + 1) / 2 * (hi - lo) + lo
+    with h5py.File(ds / "robomimic.hdf5", "r") as f:
+        assert np.allclose(back, f["data/demo_0/actions"][:], atol=1e-5)
     # in range: no warning
     ep = tmp_path / "in" / "pick" / "mode_a" / "e.hdf5"
     write_aloha_episode(ep, T=30, dof=7, cams=())
     momo("ingest", tmp_path / "in", "--out", tmp_path / "ds2")
     assert json.loads(momo("validate", tmp_path / "ds2", "--json").stdout)["warnings"] == []
+    assert json.loads(momo("inspect", tmp_path / "ds2", "--json").stdout)["warnings"] == []

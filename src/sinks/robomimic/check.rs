@@ -16,7 +16,8 @@ pub struct ActionRange {
 }
 
 impl ActionRange {
-    fn add(&mut self, x: &[f32]) {
+    /// Count the entries of `x`.
+    pub fn add(&mut self, x: &[f32]) {
         self.total += x.len();
         for a in x.iter().map(|v| v.abs()) {
             if a > 1.0 {
