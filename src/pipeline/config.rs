@@ -17,7 +17,7 @@
 //! out = "demo/dataset"
 //! ```
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::PathBuf;
 
 use clap::{ArgAction, CommandFactory, Parser};
@@ -131,11 +131,76 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
         return Err(render(errors));
     }
     let doc = doc.into_inner();
-    let mut name = "pipeline".to_string();
-    let mut raw: Vec<RawStage> = Vec::new();
     // Stages with a problem of their own: their command lines are not parsed (they are
     // incomplete), every other stage's is.
-    let mut bad: std::collections::HashSet<String> = std::collections::HashSet::new();
+    let mut bad: HashSet<String> = HashSet::new();
+    let (name, raw) = read_tables(text, &doc, &mut errors, &mut bad);
+    if raw.is_empty() && errors.is_empty() {
+        errors.push((1, "no stages: add [stage.NAME] tables".into()));
+    }
+    let index: HashMap<String, usize> = raw
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.name.clone(), i))
+        .collect();
+
+    let outputs = resolve_outputs(&raw, &index, &mut errors, &mut bad);
+    let (deps, args) = command_lines(&raw, &index, &outputs, &mut errors, &mut bad);
+    let order = dependency_order(&raw, &deps, &mut errors);
+    check_writers(&raw, &outputs, &mut errors);
+
+    let stages: Vec<Stage> = order
+        .iter()
+        .map(|&i| Stage {
+            name: raw[i].name.clone(),
+            command: raw[i].command.clone(),
+            line: raw[i].line,
+            args: args[i].clone(),
+            deps: Vec::new(),
+            output: PathBuf::from(outputs[i].clone().unwrap_or_default()),
+            key_lines: raw[i]
+                .values
+                .iter()
+                .filter_map(|(_, long, _, line)| long.clone().map(|l| (l, *line)))
+                .collect(),
+        })
+        .collect();
+    // Dependencies as positions in the new order.
+    let pos: HashMap<usize, usize> = order.iter().enumerate().map(|(p, i)| (*i, p)).collect();
+    let mut stages = stages;
+    for (p, &i) in order.iter().enumerate() {
+        let mut d: Vec<usize> = deps[i].iter().map(|j| pos[j]).collect();
+        d.sort();
+        stages[p].deps = d;
+    }
+    // Finally the command lines themselves, as the command would parse them.
+    for s in stages.iter().filter(|s| !bad.contains(&s.name)) {
+        if let Err(e) = s.parse(false) {
+            let line = s
+                .key_lines
+                .iter()
+                .find(|(l, _)| e.contains(&format!("'--{l} ")) || e.contains(&format!("'--{l}'")))
+                .map(|(_, line)| *line)
+                .unwrap_or(s.line);
+            errors.push((line, format!("stage {:?} ({}): {e}", s.name, s.command)));
+        }
+    }
+    if errors.is_empty() {
+        Ok(Pipeline { name, stages })
+    } else {
+        Err(render(errors))
+    }
+}
+
+/// The `[pipeline]` name and every `[stage.NAME]` table, as raw stages.
+fn read_tables(
+    text: &str,
+    doc: &DeTable,
+    errors: &mut Vec<(usize, String)>,
+    bad: &mut HashSet<String>,
+) -> (String, Vec<RawStage>) {
+    let mut name = "pipeline".to_string();
+    let mut raw: Vec<RawStage> = Vec::new();
     let cli = Cli::command();
     for (k, v) in doc.iter() {
         let kline = line_of(text, k.span().start);
@@ -160,7 +225,7 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
                 DeValue::Table(t) => {
                     for (sk, sv) in t.iter() {
                         let before = errors.len();
-                        stage(text, &cli, sk, sv, &mut raw, &mut errors);
+                        stage(text, &cli, sk, sv, &mut raw, errors);
                         if errors.len() > before {
                             bad.insert(sk.get_ref().to_string());
                         }
@@ -176,77 +241,96 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
             )),
         }
     }
-    if raw.is_empty() && errors.is_empty() {
-        errors.push((1, "no stages: add [stage.NAME] tables".into()));
-    }
-    let index: HashMap<String, usize> = raw
-        .iter()
-        .enumerate()
-        .map(|(i, s)| (s.name.clone(), i))
-        .collect();
+    (name, raw)
+}
 
-    // Outputs first (an output may itself be a reference: features' dataset = "@ingest").
-    let out_key = |s: &RawStage| match s.command.as_str() {
+/// The key of a stage's options that names its output.
+fn out_key(s: &RawStage) -> &'static str {
+    match s.command.as_str() {
         "features" | "pair-swaps" => "dataset",
         _ => "out",
-    };
+    }
+}
+
+/// Every stage's output (an output may itself be a reference: features' dataset = "@ingest").
+fn resolve_outputs(
+    raw: &[RawStage],
+    index: &HashMap<String, usize>,
+    errors: &mut Vec<(usize, String)>,
+    bad: &mut HashSet<String>,
+) -> Vec<Option<String>> {
     let mut outputs: Vec<Option<String>> = vec![None; raw.len()];
     let mut resolving = vec![false; raw.len()];
-    fn resolve_output(
-        i: usize,
-        raw: &[RawStage],
-        index: &HashMap<String, usize>,
-        out_key: &dyn Fn(&RawStage) -> &'static str,
-        outputs: &mut Vec<Option<String>>,
-        resolving: &mut Vec<bool>,
-    ) -> Result<String, String> {
-        if let Some(o) = &outputs[i] {
-            return Ok(o.clone());
-        }
-        if resolving[i] {
-            return Err(format!(
-                "the output of stage {:?} refers to itself",
-                raw[i].name
-            ));
-        }
-        resolving[i] = true;
-        let key = out_key(&raw[i]);
-        let v = raw[i]
-            .values
-            .iter()
-            .find(|(k, _, _, _)| k == key)
-            .and_then(|(_, _, a, _)| match a {
-                Arg::Values(v) if v.len() == 1 => Some(v[0].clone()),
-                _ => None,
-            })
-            .ok_or_else(|| format!("stage {:?} needs `{key}` (its output)", raw[i].name))?;
-        let out = match v.strip_prefix('@') {
-            Some(r) => {
-                let (stage, sub) = r.split_once('/').unwrap_or((r, ""));
-                let j = *index
-                    .get(stage)
-                    .ok_or_else(|| format!("unknown stage {stage:?} in {v:?}"))?;
-                let base = resolve_output(j, raw, index, out_key, outputs, resolving)?;
-                if sub.is_empty() {
-                    base
-                } else {
-                    format!("{base}/{sub}")
-                }
-            }
-            None => v,
-        };
-        resolving[i] = false;
-        outputs[i] = Some(out.clone());
-        Ok(out)
-    }
     for i in 0..raw.len() {
-        if let Err(e) = resolve_output(i, &raw, &index, &out_key, &mut outputs, &mut resolving) {
+        if let Err(e) = resolve_output(i, raw, index, &mut outputs, &mut resolving) {
             errors.push((raw[i].line, e));
             bad.insert(raw[i].name.clone());
         }
     }
 
-    // Resolve every reference, collecting dependencies.
+    outputs
+}
+
+/// Stage `i`'s output, following `@` references through the stages they name.
+fn resolve_output(
+    i: usize,
+    raw: &[RawStage],
+    index: &HashMap<String, usize>,
+    outputs: &mut Vec<Option<String>>,
+    resolving: &mut Vec<bool>,
+) -> Result<String, String> {
+    if let Some(o) = &outputs[i] {
+        return Ok(o.clone());
+    }
+    if resolving[i] {
+        return Err(format!(
+            "the output of stage {:?} refers to itself",
+            raw[i].name
+        ));
+    }
+    resolving[i] = true;
+    let key = out_key(&raw[i]);
+    let v = raw[i]
+        .values
+        .iter()
+        .find(|(k, _, _, _)| k == key)
+        .and_then(|(_, _, a, _)| match a {
+            Arg::Values(v) if v.len() == 1 => Some(v[0].clone()),
+            _ => None,
+        })
+        .ok_or_else(|| format!("stage {:?} needs `{key}` (its output)", raw[i].name))?;
+    let out = match v.strip_prefix('@') {
+        Some(r) => {
+            let (stage, sub) = r.split_once('/').unwrap_or((r, ""));
+            let j = *index
+                .get(stage)
+                .ok_or_else(|| format!("unknown stage {stage:?} in {v:?}"))?;
+            let base = resolve_output(j, raw, index, outputs, resolving)?;
+            if sub.is_empty() {
+                base
+            } else {
+                format!("{base}/{sub}")
+            }
+        }
+        None => v,
+    };
+    resolving[i] = false;
+    outputs[i] = Some(out.clone());
+    Ok(out)
+}
+
+/// Each stage's command line with every reference resolved, and the stages it reads from.
+type CommandLines = (Vec<Vec<usize>>, Vec<Vec<String>>);
+
+/// Resolve every reference of every stage, collecting the dependencies; the command line is
+/// positionals first, then options sorted by key.
+fn command_lines(
+    raw: &[RawStage],
+    index: &HashMap<String, usize>,
+    outputs: &[Option<String>],
+    errors: &mut Vec<(usize, String)>,
+    bad: &mut HashSet<String>,
+) -> CommandLines {
     let mut deps: Vec<Vec<usize>> = vec![Vec::new(); raw.len()];
     let mut args: Vec<Vec<String>> = vec![Vec::new(); raw.len()];
     for (i, s) in raw.iter().enumerate() {
@@ -323,7 +407,15 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
         }
     }
 
-    // Order: dependencies first; a cycle is an error naming its stages.
+    (deps, args)
+}
+
+/// Stage indices with dependencies first; a cycle is an error naming its stages.
+fn dependency_order(
+    raw: &[RawStage],
+    deps: &[Vec<usize>],
+    errors: &mut Vec<(usize, String)>,
+) -> Vec<usize> {
     let mut order = Vec::with_capacity(raw.len());
     let mut indeg: Vec<usize> = deps.iter().map(Vec::len).collect();
     let mut ready: Vec<usize> = (0..raw.len()).filter(|i| indeg[*i] == 0).collect();
@@ -358,7 +450,11 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
         ));
     }
 
-    // Two stages must not write the same place.
+    order
+}
+
+/// Two stages must not write the same place.
+fn check_writers(raw: &[RawStage], outputs: &[Option<String>], errors: &mut Vec<(usize, String)>) {
     let mut writers: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     for (i, s) in raw.iter().enumerate() {
         if let Some(o) = &outputs[i] {
@@ -378,48 +474,6 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
                 format!("stages {} all write {slot}", names.join(" and ")),
             ));
         }
-    }
-
-    let stages: Vec<Stage> = order
-        .iter()
-        .map(|&i| Stage {
-            name: raw[i].name.clone(),
-            command: raw[i].command.clone(),
-            line: raw[i].line,
-            args: args[i].clone(),
-            deps: Vec::new(),
-            output: PathBuf::from(outputs[i].clone().unwrap_or_default()),
-            key_lines: raw[i]
-                .values
-                .iter()
-                .filter_map(|(_, long, _, line)| long.clone().map(|l| (l, *line)))
-                .collect(),
-        })
-        .collect();
-    // Dependencies as positions in the new order.
-    let pos: HashMap<usize, usize> = order.iter().enumerate().map(|(p, i)| (*i, p)).collect();
-    let mut stages = stages;
-    for (p, &i) in order.iter().enumerate() {
-        let mut d: Vec<usize> = deps[i].iter().map(|j| pos[j]).collect();
-        d.sort();
-        stages[p].deps = d;
-    }
-    // Finally the command lines themselves, as the command would parse them.
-    for s in stages.iter().filter(|s| !bad.contains(&s.name)) {
-        if let Err(e) = s.parse(false) {
-            let line = s
-                .key_lines
-                .iter()
-                .find(|(l, _)| e.contains(&format!("'--{l} ")) || e.contains(&format!("'--{l}'")))
-                .map(|(_, line)| *line)
-                .unwrap_or(s.line);
-            errors.push((line, format!("stage {:?} ({}): {e}", s.name, s.command)));
-        }
-    }
-    if errors.is_empty() {
-        Ok(Pipeline { name, stages })
-    } else {
-        Err(render(errors))
     }
 }
 

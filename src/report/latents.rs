@@ -141,9 +141,9 @@ pub(crate) fn list_parts(col: &ArrayRef) -> Option<(Vec<usize>, ArrayRef)> {
     }
 }
 
-/// Read and check every latents file; all files must carry the same streams.
-pub fn read(files: &[PathBuf]) -> Result<Latents> {
-    // Decide the streams and their precision from the schemas before reading any rows.
+/// The latent streams every file carries, each with its precision, decided from the files'
+/// schemas before any row is read (empty rows, dimension still unknown).
+fn plan_streams(files: &[PathBuf]) -> Result<Vec<Stream>> {
     let mut present: Option<Vec<String>> = None;
     let mut f64_streams: HashSet<String> = HashSet::new();
     for path in files {
@@ -205,7 +205,7 @@ pub fn read(files: &[PathBuf]) -> Result<Latents> {
         }
     }
     let names = present.unwrap_or_default();
-    let mut streams: Vec<Stream> = names
+    let streams: Vec<Stream> = names
         .iter()
         .map(|n| {
             let rows = || {
@@ -223,6 +223,12 @@ pub fn read(files: &[PathBuf]) -> Result<Latents> {
             }
         })
         .collect();
+    Ok(streams)
+}
+
+/// Read and check every latents file; all files must carry the same streams.
+pub fn read(files: &[PathBuf]) -> Result<Latents> {
+    let mut streams = plan_streams(files)?;
     let mut train = Vec::new();
     let mut rollout = Vec::new();
     let mut ids: HashSet<String> = HashSet::new();

@@ -371,6 +371,48 @@ impl LatentsWriter {
     }
 }
 
+/// Which chunks (in features' order) the codebooks are fitted on: an even stride of at most
+/// `fit_samples` training-split chunks (of all chunks when no episode is in the training split),
+/// and how many.
+fn fit_selection(
+    manifest: &crate::manifest::Manifest,
+    cp: &ChunkParams,
+    fit_samples: usize,
+    dir: &Path,
+) -> Result<(Vec<bool>, usize)> {
+    let train_split: Vec<bool> = manifest
+        .episodes
+        .iter()
+        .flat_map(|e| {
+            std::iter::repeat_n(
+                e.split == crate::episode::Split::Train,
+                cp.starts(e.length).len(),
+            )
+        })
+        .collect();
+    let n_chunks = train_split.len();
+    if n_chunks == 0 {
+        return Err(Error::input(
+            Dataset::at(dir).manifest_path(),
+            "episodes",
+            "no chunks to train on",
+        ));
+    }
+    let n_train = train_split.iter().filter(|t| **t).count();
+    let use_split = n_train > 0;
+    let pool_n = if use_split { n_train } else { n_chunks };
+    let m = pool_n.min(fit_samples);
+    let mut picked = vec![false; n_chunks];
+    let mut j = 0usize;
+    for (i, t) in train_split.iter().enumerate() {
+        if *t || !use_split {
+            picked[i] = (j * m) % pool_n < m;
+            j += 1;
+        }
+    }
+    Ok((picked, m))
+}
+
 /// Train on the manifest's dataset (and encode its `encode` dataset): write the artifacts
 /// into the run directory and report them as events.
 pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
@@ -391,37 +433,8 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
         tolerance: p.tolerance,
     };
 
-    // Which training-split chunks the codebooks are fitted on: an even stride.
-    let train_split: Vec<bool> = manifest
-        .episodes
-        .iter()
-        .flat_map(|e| {
-            std::iter::repeat_n(
-                e.split == crate::episode::Split::Train,
-                cp.starts(e.length).len(),
-            )
-        })
-        .collect();
-    let n_chunks = train_split.len();
-    if n_chunks == 0 {
-        return Err(Error::input(
-            Dataset::at(&dir).manifest_path(),
-            "episodes",
-            "no chunks to train on",
-        ));
-    }
-    let n_train = train_split.iter().filter(|t| **t).count();
-    let use_split = n_train > 0;
-    let pool_n = if use_split { n_train } else { n_chunks };
-    let m = pool_n.min(p.fit_samples);
-    let mut picked = vec![false; n_chunks];
-    let mut j = 0usize;
-    for (i, t) in train_split.iter().enumerate() {
-        if *t || !use_split {
-            picked[i] = (j * m) % pool_n < m;
-            j += 1;
-        }
-    }
+    let (picked, m) = fit_selection(&manifest, &cp, p.fit_samples, &dir)?;
+    let n_chunks = picked.len();
 
     // Swap partners whose spatial difference defines the mode directions (a strided sample).
     let mut pairs: Vec<(i64, i64)> = Vec::new();
