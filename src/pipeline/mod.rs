@@ -301,34 +301,7 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
         .map(|s| s.parse(false).expect("validated"))
         .collect();
     let ios: Vec<StageIo> = commands.iter().map(stage_io).collect();
-    let mut problems = Vec::new();
-    for (s, io) in pipeline.stages.iter().zip(&ios) {
-        // A failed or interrupted training run is not a result: the next attempt replaces it.
-        let failed_run = s.command == "train"
-            && crate::trainer::RunStatus::read(&io.owned)
-                .is_ok_and(|st| st.state != crate::trainer::RunState::Succeeded);
-        let pending = pending_marker(&workdir, &s.name).exists();
-        if io.owned.exists()
-            && !io.stamp.exists()
-            && !failed_run
-            && !pending
-            && !o.force.contains(&s.name)
-        {
-            problems.push(format!(
-                "line {}: stage {:?}: {} exists but was not written by a pipeline; remove it or pass --force {}",
-                s.line,
-                s.name,
-                io.owned.display(),
-                s.name
-            ));
-        }
-    }
-    if !problems.is_empty() {
-        return Err(Error::Many {
-            summary: format!("{}: refusing to overwrite", file.display()),
-            list: problems,
-        });
-    }
+    refuse_unowned(&pipeline, &ios, &workdir, o, &file)?;
     let report_dir = pipeline
         .stages
         .iter()
@@ -391,47 +364,7 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
             s.name,
             s.command
         );
-        let force = io.owned.exists();
-        let cmd = s
-            .parse(force)
-            .map_err(|e| Error::Usage(format!("stage {:?}: {e}", s.name)))?;
-        // The marker first, then the stamp is removed: an interrupted stage must not look
-        // finished, nor its output foreign.
-        let marker_dir = pending.parent().expect("marker has a parent");
-        std::fs::create_dir_all(marker_dir).at(marker_dir)?;
-        crate::fsutil::write_atomic(
-            &pending,
-            (serde_json::json!({"stage": s.name, "stamp": stamp.key}).to_string() + "\n")
-                .as_bytes(),
-        )?;
-        if io.stamp.exists() {
-            std::fs::remove_file(&io.stamp).at(&io.stamp)?;
-        }
-        let outcome = dispatch(cmd).map_err(|e| Error::Input {
-            path: file.clone(),
-            field: format!("stage {:?} ({}, line {})", s.name, s.command, s.line),
-            cause: e.to_string(),
-        })?;
-        let summary = match outcome {
-            Outcome::Ok(text, json) => {
-                for l in text.lines() {
-                    eprintln!("      {l}");
-                }
-                json
-            }
-            Outcome::Failed(text, _) => {
-                return Err(Error::input(
-                    &file,
-                    format!("stage {:?}", s.name),
-                    text.trim_end().to_string(),
-                ));
-            }
-        };
-        // Provenance, then the stamp, then the marker goes: a kill between any two re-runs it.
-        record_provenance(&pipeline, s, &stamp, &file)?;
-        stamp.write(&io.stamp)?;
-        std::fs::remove_file(&pending).at(&pending)?;
-        let _ = std::fs::remove_dir(marker_dir); // only when empty
+        let summary = execute(&pipeline, s, io, &stamp, &pending, &file)?;
         ran[i] = true;
         let secs = t0.elapsed().as_secs_f64();
         eprintln!("      done in {secs:.1} s");
@@ -454,6 +387,101 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
         seconds: started.elapsed().as_secs_f64(),
         report,
     })
+}
+
+/// Outputs that exist but were not written by a pipeline are not overwritten unasked: every
+/// such stage is listed (a failed training run, an interrupted stage or `--force NAME` is not
+/// refused).
+fn refuse_unowned(
+    pipeline: &Pipeline,
+    ios: &[StageIo],
+    workdir: &Path,
+    o: &RunOptions,
+    file: &Path,
+) -> Result<()> {
+    let mut problems = Vec::new();
+    for (s, io) in pipeline.stages.iter().zip(ios) {
+        // A failed or interrupted training run is not a result: the next attempt replaces it.
+        let failed_run = s.command == "train"
+            && crate::trainer::RunStatus::read(&io.owned)
+                .is_ok_and(|st| st.state != crate::trainer::RunState::Succeeded);
+        let pending = pending_marker(workdir, &s.name).exists();
+        if io.owned.exists()
+            && !io.stamp.exists()
+            && !failed_run
+            && !pending
+            && !o.force.contains(&s.name)
+        {
+            problems.push(format!(
+                "line {}: stage {:?}: {} exists but was not written by a pipeline; remove it or pass --force {}",
+                s.line,
+                s.name,
+                io.owned.display(),
+                s.name
+            ));
+        }
+    }
+    if !problems.is_empty() {
+        return Err(Error::Many {
+            summary: format!("{}: refusing to overwrite", file.display()),
+            list: problems,
+        });
+    }
+    Ok(())
+}
+
+/// Run one stage that is not up to date: mark it pending, drop its stamp, run the command,
+/// then record provenance, write the stamp and clear the marker (a kill between any two
+/// re-runs it). Returns the command's JSON summary.
+fn execute(
+    pipeline: &Pipeline,
+    s: &Stage,
+    io: &StageIo,
+    stamp: &Stamp,
+    pending: &Path,
+    file: &Path,
+) -> Result<serde_json::Value> {
+    let force = io.owned.exists();
+    let cmd = s
+        .parse(force)
+        .map_err(|e| Error::Usage(format!("stage {:?}: {e}", s.name)))?;
+    // The marker first, then the stamp is removed: an interrupted stage must not look
+    // finished, nor its output foreign.
+    let marker_dir = pending.parent().expect("marker has a parent");
+    std::fs::create_dir_all(marker_dir).at(marker_dir)?;
+    crate::fsutil::write_atomic(
+        pending,
+        (serde_json::json!({"stage": s.name, "stamp": stamp.key}).to_string() + "\n").as_bytes(),
+    )?;
+    if io.stamp.exists() {
+        std::fs::remove_file(&io.stamp).at(&io.stamp)?;
+    }
+    let outcome = dispatch(cmd).map_err(|e| Error::Input {
+        path: file.to_path_buf(),
+        field: format!("stage {:?} ({}, line {})", s.name, s.command, s.line),
+        cause: e.to_string(),
+    })?;
+    let summary = match outcome {
+        Outcome::Ok(text, json) => {
+            for l in text.lines() {
+                eprintln!("      {l}");
+            }
+            json
+        }
+        Outcome::Failed(text, _) => {
+            return Err(Error::input(
+                file,
+                format!("stage {:?}", s.name),
+                text.trim_end().to_string(),
+            ));
+        }
+    };
+    // Provenance, then the stamp, then the marker goes: a kill between any two re-runs it.
+    record_provenance(pipeline, s, stamp, file)?;
+    stamp.write(&io.stamp)?;
+    std::fs::remove_file(pending).at(pending)?;
+    let _ = std::fs::remove_dir(marker_dir); // only when empty
+    Ok(summary)
 }
 
 /// Note the pipeline stage in the dataset's `momo.json` (`provenance`, stage `run:<name>`).

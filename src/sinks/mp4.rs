@@ -313,22 +313,7 @@ pub fn read(path: &Path) -> Result<Mp4Track> {
     let (width, height) = ((dims >> 16) as u16, (dims & 0xFFFF) as u16);
     let avcc = child(avc1.get(78..).ok_or_else(|| bad("short avc1"))?, b"avcC")
         .ok_or_else(|| bad("no avcC"))?;
-    let sps_len = u16::from_be_bytes([avcc[6], avcc[7]]) as usize;
-    let sps = avcc
-        .get(8..8 + sps_len)
-        .ok_or_else(|| bad("short avcC"))?
-        .to_vec();
-    let p = 8 + sps_len + 1;
-    let pps_len = u16::from_be_bytes(
-        avcc.get(p..p + 2)
-            .ok_or_else(|| bad("short avcC"))?
-            .try_into()
-            .expect("2"),
-    ) as usize;
-    let pps = avcc
-        .get(p + 2..p + 2 + pps_len)
-        .ok_or_else(|| bad("short avcC"))?
-        .to_vec();
+    let (sps, pps) = parameter_sets(avcc).ok_or_else(|| bad("short avcC"))?;
 
     let table = |kind: &[u8; 4], width: usize| -> Result<Vec<u32>> {
         let b = child(stbl, kind)
@@ -370,31 +355,7 @@ pub fn read(path: &Path) -> Result<Mp4Track> {
         .map(|_| table(b"stss", 1))
         .transpose()?;
 
-    // Samples per chunk from the stsc runs.
-    let mut samples = Vec::with_capacity(sizes.len());
-    let mut next = 0usize;
-    for (ci, at) in offsets.iter().enumerate() {
-        let chunk = ci as u32 + 1;
-        let per = stsc
-            .chunks_exact(3)
-            .take_while(|r| r[0] <= chunk)
-            .last()
-            .map(|r| r[1])
-            .ok_or_else(|| bad("stsc does not cover chunk 1"))? as usize;
-        let mut pos = *at as usize;
-        for _ in 0..per {
-            let size = *sizes
-                .get(next)
-                .ok_or_else(|| bad("more samples in chunks than in stsz"))?
-                as usize;
-            let s = data
-                .get(pos..pos + size)
-                .ok_or_else(|| bad("sample past the end of the file"))?;
-            samples.push(s.to_vec());
-            pos += size;
-            next += 1;
-        }
-    }
+    let samples = gather_samples(&data, &sizes, &offsets, &stsc).map_err(&bad)?;
     if samples.len() != sizes.len() {
         return Err(bad("stsz lists samples no chunk holds"));
     }
@@ -427,6 +388,55 @@ pub fn read(path: &Path) -> Result<Mp4Track> {
             sync,
         },
     })
+}
+
+/// The SPS and PPS of an AVC decoder configuration record (one of each, as ours holds).
+fn parameter_sets(avcc: &[u8]) -> Option<(Vec<u8>, Vec<u8>)> {
+    let len_at = |i: usize| {
+        avcc.get(i..i + 2)
+            .map(|b| u16::from_be_bytes([b[0], b[1]]) as usize)
+    };
+    let sps_len = len_at(6)?;
+    let sps = avcc.get(8..8 + sps_len)?.to_vec();
+    let p = 8 + sps_len + 1;
+    let pps_len = len_at(p)?;
+    let pps = avcc.get(p + 2..p + 2 + pps_len)?.to_vec();
+    Some((sps, pps))
+}
+
+/// Every sample's bytes, chunk by chunk (`offsets`), as many per chunk as the `stsc` runs
+/// (`[first_chunk, samples_per_chunk, description]`) say, each `sizes[i]` long.
+fn gather_samples(
+    data: &[u8],
+    sizes: &[u32],
+    offsets: &[u64],
+    stsc: &[u32],
+) -> std::result::Result<Vec<Vec<u8>>, &'static str> {
+    let mut samples = Vec::with_capacity(sizes.len());
+    for (ci, at) in offsets.iter().enumerate() {
+        let chunk = ci as u32 + 1;
+        let per = stsc
+            .chunks_exact(3)
+            .take_while(|r| r[0] <= chunk)
+            .last()
+            .map(|r| r[1])
+            .ok_or("stsc does not cover chunk 1")? as usize;
+        let mut pos = usize::try_from(*at).map_err(|_| "chunk offset past the end of the file")?;
+        for _ in 0..per {
+            let size = *sizes
+                .get(samples.len())
+                .ok_or("more samples in chunks than in stsz")? as usize;
+            let end = pos
+                .checked_add(size)
+                .ok_or("sample past the end of the file")?;
+            let s = data
+                .get(pos..end)
+                .ok_or("sample past the end of the file")?;
+            samples.push(s.to_vec());
+            pos = end;
+        }
+    }
+    Ok(samples)
 }
 
 /// The body of the first child box of type `kind` in `data` (a sequence of boxes).
@@ -522,7 +532,7 @@ mod tests {
     }
 
     #[test]
-    fn a_truncated_file_is_an_error_not_a_panic() {
+    fn a_truncated_or_corrupted_file_is_an_error_not_a_panic() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("v.mp4");
         let cam = video::tests::moving(3, 32, 32);
@@ -533,6 +543,16 @@ mod tests {
         for cut in [10, full.len() / 2, full.len() - 5] {
             std::fs::write(&path, &full[..cut]).unwrap();
             assert!(read(&path).is_err(), "cut at {cut}");
+        }
+        // Any one corrupted byte of the index gives a result or an error, never a panic.
+        let moov = full.len() - full.windows(4).rev().position(|w| w == b"moov").unwrap() - 8;
+        for at in moov..full.len() {
+            for v in [0x00, 0xFF, 0x7F] {
+                let mut bad = full.clone();
+                bad[at] = v;
+                std::fs::write(&path, &bad).unwrap();
+                let _ = read(&path);
+            }
         }
     }
 }

@@ -146,13 +146,9 @@ impl From<Error> for Failure {
     }
 }
 
-/// Run `train`.
-pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
-    // Everything that can be checked before the run directory exists is checked first.
-    let (dataset, manifest) = dataset_paths(&o.dataset)?;
-    let ds = Dataset::at(&dataset.dir);
-    let fdir = ds.features_dir();
-    let features = if ds.chunks().is_file() {
+/// The dataset's feature files as a trainer sees them (`None` before `features` ran).
+fn feature_paths(ds: &Dataset, manifest: &Manifest) -> Option<FeaturePaths> {
+    if ds.chunks().is_file() {
         let params = manifest
             .provenance
             .iter()
@@ -168,18 +164,26 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
         })
     } else {
         None
-    };
-    let encode = match &o.encode {
-        Some(e) => Some(dataset_paths(e)?.0),
-        None => None,
-    };
-    let (info, params, timeout, spec) = match &o.trainer {
+    }
+}
+
+/// The trainer, its parameters (defaults and `--set`), timeout and spec.
+type Choice = (
+    TrainerInfo,
+    BTreeMap<String, serde_json::Value>,
+    Option<f64>,
+    Option<spec::Spec>,
+);
+
+/// Resolve `--trainer` and `--set` before anything is written.
+fn choose_trainer(o: &TrainOptions, has_features: bool, fdir: &Path) -> Result<Choice> {
+    Ok(match &o.trainer {
         TrainerChoice::Rvq => {
             let params = spec::apply_sets(rvq::default_params(), &o.set, "the built-in rvq")?;
             rvq::RvqParams::from_map(&params)?;
-            if features.is_none() {
+            if !has_features {
                 return Err(Error::input(
-                    &fdir,
+                    fdir,
                     crate::dataset::CHUNKS,
                     "missing: the rvq trainer encodes the feature chunks (run `momo-data features` first)",
                 ));
@@ -209,18 +213,14 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
                 Some(sp),
             )
         }
-    };
-    if let Some(t) = timeout
-        && !(t > 0.0 && t.is_finite())
-    {
-        return Err(Error::Usage(format!(
-            "timeout must be a positive number of seconds, not {t}"
-        )));
-    }
+    })
+}
 
-    // A first run is written in place, as a live record (`running` with our pid, so a killed run
-    // reads as died). A replacement under --force is built in a staged sibling and swapped in
-    // at the end: the old run stays whole until the new one is complete.
+/// The run directory. A first run is written in place, as a live record (`running` with our
+/// pid, so a killed run reads as died). A replacement under --force is built in a staged
+/// sibling and swapped in at the end: the old run stays whole until the new one is complete.
+/// Returns the final path and the staging, if any.
+fn open_run_dir(o: &TrainOptions) -> Result<(PathBuf, Option<crate::fsutil::StagedDir>)> {
     let final_run = abs(&o.out)?;
     let staged = if std::fs::symlink_metadata(&o.out).is_ok() {
         if !o.force {
@@ -241,6 +241,30 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
         })?;
         None
     };
+    Ok((final_run, staged))
+}
+
+/// Run `train`.
+pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
+    // Everything that can be checked before the run directory exists is checked first.
+    let (dataset, manifest) = dataset_paths(&o.dataset)?;
+    let ds = Dataset::at(&dataset.dir);
+    let fdir = ds.features_dir();
+    let features = feature_paths(&ds, &manifest);
+    let encode = match &o.encode {
+        Some(e) => Some(dataset_paths(e)?.0),
+        None => None,
+    };
+    let (info, params, timeout, spec) = choose_trainer(o, features.is_some(), &fdir)?;
+    if let Some(t) = timeout
+        && !(t > 0.0 && t.is_finite())
+    {
+        return Err(Error::Usage(format!(
+            "timeout must be a positive number of seconds, not {t}"
+        )));
+    }
+
+    let (final_run, staged) = open_run_dir(o)?;
     let run = match &staged {
         Some(st) => abs(st.path())?,
         None => final_run.clone(),
