@@ -52,7 +52,8 @@ Examples:
   momo-data ingest ep0.hdf5 ep1.hdf5 --annotations labels.csv --out dataset --formats robomimic --force
   momo-data ingest bags/ --out dataset --fps 50 --max-gap 0.2          # ROS 2 MCAP, annotations from the momo metadata
   momo-data ingest run.mcap --annotations a.csv --out ds --topic camera.cam_high=/front/image_raw/compressed
-  momo-data ingest bags/ --out dataset --max-gap 0.2 --split-at-gaps     # a dropout starts a new episode")]
+  momo-data ingest bags/ --out dataset --max-gap 0.2 --split-at-gaps     # a dropout starts a new episode
+  momo-data ingest recordings --out dataset --lerobot-images video        # LeRobot cameras as H.264 MP4")]
     Ingest(IngestArgs),
     /// Plan a sharded ingest: episodes, names, splits, tasks, lengths and N shard ranges → PLAN.json.
     #[command(after_help = "\

@@ -102,8 +102,8 @@ pub struct Settings {
     #[arg(long)]
     pub split_at_gaps: bool,
     /// LeRobot: store cameras as lossless PNG in the data files, or as H.264 MP4 video files
-    /// (LeRobot's recording default; ~20x smaller, lossy; needs an integer --fps and even
-    /// image sizes).
+    /// (LeRobot's recording default; lossy, a dataset ~12x smaller in BENCHMARKS.md; needs a
+    /// whole-number --fps and even image sizes of at least 16).
     #[arg(long, value_enum, value_name = "HOW", default_value_t = Images::Png)]
     #[serde(default)]
     pub lerobot_images: Images,
