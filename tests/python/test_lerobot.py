@@ -171,6 +171,21 @@ def test_video_frames_decode_at_every_timestamp_close_to_the_source(vds):
     momo("validate", vds)
 
 
+def test_validate_catches_a_video_file_whose_timing_or_frames_are_wrong(vds, tmp_path):
+    bad = tmp_path / "ds"
+    shutil.copytree(vds, bad)
+    mp4 = sorted((bad / "lerobot/videos/observation.images.cam_high").rglob("*.mp4"))[0]
+    b = bytearray(mp4.read_bytes())
+    i = b.rfind(b"stts")
+    b[i + 16:i + 20] = (512).to_bytes(4, "big")  # 2 frames' worth of ticks per frame
+    mp4.write_bytes(bytes(b))
+    p = momo("validate", bad, check=False)
+    assert p.returncode == 1 and f"{mp4}: a frame lasts 512/" in p.stdout, p.stdout
+    mp4.write_bytes(mp4.read_bytes()[:len(b) // 2])
+    p = momo("validate", bad, check=False)
+    assert p.returncode == 1 and f"{mp4}: mp4: no moov box" in p.stdout, p.stdout
+
+
 def test_video_dataset_loads_trains_and_has_lerobots_layout(vds, tmp_path):
     root = vds / "lerobot"
     s = lerobot("load", root)

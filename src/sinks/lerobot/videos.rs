@@ -198,6 +198,18 @@ pub fn check(
                 }
             };
             let p = path.display();
+            // Every frame must last 1/fps, or LeRobot's timestamps miss the frames.
+            let ts = track.timescale as f64;
+            if let Some(d) = track
+                .deltas
+                .iter()
+                .find(|d| (**d as f64 * fps - ts).abs() > 1e-6)
+            {
+                v.push(format!(
+                    "{p}: a frame lasts {d}/{} s, not 1/{fps} s",
+                    track.timescale
+                ));
+            }
             let mut at = 0i64;
             for (ei, first, n) in episodes {
                 if first != at {
