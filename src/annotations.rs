@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::episode::{Annotation, Mode, Split};
+use crate::error::Invalid;
 use crate::error::{Error, Result};
 
 /// One CSV row, as written.
@@ -26,7 +27,6 @@ pub struct CsvRow {
 #[derive(Debug, Clone)]
 pub struct CsvAnnotations {
     pub path: PathBuf,
-    pub dir: PathBuf,
     pub rows: BTreeMap<PathBuf, CsvRow>,
 }
 
@@ -157,7 +157,6 @@ impl CsvAnnotations {
         })?;
         Ok(CsvAnnotations {
             path: path.to_path_buf(),
-            dir,
             rows,
         })
     }
@@ -279,19 +278,21 @@ impl CsvReader {
 pub fn parse_segment(
     start: Option<&str>,
     end: Option<&str>,
-) -> std::result::Result<Option<(usize, usize)>, String> {
+) -> std::result::Result<Option<(usize, usize)>, Invalid> {
     match (start, end) {
         (None, None) => Ok(None),
         (Some(a), Some(b)) => {
             let (Ok(a), Ok(b)) = (a.parse::<usize>(), b.parse::<usize>()) else {
                 return Err(format!(
                     "segment_start/segment_end: {a:?}, {b:?} are not frame numbers"
-                ));
+                )
+                .into());
             };
             if a >= b {
                 return Err(format!(
                     "segment_start {a} is not before segment_end {b} (the range is [start, end))"
-                ));
+                )
+                .into());
             }
             Ok(Some((a, b)))
         }
@@ -317,22 +318,13 @@ pub fn from_directory(path: &Path) -> Option<(String, Mode)> {
     None
 }
 
-/// Combine what the CSV row and the directory say about one episode.
-/// `Err` carries a one-line description of the problem.
-pub fn resolve(
-    csv: Option<&CsvRow>,
-    dir: Option<(String, Mode)>,
-) -> std::result::Result<Annotation, String> {
-    resolve_with_metadata(csv, dir, None)
-}
-
-/// [`resolve`] with a third source: the recording's own `momo` metadata record (MCAP). Any
-/// two sources that disagree on task, mode or s are an error.
+/// Combine what the CSV row, the directory and the recording's own `momo` metadata record
+/// (MCAP) say about one episode. Any two sources that disagree on task, mode or s are an error.
 pub fn resolve_with_metadata(
     csv: Option<&CsvRow>,
     dir: Option<(String, Mode)>,
     meta: Option<&MetaAnnotation>,
-) -> std::result::Result<Annotation, String> {
+) -> std::result::Result<Annotation, Invalid> {
     let mut csv_owned = csv.cloned();
     if let Some(m) = meta {
         let row = csv_owned.get_or_insert_with(|| CsvRow {
@@ -354,14 +346,15 @@ pub fn resolve_with_metadata(
         if let Some(t) = &m.task
             && let Err(why) = crate::episode::check_name(t)
         {
-            return Err(format!("the MCAP metadata record momo: task {why}"));
+            return Err(format!("the MCAP metadata record momo: task {why}").into());
         }
         match (&row.task, &m.task) {
             (Some(a), Some(b)) if a != b => {
                 return Err(format!(
                     "task conflict: {} says {a:?}, the MCAP metadata record momo says {b:?}",
                     from(row)
-                ));
+                )
+                .into());
             }
             (None, Some(b)) => row.task = Some(b.clone()),
             _ => {}
@@ -372,7 +365,8 @@ pub fn resolve_with_metadata(
                     "mode conflict: CSV says {}, the MCAP metadata record momo says {}",
                     a.as_str(),
                     b.as_str()
-                ));
+                )
+                .into());
             }
             (None, Some(b)) => row.mode = Some(b),
             _ => {}
@@ -381,7 +375,8 @@ pub fn resolve_with_metadata(
             (Some(a), Some(b)) if a != b => {
                 return Err(format!(
                     "mode_scaler conflict: CSV says {a}, the MCAP metadata record momo says {b}"
-                ));
+                )
+                .into());
             }
             (None, Some(b)) => row.mode_scaler = Some(b),
             _ => {}
@@ -402,7 +397,7 @@ pub fn resolve_with_metadata(
         (Some(a), Some(b)) if a != b => {
             return Err(format!(
                 "task conflict: {said} says {a:?}, directory says {b:?}"
-            ));
+            ).into());
         }
         (Some(a), _) => a.clone(),
         (None, Some(b)) => b.clone(),
@@ -410,7 +405,8 @@ pub fn resolve_with_metadata(
             Some(r) if r.line > 0 => format!(
                 "no task: line {} of the annotations CSV has an empty task cell, and the file is not under <task>/<mode_a|mode_b>/",
                 r.line
-            ),
+            )
+            .into(),
             _ => "no annotation: not in the annotations CSV and not under <task>/<mode_a|mode_b>/"
                 .into(),
         }),
@@ -422,7 +418,8 @@ pub fn resolve_with_metadata(
                 "mode conflict: {said} says {}, directory says {}",
                 a.as_str(),
                 b.as_str()
-            ));
+            )
+            .into());
         }
         (a, b) => a.or(b),
     };
@@ -433,7 +430,8 @@ pub fn resolve_with_metadata(
                 return Err(format!(
                     "mode {} contradicts mode_scaler {s} (s > 0.5 is A, s < 0.5 is B)",
                     m.as_str()
-                ));
+                )
+                .into());
             }
             (Some(m), s)
         }
@@ -452,6 +450,12 @@ pub fn resolve_with_metadata(
 
 #[cfg(test)]
 mod tests {
+    fn resolve(
+        csv: Option<&CsvRow>,
+        dir: Option<(String, Mode)>,
+    ) -> std::result::Result<Annotation, Invalid> {
+        resolve_with_metadata(csv, dir, None)
+    }
 
     #[test]
     fn rows_are_numbered_by_their_line_in_the_file() {

@@ -4,9 +4,8 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
-use crate::ingest::Settings;
-use crate::ingest::plan_file::Emit;
-use crate::synth::Compress;
+use crate::error::Invalid;
+use crate::pipeline::stage::{StageCommand, StageSpec};
 
 /// Turn robot teleoperation recordings into training-ready datasets for
 /// motion-mode-conditioned imitation learning.
@@ -161,62 +160,16 @@ Examples:
 
 #[derive(Debug, Args)]
 pub struct SynthArgs {
-    /// Output directory (must not exist unless --force).
-    #[arg(long, value_name = "DIR")]
-    pub out: PathBuf,
-    /// Comma-separated tasks (default: pick,pour,look,avoid,highfive,push).
-    #[arg(long, value_delimiter = ',')]
-    pub tasks: Option<Vec<String>>,
-    /// Episodes per task–mode cell.
-    #[arg(long, default_value_t = 5)]
-    pub episodes: usize,
-    /// Joint vector width: 7 (one arm) or 14 (two arms, ALOHA layout).
-    #[arg(long, default_value_t = 7)]
-    pub dof: usize,
-    /// Comma-separated camera names.
-    #[arg(long, value_delimiter = ',', default_value = "cam_high,cam_left_wrist")]
-    pub cameras: Vec<String>,
-    /// Image size HxW.
-    #[arg(long, value_name = "HxW", default_value = "480x640", value_parser = parse_size)]
-    pub image_size: (usize, usize),
-    /// Write no images at all.
-    #[arg(long, conflicts_with = "image_size")]
-    pub no_images: bool,
-    /// Image storage: JPEG-compressed (Interbotix default) or raw frames.
-    #[arg(long, value_enum, default_value_t = Compress::Jpeg)]
-    pub compress: Compress,
-    /// Recording format: ALOHA episode HDF5, or ROS 2 MCAP (JointState at 100 Hz with jittered
-    /// stamps, cameras at 30 Hz as Image or CompressedImage, a `momo` metadata record).
-    #[arg(long, value_enum, default_value_t = crate::synth::RecordingFormat::Aloha)]
-    pub format: crate::synth::RecordingFormat,
-    /// Write every task at each of these motion-mode scalers s in [0, 1] (rollout-style sets,
-    /// e.g. 0.1,0.5,0.9) instead of the paper's task × mode coverage.
-    #[arg(long, value_name = "S", value_delimiter = ',')]
-    pub mode_scaler: Vec<f64>,
-    /// Fixed episode duration in seconds (default: 20 s in Mode A down to 16 s in Mode B).
-    #[arg(long, value_name = "SECONDS")]
-    pub duration: Option<f64>,
-    /// Random seed; the same seed gives byte-identical files.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Replace an existing output directory.
-    #[arg(long)]
-    pub force: bool,
+    #[command(flatten)]
+    pub options: crate::synth::SynthOptions,
     #[command(flatten)]
     pub common: Common,
 }
 
 #[derive(Debug, Args)]
 pub struct IngestArgs {
-    /// Recording files or directories (searched recursively for .hdf5/.h5 and .mcap).
-    #[arg(value_name = "INPUT", required_unless_present = "plan")]
-    pub inputs: Vec<PathBuf>,
-    /// Output dataset directory (must not exist unless --force); with --shard, the part
-    /// directory PARTS/part-K.
-    #[arg(long, value_name = "DATASET")]
-    pub out: PathBuf,
     #[command(flatten)]
-    pub settings: Settings,
+    pub options: crate::ingest::IngestOptions,
     /// Ingest one shard of a plan written by `momo-data plan` (inputs and options come from
     /// the plan); needs --shard.
     #[arg(long, value_name = "PLAN.json", requires = "shard")]
@@ -224,9 +177,6 @@ pub struct IngestArgs {
     /// Which shard of --plan: K/N with K in 0..N (Slurm's $SLURM_ARRAY_TASK_ID/N).
     #[arg(long, value_name = "K/N", requires = "plan", value_parser = parse_shard)]
     pub shard: Option<(usize, usize)>,
-    /// Replace an existing output directory.
-    #[arg(long)]
-    pub force: bool,
     #[command(flatten)]
     pub common: Common,
 }
@@ -248,7 +198,7 @@ pub struct StageShardArgs {
 }
 
 /// Parse `--shard K/N`.
-fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+fn parse_shard(s: &str) -> Result<(usize, usize), Invalid> {
     let (k, n) = s
         .split_once('/')
         .ok_or_else(|| format!("{s:?} is not K/N (e.g. 0/4)"))?;
@@ -261,55 +211,23 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
         .parse()
         .map_err(|_| format!("{s:?}: N is not a number"))?;
     if n == 0 || k >= n {
-        return Err(format!("{s:?}: K must be in 0..N (0-based)"));
+        return Err(format!("{s:?}: K must be in 0..N (0-based)").into());
     }
     Ok((k, n))
 }
 
 #[derive(Debug, Args)]
 pub struct PlanArgs {
-    /// Recording files or directories, as for `ingest`.
-    #[arg(required = true, value_name = "INPUT")]
-    pub inputs: Vec<PathBuf>,
-    /// The plan file to write.
-    #[arg(long, value_name = "PLAN.json")]
-    pub out: PathBuf,
-    /// Number of shards (contiguous episode ranges balanced on input bytes).
-    #[arg(long, value_name = "N")]
-    pub shards: usize,
     #[command(flatten)]
-    pub settings: Settings,
-    /// Also write the recipe of a job engine beside the plan (slurm: PLAN.slurm.sh, the shard
-    /// job array and the merge after it).
-    #[arg(long, value_enum)]
-    pub emit: Option<Emit>,
-    /// With --emit: where the shards write their parts (default: parts/ beside the plan).
-    #[arg(long, value_name = "DIR")]
-    pub parts: Option<PathBuf>,
-    /// With --emit: where the merge writes the dataset (default: dataset/ beside the plan).
-    #[arg(long, value_name = "DIR")]
-    pub dataset: Option<PathBuf>,
-    /// Replace an existing plan file.
-    #[arg(long)]
-    pub force: bool,
+    pub options: crate::ingest::plan_file::PlanOptions,
     #[command(flatten)]
     pub common: Common,
 }
 
 #[derive(Debug, Args)]
 pub struct MergeArgs {
-    /// The plan the parts were ingested from.
-    #[arg(value_name = "PLAN.json")]
-    pub plan: PathBuf,
-    /// The directory holding part-0 … part-(N-1).
-    #[arg(value_name = "PARTS")]
-    pub parts: PathBuf,
-    /// Output dataset directory (must not exist unless --force).
-    #[arg(long, value_name = "DATASET")]
-    pub out: PathBuf,
-    /// Replace an existing dataset.
-    #[arg(long)]
-    pub force: bool,
+    #[command(flatten)]
+    pub options: crate::ingest::merge::MergeOptions,
     #[command(flatten)]
     pub common: Common,
 }
@@ -345,118 +263,40 @@ pub struct PairSwapsArgs {
 }
 
 /// Parse `--topic ROLE=TOPIC`.
-pub(crate) fn parse_topic(s: &str) -> Result<(String, String), String> {
+pub(crate) fn parse_topic(s: &str) -> Result<(String, String), Invalid> {
     let (role, topic) = s
         .split_once('=')
         .ok_or_else(|| format!("{s:?} is not ROLE=TOPIC"))?;
     if crate::sources::mcap::Role::parse(role).is_none() {
         return Err(format!(
             "unknown role {role:?} (follower_left, follower_right, leader_left, leader_right, camera.<name>)"
-        ));
+        ).into());
     }
     Ok((role.to_string(), topic.to_string()))
 }
 
 #[derive(Debug, Args)]
 pub struct ReportArgs {
-    /// The ingested rollouts to evaluate (a dataset directory).
-    pub eval_dataset: PathBuf,
-    /// Output directory (must not exist unless --force).
-    #[arg(long, value_name = "DIR")]
-    pub out: PathBuf,
-    /// The training dataset (directory or its momo.json): its coverage marks transfer cells.
-    #[arg(long, value_name = "DATASET")]
-    pub train: Option<PathBuf>,
-    /// Latents Parquet file(s) from the trainer; PCA per stream, fitted on the train rows.
-    #[arg(long, value_name = "FILE", num_args = 1..)]
-    pub latents: Vec<PathBuf>,
-    /// Human ratings CSV: rater,rollout,style_adhesion,task_completion.
-    #[arg(long, value_name = "CSV")]
-    pub ratings: Option<PathBuf>,
-    /// Evaluation segments CSV: episode,segment_start,segment_end (overrides the annotations').
-    #[arg(long, value_name = "CSV")]
-    pub segments: Option<PathBuf>,
-    /// Renderings to write.
-    #[arg(
-        long,
-        value_enum,
-        value_delimiter = ',',
-        default_value = "html,md,json"
-    )]
-    pub formats: Vec<crate::commands::report::Format>,
-    /// PCA solver: exact up to 1000 features (or rows), randomized above, unless forced.
-    #[arg(long, value_enum, default_value_t = crate::analysis::pca::Solver::Auto)]
-    pub pca_solver: crate::analysis::pca::Solver,
-    /// Seed of the randomized PCA's starting subspace.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Joint speed (rad/s) below which a step counts as a pause.
-    #[arg(long, default_value_t = 0.05)]
-    pub pause_threshold: f64,
-    /// Replace an existing output directory.
-    #[arg(long)]
-    pub force: bool,
+    #[command(flatten)]
+    pub options: crate::report::write::ReportOptions,
     #[command(flatten)]
     pub common: Common,
 }
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// The training dataset (after `features`; `pair-swaps` optional).
-    pub dataset: PathBuf,
-    /// `rvq` (built in) or a trainer spec file (*.toml).
-    #[arg(long, value_name = "rvq|SPEC.toml", default_value = "rvq")]
-    pub trainer: String,
-    /// The run directory (must not exist unless --force).
-    #[arg(long, value_name = "RUN")]
-    pub out: PathBuf,
-    /// Also encode this dataset's chunks (rollouts, `source = rollout`) for `report --latents`.
-    #[arg(long, value_name = "EVAL_DATASET")]
-    pub encode: Option<PathBuf>,
-    /// Override a trainer parameter, KEY=VALUE (TOML value; lists also as a,b,c).
-    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_set)]
-    pub set: Vec<(String, String)>,
-    /// Seed passed to the trainer.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Stop the trainer after this many seconds (overrides the spec's timeout_s).
-    #[arg(long, value_name = "SECONDS")]
-    pub timeout: Option<f64>,
-    /// Replace an existing run directory.
-    #[arg(long)]
-    pub force: bool,
+    #[command(flatten)]
+    pub options: crate::trainer::TrainOptions,
     #[command(flatten)]
     pub common: Common,
 }
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// The pipeline file.
-    pub pipeline: PathBuf,
-    /// Directory relative paths in the file resolve against (default: the current directory).
-    #[arg(long, value_name = "DIR")]
-    pub workdir: Option<PathBuf>,
-    /// Re-run these stages even if they are up to date (comma-separated stage names).
-    #[arg(long, value_name = "STAGE", value_delimiter = ',')]
-    pub force: Vec<String>,
-    /// Only validate the pipeline file.
-    #[arg(long)]
-    pub check: bool,
-    /// Show which stages would run, without running them.
-    #[arg(long, conflicts_with = "check")]
-    pub dry_run: bool,
+    #[command(flatten)]
+    pub options: crate::pipeline::RunOptions,
     #[command(flatten)]
     pub common: Common,
-}
-
-fn parse_set(s: &str) -> Result<(String, String), String> {
-    let (k, v) = s
-        .split_once('=')
-        .ok_or_else(|| format!("{s:?} is not KEY=VALUE"))?;
-    if k.trim().is_empty() {
-        return Err(format!("{s:?}: empty key"));
-    }
-    Ok((k.trim().to_string(), v.to_string()))
 }
 
 #[derive(Debug, Args)]
@@ -498,11 +338,61 @@ pub struct SchemasArgs {
     pub common: Common,
 }
 
-fn parse_size(s: &str) -> Result<(usize, usize), String> {
-    crate::imaging::parse_size(s)
+/// What a command wants printed: the text, and the `--json` value.
+pub enum Outcome {
+    Ok(String, serde_json::Value),
+    /// Ran, but found problems (validate): exit 1 after printing.
+    Failed(String, serde_json::Value),
+}
+
+impl Outcome {
+    /// A successful outcome printing `text`, or `summary` with `--json`.
+    pub fn of<T: serde::Serialize>(text: String, summary: &T) -> Outcome {
+        Outcome::Ok(
+            text,
+            serde_json::to_value(summary).expect("summaries serialize"),
+        )
+    }
+
+    /// The `--json` value.
+    pub fn json(&self) -> &serde_json::Value {
+        match self {
+            Outcome::Ok(_, j) | Outcome::Failed(_, j) => j,
+        }
+    }
 }
 
 impl Command {
+    /// The commands a pipeline stage may run, in the order the pipeline documents them.
+    pub fn stage_specs() -> [StageSpec; 6] {
+        [
+            SynthArgs::spec(),
+            IngestArgs::spec(),
+            FeaturesArgs::spec(),
+            PairSwapsArgs::spec(),
+            TrainArgs::spec(),
+            ReportArgs::spec(),
+        ]
+    }
+
+    /// The stage facts of the command `name`, if it can be a pipeline stage.
+    pub fn stage_spec(name: &str) -> Option<StageSpec> {
+        Self::stage_specs().into_iter().find(|s| s.command == name)
+    }
+
+    /// The parsed command as a pipeline stage, if it can be one.
+    pub fn as_stage(&self) -> Option<&dyn StageCommand> {
+        Some(match self {
+            Command::Synth(a) => a,
+            Command::Ingest(a) => a,
+            Command::Features(a) => a,
+            Command::PairSwaps(a) => a,
+            Command::Train(a) => a,
+            Command::Report(a) => a,
+            _ => return None,
+        })
+    }
+
     /// The options every command takes.
     pub fn common(&self) -> &Common {
         match self {
@@ -538,6 +428,55 @@ impl Command {
             Command::Stats(_) => "stats",
             Command::Validate(_) => "validate",
             Command::Schemas(_) => "schemas",
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    use super::*;
+
+    #[test]
+    fn every_stage_command_is_a_subcommand_naming_its_output_option() {
+        let cli = Cli::command();
+        for spec in Command::stage_specs() {
+            let sub = cli
+                .find_subcommand(spec.command)
+                .unwrap_or_else(|| panic!("{} is not a subcommand", spec.command));
+            assert!(
+                sub.get_arguments().any(|a| a.get_id() == spec.out_key),
+                "{} has no option {}",
+                spec.command,
+                spec.out_key
+            );
+        }
+        assert!(Command::stage_spec("validate").is_none());
+    }
+
+    #[test]
+    fn stage_commands_parse_as_stages_and_others_do_not() {
+        let lines: [&[&str]; 7] = [
+            &["synth", "--out", "r"],
+            &["ingest", "r", "--out", "d"],
+            &["features", "d"],
+            &["pair-swaps", "d"],
+            &["train", "d", "--out", "run"],
+            &["report", "d", "--out", "rep"],
+            &["validate", "d"],
+        ];
+        for l in lines {
+            let argv = std::iter::once("momo-data").chain(l.iter().copied());
+            let c = Cli::try_parse_from(argv).unwrap().command;
+            let stage = c.as_stage();
+            assert_eq!(stage.is_some(), l[0] != "validate", "{l:?}");
+            if let Some(s) = stage {
+                let io = s.io();
+                let out = std::path::Path::new(l.last().unwrap());
+                assert!(io.owned.starts_with(out), "{l:?}: owns {:?}", io.owned);
+                assert!(io.stamp.starts_with(out), "{l:?}: stamp {:?}", io.stamp);
+            }
         }
     }
 }

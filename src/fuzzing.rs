@@ -115,18 +115,13 @@ mod tests {
     fn aloha_seed() -> Vec<u8> {
         let dir = tempfile::tempdir().unwrap();
         let s = crate::synth::run(&crate::synth::SynthOptions {
-            out: dir.path().join("rec"),
             tasks: Some(vec!["pick".into()]),
             episodes: 1,
             dof: 14,
             cameras: vec!["cam_high".into()],
-            image_size: Some((8, 8)),
-            compress: crate::synth::Compress::Jpeg,
-            mode_scaler: vec![],
-            duration_s: Some(0.2),
-            seed: 0,
-            format: crate::synth::RecordingFormat::Aloha,
-            force: false,
+            image_size: (8, 8),
+            duration: Some(0.2),
+            ..crate::synth::SynthOptions::new(dir.path().join("rec"))
         })
         .unwrap();
         std::fs::read(s.out.join(&s.episodes[0].episode)).unwrap()

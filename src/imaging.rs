@@ -1,6 +1,7 @@
 //! Image codecs and resampling: JPEG decode/encode (ALOHA's compressed variant), PNG encode
 //! (LeRobot image features) and area resampling to `--image-size`.
 
+use crate::error::Invalid;
 use jpeg_encoder::{ColorType, Encoder, SamplingFactor};
 use zune_core::bytestream::ZCursor;
 use zune_core::colorspace::ColorSpace;
@@ -15,14 +16,14 @@ pub const ALOHA_JPEG_QUALITY: u8 = 50;
 /// recorded* is this buffer with channels 0 and 2 swapped: `cv2.imdecode` returns that, and so
 /// does the ALOHA reader (it swaps while resampling, see [`Resizer::with_swap`]).
 /// Trailing zero padding after the EOI marker is ignored.
-pub fn decode_jpeg(buf: &[u8]) -> Result<(usize, usize, Vec<u8>), String> {
+pub fn decode_jpeg(buf: &[u8]) -> Result<(usize, usize, Vec<u8>), Invalid> {
     let mut out = Vec::new();
     let (h, w) = decode_jpeg_into(buf, &mut out)?;
     Ok((h, w, out))
 }
 
 /// `(height, width)` from a JPEG's frame header, without decoding it.
-pub fn jpeg_size(buf: &[u8]) -> Result<(usize, usize), String> {
+pub fn jpeg_size(buf: &[u8]) -> Result<(usize, usize), Invalid> {
     let mut dec = JpegDecoder::new(ZCursor::new(buf));
     dec.decode_headers()
         .map_err(|e| format!("JPEG header unreadable: {e:?}"))?;
@@ -31,7 +32,7 @@ pub fn jpeg_size(buf: &[u8]) -> Result<(usize, usize), String> {
 }
 
 /// [`decode_jpeg`] into a reusable buffer (resized to fit); returns `(height, width)`.
-pub fn decode_jpeg_into(buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize), String> {
+pub fn decode_jpeg_into(buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize), Invalid> {
     let options = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::RGB);
     let mut dec = JpegDecoder::new_with_options(ZCursor::new(buf), options);
     dec.decode_headers()
@@ -40,7 +41,7 @@ pub fn decode_jpeg_into(buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize),
     let (w, h) = (info.width as usize, info.height as usize);
     let size = dec.output_buffer_size().ok_or("JPEG has no frame header")?;
     if size != w * h * 3 {
-        return Err(format!("JPEG decodes to {size} bytes, expected {h}x{w}x3"));
+        return Err(format!("JPEG decodes to {size} bytes, expected {h}x{w}x3").into());
     }
     out.resize(size, 0);
     dec.decode_into(out)
@@ -81,9 +82,9 @@ impl FrameResampler {
     /// resample the frame and append it to `out`; returns the source size.
     pub fn decode_with(
         &mut self,
-        decode: impl FnOnce(&mut Vec<u8>) -> Result<(usize, usize), String>,
+        decode: impl FnOnce(&mut Vec<u8>) -> Result<(usize, usize), Invalid>,
         out: &mut Vec<u8>,
-    ) -> Result<(usize, usize), String> {
+    ) -> Result<(usize, usize), Invalid> {
         let src = decode(&mut self.full)?;
         if self.full.len() != src.0 * src.1 * 3 {
             return Err(format!(
@@ -91,7 +92,8 @@ impl FrameResampler {
                 self.full.len(),
                 src.0,
                 src.1
-            ));
+            )
+            .into());
         }
         let (dst, swap) = (self.dst, self.swap_rb);
         cached(&mut self.resizer, src, dst, swap).resize_into(&self.full, out);
@@ -100,7 +102,7 @@ impl FrameResampler {
 
     /// Decode a JPEG (see [`decode_jpeg`]), resample it and append it to `out`; returns the
     /// source size.
-    pub fn jpeg(&mut self, buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize), String> {
+    pub fn jpeg(&mut self, buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize), Invalid> {
         self.decode_with(|b| decode_jpeg_into(buf, b), out)
     }
 }
@@ -499,7 +501,7 @@ fn vertical_pass_generic(acc: &mut [u16], weights: &[u16], rows: &[u8], row_len:
 }
 
 /// Parse `HxW` (e.g. `128x128`).
-pub fn parse_size(s: &str) -> Result<(usize, usize), String> {
+pub fn parse_size(s: &str) -> Result<(usize, usize), Invalid> {
     let (h, w) = s
         .split_once(['x', 'X'])
         .ok_or_else(|| format!("image size {s:?} is not HxW (e.g. 128x128)"))?;
@@ -512,7 +514,7 @@ pub fn parse_size(s: &str) -> Result<(usize, usize), String> {
         .parse()
         .map_err(|_| format!("image size {s:?}: width is not a number"))?;
     if h == 0 || w == 0 || h > 8192 || w > 8192 {
-        return Err(format!("image size {s:?}: each side must be 1..=8192"));
+        return Err(format!("image size {s:?}: each side must be 1..=8192").into());
     }
     Ok((h, w))
 }

@@ -4,8 +4,8 @@
 use std::process::ExitCode;
 
 use clap::Parser;
+use momo_data::cli::Outcome;
 use momo_data::cli::{Cli, Command, Common};
-use momo_data::commands::dispatch::Outcome;
 
 fn main() -> ExitCode {
     // glibc maps every allocation over its mmap threshold (at most 32 MiB) afresh and unmaps

@@ -252,25 +252,14 @@ pub fn check_parts(
     params: &serde_json::Value,
     units: usize,
 ) -> Result<Vec<(PathBuf, StagePart)>> {
-    let entries = std::fs::read_dir(parts).map_err(|_| {
-        Error::input(
-            parts,
-            "directory",
-            "missing or unreadable (the shards write PARTS/part-K)",
-        )
-    })?;
-    let mut found: Vec<(usize, PathBuf)> = Vec::new();
-    let mut problems = Vec::new();
-    for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        if let Some(k) = name.strip_prefix("part-") {
-            match k.parse::<usize>() {
-                Ok(k) => found.push((k, e.path())),
-                Err(_) => problems.push(format!("{}: not named part-K", e.path().display())),
-            }
-        }
-    }
-    found.sort();
+    let PartEntries {
+        numbered: found,
+        unnamed,
+    } = list_parts(parts)?;
+    let mut problems: Vec<String> = unnamed
+        .iter()
+        .map(|p| format!("{}: not named part-K", p.display()))
+        .collect();
     if found.is_empty() {
         return Err(Error::input(
             parts,
@@ -302,45 +291,18 @@ pub fn check_parts(
             ));
         }
     }
+    let want = Expected {
+        stage,
+        input_id,
+        params,
+        units,
+        shards: n,
+    };
     let mut at = 0;
     let mut good = Vec::new();
     for (k, dir, p) in read {
-        let name = dir.display();
-        let why = if k >= n {
-            Some(format!(
-                "not a part of this set ({n} shards: part-0 … part-{})",
-                n - 1
-            ))
-        } else if p.stage != stage {
-            Some(format!("a part of `{}`, not of `{stage}`", p.stage))
-        } else if p.tool_version != env!("CARGO_PKG_VERSION") {
-            Some(format!(
-                "written by momo-data {}, this is {}",
-                p.tool_version,
-                env!("CARGO_PKG_VERSION")
-            ))
-        } else if p.input_id != input_id {
-            Some("computed from another dataset (or one that changed since)".into())
-        } else if (p.shard, p.shards) != (k, n) {
-            Some(format!(
-                "holds shard {}/{} (a copy of part-{}?), not {k}/{n}",
-                p.shard, p.shards, p.shard
-            ))
-        } else if &p.params != params {
-            Some(format!(
-                "computed with other parameters ({}; this merge: {})",
-                p.params, params
-            ))
-        } else if p.from != at || p.to < p.from || p.to > units {
-            Some(format!(
-                "covers units {}..{}, expected from {at} (of {units})",
-                p.from, p.to
-            ))
-        } else {
-            None
-        };
-        match why {
-            Some(w) => problems.push(format!("{name}: {w}")),
+        match want.mismatch(k, at, &p) {
+            Some(w) => problems.push(format!("{}: {w}", dir.display())),
             None => {
                 at = p.to;
                 good.push((dir, p));
@@ -353,21 +315,111 @@ pub fn check_parts(
             parts.display()
         ));
     }
-    if !problems.is_empty() {
-        problems.sort();
-        return Err(Error::Many {
-            summary: format!(
-                "{} problem(s) with the parts in {}",
-                problems.len(),
-                parts.display()
-            ),
-            list: problems,
-        });
-    }
+    problems.sort();
+    all_problems(parts, problems)?;
     for k in 0..n {
         crate::fsutil::clean_stale(&part_dir(parts, k))?;
     }
     Ok(good)
+}
+
+/// What every part of one merge must agree on.
+struct Expected<'a> {
+    stage: &'a str,
+    input_id: &'a str,
+    params: &'a serde_json::Value,
+    units: usize,
+    shards: usize,
+}
+
+impl Expected<'_> {
+    /// Why part `k` (which should start at unit `at`) does not belong, if it does not.
+    fn mismatch(&self, k: usize, at: usize, p: &StagePart) -> Option<String> {
+        let (n, stage, units) = (self.shards, self.stage, self.units);
+        if k >= n {
+            Some(format!(
+                "not a part of this set ({n} shards: part-0 … part-{})",
+                n - 1
+            ))
+        } else if p.stage != stage {
+            Some(format!("a part of `{}`, not of `{stage}`", p.stage))
+        } else if p.tool_version != env!("CARGO_PKG_VERSION") {
+            Some(format!(
+                "written by momo-data {}, this is {}",
+                p.tool_version,
+                env!("CARGO_PKG_VERSION")
+            ))
+        } else if p.input_id != self.input_id {
+            Some("computed from another dataset (or one that changed since)".into())
+        } else if (p.shard, p.shards) != (k, n) {
+            Some(format!(
+                "holds shard {}/{} (a copy of part-{}?), not {k}/{n}",
+                p.shard, p.shards, p.shard
+            ))
+        } else if &p.params != self.params {
+            Some(format!(
+                "computed with other parameters ({}; this merge: {})",
+                p.params, self.params
+            ))
+        } else if p.from != at || p.to < p.from || p.to > units {
+            Some(format!(
+                "covers units {}..{}, expected from {at} (of {units})",
+                p.from, p.to
+            ))
+        } else {
+            None
+        }
+    }
+}
+
+/// The `part-…` entries of a parts directory.
+pub(crate) struct PartEntries {
+    /// `(K, path)` of each `part-K`, sorted by K.
+    pub numbered: Vec<(usize, PathBuf)>,
+    /// The paths named `part-…` without a number K, sorted.
+    pub unnamed: Vec<PathBuf>,
+}
+
+/// The `part-…` entries of a parts directory (of ingest shards or of a later stage's).
+pub(crate) fn list_parts(parts: &Path) -> Result<PartEntries> {
+    let entries = std::fs::read_dir(parts).map_err(|_| {
+        Error::input(
+            parts,
+            "directory",
+            "missing or unreadable (the shards write PARTS/part-K)",
+        )
+    })?;
+    let (mut found, mut unnamed) = (Vec::new(), Vec::new());
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if let Some(k) = name.strip_prefix("part-") {
+            match k.parse::<usize>() {
+                Ok(k) => found.push((k, e.path())),
+                Err(_) => unnamed.push(e.path()),
+            }
+        }
+    }
+    found.sort();
+    unnamed.sort();
+    Ok(PartEntries {
+        numbered: found,
+        unnamed,
+    })
+}
+
+/// Every problem found with a part set, as one error (none: `Ok`).
+pub(crate) fn all_problems(parts: &Path, problems: Vec<String>) -> Result<()> {
+    if problems.is_empty() {
+        return Ok(());
+    }
+    Err(Error::Many {
+        summary: format!(
+            "{} problem(s) with the parts in {}",
+            problems.len(),
+            parts.display()
+        ),
+        list: problems,
+    })
 }
 
 /// The row groups of a part's `rows.parquet`, one batch each, in order (checked against the

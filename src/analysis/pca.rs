@@ -13,6 +13,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par, Side};
 use rayon::prelude::*;
 
+use crate::error::Invalid;
 use crate::rng::Rng;
 
 /// A matrix element type that can be read as `f64`.
@@ -168,19 +169,20 @@ fn mean_and_total_var<T: Sample>(x: &[T], n: usize, d: usize) -> (Vec<f64>, f64)
 }
 
 /// Fit a PCA to the `n × d` row-major matrix `x`.
-pub fn fit<T: Sample>(x: &[T], n: usize, d: usize, opt: Options) -> Result<Pca, String> {
+pub fn fit<T: Sample>(x: &[T], n: usize, d: usize, opt: Options) -> Result<Pca, Invalid> {
     let k = opt.n_components;
     if x.len() != n * d {
-        return Err(format!("matrix of {} values is not {n} × {d}", x.len()));
+        return Err(format!("matrix of {} values is not {n} × {d}", x.len()).into());
     }
     if n < 2 {
-        return Err(format!("PCA needs at least 2 rows to fit, got {n}"));
+        return Err(format!("PCA needs at least 2 rows to fit, got {n}").into());
     }
     if k == 0 || k > n.min(d) {
         return Err(format!(
             "{k} components asked of a {n} × {d} matrix (at most {})",
             n.min(d)
-        ));
+        )
+        .into());
     }
     faer::set_global_parallelism(Par::Seq);
     let (mean, total_var) = mean_and_total_var(x, n, d);
@@ -242,7 +244,7 @@ fn flip_signs(comps: &mut [f64], d: usize) {
 }
 
 /// Top-k eigenpairs of a symmetric matrix, largest first: (vectors as columns, values).
-pub(crate) fn top_eigen(a: MatRef<'_, f64>, k: usize) -> Result<(Mat<f64>, Vec<f64>), String> {
+pub(crate) fn top_eigen(a: MatRef<'_, f64>, k: usize) -> Result<(Mat<f64>, Vec<f64>), Invalid> {
     let m = a.nrows();
     let evd = a
         .self_adjoint_eigen(Side::Lower)
@@ -267,7 +269,7 @@ fn exact_covariance<T: Sample>(
     d: usize,
     mean: &[f64],
     k: usize,
-) -> Result<(Vec<f64>, Vec<f64>), String> {
+) -> Result<(Vec<f64>, Vec<f64>), Invalid> {
     // few enough groups that their d × d partials stay within ~256 MB
     let max_groups = (256 * 1024 * 1024 / (8 * d * d)).clamp(1, GROUPS);
     let g = max_groups.min(n);
@@ -309,7 +311,7 @@ fn exact_gram<T: Sample>(
     d: usize,
     mean: &[f64],
     k: usize,
-) -> Result<(Vec<f64>, Vec<f64>), String> {
+) -> Result<(Vec<f64>, Vec<f64>), Invalid> {
     let mut xc = Vec::new();
     center_into(x, d, mean, &mut xc);
     let xm = MatRef::from_row_major_slice(&xc, n, d);
@@ -405,7 +407,7 @@ fn randomized<T: Sample>(
     d: usize,
     mean: &[f64],
     opt: Options,
-) -> Result<(Vec<f64>, Vec<f64>, usize), String> {
+) -> Result<(Vec<f64>, Vec<f64>, usize), Invalid> {
     let k = opt.n_components;
     let l = (k + opt.oversamples).min(n.min(d));
     let mut rng = Rng::derive(opt.seed, "pca-randomized");

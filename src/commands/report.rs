@@ -1,197 +1,63 @@
-//! `momo-data report`: an ingested set of rollouts (+ the training dataset's coverage,
-//! latents, ratings) → `DIR/index.html`, `report.md`, `report.json` and `figures/`.
-//! Orchestration only: segments, PCA and ratings are built by `crate::report`'s sections, the
-//! numbers by `crate::analysis`.
+//! `momo-data report`: the evaluation report of a set of rollouts. Building and writing it
+//! lives in [`crate::report::write`]; this file prints the summary.
 
-use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
+use crate::cli::{Outcome, ReportArgs};
+use crate::dataset::stamp_path;
+use crate::error::Result;
+use crate::pipeline::cache::Input;
+use crate::pipeline::stage::{StageCommand, StageIo, StageSpec, dataset_inputs, writes_output};
+use crate::report::write::{ReportOptions, run};
 
-use serde::Serialize;
-
-use crate::analysis::pca;
-use crate::dataset::Dataset;
-use crate::error::{Error, IoContext, Result};
-use crate::features::metrics::MetricParams;
-use crate::fsutil::StagedDir;
-use crate::manifest::{Coverage, Manifest};
-use crate::report::figures::trim_float;
-use crate::report::ratings;
-use crate::report::{self as model, Report};
-
-/// Which renderings to write.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Format {
-    Html,
-    Md,
-    Json,
-}
-
-/// Options of [`run`].
-#[derive(Debug, Clone)]
-pub struct ReportOptions {
-    pub eval: PathBuf,
-    pub out: PathBuf,
-    pub train: Option<PathBuf>,
-    pub latents: Vec<PathBuf>,
-    pub ratings: Option<PathBuf>,
-    pub segments: Option<PathBuf>,
-    pub formats: Vec<Format>,
-    pub pca_solver: pca::Solver,
-    pub seed: u64,
-    pub pause_threshold: f64,
-    pub force: bool,
-}
-
-/// What `report` wrote.
-#[derive(Debug, Clone, Serialize)]
-pub struct ReportSummary {
-    pub out: PathBuf,
-    pub segments: usize,
-    pub cells: usize,
-    pub transfer_cells: Vec<String>,
-    pub spearman: Vec<model::SpearmanRow>,
-    pub pca_streams: Vec<String>,
-    pub ratings: usize,
-    pub files: Vec<String>,
-    pub notes: Vec<String>,
-}
-
-fn training_coverage(train: &Path) -> Result<Coverage> {
-    let m = if train.is_dir() {
-        Dataset::at(train).manifest_path()
-    } else {
-        train.to_path_buf()
-    };
-    Ok(Manifest::read(&m)?.coverage)
-}
-
-/// Build the report and write it under `o.out`.
-pub fn run(o: &ReportOptions) -> Result<ReportSummary> {
-    if o.formats.is_empty() {
-        return Err(Error::Usage(
-            "--formats needs at least one of html, md, json".into(),
+/// Build and write the report, and print its cells and statistics.
+pub fn execute(o: &ReportOptions) -> Result<Outcome> {
+    let s = run(o)?;
+    let mut text = format!(
+        "{} segments in {} cells ({} transfer) → {}\n",
+        s.segments,
+        s.cells,
+        s.transfer_cells.len(),
+        s.out.display()
+    );
+    for r in &s.spearman {
+        text.push_str(&format!(
+            "  {:<10} {:<11} rho {:>7.3}  p {:.2e}  n {}\n",
+            r.task, r.metric, r.stat.rho, r.stat.p, r.stat.n
         ));
     }
-    let mut notes = Vec::new();
-    let coverage = o.train.as_deref().map(training_coverage).transpose()?;
-    let (manifest, demos) = Dataset::at(&o.eval).open_demos()?;
-    let plan = crate::report::segments::plan(&manifest, o.segments.as_deref(), &o.eval)?;
-    let params = MetricParams {
-        fps: manifest.fps,
-        pause_threshold: o.pause_threshold,
-    };
-    let segments = crate::report::segments::evaluate(&manifest, &demos, &plan, params, &mut notes)?;
-    if segments.is_empty() {
-        return Err(Error::input(
-            &o.eval,
-            "episodes",
-            "no segment to evaluate (every segment is shorter than 4 frames, or the dataset is empty)",
-        ));
+    for n in &s.notes {
+        text.push_str(&format!("note: {n}\n"));
     }
-    let tasks: Vec<String> = segments
-        .iter()
-        .map(|s| s.task.clone())
-        .collect::<BTreeSet<_>>()
-        .into_iter()
-        .collect();
-    let mut scalers: Vec<f64> = segments.iter().map(|s| s.mode_scaler).collect();
-    scalers.sort_by(f64::total_cmp);
-    scalers.dedup();
-    if let Some(c) = &coverage {
-        for t in &tasks {
-            if !c.matrix.contains_key(t) {
-                notes.push(format!(
-                    "task {t} has no training demonstrations at all: every cell of it is a transfer cell"
-                ));
-            }
+    Ok(Outcome::of(text, &s))
+}
+
+/// `report` as a pipeline stage: it writes the report directory.
+const STAGE: StageSpec = StageSpec {
+    command: "report",
+    out_key: "out",
+    writes: writes_output,
+    records_provenance: false,
+};
+
+impl StageCommand for ReportArgs {
+    fn spec() -> StageSpec {
+        STAGE
+    }
+
+    fn io(&self) -> StageIo {
+        let o = &self.options;
+        let mut inputs: Vec<Input> = dataset_inputs(&o.eval_dataset).into();
+        // a dataset directory or its momo.json (resolved when hashed: it may not exist yet)
+        if let Some(t) = &o.train {
+            inputs.push(Input::Manifest(t.clone()));
+        }
+        inputs.extend(o.latents.iter().map(|l| Input::File(l.clone())));
+        inputs.extend(o.ratings.iter().map(|l| Input::File(l.clone())));
+        inputs.extend(o.segments.iter().map(|l| Input::File(l.clone())));
+        StageIo {
+            inputs,
+            outputs: vec![o.out.clone()],
+            owned: o.out.clone(),
+            stamp: stamp_path(&o.out, "report"),
         }
     }
-    let cells = model::cells(&segments, coverage.as_ref(), &mut notes);
-    let spearman = model::spearman_table(&segments, &tasks, &mut notes);
-    let mut known: BTreeSet<String> = tasks.iter().cloned().collect();
-    if let Some(c) = &coverage {
-        known.extend(c.matrix.keys().cloned());
-    }
-    let pca =
-        crate::report::projections::streams(&o.latents, o.pca_solver, o.seed, &known, &mut notes)?;
-    let (ratings, style_monotonic) = match &o.ratings {
-        Some(p) => {
-            let rs = ratings::rating_inputs(p, &manifest, &cells, &mut notes)?;
-            model::rating_cells(&rs)
-        }
-        None => (Vec::new(), Vec::new()),
-    };
-    let report = Report {
-        schema_version: model::REPORT_SCHEMA_VERSION,
-        tool_version: env!("CARGO_PKG_VERSION").into(),
-        eval_dataset: o.eval.display().to_string(),
-        train_dataset: o.train.as_ref().map(|p| p.display().to_string()),
-        fps: manifest.fps,
-        tasks,
-        scalers,
-        segments: segments.len(),
-        training_coverage: coverage,
-        cells,
-        spearman,
-        pca,
-        ratings,
-        style_monotonic,
-        notes,
-    };
-    let want = |f: Format| o.formats.contains(&f);
-    let figs = if want(Format::Html) || want(Format::Md) {
-        crate::report::build::all(&report, &segments)
-            .map_err(|why| Error::input(&o.out, "figures", why))?
-    } else {
-        Vec::new()
-    };
-    let staged = StagedDir::begin(&o.out, o.force)?;
-    let dir = staged.path().to_path_buf();
-    let mut files = Vec::new();
-    let mut write = |rel: String, bytes: &[u8]| -> Result<()> {
-        let p = dir.join(&rel);
-        std::fs::write(&p, bytes).at(&p)?;
-        files.push(rel);
-        Ok(())
-    };
-    if !figs.is_empty() {
-        let fdir = dir.join("figures");
-        std::fs::create_dir_all(&fdir).at(&fdir)?;
-        for (_, f) in &figs {
-            write(format!("figures/{}.svg", f.name), f.svg.as_bytes())?;
-            write(format!("figures/{}.png", f.name), &f.png)?;
-        }
-    }
-    if want(Format::Html) {
-        let html = crate::report::render::html(&report, &figs)
-            .map_err(|why| Error::input(&o.out, "index.html", why))?;
-        write("index.html".into(), html.as_bytes())?;
-    }
-    if want(Format::Md) {
-        let md = crate::report::render::markdown(&report, &figs)
-            .map_err(|why| Error::input(&o.out, "report.md", why))?;
-        write("report.md".into(), md.as_bytes())?;
-    }
-    if want(Format::Json) {
-        let json = serde_json::to_string_pretty(&report).expect("json") + "\n";
-        write("report.json".into(), json.as_bytes())?;
-    }
-    staged.commit()?;
-    Ok(ReportSummary {
-        out: o.out.clone(),
-        segments: report.segments,
-        cells: report.cells.len(),
-        transfer_cells: report
-            .cells
-            .iter()
-            .filter(|c| c.transfer)
-            .map(|c| format!("{} s={}", c.task, trim_float(c.mode_scaler)))
-            .collect(),
-        spearman: report.spearman,
-        pca_streams: report.pca.iter().map(|p| p.stream.clone()).collect(),
-        ratings: report.ratings.iter().map(|c| c.n).sum(),
-        files,
-        notes: report.notes,
-    })
 }

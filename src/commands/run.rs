@@ -1,10 +1,29 @@
 //! `momo-data run PIPELINE.toml`: validate a staged pipeline and run the stages that are not
 //! up to date (the machinery lives in [`crate::pipeline`]); this file renders its summary.
 
-pub use crate::pipeline::{RunOptions, RunSummary, run};
+use crate::cli::Outcome;
+use crate::error::{Error, IoContext, Result};
+use crate::pipeline::{RunOptions, RunSummary, run};
+
+/// Run the pipeline (each stage through [`super::dispatch::dispatch`]) and print its stages.
+pub fn execute(o: &RunOptions) -> Result<Outcome> {
+    let mut o = o.clone();
+    if !o.check
+        && let Some(w) = o.workdir.take()
+    {
+        // The stages' relative paths are recorded as written and mean "under the workdir", so
+        // the commands must see it as the current directory: like `git -C`, the binary changes
+        // into it here, at its edge; the library never changes the process's directory.
+        std::fs::create_dir_all(&w).at(&w)?;
+        o.pipeline = std::path::absolute(&o.pipeline).at(&o.pipeline)?;
+        std::env::set_current_dir(&w).map_err(|e| Error::io(&w, e))?;
+    }
+    let s = run(&o, &super::dispatch::dispatch)?;
+    Ok(Outcome::of(to_text(&s), &s))
+}
 
 /// The human-readable summary.
-pub fn to_text(s: &RunSummary) -> String {
+fn to_text(s: &RunSummary) -> String {
     let ran = s.stages.iter().filter(|r| r.status == "ran").count();
     let checked = s.stages.iter().all(|r| r.status == "checked");
     let mut t = if checked {

@@ -1,110 +1,11 @@
-//! The JSON Schemas under `schemas/`, generated from the Rust types so code and schema cannot
-//! drift (a test checks the committed files are current).
+//! `momo-data schemas`: write the JSON Schemas generated from the Rust types (or `--check`
+//! that the committed ones are current). The schemas themselves are `crate::schemas`.
 
-use std::path::Path;
+use crate::cli::{Outcome, SchemasArgs};
+use crate::error::Result;
 
-use crate::error::{Error, IoContext, Result};
-
-/// `(file name, schema)` of every generated schema.
-pub fn all() -> Vec<(&'static str, serde_json::Value)> {
-    let mut all = vec![
-        ("momo.schema.json", crate::manifest::schema()),
-        ("plan.schema.json", crate::ingest::plan_file::schema()),
-        (
-            "chunks.table.json",
-            table(
-                "features/chunks.parquet",
-                "One row per chunk; `dct` holds C × J values, coefficient-major.",
-                &crate::dataset::features::chunks_schema(1),
-            ),
-        ),
-        (
-            "swap_pairs.table.json",
-            table(
-                "features/swap_pairs.parquet",
-                "One row per (base chunk, donor chunk) pair; rank orders a base's donors.",
-                &crate::dataset::swap_pairs::schema(),
-            ),
-        ),
-        (
-            "latents.table.json",
-            table(
-                "latents Parquet (report --latents)",
-                "One row per encoded chunk or rollout, written by the trainer. id, source (train | rollout), task and mode_scaler are required, and at least one of z_sp / z_te; every vector of a stream has the same width. Lists may also be large_list or fixed_size_list, floats float32 or float64, strings large_string or string_view; episode_index, chunk_id, codes_sp, codes_te are optional.",
-                &crate::report::latents::schema(),
-            ),
-        ),
-    ];
-    all.extend(crate::trainer::schemas());
-    all
-}
-
-/// A Parquet table layout as JSON: the Arrow schema the writer uses, column by column.
-fn table(path: &str, description: &str, schema: &arrow_schema::Schema) -> serde_json::Value {
-    let ty = |t: &arrow_schema::DataType| match t {
-        arrow_schema::DataType::FixedSizeList(f, _) => {
-            format!("fixed_size_list<{}>[C*J]", f.data_type()).to_lowercase()
-        }
-        other => other.to_string().to_lowercase(),
-    };
-    let columns: Vec<serde_json::Value> = schema
-        .fields()
-        .iter()
-        .map(|f| serde_json::json!({"name": f.name(), "type": ty(f.data_type()), "nullable": f.is_nullable()}))
-        .collect();
-    serde_json::json!({"table": path, "description": description, "columns": columns})
-}
-
-/// Check that a Parquet file's columns are those of `schema_file` (by name, order and type).
-pub fn check_table(schema_file: &str, actual: &arrow_schema::Schema) -> Vec<String> {
-    let Some((_, want)) = all().into_iter().find(|(n, _)| *n == schema_file) else {
-        return vec![format!("no schema named {schema_file}")];
-    };
-    let got = table("", "", actual);
-    let (w, g) = (&want["columns"], &got["columns"]);
-    if w == g {
-        return vec![];
-    }
-    let names = |v: &serde_json::Value| -> Vec<String> {
-        v.as_array()
-            .into_iter()
-            .flatten()
-            .map(|c| {
-                format!(
-                    "{} {}",
-                    c["name"].as_str().unwrap_or(""),
-                    c["type"].as_str().unwrap_or("")
-                )
-            })
-            .collect()
-    };
-    vec![format!(
-        "columns {:?} differ from schemas/{schema_file} {:?}",
-        names(g),
-        names(w)
-    )]
-}
-
-/// Write the schemas into `dir`, or with `check` report which ones differ.
-pub fn run(dir: &Path, check: bool) -> Result<Vec<String>> {
-    let mut stale = Vec::new();
-    std::fs::create_dir_all(dir).at(dir)?;
-    for (name, schema) in all() {
-        let path = dir.join(name);
-        let text = serde_json::to_string_pretty(&schema).expect("json") + "\n";
-        if check {
-            if std::fs::read_to_string(&path).ok().as_deref() != Some(text.as_str()) {
-                stale.push(path.display().to_string());
-            }
-        } else {
-            crate::fsutil::write_atomic(&path, text.as_bytes())?;
-        }
-    }
-    if check && !stale.is_empty() {
-        return Err(Error::Many {
-            summary: "schemas are out of date (run `cargo run -- schemas --out schemas`)".into(),
-            list: stale,
-        });
-    }
-    Ok(stale)
+/// Write (or check) the schemas; prints nothing on success.
+pub fn execute(a: &SchemasArgs) -> Result<Outcome> {
+    crate::schemas::write_all(&a.out, a.check)?;
+    Ok(Outcome::Ok(String::new(), serde_json::json!({"ok": true})))
 }

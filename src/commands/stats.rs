@@ -4,7 +4,26 @@
 use std::path::Path;
 
 use crate::analysis::spearman::{Spearman, spearman};
+use crate::cli::{Outcome, StatsArgs};
 use crate::error::{Error, Result};
+
+/// Run the statistic `a.what` on the cases in `a.input` and print the results as JSON.
+pub fn execute(a: &StatsArgs) -> Result<Outcome> {
+    let v = match a.what.as_str() {
+        "spearman" => serde_json::to_value(spearman_cases(&a.input)?),
+        "kmeans" => serde_json::to_value(kmeans_cases(&a.input)?),
+        other => {
+            return Err(Error::Usage(format!(
+                "stats: unknown statistic {other:?} (expected spearman or kmeans)"
+            )));
+        }
+    }
+    .expect("results serialize");
+    Ok(Outcome::Ok(
+        serde_json::to_string(&v).expect("json") + "\n",
+        v,
+    ))
+}
 
 /// `cases` is a JSON array of `{"x": [...], "y": [...]}`; returns one result per case.
 pub fn spearman_cases(path: &Path) -> Result<Vec<Spearman>> {

@@ -1,10 +1,21 @@
 //! `momo-data train`: run a trainer plugin on a dataset (the protocol and runners live in
 //! [`crate::trainer`]); this file renders its summary.
 
-pub use crate::trainer::{TrainOptions, TrainSummary, run};
+use crate::cli::{Outcome, TrainArgs};
+use crate::dataset::{Dataset, stamp_path};
+use crate::error::Result;
+use crate::pipeline::cache::Input;
+use crate::pipeline::stage::{StageCommand, StageIo, StageSpec, dataset_inputs, writes_output};
+use crate::trainer::{RunState, RunStatus, TrainOptions, TrainSummary, TrainerChoice, run};
+
+/// Run the trainer and print its events and artifacts.
+pub fn execute(o: &TrainOptions) -> Result<Outcome> {
+    let s = run(o)?;
+    Ok(Outcome::of(to_text(&s), &s))
+}
 
 /// The human-readable summary.
-pub fn to_text(s: &TrainSummary) -> String {
+fn to_text(s: &TrainSummary) -> String {
     let mut t = format!(
         "trainer {} finished: {} events → {}\n",
         s.trainer,
@@ -42,4 +53,58 @@ pub fn to_text(s: &TrainSummary) -> String {
         }
     }
     t
+}
+
+/// `train` as a pipeline stage: it writes a run directory.
+const STAGE: StageSpec = StageSpec {
+    command: "train",
+    out_key: "out",
+    writes: writes_output,
+    records_provenance: false,
+};
+
+impl StageCommand for TrainArgs {
+    fn spec() -> StageSpec {
+        STAGE
+    }
+
+    fn io(&self) -> StageIo {
+        let o = &self.options;
+        let ds = Dataset::at(&o.dataset);
+        let mut inputs: Vec<Input> = dataset_inputs(&o.dataset).into();
+        inputs.push(Input::File(ds.chunks()));
+        inputs.push(Input::Optional(ds.swap_pairs()));
+        if let Some(e) = &o.encode {
+            inputs.extend(dataset_inputs(e));
+        }
+        if let TrainerChoice::External(spec) = &o.trainer {
+            inputs.push(Input::File(spec.clone()));
+            // The files a spec's command names (its scripts) count as inputs too.
+            if let Ok(s) = crate::trainer::spec::Spec::load(spec) {
+                for part in &s.command {
+                    let p = s.dir.join(part);
+                    if p.is_file() {
+                        inputs.push(Input::File(p));
+                    }
+                }
+            }
+        }
+        StageIo {
+            inputs,
+            outputs: vec![RunStatus::path(&o.out)],
+            owned: o.out.clone(),
+            stamp: stamp_path(&o.out, "train"),
+        }
+    }
+
+    /// A run counts as done only when it succeeded.
+    fn done(&self, io: &StageIo) -> bool {
+        io.outputs.iter().all(|o| o.exists())
+            && RunStatus::read(&io.owned).is_ok_and(|s| s.state == RunState::Succeeded)
+    }
+
+    /// A failed or interrupted training run is not a result: the next attempt replaces it.
+    fn failed_attempt(&self, io: &StageIo) -> bool {
+        RunStatus::read(&io.owned).is_ok_and(|s| s.state != RunState::Succeeded)
+    }
 }

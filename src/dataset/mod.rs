@@ -14,6 +14,7 @@
 //!   .momo/                 pipeline stamps
 //! ```
 
+pub mod check;
 pub mod features;
 pub mod lerobot;
 pub mod robomimic;

@@ -4,12 +4,13 @@
 use std::fs::File;
 use std::path::Path;
 
+use crate::error::Invalid;
 use arrow_array::{Int64Array, RecordBatch};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 
 /// Every batch of the Parquet file at `path`, or `None` after pushing why it cannot be read.
 pub fn read_batches(path: &Path, v: &mut Vec<String>) -> Option<Vec<RecordBatch>> {
-    let open = || -> std::result::Result<Vec<RecordBatch>, String> {
+    let open = || -> std::result::Result<Vec<RecordBatch>, Invalid> {
         let f = File::open(path).map_err(|e| e.to_string())?;
         let reader = ParquetRecordBatchReaderBuilder::try_new(f)
             .map_err(|e| e.to_string())?
@@ -17,7 +18,7 @@ pub fn read_batches(path: &Path, v: &mut Vec<String>) -> Option<Vec<RecordBatch>
             .map_err(|e| e.to_string())?;
         reader
             .collect::<std::result::Result<Vec<_>, _>>()
-            .map_err(|e| e.to_string())
+            .map_err(Invalid::from_error)
     };
     match open() {
         Ok(b) => Some(b),

@@ -1,5 +1,6 @@
 //! The canonical in-memory episode every source produces and every sink consumes.
 
+use crate::error::Invalid;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -168,12 +169,12 @@ pub const ARM_JOINTS: [&str; 7] = [
 /// Check a task or camera name where it enters (CSV, MCAP metadata, directories, `--tasks`):
 /// names become HDF5 paths, file and figure names, and filter keys, so no separators, no `.` or
 /// `..`, no control characters. `Err(cause)`.
-pub fn check_name(name: &str) -> Result<(), String> {
+pub fn check_name(name: &str) -> Result<(), Invalid> {
     if name.is_empty() {
         return Err("is empty".into());
     }
     if name == "." || name == ".." {
-        return Err(format!("{name:?} is not a name"));
+        return Err(format!("{name:?} is not a name").into());
     }
     if let Some(c) = name
         .chars()
@@ -181,7 +182,7 @@ pub fn check_name(name: &str) -> Result<(), String> {
     {
         return Err(format!(
             "{name:?} contains {c:?} (names become file and HDF5 paths: no separators or control characters)"
-        ));
+        ).into());
     }
     Ok(())
 }
@@ -212,18 +213,20 @@ pub const MAX_STORED_FRAME_BYTES: usize = 64 << 20;
 pub const MAX_EPISODE_IMAGE_BYTES: u64 = 16 << 30;
 
 /// Check a declared episode size against the budgets above; `Err(cause)` names the limit.
-pub fn check_budget(frames: usize, images: &[(usize, usize)]) -> Result<(), String> {
+pub fn check_budget(frames: usize, images: &[(usize, usize)]) -> Result<(), Invalid> {
     if frames > MAX_FRAMES {
         return Err(format!(
             "declares {frames} frames, more than the {MAX_FRAMES} an episode may have"
-        ));
+        )
+        .into());
     }
     let mut bytes: u64 = 0;
     for &(h, w) in images {
         if h > MAX_IMAGE_SIDE || w > MAX_IMAGE_SIDE {
             return Err(format!(
                 "declares {h}x{w} images, larger than {MAX_IMAGE_SIDE} pixels a side"
-            ));
+            )
+            .into());
         }
         bytes = bytes.saturating_add((frames as u64) * (h as u64) * (w as u64) * 3);
     }
@@ -233,7 +236,8 @@ pub fn check_budget(frames: usize, images: &[(usize, usize)]) -> Result<(), Stri
              (ingest with --image-size to shrink them)",
             bytes as f64 / (1u64 << 30) as f64,
             MAX_EPISODE_IMAGE_BYTES >> 30
-        ));
+        )
+        .into());
     }
     Ok(())
 }

@@ -1,10 +1,12 @@
 //! Per-chunk features for tokenizer training: the chunk index (T frames every `stride`, padded
 //! like robomimic's `pad_seq_length`), DCT-II of joint deltas, and motion metrics; plus the
-//! vx300s kinematics they rest on. Pure numerics: no I/O here.
+//! vx300s kinematics they rest on. Pure numerics: no I/O here, except in `stage`, which runs them
+//! over a dataset (one machine or a shard) and writes the tables through `crate::dataset`.
 
 pub mod dct;
 pub mod kinematics;
 pub mod metrics;
+pub mod stage;
 
 use crate::error::{Error, Result};
 pub use dct::{DctNorm, DeltaDct};

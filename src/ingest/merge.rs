@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use super::Format;
 use super::IngestSummary;
-use super::plan_file::PlanFile;
+use super::plan_file::{PlanFile, ShardPlan};
 use super::shard::{PARTIAL, Partial};
 use super::writers::{Context, Role, Writers};
 use crate::dataset::{Dataset, Demos};
@@ -20,12 +20,21 @@ use crate::error::{Error, Result};
 use crate::fsutil::StagedDir;
 use crate::sinks::lerobot::PartReader;
 
-/// Everything `merge` needs.
-#[derive(Debug, Clone)]
+/// Everything `merge` needs: the `momo-data merge` options (the doc comments are the `--help`
+/// text).
+#[derive(Debug, Clone, clap::Args)]
 pub struct MergeOptions {
+    /// The plan the parts were ingested from.
+    #[arg(value_name = "PLAN.json")]
     pub plan: PathBuf,
+    /// The directory holding part-0 … part-(N-1).
+    #[arg(value_name = "PARTS")]
     pub parts: PathBuf,
+    /// Output dataset directory (must not exist unless --force).
+    #[arg(long, value_name = "DATASET")]
     pub out: PathBuf,
+    /// Replace an existing dataset.
+    #[arg(long)]
     pub force: bool,
 }
 
@@ -47,31 +56,27 @@ pub fn part_dir(parts: &Path, k: usize) -> PathBuf {
 /// Check every part against the plan; all problems at once, each naming its part.
 fn check_parts(plan: &PlanFile, parts: &Path) -> Result<Vec<Partial>> {
     let n = plan.shards.len();
-    let mut problems = Vec::new();
-    if let Ok(entries) = std::fs::read_dir(parts) {
-        let mut extra: Vec<String> = entries
-            .flatten()
-            .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|name| {
-                name.strip_prefix("part-")
-                    .is_some_and(|k| k.parse::<usize>().map_or(true, |k| k >= n))
-            })
-            .collect();
-        extra.sort();
-        for name in extra {
-            problems.push(format!(
+    let listed = crate::shards::list_parts(parts)?;
+    // Names as listed (sorted as text): part-K beyond the plan and part-… without a number.
+    let mut extra: Vec<PathBuf> = listed.unnamed;
+    extra.extend(
+        listed
+            .numbered
+            .into_iter()
+            .filter(|(k, _)| *k >= n)
+            .map(|(_, p)| p),
+    );
+    extra.sort_by_key(|p| p.file_name().map(|f| f.to_string_lossy().into_owned()));
+    let mut problems: Vec<String> = extra
+        .iter()
+        .map(|p| {
+            format!(
                 "{}: not a part of this plan (it has {n} shards: part-0 … part-{})",
-                parts.join(&name).display(),
+                p.display(),
                 n - 1
-            ));
-        }
-    } else {
-        return Err(Error::input(
-            parts,
-            "directory",
-            "missing or unreadable (the shards write PARTS/part-K)",
-        ));
-    }
+            )
+        })
+        .collect();
     let formats = plan.settings.formats();
     let mut found = Vec::new();
     for (k, sp) in plan.shards.iter().enumerate() {
@@ -83,91 +88,85 @@ fn check_parts(plan: &PlanFile, parts: &Path) -> Result<Vec<Partial>> {
             ));
             continue;
         }
-        let p = match Partial::read(&dir) {
-            Ok(p) => p,
-            Err(e) => {
-                problems.push(format!(
-                    "{name}: unfinished or damaged, no readable {PARTIAL} ({e}); run its shard again"
-                ));
-                continue;
-            }
-        };
-        let mut bad = |why: String| problems.push(format!("{name}: {why}"));
-        if p.tool_version != plan.tool_version {
-            bad(format!(
-                "written by momo-data {}, the plan by {}",
-                p.tool_version, plan.tool_version
-            ));
-            continue;
+        match Partial::read(&dir) {
+            Err(e) => problems.push(format!(
+                "{name}: unfinished or damaged, no readable {PARTIAL} ({e}); run its shard again"
+            )),
+            Ok(p) => match mismatch(plan, &formats, k, sp, &p) {
+                Some(why) => problems.push(format!("{name}: {why}")),
+                None => found.push(p),
+            },
         }
-        if p.plan_hash != plan.plan_hash {
-            bad(format!(
-                "belongs to another plan (its plan hash {}…, this plan's {}…)",
-                &p.plan_hash.get(..12).unwrap_or(&p.plan_hash),
-                &plan.plan_hash[..12]
-            ));
-            continue;
-        }
-        if (p.shard, p.shards) != (k, n) {
-            bad(format!(
-                "holds shard {}/{} (a copy of part-{}?), not {k}/{n}",
-                p.shard, p.shards, p.shard
-            ));
-            continue;
-        }
-        if p.shape != plan.shape {
-            bad("its layout (joints, streams, cameras) differs from the plan's".into());
-            continue;
-        }
-        if p.formats != formats {
-            bad(format!(
-                "holds formats {:?}, the plan asks for {formats:?}",
-                p.formats
-            ));
-            continue;
-        }
-        let lr_rows = if formats.contains(&Format::Lerobot) {
-            sp.to - sp.from
-        } else {
-            0
-        };
-        let covers = (p.from, p.to) == (sp.from, sp.to)
-            && p.episodes.len() == sp.to - sp.from
-            && p.lerobot.len() == lr_rows
-            && p.episodes.iter().enumerate().all(|(i, e)| {
-                let idx = sp.from + i;
-                e.index == idx
-                    && e.source == plan.episodes[idx].source
-                    && e.split == plan.episodes[idx].split
-                    && Some(e.length) == plan.episodes[idx].frames
-            })
-            && p.lerobot
-                .iter()
-                .enumerate()
-                .all(|(i, r)| r.episode_index == sp.from + i);
-        if !covers {
-            bad(format!(
-                "does not hold exactly episodes {}..{} of the plan (it lists {} episodes from {})",
-                sp.from,
-                sp.to,
-                p.episodes.len(),
-                p.from
-            ));
-            continue;
-        }
-        found.push(p);
     }
-    if !problems.is_empty() {
-        return Err(Error::Many {
-            summary: format!(
-                "{} problem(s) with the parts in {}",
-                problems.len(),
-                parts.display()
-            ),
-            list: problems,
-        });
-    }
+    crate::shards::all_problems(parts, problems)?;
     Ok(found)
+}
+
+/// Why part `k` of `plan` (shard `sp`) is not the part the plan asks for, if it is not.
+fn mismatch(
+    plan: &PlanFile,
+    formats: &[Format],
+    k: usize,
+    sp: &ShardPlan,
+    p: &Partial,
+) -> Option<String> {
+    let n = plan.shards.len();
+    if p.tool_version != plan.tool_version {
+        return Some(format!(
+            "written by momo-data {}, the plan by {}",
+            p.tool_version, plan.tool_version
+        ));
+    }
+    if p.plan_hash != plan.plan_hash {
+        return Some(format!(
+            "belongs to another plan (its plan hash {}…, this plan's {}…)",
+            &p.plan_hash.get(..12).unwrap_or(&p.plan_hash),
+            &plan.plan_hash[..12]
+        ));
+    }
+    if (p.shard, p.shards) != (k, n) {
+        return Some(format!(
+            "holds shard {}/{} (a copy of part-{}?), not {k}/{n}",
+            p.shard, p.shards, p.shard
+        ));
+    }
+    if p.shape != plan.shape {
+        return Some("its layout (joints, streams, cameras) differs from the plan's".into());
+    }
+    if p.formats != formats {
+        return Some(format!(
+            "holds formats {:?}, the plan asks for {formats:?}",
+            p.formats
+        ));
+    }
+    let lr_rows = if formats.contains(&Format::Lerobot) {
+        sp.to - sp.from
+    } else {
+        0
+    };
+    let covers = (p.from, p.to) == (sp.from, sp.to)
+        && p.episodes.len() == sp.to - sp.from
+        && p.lerobot.len() == lr_rows
+        && p.episodes.iter().enumerate().all(|(i, e)| {
+            let idx = sp.from + i;
+            e.index == idx
+                && e.source == plan.episodes[idx].source
+                && e.split == plan.episodes[idx].split
+                && Some(e.length) == plan.episodes[idx].frames
+        })
+        && p.lerobot
+            .iter()
+            .enumerate()
+            .all(|(i, r)| r.episode_index == sp.from + i);
+    (!covers).then(|| {
+        format!(
+            "does not hold exactly episodes {}..{} of the plan (it lists {} episodes from {})",
+            sp.from,
+            sp.to,
+            p.episodes.len(),
+            p.from
+        )
+    })
 }
 
 /// Run `merge`.

@@ -210,13 +210,34 @@ impl Settings {
     }
 }
 
-/// Everything one-machine `ingest` needs.
-#[derive(Debug, Clone)]
+/// Everything one-machine `ingest` needs: the `momo-data ingest` options (the doc comments are
+/// the `--help` text). [`IngestOptions::new`] gives the command line's defaults.
+#[derive(Debug, Clone, clap::Args)]
 pub struct IngestOptions {
+    /// Recording files or directories (searched recursively for .hdf5/.h5 and .mcap).
+    #[arg(value_name = "INPUT", required_unless_present = "plan")]
     pub inputs: Vec<PathBuf>,
+    /// Output dataset directory (must not exist unless --force); with --shard, the part
+    /// directory PARTS/part-K.
+    #[arg(long, value_name = "DATASET")]
     pub out: PathBuf,
+    #[command(flatten)]
     pub settings: Settings,
+    /// Replace an existing output directory.
+    #[arg(long)]
     pub force: bool,
+}
+
+impl IngestOptions {
+    /// Ingest `inputs` into `out` with the command line's defaults.
+    pub fn new(inputs: Vec<PathBuf>, out: impl Into<PathBuf>) -> IngestOptions {
+        IngestOptions {
+            inputs,
+            out: out.into(),
+            settings: Settings::defaults(),
+            force: false,
+        }
+    }
 }
 
 /// What `ingest` (or `merge`) wrote (the `--json` summary).

@@ -160,17 +160,33 @@ pub enum Emit {
     Slurm,
 }
 
-/// Everything `plan` needs.
-#[derive(Debug, Clone)]
+/// Everything `plan` needs: the `momo-data plan` options (the doc comments are the `--help`
+/// text).
+#[derive(Debug, Clone, clap::Args)]
 pub struct PlanOptions {
+    /// Recording files or directories, as for `ingest`.
+    #[arg(required = true, value_name = "INPUT")]
     pub inputs: Vec<PathBuf>,
-    pub settings: Settings,
-    pub shards: usize,
+    /// The plan file to write.
+    #[arg(long, value_name = "PLAN.json")]
     pub out: PathBuf,
+    /// Number of shards (contiguous episode ranges balanced on input bytes).
+    #[arg(long, value_name = "N")]
+    pub shards: usize,
+    #[command(flatten)]
+    pub settings: Settings,
+    /// Also write the recipe of a job engine beside the plan (slurm: PLAN.slurm.sh, the shard
+    /// job array and the merge after it).
+    #[arg(long, value_enum)]
     pub emit: Option<Emit>,
-    /// Where the emitted recipe puts the parts and the dataset.
+    /// With --emit: where the shards write their parts (default: parts/ beside the plan).
+    #[arg(long, value_name = "DIR")]
     pub parts: Option<PathBuf>,
+    /// With --emit: where the merge writes the dataset (default: dataset/ beside the plan).
+    #[arg(long, value_name = "DIR")]
     pub dataset: Option<PathBuf>,
+    /// Replace an existing plan file.
+    #[arg(long)]
     pub force: bool,
 }
 

@@ -1,9 +1,10 @@
 //! Swap-donor matching: for a base chunk, the chunk of a same-task, opposite-mode episode at the
 //! same task progress — by phase (start / (length − 1)) or by dynamic time warping of the two
 //! episodes' arm-joint paths (Sakoe–Chiba band). Pure numerics: no I/O here; [`donors`]
-//! matches a whole task.
+//! matches a whole task; `stage` runs it over a dataset and writes through `crate::dataset`.
 
 pub mod donors;
+pub mod stage;
 
 /// How donors are matched in task progress.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]

@@ -18,23 +18,15 @@
 //! ```
 
 use std::collections::{BTreeMap, HashMap, HashSet};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::{ArgAction, CommandFactory, Parser};
 use toml::Spanned;
 use toml::de::{DeTable, DeValue};
 
+use super::stage::StageSpec;
 use crate::cli::{Cli, Command};
-
-/// Commands a stage may run.
-pub const STAGE_COMMANDS: [&str; 6] = [
-    "synth",
-    "ingest",
-    "features",
-    "pair-swaps",
-    "train",
-    "report",
-];
+use crate::error::Invalid;
 
 /// Flags the pipeline sets itself.
 const MANAGED: [&str; 4] = ["force", "json", "jobs", "help"];
@@ -60,7 +52,7 @@ pub struct Stage {
 
 impl Stage {
     /// The parsed command line (with `--force` when asked).
-    pub fn parse(&self, force: bool) -> Result<Command, String> {
+    pub fn parse(&self, force: bool) -> Result<Command, Invalid> {
         let mut argv = vec!["momo-data".to_string(), self.command.clone()];
         argv.extend(self.args.iter().cloned());
         if force {
@@ -72,7 +64,7 @@ impl Stage {
                 .find(|l| !l.trim().is_empty())
                 .unwrap_or("invalid options")
                 .trim_start_matches("error: ")
-                .to_string()
+                .into()
         })
     }
 }
@@ -175,7 +167,7 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
     }
     // Finally the command lines themselves, as the command would parse them.
     for s in stages.iter().filter(|s| !bad.contains(&s.name)) {
-        if let Err(e) = s.parse(false) {
+        if let Err(e) = s.parse(false).map_err(|e| e.to_string()) {
             let line = s
                 .key_lines
                 .iter()
@@ -246,10 +238,17 @@ fn read_tables(
 
 /// The key of a stage's options that names its output.
 fn out_key(s: &RawStage) -> &'static str {
-    match s.command.as_str() {
-        "features" | "pair-swaps" => "dataset",
-        _ => "out",
-    }
+    spec(s).out_key
+}
+
+/// The facts of a stage's command (the command was checked when the stage was read).
+fn spec(s: &RawStage) -> StageSpec {
+    Command::stage_spec(&s.command).expect("stage commands are checked when read")
+}
+
+/// The names of the commands a stage may run, for messages.
+fn stage_commands() -> String {
+    Command::stage_specs().map(|s| s.command).join(", ")
 }
 
 /// Every stage's output (an output may itself be a reference: features' dataset = "@ingest").
@@ -263,7 +262,7 @@ fn resolve_outputs(
     let mut resolving = vec![false; raw.len()];
     for i in 0..raw.len() {
         if let Err(e) = resolve_output(i, raw, index, &mut outputs, &mut resolving) {
-            errors.push((raw[i].line, e));
+            errors.push((raw[i].line, e.to_string()));
             bad.insert(raw[i].name.clone());
         }
     }
@@ -278,15 +277,12 @@ fn resolve_output(
     index: &HashMap<String, usize>,
     outputs: &mut Vec<Option<String>>,
     resolving: &mut Vec<bool>,
-) -> Result<String, String> {
+) -> Result<String, Invalid> {
     if let Some(o) = &outputs[i] {
         return Ok(o.clone());
     }
     if resolving[i] {
-        return Err(format!(
-            "the output of stage {:?} refers to itself",
-            raw[i].name
-        ));
+        return Err(format!("the output of stage {:?} refers to itself", raw[i].name).into());
     }
     resolving[i] = true;
     let key = out_key(&raw[i]);
@@ -458,11 +454,7 @@ fn check_writers(raw: &[RawStage], outputs: &[Option<String>], errors: &mut Vec<
     let mut writers: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     for (i, s) in raw.iter().enumerate() {
         if let Some(o) = &outputs[i] {
-            let slot = match s.command.as_str() {
-                "features" => format!("{o}/features"),
-                "pair-swaps" => format!("{o}/features/swap_pairs.parquet"),
-                _ => o.clone(),
-            };
+            let slot = (spec(s).writes)(Path::new(o)).display().to_string();
             writers.entry(slot).or_default().push(i);
         }
     }
@@ -514,13 +506,13 @@ fn stage(
         return;
     };
     let command = match t.get("run").map(|v| v.get_ref()) {
-        Some(DeValue::String(c)) if STAGE_COMMANDS.contains(&c.as_ref()) => c.to_string(),
+        Some(DeValue::String(c)) if Command::stage_spec(c).is_some() => c.to_string(),
         Some(DeValue::String(c)) => {
             errors.push((
                 line,
                 format!(
                     "stage {name:?}: run = {c:?} is not a stage command ({})",
-                    STAGE_COMMANDS.join(", ")
+                    stage_commands()
                 ),
             ));
             return;
@@ -530,7 +522,7 @@ fn stage(
                 line,
                 format!(
                     "stage {name:?}: needs run = \"COMMAND\" ({})",
-                    STAGE_COMMANDS.join(", ")
+                    stage_commands()
                 ),
             ));
             return;

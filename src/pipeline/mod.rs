@@ -5,6 +5,7 @@
 
 pub mod cache;
 pub mod config;
+pub mod stage;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -12,140 +13,30 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::cli::Command;
-use crate::commands::dispatch::{Outcome, dispatch};
+use crate::cli::{Command, Outcome};
 use crate::dataset::Dataset;
 use crate::error::{Error, IoContext, Result};
 use cache::{HashCache, Input, Stamp};
 pub use config::{Pipeline, Stage};
+use stage::{StageCommand, StageIo};
 
-/// What a stage reads, what it must leave behind, where its stamp goes.
-#[derive(Debug, Clone)]
-pub struct StageIo {
-    pub inputs: Vec<Input>,
-    /// Files that must exist for the stage to count as done.
-    pub outputs: Vec<PathBuf>,
-    /// What the stage replaces (needs `--force` when it exists).
-    pub owned: PathBuf,
-    pub stamp: PathBuf,
-}
-
-fn dataset_inputs(ds: &Path) -> [Input; 2] {
-    let ds = Dataset::at(ds);
-    [
-        Input::File(ds.robomimic()),
-        Input::Manifest(ds.manifest_path()),
-    ]
-}
-
-/// The I/O of a stage command.
-pub fn stage_io(cmd: &Command) -> StageIo {
-    let stamp = crate::dataset::stamp_path;
-    match cmd {
-        Command::Synth(a) => StageIo {
-            inputs: vec![],
-            outputs: vec![a.out.join("annotations.csv")],
-            owned: a.out.clone(),
-            stamp: stamp(&a.out, "synth"),
-        },
-        Command::Ingest(a) => {
-            let mut inputs: Vec<Input> = a.inputs.iter().map(|p| Input::Tree(p.clone())).collect();
-            if let Some(c) = &a.settings.annotations {
-                inputs.push(Input::File(c.clone()));
-            }
-            StageIo {
-                inputs,
-                outputs: vec![Dataset::at(&a.out).manifest_path()],
-                owned: a.out.clone(),
-                stamp: stamp(&a.out, "ingest"),
-            }
-        }
-        Command::Features(a) => {
-            let ds = Dataset::at(&a.dataset);
-            StageIo {
-                inputs: dataset_inputs(&a.dataset).into(),
-                outputs: vec![ds.chunks(), ds.feature_arrays()],
-                owned: ds.features_dir(),
-                stamp: stamp(&a.dataset, "features"),
-            }
-        }
-        Command::PairSwaps(a) => {
-            let ds = Dataset::at(&a.dataset);
-            let mut inputs: Vec<Input> = dataset_inputs(&a.dataset).into();
-            inputs.push(Input::File(ds.chunks()));
-            StageIo {
-                inputs,
-                outputs: vec![ds.swap_pairs(), ds.swap_pair_arrays()],
-                owned: ds.swap_pairs(),
-                stamp: stamp(&a.dataset, "pair-swaps"),
-            }
-        }
-        Command::Train(a) => {
-            let ds = Dataset::at(&a.dataset);
-            let mut inputs: Vec<Input> = dataset_inputs(&a.dataset).into();
-            inputs.push(Input::File(ds.chunks()));
-            inputs.push(Input::Optional(ds.swap_pairs()));
-            if let Some(e) = &a.encode {
-                inputs.extend(dataset_inputs(e));
-            }
-            if a.trainer != "rvq" {
-                let spec = PathBuf::from(&a.trainer);
-                inputs.push(Input::File(spec.clone()));
-                // The files a spec's command names (its scripts) count as inputs too.
-                if let Ok(s) = crate::trainer::spec::Spec::load(&spec) {
-                    for part in &s.command {
-                        let p = s.dir.join(part);
-                        if p.is_file() {
-                            inputs.push(Input::File(p));
-                        }
-                    }
-                }
-            }
-            StageIo {
-                inputs,
-                outputs: vec![a.out.join("status.json")],
-                owned: a.out.clone(),
-                stamp: stamp(&a.out, "train"),
-            }
-        }
-        Command::Report(a) => {
-            let mut inputs: Vec<Input> = dataset_inputs(&a.eval_dataset).into();
-            // a dataset directory or its momo.json (resolved when hashed: it may not exist yet)
-            if let Some(t) = &a.train {
-                inputs.push(Input::Manifest(t.clone()));
-            }
-            inputs.extend(a.latents.iter().map(|l| Input::File(l.clone())));
-            inputs.extend(a.ratings.iter().map(|l| Input::File(l.clone())));
-            inputs.extend(a.segments.iter().map(|l| Input::File(l.clone())));
-            StageIo {
-                inputs,
-                outputs: vec![a.out.clone()],
-                owned: a.out.clone(),
-                stamp: stamp(&a.out, "report"),
-            }
-        }
-        other => unreachable!("{} is not a stage command", other.name()),
-    }
-}
-
-/// Whether a finished stage's outputs are all there (a run must have succeeded).
-fn outputs_present(io: &StageIo, command: &str) -> bool {
-    io.outputs.iter().all(|o| o.exists())
-        && (command != "train"
-            || crate::trainer::RunStatus::read(&io.owned)
-                .is_ok_and(|s| s.state == crate::trainer::RunState::Succeeded))
-}
-
-/// What `run` is asked to do.
-#[derive(Debug, Clone)]
+/// What `run` is asked to do: the `momo-data run` options (the doc comments are the `--help`
+/// text).
+#[derive(Debug, Clone, clap::Args)]
 pub struct RunOptions {
+    /// The pipeline file.
     pub pipeline: PathBuf,
+    /// Directory relative paths in the file resolve against (default: the current directory).
+    #[arg(long, value_name = "DIR")]
     pub workdir: Option<PathBuf>,
-    /// Stages to re-run even when up to date.
+    /// Re-run these stages even if they are up to date (comma-separated stage names).
+    #[arg(long, value_name = "STAGE", value_delimiter = ',')]
     pub force: Vec<String>,
-    /// Validate only.
+    /// Only validate the pipeline file.
+    #[arg(long)]
     pub check: bool,
-    /// Report what would run.
+    /// Show which stages would run, without running them.
+    #[arg(long, conflicts_with = "check")]
     pub dry_run: bool,
 }
 
@@ -204,6 +95,7 @@ fn pending_marker(workdir: &Path, stage: &str) -> PathBuf {
 
 fn decide(
     stage: &Stage,
+    cmd: &dyn StageCommand,
     io: &StageIo,
     cache: &mut HashCache,
     forced: bool,
@@ -234,16 +126,24 @@ fn decide(
         match Stamp::read(&io.stamp) {
             None => Some("new".to_string()),
             Some(old) if old.key != stamp.key => Some("changed".to_string()),
-            Some(_) if !outputs_present(io, &stage.command) => Some("outputs missing".to_string()),
+            Some(_) if !cmd.done(io) => Some("outputs missing".to_string()),
             Some(_) => None,
         }
     };
     Ok((stamp, reason))
 }
 
-/// Run (or check) a pipeline. Running changes the process's working directory to the
-/// workdir, so that every relative path of the file resolves there.
-pub fn run(o: &RunOptions) -> Result<RunSummary> {
+/// How a stage's command runs: the binary passes its dispatcher (`commands::dispatch`), so
+/// the pipeline needs no knowledge of the commands beyond their parsed command lines.
+pub type Runner<'a> = &'a dyn Fn(Command) -> Result<Outcome>;
+
+/// Run (or check) a pipeline, each stage's command through `runner`, in the current
+/// directory: the relative paths of the file mean "under the workdir" and are recorded as
+/// written (in stamps, `momo.json` provenance, the report), so a workdir's outputs do not
+/// depend on where it lives. This function never changes the process's directory; a caller
+/// running a pipeline elsewhere changes into it first, as `momo-data run --workdir` does
+/// (`commands::run`). A `workdir` other than the current directory is refused.
+pub fn run(o: &RunOptions, runner: Runner) -> Result<RunSummary> {
     let started = Instant::now();
     let file = std::path::absolute(&o.pipeline).at(&o.pipeline)?;
     let pipeline = load(&file)?;
@@ -284,15 +184,16 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
             report: None,
         });
     }
-    let workdir = match &o.workdir {
-        Some(w) => {
-            std::fs::create_dir_all(w).at(w)?;
-            std::path::absolute(w).at(w)?
-        }
-        None => std::env::current_dir().map_err(|e| Error::io(".", e))?,
-    };
-    // Relative paths in the file (and in every stage's options) resolve against the workdir.
-    std::env::set_current_dir(&workdir).map_err(|e| Error::io(&workdir, e))?;
+    let workdir = std::env::current_dir().map_err(|e| Error::io(".", e))?;
+    if let Some(w) = &o.workdir
+        && w.canonicalize().ok().as_ref() != workdir.canonicalize().ok().as_ref()
+    {
+        return Err(Error::Usage(format!(
+            "workdir {}: a pipeline runs in the current directory ({}); change into the workdir first",
+            w.display(),
+            workdir.display()
+        )));
+    }
 
     // Outputs that exist but were not written by a pipeline are not overwritten unasked.
     let commands: Vec<Command> = pipeline
@@ -300,8 +201,12 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
         .iter()
         .map(|s| s.parse(false).expect("validated"))
         .collect();
-    let ios: Vec<StageIo> = commands.iter().map(stage_io).collect();
-    refuse_unowned(&pipeline, &ios, &workdir, o, &file)?;
+    let stage_cmds: Vec<&dyn StageCommand> = commands
+        .iter()
+        .map(|c| c.as_stage().expect("validated: a stage command"))
+        .collect();
+    let ios: Vec<StageIo> = stage_cmds.iter().map(|c| c.io()).collect();
+    refuse_unowned(&pipeline, &stage_cmds, &ios, &workdir, o, &file)?;
     let report_dir = pipeline
         .stages
         .iter()
@@ -323,7 +228,7 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
                 ("would-run", Some("upstream would run".to_string()))
             } else {
                 let pending = pending_marker(&workdir, &s.name).exists();
-                match decide(s, io, &mut cache, forced, pending) {
+                match decide(s, stage_cmds[i], io, &mut cache, forced, pending) {
                     Ok((_, Some(r))) => ("would-run", Some(r)),
                     Ok((_, None)) => ("up-to-date", None),
                     Err(_) => ("would-run", Some("inputs missing".to_string())),
@@ -344,7 +249,7 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
         crate::interrupt::check()?;
         let t0 = Instant::now();
         let pending = pending_marker(&workdir, &s.name);
-        let (stamp, reason) = decide(s, io, &mut cache, forced, pending.exists())?;
+        let (stamp, reason) = decide(s, stage_cmds[i], io, &mut cache, forced, pending.exists())?;
         let Some(reason) = reason else {
             eprintln!("[{}/{total}] {} ({}): up to date", i + 1, s.name, s.command);
             reports.push(StageReport {
@@ -364,7 +269,7 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
             s.name,
             s.command
         );
-        let summary = execute(&pipeline, s, io, &stamp, &pending, &file)?;
+        let summary = execute(runner, &pipeline, s, io, &stamp, &pending, &file)?;
         ran[i] = true;
         let secs = t0.elapsed().as_secs_f64();
         eprintln!("      done in {secs:.1} s");
@@ -394,17 +299,15 @@ pub fn run(o: &RunOptions) -> Result<RunSummary> {
 /// refused).
 fn refuse_unowned(
     pipeline: &Pipeline,
+    cmds: &[&dyn StageCommand],
     ios: &[StageIo],
     workdir: &Path,
     o: &RunOptions,
     file: &Path,
 ) -> Result<()> {
     let mut problems = Vec::new();
-    for (s, io) in pipeline.stages.iter().zip(ios) {
-        // A failed or interrupted training run is not a result: the next attempt replaces it.
-        let failed_run = s.command == "train"
-            && crate::trainer::RunStatus::read(&io.owned)
-                .is_ok_and(|st| st.state != crate::trainer::RunState::Succeeded);
+    for ((s, io), cmd) in pipeline.stages.iter().zip(ios).zip(cmds) {
+        let failed_run = cmd.failed_attempt(io);
         let pending = pending_marker(workdir, &s.name).exists();
         if io.owned.exists()
             && !io.stamp.exists()
@@ -434,6 +337,7 @@ fn refuse_unowned(
 /// then record provenance, write the stamp and clear the marker (a kill between any two
 /// re-runs it). Returns the command's JSON summary.
 fn execute(
+    runner: Runner,
     pipeline: &Pipeline,
     s: &Stage,
     io: &StageIo,
@@ -456,10 +360,10 @@ fn execute(
     if io.stamp.exists() {
         std::fs::remove_file(&io.stamp).at(&io.stamp)?;
     }
-    let outcome = dispatch(cmd).map_err(|e| Error::Input {
+    let outcome = runner(cmd).map_err(|e| Error::Input {
         path: file.to_path_buf(),
         field: format!("stage {:?} ({}, line {})", s.name, s.command, s.line),
-        cause: e.to_string(),
+        cause: crate::error::Invalid::from_error(e),
     })?;
     let summary = match outcome {
         Outcome::Ok(text, json) => {
@@ -486,11 +390,10 @@ fn execute(
 
 /// Note the pipeline stage in the dataset's `momo.json` (`provenance`, stage `run:<name>`).
 fn record_provenance(p: &Pipeline, s: &Stage, stamp: &Stamp, file: &Path) -> Result<()> {
-    let ds = match s.command.as_str() {
-        "ingest" | "features" | "pair-swaps" => s.output.clone(),
-        _ => return Ok(()),
-    };
-    let ds = Dataset::at(ds);
+    if !Command::stage_spec(&s.command).is_some_and(|sp| sp.records_provenance) {
+        return Ok(());
+    }
+    let ds = Dataset::at(&s.output);
     let manifest = ds.read_manifest()?;
     ds.record_stage(
         manifest,

@@ -4,6 +4,7 @@
 
 use super::figures::{self, *};
 use super::{self as model, Report, Segment};
+use crate::error::Invalid;
 
 /// A file-name stem for a task: the name itself when it is made of `[A-Za-z0-9_-]`, otherwise
 /// the name with other characters as `_` plus 8 hex digits of its SHA-256, so that two names
@@ -31,7 +32,10 @@ pub fn file_stem(s: &str) -> String {
 
 /// Every figure of the report with the section it belongs to, in the order the report shows
 /// them: cells, PCA maps, ratings, trajectories.
-pub fn all(r: &Report, segments: &[Segment]) -> std::result::Result<Vec<(String, Figure)>, String> {
+pub fn all(
+    r: &Report,
+    segments: &[Segment],
+) -> std::result::Result<Vec<(String, Figure)>, Invalid> {
     let mut figs = cells(r)?;
     figs.extend(projections(r)?);
     figs.extend(ratings(r)?);
@@ -40,7 +44,7 @@ pub fn all(r: &Report, segments: &[Segment]) -> std::result::Result<Vec<(String,
 }
 
 /// The per-metric bar panels of the cells, commanded and executed.
-fn cells(r: &Report) -> std::result::Result<Vec<(String, Figure)>, String> {
+fn cells(r: &Report) -> std::result::Result<Vec<(String, Figure)>, Invalid> {
     let mut figs = Vec::new();
     let task_idx = |t: &str| r.tasks.iter().position(|x| x == t).unwrap_or(0);
     let bar_panel = |metric: &str, title: &str, unit: &str| BarPanel {
@@ -99,7 +103,7 @@ fn cells(r: &Report) -> std::result::Result<Vec<(String, Figure)>, String> {
 }
 
 /// Each PCA stream's maps: by task, by scaler, and each task's rollouts over the training points.
-fn projections(r: &Report) -> std::result::Result<Vec<(String, Figure)>, String> {
+fn projections(r: &Report) -> std::result::Result<Vec<(String, Figure)>, Invalid> {
     let mut figs = Vec::new();
     let task_idx = |t: &str| r.tasks.iter().position(|x| x == t).unwrap_or(0);
     for p in &r.pca {
@@ -249,7 +253,7 @@ fn projections(r: &Report) -> std::result::Result<Vec<(String, Figure)>, String>
 }
 
 /// The human ratings' bar panels (none without ratings).
-fn ratings(r: &Report) -> std::result::Result<Vec<(String, Figure)>, String> {
+fn ratings(r: &Report) -> std::result::Result<Vec<(String, Figure)>, Invalid> {
     let mut figs = Vec::new();
     let task_idx = |t: &str| r.tasks.iter().position(|x| x == t).unwrap_or(0);
     let hatch_legend = r.cells.iter().any(|c| c.transfer);
@@ -307,7 +311,7 @@ fn ratings(r: &Report) -> std::result::Result<Vec<(String, Figure)>, String> {
 fn trajectories(
     r: &Report,
     segments: &[Segment],
-) -> std::result::Result<Vec<(String, Figure)>, String> {
+) -> std::result::Result<Vec<(String, Figure)>, Invalid> {
     let mut figs = Vec::new();
     for task in &r.tasks {
         let panels: Vec<(String, Vec<figures::Path2>)> = r

@@ -5,6 +5,7 @@
 
 use std::sync::Once;
 
+use crate::error::Invalid;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
@@ -33,7 +34,7 @@ pub struct Figure {
 /// Something drawable on any plotters backend.
 pub trait Plot {
     fn size(&self) -> (u32, u32);
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), Invalid>;
 }
 
 fn fe<E: std::fmt::Debug>(e: E) -> String {
@@ -46,7 +47,7 @@ pub fn render(
     title: &str,
     caption: String,
     plot: &impl Plot,
-) -> Result<Figure, String> {
+) -> Result<Figure, Invalid> {
     FONT_INIT.call_once(|| {
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
     });
@@ -165,7 +166,7 @@ fn hatch<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     (x0, y0): (i32, i32),
     (x1, y1): (i32, i32),
-) -> Result<(), String> {
+) -> Result<(), Invalid> {
     let (x0, x1) = (x0.min(x1), x0.max(x1));
     let (y0, y1) = (y0.min(y1), y0.max(y1));
     let style = ShapeStyle::from(&BLACK.mix(0.75)).stroke_width(1);
@@ -214,7 +215,7 @@ impl Plot for Bars {
     fn size(&self) -> (u32, u32) {
         (420 * self.panels.len().max(1) as u32, 400)
     }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), Invalid> {
         let (body, legend) = root.split_vertically(360);
         let areas = body.split_evenly((1, self.panels.len().max(1)));
         let ng = self.groups.len().max(1);
@@ -383,7 +384,7 @@ impl Plot for Scatter {
             self.panel_size.1 * self.rows() as u32,
         )
     }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), Invalid> {
         let all = self.panels.iter().flat_map(|p| p.points.iter());
         let (mut xlo, mut xhi, mut ylo, mut yhi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
         for p in all {
@@ -463,7 +464,7 @@ impl Plot for Trajectories {
     fn size(&self) -> (u32, u32) {
         (330 * self.panels.len().max(1) as u32 + 90, 340)
     }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), Invalid> {
         let w = 330 * self.panels.len().max(1) as u32;
         let (body, bar) = root.split_horizontally(w);
         let (mut xlo, mut xhi, mut ylo, mut yhi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);

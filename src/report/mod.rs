@@ -1,7 +1,7 @@
 //! The evaluation report: its model (every number it shows, as serialized to `report.json`),
 //! built from per-segment motion metrics, the training coverage, latents and ratings; and its
 //! renderers (`render`: HTML and Markdown through templates, `figures`: SVG and PNG through
-//! plotters). Reading the inputs lives in `latents`, `ratings` and `commands/report.rs`.
+//! plotters). Reading the inputs lives in `latents`, `ratings`, `segments` and `projections`; `write` runs them and commits the report directory.
 
 pub mod build;
 pub mod figures;
@@ -10,6 +10,7 @@ pub mod projections;
 pub mod ratings;
 pub mod render;
 pub mod segments;
+pub mod write;
 
 use std::collections::BTreeMap;
 
@@ -19,6 +20,7 @@ use crate::analysis::pca::{self, Pca};
 use crate::analysis::spearman::{Spearman, spearman};
 use crate::analysis::summary::{MeanSem, mean_sem, monotonicity};
 use crate::episode::Mode;
+use crate::error::Invalid;
 use crate::features::metrics::Metrics;
 use crate::manifest::Coverage;
 
@@ -263,7 +265,7 @@ pub fn pca_stream<T: pca::Sample>(
     train: (&[T], &[LatentLabel]),
     rollout: (&[T], &[LatentLabel]),
     opt: pca::Options,
-) -> Result<(PcaStream, Pca), String> {
+) -> Result<(PcaStream, Pca), Invalid> {
     let fit = pca::fit(train.0, train.1.len(), dim, opt)?;
     let mut points = Vec::with_capacity(train.1.len() + rollout.1.len());
     for (source, (x, labels)) in [("train", train), ("rollout", rollout)] {

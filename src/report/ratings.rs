@@ -7,6 +7,7 @@ use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 use std::path::Path;
 
 use crate::annotations::CsvReader;
+use crate::error::Invalid;
 use crate::error::Result;
 use crate::manifest::{EpisodeEntry, Manifest};
 use crate::report::Rating;
@@ -50,14 +51,15 @@ pub fn read_ratings(path: &Path) -> Result<Vec<RatingRow>> {
             problems.push(format!("line {line}: empty rater or rollout"));
             return;
         }
-        let score = |k: usize| -> std::result::Result<f64, String> {
+        let score = |k: usize| -> std::result::Result<f64, Invalid> {
             let s = get(k);
             match s.parse::<f64>() {
                 Ok(v) if (0.0..=10.0).contains(&v) => Ok(v),
                 _ => Err(format!(
                     "line {line} ({rollout}): {}: {s:?} is not a score in [0, 10]",
                     need[k]
-                )),
+                )
+                .into()),
             }
         };
         match (score(2), score(3)) {
@@ -77,8 +79,8 @@ pub fn read_ratings(path: &Path) -> Result<Vec<RatingRow>> {
                 });
             }
             (a, b) => {
-                problems.extend(a.err());
-                problems.extend(b.err());
+                problems.extend(a.err().map(|e| e.to_string()));
+                problems.extend(b.err().map(|e| e.to_string()));
             }
         }
     })?;

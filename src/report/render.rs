@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use super::figures::{Figure, trim_float};
 use super::{CELL_METRICS, Report};
+use crate::error::Invalid;
 
 const HTML: &str = include_str!("templates/report.html.j2");
 const MD: &str = include_str!("templates/report.md.j2");
@@ -241,19 +242,19 @@ fn env() -> Environment<'static> {
 }
 
 /// `index.html`: one self-contained page, figures inline.
-pub fn html(r: &Report, figures: &[(String, Figure)]) -> Result<String, String> {
+pub fn html(r: &Report, figures: &[(String, Figure)]) -> Result<String, Invalid> {
     let env = env();
     let t = env.get_template("report.html").map_err(|e| e.to_string())?;
     t.render(minijinja::value::Serde(view(r, figures)))
-        .map_err(|e| format!("rendering index.html: {e}"))
+        .map_err(|e| format!("rendering index.html: {e}").into())
 }
 
 /// `report.md`: tables, and links to `figures/*.svg`.
-pub fn markdown(r: &Report, figures: &[(String, Figure)]) -> Result<String, String> {
+pub fn markdown(r: &Report, figures: &[(String, Figure)]) -> Result<String, Invalid> {
     let env = env();
     let t = env.get_template("report.md").map_err(|e| e.to_string())?;
     t.render(minijinja::value::Serde(view(r, figures)))
-        .map_err(|e| format!("rendering report.md: {e}"))
+        .map_err(|e| format!("rendering report.md: {e}").into())
 }
 
 #[cfg(test)]

@@ -13,6 +13,7 @@ use openh264::encoder::{
 use openh264::formats::YUVBuffer;
 
 use crate::episode::Camera;
+use crate::error::Invalid;
 
 /// `info.json`'s `video.codec` (`av.codec.canonical_name` of the stream, as LeRobot reads it).
 pub const CODEC: &str = "h264";
@@ -100,9 +101,9 @@ fn config(fps: f64) -> EncoderConfig {
 }
 
 /// Encode the first `len` frames of `cam`. The error is OpenH264's, as text.
-pub fn encode(cam: &Camera, len: usize, fps: f64) -> Result<EncodedVideo, String> {
+pub fn encode(cam: &Camera, len: usize, fps: f64) -> Result<EncodedVideo, Invalid> {
     if let Some(why) = unsupported_size(cam.height, cam.width) {
-        return Err(why);
+        return Err(why.into());
     }
     let mut enc = Encoder::with_api_config(OpenH264API::from_source(), config(fps))
         .map_err(|e| format!("OpenH264 refused the settings: {e}"))?;
@@ -118,7 +119,7 @@ pub fn encode(cam: &Camera, len: usize, fps: f64) -> Result<EncodedVideo, String
             .map_err(|e| format!("frame {t}: OpenH264: {e}"))?;
         let kind = bs.frame_type();
         if !matches!(kind, FrameType::IDR | FrameType::I | FrameType::P) {
-            return Err(format!("frame {t}: OpenH264 returned a {kind:?} frame"));
+            return Err(format!("frame {t}: OpenH264 returned a {kind:?} frame").into());
         }
         let mut sample = Vec::new();
         for l in 0..bs.num_layers() {
@@ -137,7 +138,7 @@ pub fn encode(cam: &Camera, len: usize, fps: f64) -> Result<EncodedVideo, String
             }
         }
         if sample.is_empty() {
-            return Err(format!("frame {t}: OpenH264 returned no picture"));
+            return Err(format!("frame {t}: OpenH264 returned no picture").into());
         }
         out.samples.push(sample);
         out.sync.push(kind == FrameType::IDR);
@@ -161,16 +162,14 @@ fn strip_start_code(nal: &[u8]) -> &[u8] {
 
 /// The MP4 sample entry holds one SPS and one PPS for the whole file: every repetition the
 /// encoder writes before a keyframe must be that one.
-fn keep_parameter_set(kept: &mut Vec<u8>, nal: &[u8], what: &str, t: usize) -> Result<(), String> {
+fn keep_parameter_set(kept: &mut Vec<u8>, nal: &[u8], what: &str, t: usize) -> Result<(), Invalid> {
     if kept.is_empty() {
         kept.extend_from_slice(nal);
         Ok(())
     } else if kept == nal {
         Ok(())
     } else {
-        Err(format!(
-            "frame {t}: OpenH264 changed its {what} mid-episode"
-        ))
+        Err(format!("frame {t}: OpenH264 changed its {what} mid-episode").into())
     }
 }
 

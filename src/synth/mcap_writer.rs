@@ -139,7 +139,7 @@ pub(super) fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Resul
             write(&mut w, *lch, base + t, &enc.buf).map_err(err)?;
         }
     }
-    if let Some((h, wd)) = opts.image_size {
+    if let Some((h, wd)) = opts.images() {
         let (schema, suffix) = match opts.compress {
             Compress::Jpeg => (
                 w.add_schema(

@@ -30,6 +30,9 @@ pub const DEFAULT_COVERAGE: [(&str, &[Mode]); 6] = [
     ("push", &[Mode::B]),
 ];
 
+/// The annotations file `synth` writes beside the recordings.
+pub const ANNOTATIONS_FILE: &str = "annotations.csv";
+
 /// Image compression of the written episodes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -50,28 +53,77 @@ pub enum RecordingFormat {
     Mcap,
 }
 
-/// Everything `synth` needs.
-#[derive(Debug, Clone)]
+/// Everything `synth` needs: the `momo-data synth` options themselves (the doc comments are
+/// the `--help` text). [`SynthOptions::new`] gives the command line's defaults.
+#[derive(Debug, Clone, clap::Args)]
 pub struct SynthOptions {
+    /// Output directory (must not exist unless --force).
+    #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Tasks to write (default: the six of the paper).
+    /// Comma-separated tasks (default: pick,pour,look,avoid,highfive,push).
+    #[arg(long, value_delimiter = ',')]
     pub tasks: Option<Vec<String>>,
     /// Episodes per task–mode cell.
+    #[arg(long, default_value_t = 5)]
     pub episodes: usize,
-    /// 7 (one arm) or 14 (two arms).
+    /// Joint vector width: 7 (one arm) or 14 (two arms, ALOHA layout).
+    #[arg(long, default_value_t = 7)]
     pub dof: usize,
+    /// Comma-separated camera names.
+    #[arg(long, value_delimiter = ',', default_value = "cam_high,cam_left_wrist")]
     pub cameras: Vec<String>,
-    /// `None` means no images at all.
-    pub image_size: Option<(usize, usize)>,
+    /// Image size HxW.
+    #[arg(long, value_name = "HxW", default_value = "480x640", value_parser = imaging::parse_size)]
+    pub image_size: (usize, usize),
+    /// Write no images at all.
+    #[arg(long, conflicts_with = "image_size")]
+    pub no_images: bool,
+    /// Image storage: JPEG-compressed (Interbotix default) or raw frames.
+    #[arg(long, value_enum, default_value_t = Compress::Jpeg)]
     pub compress: Compress,
-    /// Write every task at this scaler instead of the A/B coverage (rollout-like sets).
-    /// Rollout-style sets: every task at each of these scalers (empty: the paper's coverage).
-    pub mode_scaler: Vec<f64>,
-    /// Fixed episode duration in seconds (default: 16 s for Mode B to 20 s for Mode A, jittered).
-    pub duration_s: Option<f64>,
-    pub seed: u64,
+    /// Recording format: ALOHA episode HDF5, or ROS 2 MCAP (JointState at 100 Hz with jittered
+    /// stamps, cameras at 30 Hz as Image or CompressedImage, a `momo` metadata record).
+    #[arg(long, value_enum, default_value_t = RecordingFormat::Aloha)]
     pub format: RecordingFormat,
+    /// Write every task at each of these motion-mode scalers s in [0, 1] (rollout-style sets,
+    /// e.g. 0.1,0.5,0.9) instead of the paper's task × mode coverage.
+    #[arg(long, value_name = "S", value_delimiter = ',')]
+    pub mode_scaler: Vec<f64>,
+    /// Fixed episode duration in seconds (default: 20 s in Mode A down to 16 s in Mode B).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Random seed; the same seed gives byte-identical files.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Replace an existing output directory.
+    #[arg(long)]
     pub force: bool,
+}
+
+impl SynthOptions {
+    /// The command line's defaults, writing to `out`.
+    pub fn new(out: impl Into<PathBuf>) -> SynthOptions {
+        SynthOptions {
+            out: out.into(),
+            tasks: None,
+            episodes: 5,
+            dof: 7,
+            cameras: vec!["cam_high".into(), "cam_left_wrist".into()],
+            image_size: (480, 640),
+            no_images: false,
+            compress: Compress::Jpeg,
+            format: RecordingFormat::Aloha,
+            mode_scaler: vec![],
+            duration: None,
+            seed: 0,
+            force: false,
+        }
+    }
+
+    /// The frame size, or `None` for no images.
+    pub fn images(&self) -> Option<(usize, usize)> {
+        (!self.no_images).then_some(self.image_size)
+    }
 }
 
 /// One written episode, for the summary.
@@ -122,7 +174,7 @@ fn plan(opts: &SynthOptions) -> Result<Vec<Plan>> {
             return Err(Error::Usage(format!("--tasks: {t:?} is not a task name")));
         }
     }
-    if let Some(d) = opts.duration_s
+    if let Some(d) = opts.duration
         && !(d > 0.0 && d <= MAX_DURATION_S)
     {
         return Err(Error::Usage(format!(
@@ -219,15 +271,15 @@ pub fn run(opts: &SynthOptions) -> Result<SynthSummary> {
             e.episode, e.task, mode, e.mode_scaler
         ));
     }
-    let ann = root.join("annotations.csv");
+    let ann = root.join(ANNOTATIONS_FILE);
     std::fs::write(&ann, csv).at(&ann)?;
     let out = staged.commit()?;
     Ok(SynthSummary {
-        annotations: out.join("annotations.csv"),
+        annotations: out.join(ANNOTATIONS_FILE),
         out,
         episodes: written,
         dof: opts.dof,
-        cameras: if opts.image_size.is_some() {
+        cameras: if opts.images().is_some() {
             opts.cameras.clone()
         } else {
             vec![]
@@ -252,7 +304,7 @@ fn generate(opts: &SynthOptions, p: &Plan) -> Generated {
         reach: rng.range(-0.08, 0.08),
     };
     let mut arm = motion::generate(&p.task, alpha, scene, &mut rng);
-    if let Some(d) = opts.duration_s {
+    if let Some(d) = opts.duration {
         arm = retime(&arm, (d * FPS).round().max(2.0) as usize);
     }
     let n = arm.leader.len();
@@ -314,7 +366,7 @@ fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
         .with_shape(&shape);
 
     let mut compress_len: Vec<f32> = Vec::new();
-    if let Some((h, w)) = opts.image_size {
+    if let Some((h, w)) = opts.images() {
         let mut images = obs.create_group("images");
         let mut jpegs: Vec<Vec<Vec<u8>>> = Vec::new();
         for (ci, cam) in opts.cameras.iter().enumerate() {

@@ -6,10 +6,11 @@ use std::path::{Path, PathBuf};
 
 use super::Failure;
 use super::protocol::{ArtifactKind, ArtifactRecord, RESERVED};
+use crate::error::Invalid;
 use crate::error::{Error, IoContext, Result};
 
 /// Resolve an artifact path inside the run directory.
-fn artifact_path(run: &Path, p: &str) -> std::result::Result<(PathBuf, String), String> {
+fn artifact_path(run: &Path, p: &str) -> std::result::Result<(PathBuf, String), Invalid> {
     let raw = Path::new(p);
     let full = if raw.is_absolute() {
         raw.to_path_buf()
@@ -35,9 +36,7 @@ fn artifact_path(run: &Path, p: &str) -> std::result::Result<(PathBuf, String), 
         || RESERVED.contains(&rel_s.as_str())
         || rel_s.starts_with(crate::dataset::STAMPS)
     {
-        return Err(format!(
-            "{p:?} names a file momo-data owns, not an artifact"
-        ));
+        return Err(format!("{p:?} names a file momo-data owns, not an artifact").into());
     }
     // With symlinks followed, it must still be inside the run (a link to /etc is not one).
     if let Ok(real) = norm.canonicalize() {
@@ -47,7 +46,8 @@ fn artifact_path(run: &Path, p: &str) -> std::result::Result<(PathBuf, String), 
                 "{p:?} is a link to {}, outside the run directory {}",
                 real.display(),
                 run.display()
-            ));
+            )
+            .into());
         }
     }
     Ok((norm, rel_s))

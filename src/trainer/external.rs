@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use super::spec::Spec;
 use super::{Event, EventLog, Failure};
+use crate::error::Invalid;
 
 /// Lines of stderr kept for the error message.
 const STDERR_TAIL_LINES: usize = 20;
@@ -49,7 +50,7 @@ pub(crate) fn kill_tree(child: &Arc<Mutex<Child>>, pgid: Option<u32>) {
 }
 
 /// Parse one stdout line: an event, a non-JSON line kept as a log, or a protocol error.
-pub fn parse_line(line: &str) -> Result<Event, String> {
+pub fn parse_line(line: &str) -> Result<Event, Invalid> {
     let trimmed = line.trim();
     let looks_json = trimmed.starts_with('{');
     if !looks_json {
@@ -70,7 +71,7 @@ pub fn parse_line(line: &str) -> Result<Event, String> {
     let Some(ty) = v.get("type").and_then(|t| t.as_str()).map(str::to_string) else {
         return Err("a JSON object without a \"type\" (progress, log or artifact)".into());
     };
-    serde_json::from_value::<Event>(v).map_err(|e| format!("invalid {ty:?} event: {e}"))
+    serde_json::from_value::<Event>(v).map_err(|e| format!("invalid {ty:?} event: {e}").into())
 }
 
 /// Record one stdout line; a protocol problem comes back as its message.

@@ -20,6 +20,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::dataset::Dataset;
+use crate::error::Invalid;
 use crate::error::{Error, IoContext, Result};
 use crate::manifest::Manifest;
 
@@ -45,24 +46,49 @@ impl TrainerChoice {
             return Ok(TrainerChoice::External(p));
         }
         Err(Error::Usage(format!(
-            "--trainer {s:?}: expected the built-in `rvq` or a trainer spec file (*.toml)"
+            "{s:?}: expected the built-in `rvq` or a trainer spec file (*.toml)"
         )))
     }
 }
 
-/// What `train` is asked to do.
-#[derive(Debug, Clone)]
+/// What `train` is asked to do: the `momo-data train` options (the doc comments are the
+/// `--help` text).
+#[derive(Debug, Clone, clap::Args)]
 pub struct TrainOptions {
+    /// The training dataset (after `features`; `pair-swaps` optional).
     pub dataset: PathBuf,
+    /// `rvq` (built in) or a trainer spec file (*.toml).
+    #[arg(long, value_name = "rvq|SPEC.toml", default_value = "rvq", value_parser = TrainerChoice::parse)]
     pub trainer: TrainerChoice,
+    /// The run directory (must not exist unless --force).
+    #[arg(long, value_name = "RUN")]
     pub out: PathBuf,
+    /// Also encode this dataset's chunks (rollouts, `source = rollout`) for `report --latents`.
+    #[arg(long, value_name = "EVAL_DATASET")]
     pub encode: Option<PathBuf>,
-    /// `--set key=value`, in order.
+    /// Override a trainer parameter, KEY=VALUE (TOML value; lists also as a,b,c).
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_set)]
     pub set: Vec<(String, String)>,
+    /// Seed passed to the trainer.
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Overrides the spec's `timeout_s`.
-    pub timeout_s: Option<f64>,
+    /// Stop the trainer after this many seconds (overrides the spec's timeout_s).
+    #[arg(long, value_name = "SECONDS")]
+    pub timeout: Option<f64>,
+    /// Replace an existing run directory.
+    #[arg(long)]
     pub force: bool,
+}
+
+/// Parse `--set KEY=VALUE` (clap's value parser: the message is shown under the flag).
+fn parse_set(s: &str) -> Result<(String, String), Invalid> {
+    let (k, v) = s
+        .split_once('=')
+        .ok_or_else(|| format!("{s:?} is not KEY=VALUE"))?;
+    if k.trim().is_empty() {
+        return Err(format!("{s:?}: empty key").into());
+    }
+    Ok((k.trim().to_string(), v.to_string()))
 }
 
 /// What `train` did.
@@ -195,7 +221,7 @@ fn choose_trainer(o: &TrainOptions, has_features: bool, fdir: &Path) -> Result<C
                     command: vec![],
                 },
                 params,
-                o.timeout_s,
+                o.timeout,
                 None,
             )
         }
@@ -209,7 +235,7 @@ fn choose_trainer(o: &TrainOptions, has_features: bool, fdir: &Path) -> Result<C
                     command: sp.command.clone(),
                 },
                 params,
-                o.timeout_s.or(sp.timeout_s),
+                o.timeout.or(sp.timeout_s),
                 Some(sp),
             )
         }

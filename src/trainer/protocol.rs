@@ -216,16 +216,21 @@ impl RunStatus {
         None
     }
 
+    /// `RUN/status.json`.
+    pub fn path(run: &Path) -> PathBuf {
+        run.join("status.json")
+    }
+
     /// Read `RUN/status.json`.
     pub fn read(run: &Path) -> Result<RunStatus> {
-        let path = run.join("status.json");
+        let path = Self::path(run);
         let text = std::fs::read_to_string(&path).at(&path)?;
         serde_json::from_str(&text).map_err(|e| Error::input(&path, "json", e.to_string()))
     }
 
     pub(crate) fn write(&self, run: &Path) -> Result<()> {
         crate::fsutil::write_atomic(
-            &run.join("status.json"),
+            &Self::path(run),
             (serde_json::to_string_pretty(self).expect("json") + "\n").as_bytes(),
         )
     }

@@ -11,6 +11,7 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::error::Invalid;
 use crate::rng::Rng;
 
 /// How the codebooks are fitted.
@@ -215,7 +216,7 @@ impl Quantizer {
         ks: &[usize],
         p: FitParams,
         seed: u64,
-    ) -> std::result::Result<(Quantizer, Vec<LevelReport>), String> {
+    ) -> std::result::Result<(Quantizer, Vec<LevelReport>), Invalid> {
         let n = x.len() / dim.max(1);
         if dim == 0 || n == 0 {
             return Err("no vectors to quantize".into());
@@ -334,7 +335,7 @@ pub fn principal_directions(
     diffs: &[f64],
     dim: usize,
     r: usize,
-) -> std::result::Result<Vec<f64>, String> {
+) -> std::result::Result<Vec<f64>, Invalid> {
     let r = r.min(dim);
     if r == 0 || diffs.is_empty() {
         return Ok(Vec::new());

@@ -6,6 +6,7 @@
 //! an error, never a panic or a huge allocation.
 
 use super::msg::{Array, FieldType, Prim, Schema};
+use crate::error::Invalid;
 
 /// A decoded value. Numeric sequences and arrays are kept flat.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,7 +84,7 @@ struct Reader<'a> {
 }
 
 impl<'a> Reader<'a> {
-    fn align(&mut self, n: usize) -> Result<(), String> {
+    fn align(&mut self, n: usize) -> Result<(), Invalid> {
         let n = n.min(self.max_align);
         let rel = self.pos - 4;
         let pad = (n - rel % n) % n;
@@ -92,24 +93,26 @@ impl<'a> Reader<'a> {
                 "truncated: {} bytes, needed {}",
                 self.buf.len(),
                 self.pos + pad
-            ));
+            )
+            .into());
         }
         self.pos += pad;
         Ok(())
     }
-    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], Invalid> {
         if n > self.buf.len() - self.pos {
             return Err(format!(
                 "truncated: needed {n} bytes at offset {}, {} left",
                 self.pos,
                 self.buf.len() - self.pos
-            ));
+            )
+            .into());
         }
         let s = &self.buf[self.pos..self.pos + n];
         self.pos += n;
         Ok(s)
     }
-    fn fixed<const N: usize>(&mut self) -> Result<[u8; N], String> {
+    fn fixed<const N: usize>(&mut self) -> Result<[u8; N], Invalid> {
         self.align(N)?;
         let mut b = [0u8; N];
         b.copy_from_slice(self.take(N)?);
@@ -118,10 +121,10 @@ impl<'a> Reader<'a> {
         }
         Ok(b)
     }
-    fn u32(&mut self) -> Result<u32, String> {
+    fn u32(&mut self) -> Result<u32, Invalid> {
         Ok(u32::from_le_bytes(self.fixed::<4>()?))
     }
-    fn prim(&mut self, p: Prim) -> Result<Value, String> {
+    fn prim(&mut self, p: Prim) -> Result<Value, Invalid> {
         Ok(match p {
             Prim::Bool => Value::Bool(self.take(1)?[0] != 0),
             Prim::Byte | Prim::Char | Prim::U8 => Value::UInt(self.take(1)?[0] as u64),
@@ -138,14 +141,14 @@ impl<'a> Reader<'a> {
             Prim::WString => return Err("wstring fields are not supported".into()),
         })
     }
-    fn string(&mut self) -> Result<String, String> {
+    fn string(&mut self) -> Result<String, Invalid> {
         let n = self.u32()? as usize;
         let bytes = self.take(n)?;
         // the length counts the terminating NUL; tolerate writers that omit it
         let bytes = bytes.strip_suffix(&[0]).unwrap_or(bytes);
-        String::from_utf8(bytes.to_vec()).map_err(|_| "string is not UTF-8".to_string())
+        String::from_utf8(bytes.to_vec()).map_err(|_| "string is not UTF-8".into())
     }
-    fn count(&mut self, array: Array, elem_min: usize) -> Result<usize, String> {
+    fn count(&mut self, array: Array, elem_min: usize) -> Result<usize, Invalid> {
         let n = match array {
             Array::Fixed(n) => n,
             Array::Sequence(bound) => {
@@ -153,7 +156,7 @@ impl<'a> Reader<'a> {
                 if let Some(b) = bound
                     && n > b
                 {
-                    return Err(format!("sequence of {n} exceeds its bound {b}"));
+                    return Err(format!("sequence of {n} exceeds its bound {b}").into());
                 }
                 n
             }
@@ -163,16 +166,17 @@ impl<'a> Reader<'a> {
             return Err(format!(
                 "truncated: {n} elements announced, {} bytes left",
                 self.buf.len() - self.pos
-            ));
+            )
+            .into());
         }
         Ok(n)
     }
 }
 
 /// Decode one CDR message of `schema`'s top-level type.
-pub fn decode(schema: &Schema, data: &[u8]) -> Result<Value, String> {
+pub fn decode(schema: &Schema, data: &[u8]) -> Result<Value, Invalid> {
     if data.len() < 4 {
-        return Err(format!("{} bytes: no CDR encapsulation header", data.len()));
+        return Err(format!("{} bytes: no CDR encapsulation header", data.len()).into());
     }
     let (le, max_align) = match (data[0], data[1]) {
         (0, 0) => (false, 8),
@@ -182,7 +186,7 @@ pub fn decode(schema: &Schema, data: &[u8]) -> Result<Value, String> {
         (a, b) => {
             return Err(format!(
                 "encapsulation {a:02x} {b:02x} is not plain CDR/CDR2 (parameter lists and delimited CDR2 are not supported)"
-            ));
+            ).into());
         }
     };
     let mut r = Reader {
@@ -194,9 +198,14 @@ pub fn decode(schema: &Schema, data: &[u8]) -> Result<Value, String> {
     decode_struct(schema, &schema.top, &mut r, 0)
 }
 
-fn decode_struct(schema: &Schema, ty: &str, r: &mut Reader, depth: usize) -> Result<Value, String> {
+fn decode_struct(
+    schema: &Schema,
+    ty: &str,
+    r: &mut Reader,
+    depth: usize,
+) -> Result<Value, Invalid> {
     if depth > MAX_DEPTH {
-        return Err(format!("nesting deeper than {MAX_DEPTH}"));
+        return Err(format!("nesting deeper than {MAX_DEPTH}").into());
     }
     let fields = schema
         .defs
@@ -223,7 +232,7 @@ fn decode_struct(schema: &Schema, ty: &str, r: &mut Reader, depth: usize) -> Res
     Ok(Value::Struct(out))
 }
 
-fn decode_prim_array(p: Prim, arr: Array, r: &mut Reader) -> Result<Value, String> {
+fn decode_prim_array(p: Prim, arr: Array, r: &mut Reader) -> Result<Value, Invalid> {
     match p {
         Prim::U8 | Prim::Byte | Prim::Char => {
             let n = r.count(arr, 1)?;

@@ -3,6 +3,7 @@
 //! extracts the joint and image messages of the mapped topics.
 
 use super::*;
+use crate::error::Invalid;
 
 /// The 8 magic bytes every MCAP file starts (and ends) with.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -175,7 +176,7 @@ pub fn meta_annotation(path: &Path) -> Result<Option<MetaAnnotation>> {
 /// One pass over the messages: decode the mapped topics, keep everything else counted only.
 pub fn extract(path: &Path, buf: &[u8], opts: &McapOptions) -> Result<Extracted> {
     let mut out = Extracted::default();
-    let schemas: Mutex<HashMap<u16, Arc<std::result::Result<msg::Schema, String>>>> =
+    let schemas: Mutex<HashMap<u16, Arc<std::result::Result<msg::Schema, Invalid>>>> =
         Mutex::new(HashMap::new());
     let mut push = |d: Decoded| match d {
         Decoded::Joint(role, topic, s) => out
@@ -241,7 +242,7 @@ pub(super) fn decode_message(
     path: &Path,
     m: &mcap::Message,
     opts: &McapOptions,
-    schemas: &Mutex<HashMap<u16, Arc<std::result::Result<msg::Schema, String>>>>,
+    schemas: &Mutex<HashMap<u16, Arc<std::result::Result<msg::Schema, Invalid>>>>,
 ) -> Result<Option<Decoded>> {
     let topic = &m.channel.topic;
     let Some(role) = role_of(topic, opts) else {
@@ -275,10 +276,13 @@ pub(super) fn decode_message(
             Arc::new(msg::parse(&schema.name, &text))
         })
         .clone();
-    let parsed = parsed
-        .as_ref()
-        .as_ref()
-        .map_err(|e| Error::input(path, field(&format!("schema {}", schema.name)), e.clone()))?;
+    let parsed = parsed.as_ref().as_ref().map_err(|e| {
+        Error::input(
+            path,
+            field(&format!("schema {}", schema.name)),
+            e.to_string(),
+        )
+    })?;
     let mut v = cdr::decode(parsed, &m.data).map_err(|e| {
         Error::input(
             path,

@@ -2,6 +2,7 @@
 //! RGB, resized on the fly with `--image-size`.
 
 use super::*;
+use crate::error::Invalid;
 
 /// The codecs a `CompressedImage.format` may name.
 pub(super) enum Codec {
@@ -10,16 +11,14 @@ pub(super) enum Codec {
 }
 
 /// `CompressedImage.format` ("jpeg", "png", "rgb8; jpeg compressed bgr8", …) to its codec.
-pub(super) fn codec(format: &str) -> std::result::Result<Codec, String> {
+pub(super) fn codec(format: &str) -> std::result::Result<Codec, Invalid> {
     let f = format.to_ascii_lowercase();
     if f.contains("png") {
         Ok(Codec::Png)
     } else if f.is_empty() || f.contains("jpeg") || f.contains("jpg") {
         Ok(Codec::Jpeg)
     } else {
-        Err(format!(
-            "compressed format {format:?} is neither jpeg nor png"
-        ))
+        Err(format!("compressed format {format:?} is neither jpeg nor png").into())
     }
 }
 
@@ -29,14 +28,14 @@ pub(super) fn decode_resampled(
     s: &ImageSample,
     dst: (usize, usize),
     out: &mut Vec<u8>,
-) -> std::result::Result<(usize, usize), String> {
+) -> std::result::Result<(usize, usize), Invalid> {
     imaging::with_resampler(dst, false, |rs| {
         rs.decode_with(|b| decode_image_into(s, b), out)
     })
 }
 
 /// Decode one image message to RGB, `(height, width, pixels)`.
-pub fn decode_image(s: &ImageSample) -> std::result::Result<(usize, usize, Vec<u8>), String> {
+pub fn decode_image(s: &ImageSample) -> std::result::Result<(usize, usize, Vec<u8>), Invalid> {
     let mut out = Vec::new();
     let (h, w) = decode_image_into(s, &mut out)?;
     Ok((h, w, out))
@@ -47,7 +46,7 @@ pub fn decode_image(s: &ImageSample) -> std::result::Result<(usize, usize, Vec<u
 pub fn decode_image_into(
     s: &ImageSample,
     out: &mut Vec<u8>,
-) -> std::result::Result<(usize, usize), String> {
+) -> std::result::Result<(usize, usize), Invalid> {
     match &s.kind {
         ImageKind::Compressed { format } => match codec(format)? {
             Codec::Png => {
@@ -71,7 +70,8 @@ pub fn decode_image_into(
                 e => {
                     return Err(format!(
                         "image encoding {e:?} is not rgb8, bgr8, rgba8, bgra8 or mono8"
-                    ));
+                    )
+                    .into());
                 }
             };
             if *step < w * ch || s.data.len() < step * h.saturating_sub(1) + w * ch {
@@ -80,7 +80,7 @@ pub fn decode_image_into(
                     w * ch,
                     step * h,
                     s.data.len()
-                ));
+                ).into());
             }
             out.clear();
             out.reserve(h * w * 3);
@@ -107,7 +107,7 @@ pub fn decode_image_into(
     }
 }
 
-pub(super) fn decode_png(data: &[u8]) -> std::result::Result<(usize, usize, Vec<u8>), String> {
+pub(super) fn decode_png(data: &[u8]) -> std::result::Result<(usize, usize, Vec<u8>), Invalid> {
     let mut dec = png::Decoder::new(std::io::Cursor::new(data));
     dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
     let mut reader = dec.read_info().map_err(|e| format!("PNG: {e}"))?;

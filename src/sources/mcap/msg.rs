@@ -5,6 +5,7 @@
 //! constants and defaults (skipped: they are not on the wire), and `builtin_interfaces/Time` /
 //! `Duration`, which need no block. Type cycles that the data could never end are rejected.
 
+use crate::error::Invalid;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// A primitive field type.
@@ -122,7 +123,7 @@ fn is_separator(line: &str) -> bool {
 }
 
 /// Parse the schema `text` whose top-level type is `name` (`pkg/msg/Name` or `pkg/Name`).
-pub fn parse(name: &str, text: &str) -> Result<Schema, String> {
+pub fn parse(name: &str, text: &str) -> Result<Schema, Invalid> {
     let top = normalize(name);
     let mut blocks: Vec<(String, Vec<(usize, &str)>)> = vec![(top.clone(), Vec::new())];
     for (i, line) in text.lines().enumerate() {
@@ -142,7 +143,8 @@ pub fn parse(name: &str, text: &str) -> Result<Schema, String> {
             return Err(format!(
                 "line {}: expected \"MSG: pkg/Name\" after a separator, found {line:?}",
                 i + 1
-            ));
+            )
+            .into());
         }
         last.1.push((i + 1, line));
     }
@@ -159,7 +161,7 @@ pub fn parse(name: &str, text: &str) -> Result<Schema, String> {
             }
         }
         if defs.insert(msg.clone(), fields).is_some() {
-            return Err(format!("{msg} is defined twice"));
+            return Err(format!("{msg} is defined twice").into());
         }
     }
     // every referenced type must be defined (or built in)
@@ -185,14 +187,15 @@ pub fn parse(name: &str, text: &str) -> Result<Schema, String> {
         return Err(format!(
             "type(s) {} used but not defined in the schema",
             missing.into_iter().collect::<Vec<_>>().join(", ")
-        ));
+        )
+        .into());
     }
     let s = Schema { top, defs };
     check_cycles(&s)?;
     Ok(s)
 }
 
-fn parse_line(raw: &str, pkg: &str) -> Result<Option<Field>, String> {
+fn parse_line(raw: &str, pkg: &str) -> Result<Option<Field>, Invalid> {
     // strip a comment (constants with string values may contain '#', but they are skipped)
     let line = match raw.find('#') {
         Some(i) => &raw[..i],
@@ -205,7 +208,7 @@ fn parse_line(raw: &str, pkg: &str) -> Result<Option<Field>, String> {
     let mut it = line.split_whitespace();
     let ty = it.next().expect("non-empty");
     let Some(rest) = it.next() else {
-        return Err(format!("{line:?} has a type but no field name"));
+        return Err(format!("{line:?} has a type but no field name").into());
     };
     // constants: `TYPE NAME=VALUE` (or `NAME = VALUE`)
     if rest.contains('=') || it.clone().next().is_some_and(|t| t.starts_with('=')) {
@@ -213,7 +216,7 @@ fn parse_line(raw: &str, pkg: &str) -> Result<Option<Field>, String> {
     }
     let name = rest;
     if !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-        return Err(format!("{name:?} is not a field name"));
+        return Err(format!("{name:?} is not a field name").into());
     }
     let (base, array) = match ty.find('[') {
         None => (ty, Array::Scalar),
@@ -250,7 +253,7 @@ fn parse_line(raw: &str, pkg: &str) -> Result<Option<Field>, String> {
             t if t.chars().next().is_some_and(|c| c.is_ascii_uppercase()) => {
                 FieldType::Msg(format!("{pkg}/{t}"))
             }
-            t => return Err(format!("unknown type {t:?}")),
+            t => return Err(format!("unknown type {t:?}").into()),
         },
     };
     Ok(Some(Field {
@@ -261,10 +264,10 @@ fn parse_line(raw: &str, pkg: &str) -> Result<Option<Field>, String> {
 }
 
 /// A type that contains itself other than through a sequence would need infinite data.
-fn check_cycles(s: &Schema) -> Result<(), String> {
-    fn visit(s: &Schema, t: &str, stack: &mut Vec<String>) -> Result<(), String> {
+fn check_cycles(s: &Schema) -> Result<(), Invalid> {
+    fn visit(s: &Schema, t: &str, stack: &mut Vec<String>) -> Result<(), Invalid> {
         if stack.iter().any(|x| x == t) {
-            return Err(format!("type cycle: {} → {t}", stack.join(" → ")));
+            return Err(format!("type cycle: {} → {t}", stack.join(" → ")).into());
         }
         stack.push(t.to_string());
         for f in &s.defs[t] {

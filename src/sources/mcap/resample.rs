@@ -3,6 +3,8 @@
 //! or before each grid time. Stamps must strictly increase per topic, and a required topic
 //! silent for longer than the gap limit inside the grid is an error, never bridged silently.
 
+use crate::error::Invalid;
+
 /// A uniform grid: frame k is at `start + round(k · 1e9 / fps)` ns.
 #[derive(Debug, Clone, Copy)]
 pub struct Grid {
@@ -14,7 +16,7 @@ pub struct Grid {
 
 impl Grid {
     /// The grid over the time every `(topic, first, last)` span covers.
-    pub fn spanning(spans: &[(&str, i64, i64)], fps: f64) -> Result<Grid, String> {
+    pub fn spanning(spans: &[(&str, i64, i64)], fps: f64) -> Result<Grid, Invalid> {
         let (s_topic, start) = spans
             .iter()
             .map(|(t, a, _)| (*t, *a))
@@ -29,7 +31,7 @@ impl Grid {
             return Err(format!(
                 "the required topics do not overlap in time: {e_topic} ends {:.3} s before {s_topic} starts",
                 (start - end) as f64 * 1e-9
-            ));
+            ).into());
         }
         let span = (end - start) as f64 * 1e-9 * fps + 1e-9;
         if span >= crate::episode::MAX_FRAMES as f64 {
@@ -37,7 +39,7 @@ impl Grid {
                 "{s_topic} .. {e_topic} span {:.1} s, {span:.0} frames at {fps} fps: more than the {} an episode may have",
                 (end - start) as f64 * 1e-9,
                 crate::episode::MAX_FRAMES
-            ));
+            ).into());
         }
         let frames = span.floor() as usize + 1;
         Ok(Grid {
@@ -54,31 +56,30 @@ impl Grid {
 }
 
 /// Stamps of one topic must be present and strictly increasing.
-pub fn check_stamps(t: &[i64]) -> Result<(), String> {
+pub fn check_stamps(t: &[i64]) -> Result<(), Invalid> {
     if t.is_empty() {
         return Err("no messages".into());
     }
     for (i, w) in t.windows(2).enumerate() {
         if w[1] == w[0] {
-            return Err(format!(
-                "duplicate stamp {} ns at messages {i} and {}",
-                w[0],
-                i + 1
-            ));
+            return Err(
+                format!("duplicate stamp {} ns at messages {i} and {}", w[0], i + 1).into(),
+            );
         }
         if w[1] < w[0] {
             return Err(format!(
                 "stamps out of order: message {} is {:.6} s before message {i}",
                 i + 1,
                 (w[0] - w[1]) as f64 * 1e-9
-            ));
+            )
+            .into());
         }
     }
     Ok(())
 }
 
 /// No interval between consecutive messages that overlaps the grid may exceed `max_gap` s.
-pub fn check_gaps(t: &[i64], grid: &Grid, max_gap: f64) -> Result<(), String> {
+pub fn check_gaps(t: &[i64], grid: &Grid, max_gap: f64) -> Result<(), Invalid> {
     for w in t.windows(2) {
         if w[1] <= grid.start || w[0] >= grid.end {
             continue;
@@ -89,7 +90,7 @@ pub fn check_gaps(t: &[i64], grid: &Grid, max_gap: f64) -> Result<(), String> {
                 "gap of {dt:.3} s from {:.3} s to {:.3} s into the episode (limit --max-gap {max_gap} s)",
                 (w[0] - grid.start).max(0) as f64 * 1e-9,
                 (w[1] - grid.start) as f64 * 1e-9
-            ));
+            ).into());
         }
     }
     Ok(())

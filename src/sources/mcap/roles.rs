@@ -3,6 +3,7 @@
 //! as ALOHA 2 does).
 
 use super::*;
+use crate::error::Invalid;
 
 /// The joint names an Interbotix arm driver publishes in `JointState.name`: six arm joints
 /// (in ALOHA vector order), the gripper joint (rad) and the two finger positions (m).
@@ -140,7 +141,7 @@ pub(super) fn numbers<'a>(v: &'a Value, name: &str) -> &'a [f64] {
 pub(super) type Mapped = ([f64; 7], [f64; 7], [f64; 7]);
 
 /// Map one JointState onto the 7 ALOHA values of an arm, by joint name.
-pub(super) fn map_joints(v: &Value, leader: bool) -> std::result::Result<Mapped, String> {
+pub(super) fn map_joints(v: &Value, leader: bool) -> std::result::Result<Mapped, Invalid> {
     let names: &[String] = match v.get("name") {
         Some(Value::Strings(n)) => n,
         _ => return Err("no name[] field: not a sensor_msgs/JointState".into()),
@@ -151,7 +152,7 @@ pub(super) fn map_joints(v: &Value, leader: bool) -> std::result::Result<Mapped,
         numbers(v, "effort"),
     );
     if pos.len() != names.len() {
-        return Err(format!("{} names but {} positions", names.len(), pos.len()));
+        return Err(format!("{} names but {} positions", names.len(), pos.len()).into());
     }
     let idx = |j: &str| {
         names.iter().position(|n| n == j).ok_or_else(|| {

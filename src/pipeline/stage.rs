@@ -1,0 +1,72 @@
+//! What the pipeline asks of a command that can be a stage: its facts before the command line
+//! is parsed ([`StageSpec`]: the option naming its output, what it writes there, whether the
+//! dataset records it), and after ([`StageCommand`]: what it reads and leaves behind). Each
+//! command declares both in its own file under `commands/`; `cli::Command` lists the commands
+//! that can be stages.
+
+use std::path::{Path, PathBuf};
+
+use super::cache::Input;
+use crate::dataset::Dataset;
+
+/// A stage command's facts, known from its name alone (the pipeline file is checked with
+/// them before any command line is parsed).
+#[derive(Debug, Clone, Copy)]
+pub struct StageSpec {
+    /// The subcommand, as typed.
+    pub command: &'static str,
+    /// The option that names the stage's output (`out`, or `dataset` for the stages that write
+    /// into a dataset).
+    pub out_key: &'static str,
+    /// What the stage writes, given its output: two stages must not write the same place.
+    pub writes: fn(&Path) -> PathBuf,
+    /// The stage is noted in the output dataset's `momo.json` provenance.
+    pub records_provenance: bool,
+}
+
+/// The whole output directory (the `writes` of most stages).
+pub fn writes_output(out: &Path) -> PathBuf {
+    out.to_path_buf()
+}
+
+/// What a stage reads, what it must leave behind, where its stamp goes.
+#[derive(Debug, Clone)]
+pub struct StageIo {
+    pub inputs: Vec<Input>,
+    /// Files that must exist for the stage to count as done.
+    pub outputs: Vec<PathBuf>,
+    /// What the stage replaces (needs `--force` when it exists).
+    pub owned: PathBuf,
+    pub stamp: PathBuf,
+}
+
+/// A parsed stage command line.
+pub trait StageCommand {
+    /// The command's facts (the same for every command line of it).
+    fn spec() -> StageSpec
+    where
+        Self: Sized;
+
+    /// Its inputs (hashed into the stamp), outputs and stamp.
+    fn io(&self) -> StageIo;
+
+    /// Whether a finished stage's outputs are all there (default: every output exists).
+    fn done(&self, io: &StageIo) -> bool {
+        io.outputs.iter().all(|o| o.exists())
+    }
+
+    /// Whether an existing output that no pipeline stamped is a failed attempt that the next
+    /// run may replace without `--force` (default: no).
+    fn failed_attempt(&self, _io: &StageIo) -> bool {
+        false
+    }
+}
+
+/// The two inputs every stage reading a dataset depends on: its Robomimic file and `momo.json`.
+pub fn dataset_inputs(ds: &Path) -> [Input; 2] {
+    let ds = Dataset::at(ds);
+    [
+        Input::File(ds.robomimic()),
+        Input::Manifest(ds.manifest_path()),
+    ]
+}
