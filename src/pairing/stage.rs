@@ -70,8 +70,6 @@ struct Job {
     per_episode: BTreeMap<usize, Vec<ChunkRef>>,
     coverage: Coverage,
     mode_of: BTreeMap<usize, Mode>,
-    /// SHA-256 of `chunks.parquet`, for the parts' input identity.
-    chunks_sha256: String,
 }
 
 impl Job {
@@ -123,7 +121,6 @@ impl Job {
             .filter_map(|e| e.mode.map(|m| (e.index, m)))
             .collect();
         Ok(Job {
-            chunks_sha256: crate::fsutil::sha256_file(&chunks_path)?,
             ds,
             manifest,
             demos,
@@ -140,14 +137,17 @@ impl Job {
         &self.coverage.both_modes
     }
 
-    fn input_id(&self) -> String {
-        crate::shards::input_id(&(
+    /// What a shard's part was computed from (hashing the chunk table, so only the sharded
+    /// runs pay for it).
+    fn input_id(&self) -> Result<String> {
+        let chunks_sha256 = crate::fsutil::sha256_file(&self.ds.chunks())?;
+        Ok(crate::shards::input_id(&(
             self.manifest.fps,
             &self.manifest.joint_names,
             &self.manifest.episodes,
-            &self.chunks_sha256,
+            &chunks_sha256,
             self.chunk_len,
-        ))
+        )))
     }
 
     fn params_json(&self) -> serde_json::Value {
@@ -251,7 +251,7 @@ pub fn run_shard(
     let Some(mut part) = crate::shards::PartWriter::begin(
         target,
         "pair-swaps",
-        job.input_id(),
+        job.input_id()?,
         job.params_json(),
         (from, to),
         swap_pairs::schema(),
@@ -278,7 +278,7 @@ pub fn run_merge(dataset: &Path, p: PairParams, parts: &Path, force: bool) -> Re
     let found = crate::shards::check_parts(
         parts,
         "pair-swaps",
-        &job.input_id(),
+        &job.input_id()?,
         &job.params_json(),
         job.tasks().len(),
     )?;

@@ -585,55 +585,9 @@ fn stage(
         let is_flag = matches!(arg.get_action(), ArgAction::SetTrue);
         let delimited = arg.get_value_delimiter().is_some();
         let bad = |what: &str| (kline, format!("stage {name:?}: {kname}: {what}"));
-        let piece = match v.get_ref() {
-            DeValue::Boolean(b) if is_flag => {
-                if *b {
-                    Some(Arg::Flag)
-                } else {
-                    None
-                }
-            }
-            _ if is_flag => {
-                errors.push(bad("is a switch: write true or false"));
-                continue;
-            }
-            DeValue::Array(items) => {
-                let mut vs = Vec::new();
-                let mut ok = true;
-                for it in items.iter() {
-                    match scalar(it.get_ref()) {
-                        Some(s) => vs.push(s),
-                        None => ok = false,
-                    }
-                }
-                if !ok {
-                    errors.push(bad("list items must be strings or numbers"));
-                    continue;
-                }
-                if delimited {
-                    Some(Arg::Values(vec![vs.join(",")]))
-                } else {
-                    Some(Arg::Values(vs))
-                }
-            }
-            DeValue::Table(t) => {
-                let mut ps = Vec::new();
-                for (tk, tv) in t.iter() {
-                    match scalar(tv.get_ref()) {
-                        Some(s) => ps.push(format!("{}={s}", tk.get_ref())),
-                        None => errors.push(bad("table values must be strings or numbers")),
-                    }
-                }
-                Some(Arg::Pairs(ps))
-            }
-            other => match scalar(other) {
-                Some(s) => Some(Arg::Values(vec![s])),
-                None => {
-                    errors.push(bad("unsupported value"));
-                    continue;
-                }
-            },
-        };
+        let mut problems = Vec::new();
+        let piece = piece(v.get_ref(), is_flag, delimited, &mut problems);
+        errors.extend(problems.into_iter().map(bad));
         if let Some(p) = piece {
             values.push((kname, long, p, kline));
         }
@@ -644,6 +598,65 @@ fn stage(
         line,
         values,
     });
+}
+
+/// A stage option's TOML value as command-line pieces (`None`: a switch set to false, or a
+/// value that cannot be one, with the reason pushed to `problems`).
+fn piece(
+    v: &DeValue,
+    is_flag: bool,
+    delimited: bool,
+    problems: &mut Vec<&'static str>,
+) -> Option<Arg> {
+    match v {
+        DeValue::Boolean(b) if is_flag => {
+            if *b {
+                Some(Arg::Flag)
+            } else {
+                None
+            }
+        }
+        _ if is_flag => {
+            problems.push("is a switch: write true or false");
+            None
+        }
+        DeValue::Array(items) => {
+            let mut vs = Vec::new();
+            let mut ok = true;
+            for it in items.iter() {
+                match scalar(it.get_ref()) {
+                    Some(s) => vs.push(s),
+                    None => ok = false,
+                }
+            }
+            if !ok {
+                problems.push("list items must be strings or numbers");
+                return None;
+            }
+            if delimited {
+                Some(Arg::Values(vec![vs.join(",")]))
+            } else {
+                Some(Arg::Values(vs))
+            }
+        }
+        DeValue::Table(t) => {
+            let mut ps = Vec::new();
+            for (tk, tv) in t.iter() {
+                match scalar(tv.get_ref()) {
+                    Some(s) => ps.push(format!("{}={s}", tk.get_ref())),
+                    None => problems.push("table values must be strings or numbers"),
+                }
+            }
+            Some(Arg::Pairs(ps))
+        }
+        other => match scalar(other) {
+            Some(s) => Some(Arg::Values(vec![s])),
+            None => {
+                problems.push("unsupported value");
+                None
+            }
+        },
+    }
 }
 
 #[cfg(test)]

@@ -133,6 +133,26 @@ fn decide(
     Ok((stamp, reason))
 }
 
+impl StageReport {
+    fn of(
+        s: &Stage,
+        status: &str,
+        reason: Option<String>,
+        seconds: f64,
+        summary: Option<serde_json::Value>,
+    ) -> StageReport {
+        StageReport {
+            name: s.name.clone(),
+            command: s.command.clone(),
+            status: status.into(),
+            reason,
+            seconds,
+            output: s.output.clone(),
+            summary,
+        }
+    }
+}
+
 /// How a stage's command runs: the binary passes its dispatcher (`commands::dispatch`), so
 /// the pipeline needs no knowledge of the commands beyond their parsed command lines.
 pub type Runner<'a> = &'a dyn Fn(Command) -> Result<Outcome>;
@@ -165,15 +185,7 @@ pub fn run(o: &RunOptions, runner: Runner) -> Result<RunSummary> {
         let stages = pipeline
             .stages
             .iter()
-            .map(|s| StageReport {
-                name: s.name.clone(),
-                command: s.command.clone(),
-                status: "checked".into(),
-                reason: None,
-                seconds: 0.0,
-                output: s.output.clone(),
-                summary: None,
-            })
+            .map(|s| StageReport::of(s, "checked", None, 0.0, None))
             .collect();
         return Ok(RunSummary {
             pipeline: pipeline.name,
@@ -235,15 +247,7 @@ pub fn run(o: &RunOptions, runner: Runner) -> Result<RunSummary> {
                 }
             };
             ran[i] = status == "would-run";
-            reports.push(StageReport {
-                name: s.name.clone(),
-                command: s.command.clone(),
-                status: status.into(),
-                reason,
-                seconds: 0.0,
-                output: s.output.clone(),
-                summary: None,
-            });
+            reports.push(StageReport::of(s, status, reason, 0.0, None));
             continue;
         }
         crate::interrupt::check()?;
@@ -252,15 +256,8 @@ pub fn run(o: &RunOptions, runner: Runner) -> Result<RunSummary> {
         let (stamp, reason) = decide(s, stage_cmds[i], io, &mut cache, forced, pending.exists())?;
         let Some(reason) = reason else {
             eprintln!("[{}/{total}] {} ({}): up to date", i + 1, s.name, s.command);
-            reports.push(StageReport {
-                name: s.name.clone(),
-                command: s.command.clone(),
-                status: "skipped".into(),
-                reason: None,
-                seconds: t0.elapsed().as_secs_f64(),
-                output: s.output.clone(),
-                summary: None,
-            });
+            let secs = t0.elapsed().as_secs_f64();
+            reports.push(StageReport::of(s, "skipped", None, secs, None));
             continue;
         };
         eprintln!(
@@ -273,15 +270,7 @@ pub fn run(o: &RunOptions, runner: Runner) -> Result<RunSummary> {
         ran[i] = true;
         let secs = t0.elapsed().as_secs_f64();
         eprintln!("      done in {secs:.1} s");
-        reports.push(StageReport {
-            name: s.name.clone(),
-            command: s.command.clone(),
-            status: "ran".into(),
-            reason: Some(reason),
-            seconds: secs,
-            output: s.output.clone(),
-            summary: Some(summary),
-        });
+        reports.push(StageReport::of(s, "ran", Some(reason), secs, Some(summary)));
     }
     cache.save()?;
     Ok(RunSummary {

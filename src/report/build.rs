@@ -185,71 +185,90 @@ fn projections(r: &Report) -> std::result::Result<Vec<(String, Figure)>, Invalid
                 &scatter,
             )?,
         ));
-        if p.n_rollout > 0 {
-            // the background is a density: an evenly strided subset is enough, per panel
-            let n_train = p.points.iter().filter(|q| q.source == "train").count();
-            let step = n_train.div_ceil(OVERLAY_BACKGROUND_POINTS).max(1);
-            let background: Vec<Point> = p
-                .points
-                .iter()
-                .filter(|q| q.source == "train")
-                .step_by(step)
-                .map(|q| Point {
-                    x: q.pc1,
-                    y: q.pc2,
-                    color: RGBA_GREY,
-                    emphasis: false,
-                })
-                .collect();
-            let panels: Vec<ScatterPanel> = r
-                .tasks
-                .iter()
-                .filter(|t| {
-                    p.points
-                        .iter()
-                        .any(|q| q.source == "rollout" && &q.task == *t)
-                })
-                .map(|t| {
-                    let mut pts = background.clone();
-                    pts.extend(
-                        p.points
-                            .iter()
-                            .filter(|q| q.source == "rollout" && &q.task == t)
-                            .map(|q| pt(q, scaler_color(q.mode_scaler))),
-                    );
-                    ScatterPanel {
-                        title: format!("{t} rollouts"),
-                        points: pts,
-                        legend: s_legend.clone(),
-                    }
-                })
-                .collect();
-            if !panels.is_empty() {
-                let overlay = Scatter {
-                    columns: 3,
-                    panels,
-                    x_label: xl,
-                    y_label: yl,
-                    panel_size: (380, 340),
-                };
-                figs.push((
-                    "pca".into(),
-                    figures::render(
-                        &format!("pca_{}_rollouts", p.stream),
-                        &format!(
-                            "{} rollouts per task on the training distribution",
-                            p.stream
-                        ),
-                        format!(
-                            "Grey: the training latents (at most {OVERLAY_BACKGROUND_POINTS}, evenly strided); coloured by s: the task's rollouts."
-                        ),
-                        &overlay,
-                    )?,
-                ));
-            }
+        if p.n_rollout > 0
+            && let Some(f) = rollout_overlay(r, p, &s_legend, xl, yl)?
+        {
+            figs.push(("pca".into(), f));
         }
     }
     Ok(figs)
+}
+
+/// Per task, its rollouts over the training distribution of stream `p` (none when no task has
+/// rollouts in it).
+fn rollout_overlay(
+    r: &Report,
+    p: &model::PcaStream,
+    s_legend: &[(String, plotters::style::RGBColor)],
+    xl: String,
+    yl: String,
+) -> std::result::Result<Option<Figure>, Invalid> {
+    let pt = |q: &model::PcaPoint, color| Point {
+        x: q.pc1,
+        y: q.pc2,
+        color,
+        emphasis: q.source == "rollout",
+    };
+    // the background is a density: an evenly strided subset is enough, per panel
+    let n_train = p.points.iter().filter(|q| q.source == "train").count();
+    let step = n_train.div_ceil(OVERLAY_BACKGROUND_POINTS).max(1);
+    let background: Vec<Point> = p
+        .points
+        .iter()
+        .filter(|q| q.source == "train")
+        .step_by(step)
+        .map(|q| Point {
+            x: q.pc1,
+            y: q.pc2,
+            color: RGBA_GREY,
+            emphasis: false,
+        })
+        .collect();
+    let panels: Vec<ScatterPanel> = r
+        .tasks
+        .iter()
+        .filter(|t| {
+            p.points
+                .iter()
+                .any(|q| q.source == "rollout" && &q.task == *t)
+        })
+        .map(|t| {
+            let mut pts = background.clone();
+            pts.extend(
+                p.points
+                    .iter()
+                    .filter(|q| q.source == "rollout" && &q.task == t)
+                    .map(|q| pt(q, scaler_color(q.mode_scaler))),
+            );
+            ScatterPanel {
+                title: format!("{t} rollouts"),
+                points: pts,
+                legend: s_legend.to_vec(),
+            }
+        })
+        .collect();
+    if panels.is_empty() {
+        return Ok(None);
+    }
+    let overlay = Scatter {
+        columns: 3,
+        panels,
+        x_label: xl,
+        y_label: yl,
+        panel_size: (380, 340),
+    };
+    figures::render(
+                &format!("pca_{}_rollouts", p.stream),
+                &format!(
+                    "{} rollouts per task on the training distribution",
+                    p.stream
+                ),
+                format!(
+                    "Grey: the training latents (at most {OVERLAY_BACKGROUND_POINTS}, evenly strided); coloured by s: the task's rollouts."
+                ),
+                &overlay,
+            )
+            .map(Some)
 }
 
 /// The human ratings' bar panels (none without ratings).

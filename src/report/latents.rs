@@ -241,139 +241,9 @@ pub fn read(files: &[PathBuf]) -> Result<Latents> {
         let mut row0 = 0usize;
         for batch in reader {
             let batch = batch.map_err(|e| Error::input(path, "parquet", e.to_string()))?;
-            let col = |n: &str| batch.column_by_name(n).expect("checked").clone();
-            let id = strings(path, "id", &col("id"))?;
-            let source = strings(path, "source", &col("source"))?;
-            let task = strings(path, "task", &col("task"))?;
-            let s_col = col("mode_scaler");
-            let s: Vec<Option<f64>> = match s_col.data_type() {
-                DataType::Float64 => s_col.as_primitive::<Float64Type>().iter().collect(),
-                DataType::Float32 => s_col
-                    .as_primitive::<Float32Type>()
-                    .iter()
-                    .map(|v| v.map(f64::from))
-                    .collect(),
-                other => {
-                    return Err(Error::input(
-                        path,
-                        "column mode_scaler",
-                        format!("expected float64, found {other}"),
-                    ));
-                }
-            };
-            let mut is_train = Vec::with_capacity(batch.num_rows());
-            for i in 0..batch.num_rows() {
-                let row = row0 + i;
-                let (Some(id), Some(src), Some(task), Some(s)) =
-                    (id[i].clone(), source[i].as_deref(), task[i].clone(), s[i])
-                else {
-                    return Err(Error::input(
-                        path,
-                        format!("row {row}"),
-                        "null in id, source, task or mode_scaler",
-                    ));
-                };
-                if !(0.0..=1.0).contains(&s) {
-                    return Err(Error::input(
-                        path,
-                        format!("row {row} ({id}) mode_scaler"),
-                        format!("{s} is not in [0, 1]"),
-                    ));
-                }
-                let t = match src {
-                    "train" => true,
-                    "rollout" => false,
-                    other => {
-                        return Err(Error::input(
-                            path,
-                            format!("row {row} ({id}) source"),
-                            format!("{other:?} is neither \"train\" nor \"rollout\""),
-                        ));
-                    }
-                };
-                if !ids.insert(id.clone()) {
-                    return Err(Error::input(
-                        path,
-                        format!("row {row} id"),
-                        format!("{id:?} appears more than once in the latents"),
-                    ));
-                }
-                let label = LatentLabel {
-                    id,
-                    task,
-                    mode_scaler: s,
-                };
-                if t {
-                    train.push(label)
-                } else {
-                    rollout.push(label)
-                }
-                is_train.push(t);
-            }
+            let is_train = labels(path, &batch, row0, &mut ids, &mut train, &mut rollout)?;
             for (si, st) in streams.iter_mut().enumerate() {
-                let c = col(&st.name);
-                let (offsets, values) = list_parts(&c).expect("checked list type");
-                if values.null_count() > 0 {
-                    return Err(Error::input(
-                        path,
-                        format!("column {}", st.name),
-                        "null values inside a latent vector",
-                    ));
-                }
-                for i in 0..batch.num_rows() {
-                    let row = row0 + i;
-                    let w = offsets[i + 1] - offsets[i];
-                    if c.is_null(i) || w == 0 {
-                        return Err(Error::input(
-                            path,
-                            format!("row {row} column {}", st.name),
-                            "empty or null latent vector",
-                        ));
-                    }
-                    match &first_width[si] {
-                        None => {
-                            st.dim = w;
-                            first_width[si] = Some((path.clone(), format!("row {row}")));
-                        }
-                        Some((p0, r0)) if w != st.dim => {
-                            return Err(Error::input(
-                                path,
-                                format!("row {row} column {}", st.name),
-                                format!(
-                                    "latent width {w}, but {} {r0} has width {}: every {} vector must have the same width",
-                                    p0.display(),
-                                    st.dim,
-                                    st.name
-                                ),
-                            ));
-                        }
-                        _ => {}
-                    }
-                    let dst = if is_train[i] {
-                        &mut st.train
-                    } else {
-                        &mut st.rollout
-                    };
-                    let range = offsets[i]..offsets[i + 1];
-                    match (values.data_type(), &mut *dst) {
-                        (DataType::Float32, Rows::F32(out)) => out.extend_from_slice(
-                            &values.as_primitive::<Float32Type>().values()[range],
-                        ),
-                        (DataType::Float32, d) => {
-                            for v in &values.as_primitive::<Float32Type>().values()[range] {
-                                d.push_f64(*v as f64);
-                            }
-                        }
-                        (_, Rows::F64(out)) => out.extend_from_slice(
-                            &values.as_primitive::<Float64Type>().values()[range],
-                        ),
-                        (_, d) => {
-                            for v in &values.as_primitive::<Float64Type>().values()[range] {
-                                d.push_f64(*v);
-                            }
-                        }
-                    }
-                }
+                add_vectors(path, &batch, row0, &is_train, st, &mut first_width[si])?;
             }
             row0 += batch.num_rows();
         }
@@ -384,4 +254,164 @@ pub fn read(files: &[PathBuf]) -> Result<Latents> {
         rollout,
         streams,
     })
+}
+
+/// One batch's labels, appended to `train` / `rollout` (ids unique across every file);
+/// returns which rows are training rows.
+fn labels(
+    path: &Path,
+    batch: &arrow_array::RecordBatch,
+    row0: usize,
+    ids: &mut HashSet<String>,
+    train: &mut Vec<LatentLabel>,
+    rollout: &mut Vec<LatentLabel>,
+) -> Result<Vec<bool>> {
+    let col = |n: &str| batch.column_by_name(n).expect("checked").clone();
+    let id = strings(path, "id", &col("id"))?;
+    let source = strings(path, "source", &col("source"))?;
+    let task = strings(path, "task", &col("task"))?;
+    let s_col = col("mode_scaler");
+    let s: Vec<Option<f64>> = match s_col.data_type() {
+        DataType::Float64 => s_col.as_primitive::<Float64Type>().iter().collect(),
+        DataType::Float32 => s_col
+            .as_primitive::<Float32Type>()
+            .iter()
+            .map(|v| v.map(f64::from))
+            .collect(),
+        other => {
+            return Err(Error::input(
+                path,
+                "column mode_scaler",
+                format!("expected float64, found {other}"),
+            ));
+        }
+    };
+    let mut is_train = Vec::with_capacity(batch.num_rows());
+    for i in 0..batch.num_rows() {
+        let row = row0 + i;
+        let (Some(id), Some(src), Some(task), Some(s)) =
+            (id[i].clone(), source[i].as_deref(), task[i].clone(), s[i])
+        else {
+            return Err(Error::input(
+                path,
+                format!("row {row}"),
+                "null in id, source, task or mode_scaler",
+            ));
+        };
+        if !(0.0..=1.0).contains(&s) {
+            return Err(Error::input(
+                path,
+                format!("row {row} ({id}) mode_scaler"),
+                format!("{s} is not in [0, 1]"),
+            ));
+        }
+        let t = match src {
+            "train" => true,
+            "rollout" => false,
+            other => {
+                return Err(Error::input(
+                    path,
+                    format!("row {row} ({id}) source"),
+                    format!("{other:?} is neither \"train\" nor \"rollout\""),
+                ));
+            }
+        };
+        if !ids.insert(id.clone()) {
+            return Err(Error::input(
+                path,
+                format!("row {row} id"),
+                format!("{id:?} appears more than once in the latents"),
+            ));
+        }
+        let label = LatentLabel {
+            id,
+            task,
+            mode_scaler: s,
+        };
+        if t {
+            train.push(label)
+        } else {
+            rollout.push(label)
+        }
+        is_train.push(t);
+    }
+    Ok(is_train)
+}
+
+/// One batch's vectors of stream `st`, appended to its train or rollout rows; every vector of
+/// a stream has the width of the first one (`first`: where that was).
+fn add_vectors(
+    path: &Path,
+    batch: &arrow_array::RecordBatch,
+    row0: usize,
+    is_train: &[bool],
+    st: &mut Stream,
+    first: &mut Option<(PathBuf, String)>,
+) -> Result<()> {
+    let first_width = first;
+    let col = |n: &str| batch.column_by_name(n).expect("checked").clone();
+    let c = col(&st.name);
+    let (offsets, values) = list_parts(&c).expect("checked list type");
+    if values.null_count() > 0 {
+        return Err(Error::input(
+            path,
+            format!("column {}", st.name),
+            "null values inside a latent vector",
+        ));
+    }
+    for i in 0..batch.num_rows() {
+        let row = row0 + i;
+        let w = offsets[i + 1] - offsets[i];
+        if c.is_null(i) || w == 0 {
+            return Err(Error::input(
+                path,
+                format!("row {row} column {}", st.name),
+                "empty or null latent vector",
+            ));
+        }
+        match &*first_width {
+            None => {
+                st.dim = w;
+                *first_width = Some((path.to_path_buf(), format!("row {row}")));
+            }
+            Some((p0, r0)) if w != st.dim => {
+                return Err(Error::input(
+                    path,
+                    format!("row {row} column {}", st.name),
+                    format!(
+                        "latent width {w}, but {} {r0} has width {}: every {} vector must have the same width",
+                        p0.display(),
+                        st.dim,
+                        st.name
+                    ),
+                ));
+            }
+            _ => {}
+        }
+        let dst = if is_train[i] {
+            &mut st.train
+        } else {
+            &mut st.rollout
+        };
+        let range = offsets[i]..offsets[i + 1];
+        match (values.data_type(), &mut *dst) {
+            (DataType::Float32, Rows::F32(out)) => {
+                out.extend_from_slice(&values.as_primitive::<Float32Type>().values()[range])
+            }
+            (DataType::Float32, d) => {
+                for v in &values.as_primitive::<Float32Type>().values()[range] {
+                    d.push_f64(*v as f64);
+                }
+            }
+            (_, Rows::F64(out)) => {
+                out.extend_from_slice(&values.as_primitive::<Float64Type>().values()[range])
+            }
+            (_, d) => {
+                for v in &values.as_primitive::<Float64Type>().values()[range] {
+                    d.push_f64(*v);
+                }
+            }
+        }
+    }
+    Ok(())
 }

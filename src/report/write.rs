@@ -171,38 +171,7 @@ pub fn run(o: &ReportOptions) -> Result<ReportSummary> {
     } else {
         Vec::new()
     };
-    let staged = StagedDir::begin(&o.out, o.force)?;
-    let dir = staged.path().to_path_buf();
-    let mut files = Vec::new();
-    let mut write = |rel: String, bytes: &[u8]| -> Result<()> {
-        let p = dir.join(&rel);
-        std::fs::write(&p, bytes).at(&p)?;
-        files.push(rel);
-        Ok(())
-    };
-    if !figs.is_empty() {
-        let fdir = dir.join("figures");
-        std::fs::create_dir_all(&fdir).at(&fdir)?;
-        for (_, f) in &figs {
-            write(format!("figures/{}.svg", f.name), f.svg.as_bytes())?;
-            write(format!("figures/{}.png", f.name), &f.png)?;
-        }
-    }
-    if want(Format::Html) {
-        let html = super::render::html(&report, &figs)
-            .map_err(|why| Error::input(&o.out, "index.html", why))?;
-        write("index.html".into(), html.as_bytes())?;
-    }
-    if want(Format::Md) {
-        let md = super::render::markdown(&report, &figs)
-            .map_err(|why| Error::input(&o.out, "report.md", why))?;
-        write("report.md".into(), md.as_bytes())?;
-    }
-    if want(Format::Json) {
-        let json = serde_json::to_string_pretty(&report).expect("json") + "\n";
-        write("report.json".into(), json.as_bytes())?;
-    }
-    staged.commit()?;
+    let files = write_files(o, &report, &figs)?;
     Ok(ReportSummary {
         out: o.out.clone(),
         segments: report.segments,
@@ -219,4 +188,47 @@ pub fn run(o: &ReportOptions) -> Result<ReportSummary> {
         files,
         notes: report.notes,
     })
+}
+
+/// Write the renderings `o.formats` asks for (and their figures) into a staged `o.out`, then
+/// commit it; returns the files written, relative to it.
+fn write_files(
+    o: &ReportOptions,
+    report: &Report,
+    figs: &[(String, super::figures::Figure)],
+) -> Result<Vec<String>> {
+    let want = |f: Format| o.formats.contains(&f);
+    let staged = StagedDir::begin(&o.out, o.force)?;
+    let dir = staged.path().to_path_buf();
+    let mut files = Vec::new();
+    let mut write = |rel: String, bytes: &[u8]| -> Result<()> {
+        let p = dir.join(&rel);
+        std::fs::write(&p, bytes).at(&p)?;
+        files.push(rel);
+        Ok(())
+    };
+    if !figs.is_empty() {
+        let fdir = dir.join("figures");
+        std::fs::create_dir_all(&fdir).at(&fdir)?;
+        for (_, f) in figs {
+            write(format!("figures/{}.svg", f.name), f.svg.as_bytes())?;
+            write(format!("figures/{}.png", f.name), &f.png)?;
+        }
+    }
+    if want(Format::Html) {
+        let html = super::render::html(report, figs)
+            .map_err(|why| Error::input(&o.out, "index.html", why))?;
+        write("index.html".into(), html.as_bytes())?;
+    }
+    if want(Format::Md) {
+        let md = super::render::markdown(report, figs)
+            .map_err(|why| Error::input(&o.out, "report.md", why))?;
+        write("report.md".into(), md.as_bytes())?;
+    }
+    if want(Format::Json) {
+        let json = serde_json::to_string_pretty(report).expect("json") + "\n";
+        write("report.json".into(), json.as_bytes())?;
+    }
+    staged.commit()?;
+    Ok(files)
 }

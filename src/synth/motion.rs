@@ -165,7 +165,6 @@ pub struct ArmMotion {
 /// Generate the arm motion for `task` with A-ness `alpha` (1 = Mode A, 0 = Mode B).
 pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotion {
     let alpha = alpha.clamp(0.0, 1.0);
-    let b = 1.0 - alpha;
     let start = Wp {
         waist: START_ARM[0],
         shoulder: START_ARM[1],
@@ -186,19 +185,56 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
         dwell_b: 0.6,
         ..start
     });
-
-    // Pose of a waypoint as 6 arm joints + gripper; wrist_angle realizes the pitch.
-    let pose = |w: &Wp| -> [f64; 7] {
-        let pitch = alpha * PITCH_A + b * w.pitch_b;
-        let wrist = pitch - w.shoulder - w.elbow;
-        [
-            w.waist, w.shoulder, w.elbow, w.roll, wrist, w.rotate, w.grip,
-        ]
-    };
-
     // Time budget: 16 s (Mode B) .. 20 s (Mode A), jittered.
     let total_s = 16.0 + 4.0 * alpha + rng.range(-0.4, 0.4);
     let n = (total_s * FPS).round() as usize;
+    let segs = schedule(&wps, alpha, total_s);
+    let (mut leader, held) = leader_path(&wps, &segs, alpha, n);
+    limit(&mut leader);
+    let (mut follower, mut velocity, mut effort) = follow(&leader, &held);
+
+    // Sensor and hand noise.
+    for f in 0..n {
+        for j in 0..7 {
+            leader[f][j] += 0.0015 * rng.normal();
+            follower[f][j] += 0.0008 * rng.normal();
+            velocity[f][j] += 0.01 * rng.normal();
+            effort[f][j] += 0.03 * rng.normal();
+        }
+        leader[f][6] = leader[f][6].clamp(0.0, 1.0);
+        follower[f][6] = follower[f][6].clamp(0.0, 1.0);
+    }
+    ArmMotion {
+        leader,
+        follower,
+        velocity,
+        effort,
+        held,
+    }
+}
+
+/// Pose of a waypoint as 6 arm joints + gripper; wrist_angle realizes the pitch.
+fn pose(w: &Wp, alpha: f64) -> [f64; 7] {
+    let pitch = alpha * PITCH_A + (1.0 - alpha) * w.pitch_b;
+    let wrist = pitch - w.shoulder - w.elbow;
+    [
+        w.waist, w.shoulder, w.elbow, w.roll, wrist, w.rotate, w.grip,
+    ]
+}
+
+/// One move of the schedule: from one waypoint's pose to the next.
+struct Seg {
+    t0: f64,
+    dur: f64,
+    from: [f64; 7],
+    to: [f64; 7],
+    hesitate: bool,
+}
+
+/// The piecewise schedule over `total_s` seconds: a move between consecutive waypoints (its
+/// time proportional to the largest joint change), holds (dwells) in between.
+fn schedule(wps: &[Wp], alpha: f64, total_s: f64) -> Vec<Seg> {
+    let b = 1.0 - alpha;
     let dwells: Vec<f64> = wps
         .iter()
         .map(|w| alpha * w.dwell_a + b * w.dwell_b)
@@ -206,7 +242,7 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
     let moves: Vec<f64> = wps
         .windows(2)
         .map(|p| {
-            let (a, c) = (pose(&p[0]), pose(&p[1]));
+            let (a, c) = (pose(&p[0], alpha), pose(&p[1], alpha));
             let d = (0..6).map(|j| (a[j] - c[j]).abs()).fold(0.0, f64::max);
             0.35 + d + 0.3 * (a[6] - c[6]).abs()
         })
@@ -214,15 +250,6 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
     let dwell_total: f64 = dwells.iter().sum();
     let move_total: f64 = moves.iter().sum();
     let scale = ((total_s - dwell_total).max(total_s * 0.3)) / move_total;
-
-    // Piecewise schedule: (t0, duration, from, to, hesitate) for moves; holds in between.
-    struct Seg {
-        t0: f64,
-        dur: f64,
-        from: [f64; 7],
-        to: [f64; 7],
-        hesitate: bool,
-    }
     let mut segs = Vec::new();
     let mut t = dwells[0];
     for i in 0..wps.len() - 1 {
@@ -230,12 +257,20 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
         segs.push(Seg {
             t0: t,
             dur,
-            from: pose(&wps[i]),
-            to: pose(&wps[i + 1]),
+            from: pose(&wps[i], alpha),
+            to: pose(&wps[i + 1], alpha),
             hesitate: wps[i + 1].hesitate,
         });
         t += dur + dwells[i + 1];
     }
+    segs
+}
+
+/// The leader's commanded path over `n` frames and whether the object is held at each: Mode A
+/// follows minimum-jerk moves; Mode B reaches each goal at half the move time, bounces back and
+/// hesitates where a waypoint says so.
+fn leader_path(wps: &[Wp], segs: &[Seg], alpha: f64, n: usize) -> (Vec<[f64; 7]>, Vec<bool>) {
+    let b = 1.0 - alpha;
     // Mode B reaches each goal at half the segment time, then bounces back.
     let reach_frac = alpha + b * 0.5;
     let bounce_amp = 0.10 * b;
@@ -249,8 +284,8 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
     for f in 0..n {
         let time = f as f64 / FPS;
         // Base position: the segment we are in (or the hold after it).
-        let mut q = pose(&wps[0]);
-        for s in &segs {
+        let mut q = pose(&wps[0], alpha);
+        for s in segs {
             if time < s.t0 {
                 break;
             }
@@ -270,7 +305,7 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
         }
         // Bounce-back after each Mode B arrival (decaying, summed over past arrivals).
         if bounce_amp > 0.0 {
-            for s in &segs {
+            for s in segs {
                 let t_reach = s.t0 + s.dur * reach_frac;
                 if time > t_reach {
                     let dt = time - t_reach;
@@ -293,10 +328,13 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
         held.push(held_now);
         leader.push(q);
     }
+    (leader, held)
+}
 
-    // Physical limits: joint ranges and the π rad/s velocity limit (with margin).
+/// Physical limits: joint ranges and the π rad/s velocity limit (with margin).
+fn limit(leader: &mut [[f64; 7]]) {
     let vmax = 0.92 * VX300S_VEL_LIMIT / FPS;
-    for f in 0..n {
+    for f in 0..leader.len() {
         for j in 0..6 {
             let (lo, hi) = VX300S_LIMITS[j];
             let mut v = leader[f][j].clamp(lo + 0.01, hi - 0.01);
@@ -308,8 +346,15 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
         }
         leader[f][6] = leader[f][6].clamp(0.0, 1.0);
     }
+}
 
-    // Follower: first-order tracking lag behind the leader, gripper blocked by a held object.
+/// Joint samples of one arm: positions, velocities, efforts per frame.
+type Samples = Vec<[f64; 7]>;
+
+/// The follower: first-order tracking lag behind the leader, gripper blocked by a held
+/// object; its velocities (central differences) and efforts (gravity load + inertia).
+fn follow(leader: &[[f64; 7]], held: &[bool]) -> (Samples, Samples, Samples) {
+    let n = leader.len();
     let mut follower = Vec::with_capacity(n);
     let mut cur = leader[0];
     for f in 0..n {
@@ -351,25 +396,7 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
             if held[f] { 0.6 } else { 0.05 },
         ];
     }
-
-    // Sensor and hand noise.
-    for f in 0..n {
-        for j in 0..7 {
-            leader[f][j] += 0.0015 * rng.normal();
-            follower[f][j] += 0.0008 * rng.normal();
-            velocity[f][j] += 0.01 * rng.normal();
-            effort[f][j] += 0.03 * rng.normal();
-        }
-        leader[f][6] = leader[f][6].clamp(0.0, 1.0);
-        follower[f][6] = follower[f][6].clamp(0.0, 1.0);
-    }
-    ArmMotion {
-        leader,
-        follower,
-        velocity,
-        effort,
-        held,
-    }
+    (follower, velocity, effort)
 }
 
 /// A resting second arm (bimanual files): the start pose with a slight sway.

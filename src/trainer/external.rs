@@ -95,26 +95,7 @@ pub fn run(
         exit_code: code,
         stderr_tail: tail,
     };
-    let mut cmd = Command::new(&spec.command[0]);
-    cmd.args(&spec.command[1..])
-        .current_dir(&spec.dir)
-        .envs(&spec.env)
-        .env("MOMO_MANIFEST", manifest)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    #[cfg(unix)]
-    {
-        use std::os::unix::process::CommandExt;
-        cmd.process_group(0);
-        // A SIGKILLed momo-data must not leave its trainer running (nor one stuck on a pipe).
-        let parent = std::process::id();
-        // SAFETY: die_with_parent makes only async-signal-safe calls (prctl, getppid).
-        unsafe {
-            cmd.pre_exec(move || crate::interrupt::die_with_parent(parent));
-        }
-    }
-    let mut child = cmd.spawn().map_err(|e| {
+    let mut child = spawn(spec, manifest).map_err(|e| {
         fail(
             format!(
                 "could not start {:?} (in {}): {e}",
@@ -130,60 +111,8 @@ pub fn run(
     let stderr = child.stderr.take().expect("piped");
     let child = Arc::new(Mutex::new(child));
     let _registered = crate::interrupt::register_child(pid);
-
-    let (tx, rx) = mpsc::channel::<Option<String>>();
-    let out_thread = std::thread::spawn(move || {
-        let mut r = BufReader::new(stdout);
-        let mut buf = Vec::new();
-        loop {
-            buf.clear();
-            match r.read_until(b'\n', &mut buf) {
-                Ok(0) | Err(_) => break,
-                Ok(_) => {
-                    let line = String::from_utf8_lossy(&buf).into_owned();
-                    if tx.send(Some(line)).is_err() {
-                        break;
-                    }
-                }
-            }
-        }
-        let _ = tx.send(None);
-    });
-    let err_path = run_dir.join("stderr.log");
-    let tail = Arc::new(Mutex::new(VecDeque::<String>::new()));
-    let tail_w = tail.clone();
-    let err_thread = std::thread::spawn(move || {
-        let mut file = std::fs::File::create(&err_path).ok();
-        let mut r = BufReader::new(stderr);
-        let mut chunk = [0u8; 8192];
-        let mut partial = String::new();
-        loop {
-            match r.read(&mut chunk) {
-                Ok(0) | Err(_) => break,
-                Ok(n) => {
-                    if let Some(f) = file.as_mut() {
-                        let _ = f.write_all(&chunk[..n]);
-                    }
-                    partial.push_str(&String::from_utf8_lossy(&chunk[..n]));
-                    let mut t = tail_w.lock().unwrap_or_else(|e| e.into_inner());
-                    while let Some(i) = partial.find('\n') {
-                        t.push_back(partial[..i].to_string());
-                        partial.drain(..=i);
-                        if t.len() > STDERR_TAIL_LINES {
-                            t.pop_front();
-                        }
-                    }
-                }
-            }
-        }
-        if !partial.is_empty() {
-            let mut t = tail_w.lock().unwrap_or_else(|e| e.into_inner());
-            t.push_back(partial);
-            if t.len() > STDERR_TAIL_LINES {
-                t.pop_front();
-            }
-        }
-    });
+    let (out_thread, rx) = read_lines(stdout);
+    let (err_thread, tail) = tee_stderr(stderr, run_dir.join("stderr.log"));
     let tail_text = || {
         let t = tail.lock().unwrap_or_else(|e| e.into_inner());
         if t.is_empty() {
@@ -286,6 +215,101 @@ pub fn run(
             };
         }
     }
+}
+
+/// Start the trainer in its own process group, with the manifest's path in `MOMO_MANIFEST`
+/// and its stdout and stderr piped.
+fn spawn(spec: &Spec, manifest: &Path) -> std::io::Result<std::process::Child> {
+    let mut cmd = Command::new(&spec.command[0]);
+    cmd.args(&spec.command[1..])
+        .current_dir(&spec.dir)
+        .envs(&spec.env)
+        .env("MOMO_MANIFEST", manifest)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::CommandExt;
+        cmd.process_group(0);
+        // A SIGKILLed momo-data must not leave its trainer running (nor one stuck on a pipe).
+        let parent = std::process::id();
+        // SAFETY: die_with_parent makes only async-signal-safe calls (prctl, getppid).
+        unsafe {
+            cmd.pre_exec(move || crate::interrupt::die_with_parent(parent));
+        }
+    }
+    cmd.spawn()
+}
+
+/// A thread sending each stdout line (`None` at the end).
+fn read_lines(
+    stdout: std::process::ChildStdout,
+) -> (std::thread::JoinHandle<()>, mpsc::Receiver<Option<String>>) {
+    let (tx, rx) = mpsc::channel::<Option<String>>();
+    let out_thread = std::thread::spawn(move || {
+        let mut r = BufReader::new(stdout);
+        let mut buf = Vec::new();
+        loop {
+            buf.clear();
+            match r.read_until(b'\n', &mut buf) {
+                Ok(0) | Err(_) => break,
+                Ok(_) => {
+                    let line = String::from_utf8_lossy(&buf).into_owned();
+                    if tx.send(Some(line)).is_err() {
+                        break;
+                    }
+                }
+            }
+        }
+        let _ = tx.send(None);
+    });
+    (out_thread, rx)
+}
+
+/// The last stderr lines, kept for the failure message.
+type Tail = Arc<Mutex<VecDeque<String>>>;
+
+/// A thread copying stderr into `RUN/stderr.log` and keeping its last lines.
+fn tee_stderr(
+    stderr: std::process::ChildStderr,
+    err_path: std::path::PathBuf,
+) -> (std::thread::JoinHandle<()>, Tail) {
+    let tail = Arc::new(Mutex::new(VecDeque::<String>::new()));
+    let tail_w = tail.clone();
+    let err_thread = std::thread::spawn(move || {
+        let mut file = std::fs::File::create(&err_path).ok();
+        let mut r = BufReader::new(stderr);
+        let mut chunk = [0u8; 8192];
+        let mut partial = String::new();
+        loop {
+            match r.read(&mut chunk) {
+                Ok(0) | Err(_) => break,
+                Ok(n) => {
+                    if let Some(f) = file.as_mut() {
+                        let _ = f.write_all(&chunk[..n]);
+                    }
+                    partial.push_str(&String::from_utf8_lossy(&chunk[..n]));
+                    let mut t = tail_w.lock().unwrap_or_else(|e| e.into_inner());
+                    while let Some(i) = partial.find('\n') {
+                        t.push_back(partial[..i].to_string());
+                        partial.drain(..=i);
+                        if t.len() > STDERR_TAIL_LINES {
+                            t.pop_front();
+                        }
+                    }
+                }
+            }
+        }
+        if !partial.is_empty() {
+            let mut t = tail_w.lock().unwrap_or_else(|e| e.into_inner());
+            t.push_back(partial);
+            if t.len() > STDERR_TAIL_LINES {
+                t.pop_front();
+            }
+        }
+    });
+    (err_thread, tail)
 }
 
 #[cfg(test)]

@@ -312,11 +312,8 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
         },
     };
     let manifest_path = run.join("manifest.json");
-    crate::fsutil::write_atomic(
-        &manifest_path,
-        (serde_json::to_string_pretty(&rm).expect("json") + "\n").as_bytes(),
-    )?;
-    let running = RunStatus {
+    write_manifest(&manifest_path, &rm)?;
+    RunStatus {
         protocol_version: PROTOCOL_VERSION,
         state: RunState::Running,
         trainer: info.name.clone(),
@@ -327,8 +324,8 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
         artifacts: vec![],
         pid: Some(std::process::id()),
         host: Some(hostname()),
-    };
-    running.write(&run)?;
+    }
+    .write(&run)?;
 
     let mut log = EventLog::create(&run)?;
     let mut rvq_metrics = None;
@@ -358,10 +355,7 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
     let commit = |rm: &mut RunManifest, staged: Option<crate::fsutil::StagedDir>| -> Result<()> {
         if let Some(st) = staged {
             rm.output_dir = s(&final_run);
-            crate::fsutil::write_atomic(
-                &manifest_path,
-                (serde_json::to_string_pretty(&rm).expect("json") + "\n").as_bytes(),
-            )?;
+            write_manifest(&manifest_path, rm)?;
             st.commit()?;
         }
         Ok(())
@@ -401,15 +395,28 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
             )
             .write(&run)?;
             commit(&mut rm, staged)?;
-            let mut cause = format!("trainer {:?} failed: {}", info.name, f.cause);
-            if let Some(t) = &f.stderr_tail
-                && !t.trim().is_empty()
-            {
-                cause.push_str("\n--- stderr (last lines) ---\n");
-                cause.push_str(t.trim_end());
-            }
-            cause.push_str("\n(the run is marked failed in status.json)");
-            Err(Error::input(&final_run, "trainer", cause))
+            Err(failed(&final_run, &info.name, &f))
         }
     }
+}
+
+/// `RUN/manifest.json`.
+fn write_manifest(path: &Path, rm: &RunManifest) -> Result<()> {
+    crate::fsutil::write_atomic(
+        path,
+        (serde_json::to_string_pretty(rm).expect("json") + "\n").as_bytes(),
+    )
+}
+
+/// The error of a failed run: the cause and the trainer's last stderr lines.
+fn failed(run: &Path, trainer: &str, f: &Failure) -> Error {
+    let mut cause = format!("trainer {trainer:?} failed: {}", f.cause);
+    if let Some(t) = &f.stderr_tail
+        && !t.trim().is_empty()
+    {
+        cause.push_str("\n--- stderr (last lines) ---\n");
+        cause.push_str(t.trim_end());
+    }
+    cause.push_str("\n(the run is marked failed in status.json)");
+    Error::input(run, "trainer", cause)
 }

@@ -436,21 +436,7 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     let (picked, m) = fit_selection(&manifest, &cp, p.fit_samples, &dir)?;
     let n_chunks = picked.len();
 
-    // Swap partners whose spatial difference defines the mode directions (a strided sample).
-    let mut pairs: Vec<(i64, i64)> = Vec::new();
-    if p.spatial_mode_directions > 0 {
-        match rm.features.as_ref().and_then(|f| f.swap_pairs.as_ref()) {
-            Some(sp) => {
-                let all = read_pairs(Path::new(sp), n_chunks)?;
-                let m = all.len().min(p.fit_samples);
-                pairs = (0..m).map(|i| all[i * all.len() / m.max(1)]).collect();
-            }
-            None => log.record(Event::Log {
-                message: "rvq: no features/swap_pairs.parquet (run pair-swaps): the spatial stream keeps its mode directions".into(),
-                stream: None,
-            })?,
-        }
-    }
+    let pairs = mode_pairs(rm, &p, n_chunks, log)?;
     let mut needed: std::collections::HashMap<i64, Vec<f64>> = pairs
         .iter()
         .flat_map(|(a, b)| [(*a, Vec::new()), (*b, Vec::new())])
@@ -521,56 +507,21 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     drop((fit_sp, fit_te));
 
     // Encode the training chunks (and the rollouts), streaming batches into the table.
-    let lat_path = run.join("latents.parquet");
-    let mut writer = LatentsWriter::create(&lat_path)?;
-    let mut first_sp = Vec::new();
-    let mut first_te = Vec::new();
-    let mut tasks = Vec::new();
-    let mut modes: Vec<Option<&'static str>> = Vec::new();
-    let encode = |rows: &[ChunkRow]| -> Vec<Encoded> {
-        let mut sp: Vec<f64> = rows.iter().flat_map(|r| r.sp.iter().copied()).collect();
-        sp.par_chunks_mut(dim_sp)
-            .for_each(|v| super::quantize::project_out(v, &mode_dirs));
-        let te: Vec<f64> = rows.iter().flat_map(|r| r.te.iter().copied()).collect();
-        q_sp.encode_batch(&sp)
-            .into_iter()
-            .zip(q_te.encode_batch(&te))
-            .collect()
+    let enc = Encoder {
+        q_sp: &q_sp,
+        q_te: &q_te,
+        mode_dirs: &mode_dirs,
+        dim_sp,
     };
-    for (g, first) in batches(&manifest, &cp) {
-        let rows = batch_rows(&demos, g, joints, &cp, p.pool, first)?;
-        let enc = encode(&rows);
-        for (r, ((cs, _), (ct, _))) in rows.iter().zip(&enc) {
-            first_sp.push(cs[0]);
-            first_te.push(ct[0]);
-            tasks.push(r.task.clone());
-            modes.push(r.mode);
-        }
-        writer.write("train", &rows, &enc)?;
-    }
-    let mut rollout_chunks = 0;
-    if let Some(ev) = &rm.encode {
-        let edir = PathBuf::from(&ev.dir);
-        let (em, edemos) = Dataset::at(&edir).open_demos()?;
-        if em.joint_names.len() != joints {
-            return Err(Error::input(
-                Dataset::at(&edir).manifest_path(),
-                "joint_names",
-                format!(
-                    "{} joints, but the training dataset has {joints}",
-                    em.joint_names.len()
-                ),
-            ));
-        }
-        for (g, first) in batches(&em, &cp) {
-            let rows = batch_rows(&edemos, g, joints, &cp, p.pool, first)?;
-            let enc = encode(&rows);
-            rollout_chunks += rows.len();
-            writer.write("rollout", &rows, &enc)?;
-        }
-    }
-    writer.close()?;
+    let codes = encode_latents(rm, &run, &enc, (&manifest, &demos), &cp, p.pool)?;
     progress(log, &mut step, total_steps, BTreeMap::new())?;
+    let Codes {
+        first_sp,
+        first_te,
+        tasks,
+        modes,
+        rollout_chunks,
+    } = codes;
 
     let with_mode: Vec<usize> = (0..modes.len()).filter(|i| modes[*i].is_some()).collect();
     let mode_sep = |codes: &[i64]| {
@@ -606,6 +557,134 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
         train_chunks: n_chunks,
         rollout_chunks,
     };
+    write_outputs(&run, &p, &cp, &enc, &metrics, log)?;
+    Ok(metrics)
+}
+
+/// Swap partners whose spatial difference defines the mode directions (a strided sample of
+/// the dataset's swap pairs; none when it has none, which the log says).
+fn mode_pairs(
+    rm: &RunManifest,
+    p: &RvqParams,
+    n_chunks: usize,
+    log: &mut EventLog,
+) -> Result<Vec<(i64, i64)>> {
+    if p.spatial_mode_directions == 0 {
+        return Ok(Vec::new());
+    }
+    match rm.features.as_ref().and_then(|f| f.swap_pairs.as_ref()) {
+        Some(sp) => {
+            let all = read_pairs(Path::new(sp), n_chunks)?;
+            let m = all.len().min(p.fit_samples);
+            Ok((0..m).map(|i| all[i * all.len() / m.max(1)]).collect())
+        }
+        None => {
+            log.record(Event::Log {
+                message: "rvq: no features/swap_pairs.parquet (run pair-swaps): the spatial stream keeps its mode directions".into(),
+                stream: None,
+            })?;
+            Ok(Vec::new())
+        }
+    }
+}
+
+/// The fitted streams, ready to encode chunk rows.
+struct Encoder<'a> {
+    q_sp: &'a Quantizer,
+    q_te: &'a Quantizer,
+    /// Directions projected out of the spatial vectors before quantizing (row-major).
+    mode_dirs: &'a [f64],
+    dim_sp: usize,
+}
+
+impl Encoder<'_> {
+    fn encode(&self, rows: &[ChunkRow]) -> Vec<Encoded> {
+        let mut sp: Vec<f64> = rows.iter().flat_map(|r| r.sp.iter().copied()).collect();
+        sp.par_chunks_mut(self.dim_sp)
+            .for_each(|v| super::quantize::project_out(v, self.mode_dirs));
+        let te: Vec<f64> = rows.iter().flat_map(|r| r.te.iter().copied()).collect();
+        self.q_sp
+            .encode_batch(&sp)
+            .into_iter()
+            .zip(self.q_te.encode_batch(&te))
+            .collect()
+    }
+}
+
+/// The first-level codes of the training chunks with their labels (for the separation
+/// metrics), and how many rollout chunks were encoded.
+struct Codes {
+    first_sp: Vec<i64>,
+    first_te: Vec<i64>,
+    tasks: Vec<String>,
+    modes: Vec<Option<&'static str>>,
+    rollout_chunks: usize,
+}
+
+/// Encode the training chunks and the rollouts (`rm.encode`) into `RUN/latents.parquet`,
+/// batch by batch.
+fn encode_latents(
+    rm: &RunManifest,
+    run: &Path,
+    enc: &Encoder,
+    (manifest, demos): (&Manifest, &Demos),
+    cp: &ChunkParams,
+    pool: usize,
+) -> Result<Codes> {
+    let joints = manifest.joint_names.len();
+    let mut writer = LatentsWriter::create(&run.join("latents.parquet"))?;
+    let mut c = Codes {
+        first_sp: Vec::new(),
+        first_te: Vec::new(),
+        tasks: Vec::new(),
+        modes: Vec::new(),
+        rollout_chunks: 0,
+    };
+    for (g, first) in batches(manifest, cp) {
+        let rows = batch_rows(demos, g, joints, cp, pool, first)?;
+        let codes = enc.encode(&rows);
+        for (r, ((cs, _), (ct, _))) in rows.iter().zip(&codes) {
+            c.first_sp.push(cs[0]);
+            c.first_te.push(ct[0]);
+            c.tasks.push(r.task.clone());
+            c.modes.push(r.mode);
+        }
+        writer.write("train", &rows, &codes)?;
+    }
+    if let Some(ev) = &rm.encode {
+        let edir = PathBuf::from(&ev.dir);
+        let (em, edemos) = Dataset::at(&edir).open_demos()?;
+        if em.joint_names.len() != joints {
+            return Err(Error::input(
+                Dataset::at(&edir).manifest_path(),
+                "joint_names",
+                format!(
+                    "{} joints, but the training dataset has {joints}",
+                    em.joint_names.len()
+                ),
+            ));
+        }
+        for (g, first) in batches(&em, cp) {
+            let rows = batch_rows(&edemos, g, joints, cp, pool, first)?;
+            let codes = enc.encode(&rows);
+            c.rollout_chunks += rows.len();
+            writer.write("rollout", &rows, &codes)?;
+        }
+    }
+    writer.close()?;
+    Ok(c)
+}
+
+/// `RUN/codebooks.json` and `RUN/metrics.json`, and the artifact events of all three files.
+fn write_outputs(
+    run: &Path,
+    p: &RvqParams,
+    cp: &ChunkParams,
+    enc: &Encoder,
+    metrics: &RvqMetrics,
+    log: &mut EventLog,
+) -> Result<()> {
+    let (q_sp, q_te, mode_dirs, dim_sp) = (enc.q_sp, enc.q_te, enc.mode_dirs, enc.dim_sp);
     let codebooks = json!({
         "format": "momo-data rvq codebooks",
         "version": 1,
@@ -621,7 +700,7 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     )?;
     crate::fsutil::write_atomic(
         &run.join("metrics.json"),
-        (serde_json::to_string_pretty(&metrics).expect("json") + "\n").as_bytes(),
+        (serde_json::to_string_pretty(metrics).expect("json") + "\n").as_bytes(),
     )?;
     for (kind, path) in [
         (ArtifactKind::Latents, "latents.parquet"),
@@ -633,7 +712,7 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
             path: path.into(),
         })?;
     }
-    Ok(metrics)
+    Ok(())
 }
 
 /// Record the next of `total` progress steps.

@@ -48,9 +48,46 @@ pub fn check(m: &Manifest, root: &Path, v: &mut Vec<String>) {
     let Some(eps) = read_batches(&ep_path, v) else {
         return;
     };
+    let Some((files, ranges)) = episode_ranges(m, &ep_path, &eps, v) else {
+        return;
+    };
+    if ranges.len() != m.episodes.len() {
+        v.push(format!(
+            "{}: {} episodes, momo.json has {}",
+            ep_path.display(),
+            ranges.len(),
+            m.episodes.len()
+        ));
+    }
+    let Some(expect_index) = check_data(root, template, files, &ranges, fps, v) else {
+        return;
+    };
+    if expect_index as usize != total_frames {
+        v.push(format!(
+            "{}: data files hold {expect_index} frames, info.json total_frames is {total_frames}",
+            root.display()
+        ));
+    }
+    super::videos::check(root, &info, &eps, v);
+    check_tasks_and_stats(root, &info, tasks.len(), v);
+}
+
+/// `(chunk_index, file_index)` of the data files.
+type DataFiles = BTreeSet<(i64, i64)>;
+/// Episode index → its global row range `[from, to)`.
+type Ranges = BTreeMap<i64, (i64, i64)>;
+
+/// Each episode's global row range from `meta/episodes` (checked against momo.json), and the
+/// data files the episodes name; `None` when a column is missing.
+fn episode_ranges(
+    m: &Manifest,
+    ep_path: &Path,
+    eps: &[arrow_array::RecordBatch],
+    v: &mut Vec<String>,
+) -> Option<(DataFiles, Ranges)> {
     let mut files: BTreeSet<(i64, i64)> = BTreeSet::new();
     let mut ranges: BTreeMap<i64, (i64, i64)> = BTreeMap::new();
-    for b in &eps {
+    for b in eps {
         let cols = [
             "episode_index",
             "length",
@@ -66,7 +103,7 @@ pub fn check(m: &Manifest, root: &Path, v: &mut Vec<String>) {
                 ep_path.display(),
                 cols[i]
             ));
-            return;
+            return None;
         }
         let g: Vec<&Int64Array> = got.into_iter().map(Option::unwrap).collect();
         for r in 0..b.num_rows() {
@@ -85,14 +122,19 @@ pub fn check(m: &Manifest, root: &Path, v: &mut Vec<String>) {
             ranges.insert(ei, (from, to));
         }
     }
-    if ranges.len() != m.episodes.len() {
-        v.push(format!(
-            "{}: {} episodes, momo.json has {}",
-            ep_path.display(),
-            ranges.len(),
-            m.episodes.len()
-        ));
-    }
+    Some((files, ranges))
+}
+
+/// Read every data file in order: `index` continuous, `frame_index` and `timestamp` right
+/// for the episode each row claims. Returns the number of rows, `None` at the first break.
+fn check_data(
+    root: &Path,
+    template: &str,
+    files: DataFiles,
+    ranges: &Ranges,
+    fps: f64,
+    v: &mut Vec<String>,
+) -> Option<i64> {
     let mut expect_index = 0i64;
     for (chunk, file) in files {
         let rel = template
@@ -123,7 +165,7 @@ pub fn check(m: &Manifest, root: &Path, v: &mut Vec<String>) {
                         "{dp}: row {r}: index {} breaks continuity (expected {expect_index})",
                         idx.value(r)
                     ));
-                    return;
+                    return None;
                 }
                 let e = ep.value(r);
                 match ranges.get(&e) {
@@ -134,19 +176,19 @@ pub fn check(m: &Manifest, root: &Path, v: &mut Vec<String>) {
                                 fr.value(r),
                                 expect_index - from
                             ));
-                            return;
+                            return None;
                         }
                         if let Some(ts) = ts {
                             let want = fr.value(r) as f64 / fps;
                             if (ts.value(r) as f64 - want).abs() > 1e-4 {
                                 v.push(format!("{dp}: index {expect_index}: timestamp {} is not frame_index/fps = {want}", ts.value(r)));
-                                return;
+                                return None;
                             }
                         }
                     }
                     _ => {
                         v.push(format!("{dp}: index {expect_index}: episode_index {e} outside that episode's range"));
-                        return;
+                        return None;
                     }
                 }
                 expect_index += 1;
@@ -156,21 +198,24 @@ pub fn check(m: &Manifest, root: &Path, v: &mut Vec<String>) {
             }
         }
     }
-    if expect_index as usize != total_frames {
-        v.push(format!(
-            "{}: data files hold {expect_index} frames, info.json total_frames is {total_frames}",
-            root.display()
-        ));
-    }
-    super::videos::check(root, &info, &eps, v);
+    Some(expect_index)
+}
+
+/// `meta/tasks.parquet` has momo.json's task count, and `meta/stats.json` covers every feature.
+fn check_tasks_and_stats(
+    root: &Path,
+    info: &serde_json::Value,
+    n_tasks: usize,
+    v: &mut Vec<String>,
+) {
     let tp = root.join(crate::dataset::lerobot::TASKS);
     if let Some(tb) = read_batches(&tp, v) {
         let n: usize = tb.iter().map(|b| b.num_rows()).sum();
-        if n != tasks.len() {
+        if n != n_tasks {
             v.push(format!(
                 "{}: {n} tasks, momo.json has {}",
                 tp.display(),
-                tasks.len()
+                n_tasks
             ));
         }
     }

@@ -117,57 +117,66 @@ fn image_struct_fields() -> Fields {
     ])
 }
 
-/// Every feature of the dataset, in `info.json` order (the data columns' order, with video
-/// cameras in their place although the data files do not hold them).
-fn feature_keys(layout: &Layout) -> Vec<String> {
-    let mut keys: Vec<String> = vector_features(layout)
+/// How a feature is stored.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    /// A float32 joint vector (`observation.state`, `action`, …).
+    Vector,
+    /// Camera `i` of the layout: a PNG struct column, or a video in `videos/` (no column).
+    Camera(usize),
+    /// A float32 scalar (`observation.mode_scaler`, `timestamp`).
+    Float,
+    /// An int64 index column.
+    Int,
+}
+
+/// Every feature of the dataset, in `info.json` order: the data columns' order, with video
+/// cameras in their place although the data files do not hold them. The one list that
+/// `info.json`, the data schema and the statistics all follow.
+fn features(layout: &Layout) -> Vec<(String, Kind)> {
+    let mut f: Vec<(String, Kind)> = vector_features(layout)
         .into_iter()
-        .map(String::from)
+        .map(|k| (k.to_string(), Kind::Vector))
         .collect();
-    keys.extend(layout.cameras.iter().map(|c| image_key(&c.name)));
-    for k in [
-        "observation.mode_scaler",
-        "timestamp",
-        "frame_index",
-        "episode_index",
-        "index",
-        "task_index",
-    ] {
-        keys.push(k.into());
+    f.extend(
+        layout
+            .cameras
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (image_key(&c.name), Kind::Camera(i))),
+    );
+    f.push(("observation.mode_scaler".into(), Kind::Float));
+    f.push(("timestamp".into(), Kind::Float));
+    for k in ["frame_index", "episode_index", "index", "task_index"] {
+        f.push((k.into(), Kind::Int));
     }
-    keys
+    f
+}
+
+/// The feature names, in [`features`] order.
+fn feature_keys(layout: &Layout) -> Vec<String> {
+    features(layout).into_iter().map(|(k, _)| k).collect()
 }
 
 /// The Arrow schema of the data files (video cameras live in `videos/`, not here).
 pub fn data_schema(layout: &Layout, images: Images) -> SchemaRef {
     let dof = layout.joint_names.len() as i32;
-    let mut fields = Vec::new();
-    for f in vector_features(layout) {
-        fields.push(Field::new(
-            f,
-            DataType::FixedSizeList(
-                Arc::new(Field::new(LIST_ITEM, DataType::Float32, true)),
-                dof,
-            ),
-            true,
-        ));
-    }
-    for c in layout.cameras.iter().filter(|_| images == Images::Png) {
-        fields.push(Field::new(
-            image_key(&c.name),
-            DataType::Struct(image_struct_fields()),
-            true,
-        ));
-    }
-    fields.push(Field::new(
-        "observation.mode_scaler",
-        DataType::Float32,
-        true,
-    ));
-    fields.push(Field::new("timestamp", DataType::Float32, true));
-    for k in ["frame_index", "episode_index", "index", "task_index"] {
-        fields.push(Field::new(k, DataType::Int64, true));
-    }
+    let fields: Vec<Field> = features(layout)
+        .into_iter()
+        .filter_map(|(name, kind)| {
+            let t = match kind {
+                Kind::Vector => DataType::FixedSizeList(
+                    Arc::new(Field::new(LIST_ITEM, DataType::Float32, true)),
+                    dof,
+                ),
+                Kind::Camera(_) if images == Images::Png => DataType::Struct(image_struct_fields()),
+                Kind::Camera(_) => return None,
+                Kind::Float => DataType::Float32,
+                Kind::Int => DataType::Int64,
+            };
+            Some(Field::new(name, t, true))
+        })
+        .collect();
     let hf = hf_features(&fields);
     Arc::new(Schema::new_with_metadata(
         fields,
@@ -231,54 +240,57 @@ pub fn info_features(layout: &Layout, images: Images) -> Doc {
             ("names", names.into()),
         ])
     };
-    let mut m: Vec<(String, Doc)> = Vec::new();
-    for f in vector_features(layout) {
-        m.push((
-            f.into(),
-            feature(
-                "float32",
-                json!([layout.joint_names.len()]),
-                json!(layout.joint_names),
-            ),
-        ));
-    }
-    for c in &layout.cameras {
-        let shape = json!([c.height, c.width, 3]);
-        let names = json!(["height", "width", "channels"]);
-        let f = match images {
-            Images::Png => feature("image", shape, names),
-            Images::Video => {
-                let Doc::Obj(mut entries) = feature("video", shape, names) else {
-                    unreachable!("feature is an object")
-                };
-                let info = Doc::obj(vec![
-                    ("video.height", json!(c.height).into()),
-                    ("video.width", json!(c.width).into()),
-                    ("video.codec", json!(video::CODEC).into()),
-                    ("video.pix_fmt", json!(video::PIX_FMT).into()),
-                    ("video.is_depth_map", json!(false).into()),
-                    ("video.fps", json!(layout.fps.round() as i64).into()),
-                    ("video.channels", json!(3).into()),
-                    ("has_audio", json!(false).into()),
-                ]);
-                entries.push(("info".into(), info));
-                Doc::Obj(entries)
-            }
-        };
-        m.push((image_key(&c.name), f));
-    }
-    m.push((
-        "observation.mode_scaler".into(),
-        feature("float32", json!([1]), Value::Null),
-    ));
-    m.push((
-        "timestamp".into(),
-        feature("float32", json!([1]), Value::Null),
-    ));
-    for k in ["frame_index", "episode_index", "index", "task_index"] {
-        m.push((k.into(), feature("int64", json!([1]), Value::Null)));
-    }
+    let m = features(layout)
+        .into_iter()
+        .map(|(name, kind)| {
+            let f = match kind {
+                Kind::Vector => feature(
+                    "float32",
+                    json!([layout.joint_names.len()]),
+                    json!(layout.joint_names),
+                ),
+                Kind::Camera(i) => camera_feature(layout, &layout.cameras[i], images),
+                Kind::Float => feature("float32", json!([1]), Value::Null),
+                Kind::Int => feature("int64", json!([1]), Value::Null),
+            };
+            (name, f)
+        })
+        .collect();
     Doc::Obj(m)
+}
+
+/// A camera's `info.json` feature: an image, or a video with the `info` LeRobot reads off
+/// the file.
+fn camera_feature(layout: &Layout, c: &crate::manifest::CameraEntry, images: Images) -> Doc {
+    let mut entries = vec![
+        (
+            "dtype".to_string(),
+            json!(match images {
+                Images::Png => "image",
+                Images::Video => "video",
+            })
+            .into(),
+        ),
+        ("shape".into(), json!([c.height, c.width, 3]).into()),
+        (
+            "names".into(),
+            json!(["height", "width", "channels"]).into(),
+        ),
+    ];
+    if images == Images::Video {
+        let info = Doc::obj(vec![
+            ("video.height", json!(c.height).into()),
+            ("video.width", json!(c.width).into()),
+            ("video.codec", json!(video::CODEC).into()),
+            ("video.pix_fmt", json!(video::PIX_FMT).into()),
+            ("video.is_depth_map", json!(false).into()),
+            ("video.fps", json!(layout.fps.round() as i64).into()),
+            ("video.channels", json!(3).into()),
+            ("has_audio", json!(false).into()),
+        ]);
+        entries.push(("info".into(), info));
+    }
+    Doc::Obj(entries)
 }
 
 /// One episode turned into data-file columns (all but `index`), videos and statistics. This is

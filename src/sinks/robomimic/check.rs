@@ -5,7 +5,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use crate::manifest::Manifest;
+use crate::manifest::{EpisodeEntry, Manifest};
 
 /// How many action entries leave [-1, 1], of how many, and the largest magnitude.
 #[derive(Debug, Default)]
@@ -95,73 +95,7 @@ pub fn check(m: &Manifest, path: &Path, v: &mut Vec<String>) -> ActionRange {
             v.push(format!("{p}: /data/{key}: missing (listed in momo.json)"));
             continue;
         }
-        let g = &groups[key];
-        let attrs = g.attrs().unwrap_or_default();
-        match attrs.get("num_samples").and_then(|a| a.as_i64()) {
-            Some(n) if n as usize == e.length => total += n,
-            Some(n) => v.push(format!(
-                "{p}: /data/{key}.attrs[num_samples]: {n} but momo.json length is {}",
-                e.length
-            )),
-            None => v.push(format!("{p}: /data/{key}.attrs[num_samples]: missing")),
-        }
-        for (attr, want) in [
-            ("task", Some(e.task.clone())),
-            (
-                "mode",
-                Some(e.mode.map(|m| m.as_str().to_string()).unwrap_or_default()),
-            ),
-        ] {
-            let got = attrs.get(attr).and_then(|a| a.as_str().map(str::to_string));
-            if got != want {
-                v.push(format!(
-                    "{p}: /data/{key}.attrs[{attr}]: {got:?}, momo.json says {want:?}"
-                ));
-            }
-        }
-        if attrs.get("mode_scaler").and_then(|a| a.as_f64()) != Some(e.mode_scaler) {
-            v.push(format!(
-                "{p}: /data/{key}.attrs[mode_scaler]: does not match momo.json {}",
-                e.mode_scaler
-            ));
-        }
-        let mut keys: Vec<(String, Vec<usize>)> = m
-            .keys
-            .iter()
-            .map(|k| (k.name.clone(), k.shape.clone()))
-            .collect();
-        keys.push(("rewards".into(), vec![]));
-        keys.push(("dones".into(), vec![]));
-        for (k, shape) in keys {
-            let field = format!("/data/{key}/{k}");
-            match g.dataset(&k).and_then(|d| d.shape().map(|s| (d, s))) {
-                Ok((d, s)) => {
-                    let s: Vec<usize> = s.iter().map(|x| *x as usize).collect();
-                    if s.first() != Some(&e.length) || s[1..] != shape[..] {
-                        v.push(format!(
-                            "{p}: {field}: shape {s:?}, expected [{}{}]",
-                            e.length,
-                            shape.iter().map(|x| format!(", {x}")).collect::<String>()
-                        ));
-                    } else if s.len() == 2
-                        && matches!(d.dtype(), Ok(hdf5_pure::DType::F32 | hdf5_pure::DType::F64))
-                    {
-                        // Joint streams: a NaN or ±inf would pass silently into training.
-                        match d.read_f32() {
-                            Ok(x) => {
-                                if let Some(why) = crate::episode::non_finite(&x, s[1]) {
-                                    v.push(format!("{p}: {field}: {why}"));
-                                } else if k == "actions" {
-                                    range.add(&x);
-                                }
-                            }
-                            Err(err) => v.push(format!("{p}: {field}: unreadable: {err}")),
-                        }
-                    }
-                }
-                Err(_) => v.push(format!("{p}: {field}: missing dataset")),
-            }
-        }
+        total += check_demo(&p, key, &groups[key], e, m, v, &mut range);
     }
     let extra: Vec<&String> = demos
         .iter()
@@ -170,6 +104,94 @@ pub fn check(m: &Manifest, path: &Path, v: &mut Vec<String>) -> ActionRange {
     if !extra.is_empty() {
         v.push(format!("{p}: /data: groups not in momo.json: {extra:?}"));
     }
+    check_data_attrs(&p, &data, total, v);
+    check_masks(&p, &f, m, &demos, v);
+    range
+}
+
+/// Check one demo group against its momo.json entry (attributes, every key's shape, joint
+/// streams finite); returns its `num_samples` when that matches (0 otherwise).
+fn check_demo(
+    p: &str,
+    key: &str,
+    g: &hdf5_pure::Group,
+    e: &EpisodeEntry,
+    m: &Manifest,
+    v: &mut Vec<String>,
+    range: &mut ActionRange,
+) -> i64 {
+    let attrs = g.attrs().unwrap_or_default();
+    let mut samples = 0;
+    match attrs.get("num_samples").and_then(|a| a.as_i64()) {
+        Some(n) if n as usize == e.length => samples = n,
+        Some(n) => v.push(format!(
+            "{p}: /data/{key}.attrs[num_samples]: {n} but momo.json length is {}",
+            e.length
+        )),
+        None => v.push(format!("{p}: /data/{key}.attrs[num_samples]: missing")),
+    }
+    for (attr, want) in [
+        ("task", Some(e.task.clone())),
+        (
+            "mode",
+            Some(e.mode.map(|m| m.as_str().to_string()).unwrap_or_default()),
+        ),
+    ] {
+        let got = attrs.get(attr).and_then(|a| a.as_str().map(str::to_string));
+        if got != want {
+            v.push(format!(
+                "{p}: /data/{key}.attrs[{attr}]: {got:?}, momo.json says {want:?}"
+            ));
+        }
+    }
+    if attrs.get("mode_scaler").and_then(|a| a.as_f64()) != Some(e.mode_scaler) {
+        v.push(format!(
+            "{p}: /data/{key}.attrs[mode_scaler]: does not match momo.json {}",
+            e.mode_scaler
+        ));
+    }
+    let mut keys: Vec<(String, Vec<usize>)> = m
+        .keys
+        .iter()
+        .map(|k| (k.name.clone(), k.shape.clone()))
+        .collect();
+    keys.push(("rewards".into(), vec![]));
+    keys.push(("dones".into(), vec![]));
+    for (k, shape) in keys {
+        let field = format!("/data/{key}/{k}");
+        match g.dataset(&k).and_then(|d| d.shape().map(|s| (d, s))) {
+            Ok((d, s)) => {
+                let s: Vec<usize> = s.iter().map(|x| *x as usize).collect();
+                if s.first() != Some(&e.length) || s[1..] != shape[..] {
+                    v.push(format!(
+                        "{p}: {field}: shape {s:?}, expected [{}{}]",
+                        e.length,
+                        shape.iter().map(|x| format!(", {x}")).collect::<String>()
+                    ));
+                } else if s.len() == 2
+                    && matches!(d.dtype(), Ok(hdf5_pure::DType::F32 | hdf5_pure::DType::F64))
+                {
+                    // Joint streams: a NaN or ±inf would pass silently into training.
+                    match d.read_f32() {
+                        Ok(x) => {
+                            if let Some(why) = crate::episode::non_finite(&x, s[1]) {
+                                v.push(format!("{p}: {field}: {why}"));
+                            } else if k == "actions" {
+                                range.add(&x);
+                            }
+                        }
+                        Err(err) => v.push(format!("{p}: {field}: unreadable: {err}")),
+                    }
+                }
+            }
+            Err(_) => v.push(format!("{p}: {field}: missing dataset")),
+        }
+    }
+    samples
+}
+
+/// `/data`'s `total` (the sum of the demos' `num_samples`) and `env_args`.
+fn check_data_attrs(p: &str, data: &hdf5_pure::Group, total: i64, v: &mut Vec<String>) {
     let dattrs = data.attrs().unwrap_or_default();
     match dattrs.get("total").and_then(|a| a.as_i64()) {
         Some(t) if t == total => {}
@@ -195,7 +217,17 @@ pub fn check(m: &Manifest, path: &Path, v: &mut Vec<String>) -> ActionRange {
         }
         None => v.push(format!("{p}: /data.attrs[env_args]: missing")),
     }
-    // Filter keys: the expected names exist and every entry names a demo.
+}
+
+/// Filter keys: the expected names exist and every entry names a demo (train / valid as
+/// momo.json splits them).
+fn check_masks(
+    p: &str,
+    f: &hdf5_pure::File,
+    m: &Manifest,
+    demos: &BTreeSet<String>,
+    v: &mut Vec<String>,
+) {
     let masks: BTreeSet<String> = f
         .group("mask")
         .and_then(|g| g.datasets())
@@ -237,5 +269,4 @@ pub fn check(m: &Manifest, path: &Path, v: &mut Vec<String>) -> ActionRange {
             Err(e) => v.push(format!("{p}: {field}: unreadable: {e}")),
         }
     }
-    range
 }
