@@ -8,7 +8,7 @@
 #
 # Inputs (made once by OLD's synth): 10 JPEG ALOHA episodes of 480x640 (one per task-mode
 # cell), 10 s each, and the same as ROS 2 MCAP, for the two ingests (to 128x128); for the
-# later stages a 200-episode dataset without images (20 per cell, ~18 s each) and 60 rollouts.
+# later stages a 200-episode dataset without images (20 per cell, ~18 s each) and 90 rollouts.
 # Steps: ingest ALOHA, ingest MCAP, features, pair-swaps, train (built-in rvq), report.
 set -euo pipefail
 [ $# -ge 2 ] || { echo "usage: $0 OLD_BINARY NEW_BINARY [ROUNDS] [WORKDIR]" >&2; exit 2; }

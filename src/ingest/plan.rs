@@ -139,45 +139,25 @@ pub fn plan_episodes(
             Some(r) => r.episode.trim_start_matches("./").replace('\\', "/"),
             None => file.name.clone(),
         };
-        let mut windows = vec![None];
-        let split = if s.split_at_gaps {
-            source_fmt.split_parts(&file.path, &sopts, MIN_PART_S)
-        } else {
-            Ok(None)
-        };
-        if let Some(split) = split.transpose() {
-            let (keep, short) = match split {
-                Ok(p) => p,
-                Err(e) => {
-                    unreadable.push(e.to_string());
-                    continue;
-                }
-            };
-            for (a, b) in &short {
-                notes.push(format!(
-                    "{source}: left out {:.2} s between gaps (parts shorter than {MIN_PART_S} s are dropped)",
-                    (b - a) as f64 * 1e-9
-                ));
-            }
-            if keep.is_empty() {
-                problems.push(format!(
-                    "{}: no part of at least {MIN_PART_S} s between its gaps",
-                    file.path.display()
-                ));
+        let windows = match windows(
+            &file.path,
+            source_fmt,
+            &sopts,
+            s,
+            &annotation,
+            &source,
+            notes,
+        ) {
+            Ok(w) => w,
+            Err(Skip::Unreadable(e)) => {
+                unreadable.push(e);
                 continue;
             }
-            if keep.len() > 1 {
-                if annotation.segment.is_some() {
-                    problems.push(format!(
-                        "{}: segment_start/segment_end cannot apply to a recording that --split-at-gaps splits into {} episodes",
-                        file.path.display(),
-                        keep.len()
-                    ));
-                    continue;
-                }
-                windows = keep.into_iter().map(Some).collect();
+            Err(Skip::Problem(e)) => {
+                problems.push(e);
+                continue;
             }
-        }
+        };
         let bytes = std::fs::metadata(&file.path).at(&file.path)?.len();
         let parts = windows.len();
         for (k, window) in windows.into_iter().enumerate() {
@@ -230,6 +210,61 @@ pub fn plan_episodes(
         ));
     }
     Ok(planned)
+}
+
+/// Why a recording is left out of the plan: it cannot be read, or it reads but cannot be an
+/// episode as asked.
+enum Skip {
+    Unreadable(String),
+    Problem(String),
+}
+
+/// The windows a recording is ingested as: the whole (`[None]`), or with `--split-at-gaps`
+/// each part between its gaps that is long enough (the parts left out are noted).
+fn windows(
+    path: &Path,
+    source_fmt: &dyn sources::Source,
+    sopts: &SourceOptions,
+    s: &Settings,
+    annotation: &Annotation,
+    source: &str,
+    notes: &mut Vec<String>,
+) -> std::result::Result<Vec<Option<(i64, i64)>>, Skip> {
+    let mut windows = vec![None];
+    let split = if s.split_at_gaps {
+        source_fmt.split_parts(path, sopts, MIN_PART_S)
+    } else {
+        Ok(None)
+    };
+    if let Some(split) = split.transpose() {
+        let (keep, short) = match split {
+            Ok(p) => p,
+            Err(e) => return Err(Skip::Unreadable(e.to_string())),
+        };
+        for (a, b) in &short {
+            notes.push(format!(
+                "{source}: left out {:.2} s between gaps (parts shorter than {MIN_PART_S} s are dropped)",
+                (b - a) as f64 * 1e-9
+            ));
+        }
+        if keep.is_empty() {
+            return Err(Skip::Problem(format!(
+                "{}: no part of at least {MIN_PART_S} s between its gaps",
+                path.display()
+            )));
+        }
+        if keep.len() > 1 {
+            if annotation.segment.is_some() {
+                return Err(Skip::Problem(format!(
+                    "{}: segment_start/segment_end cannot apply to a recording that --split-at-gaps splits into {} episodes",
+                    path.display(),
+                    keep.len()
+                )));
+            }
+            windows = keep.into_iter().map(Some).collect();
+        }
+    }
+    Ok(windows)
 }
 
 /// Deterministic validation split, stratified by task × mode; explicit CSV splits are kept.

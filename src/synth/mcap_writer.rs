@@ -58,6 +58,38 @@ fn leader_raw(q: [f64; 7]) -> [f64; 9] {
     [q[0], q[1], q[2], q[3], q[4], q[5], joint, 0.0, 0.0]
 }
 
+/// One camera frame as a CDR `CompressedImage` (JPEG) or raw `Image` (rgb8) message.
+fn image_message(
+    compress: Compress,
+    stamp: u64,
+    cam: &str,
+    frame: &[u8],
+    (h, wd): (usize, usize),
+) -> Vec<u8> {
+    let mut e = Encoder::new();
+    e.header(stamp, cam);
+    match compress {
+        Compress::Jpeg => {
+            e.string("jpeg");
+            e.bytes(&imaging::encode_jpeg_rgb(
+                frame,
+                h,
+                wd,
+                imaging::ALOHA_JPEG_QUALITY,
+            ));
+        }
+        Compress::None => {
+            e.u32(h as u32);
+            e.u32(wd as u32);
+            e.string("rgb8");
+            e.u8(0);
+            e.u32((wd * 3) as u32);
+            e.bytes(frame);
+        }
+    }
+    e.buf
+}
+
 /// Write one episode as MCAP; returns its frame count at 50 Hz.
 pub(super) fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
     let Generated { arms, n, states } = generate(opts, p);
@@ -140,26 +172,15 @@ pub(super) fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Resul
         }
     }
     if let Some((h, wd)) = opts.images() {
-        let (schema, suffix) = match opts.compress {
+        let (name, def, suffix) = match opts.compress {
             Compress::Jpeg => (
-                w.add_schema(
-                    "sensor_msgs/msg/CompressedImage",
-                    "ros2msg",
-                    msg::defs::compressed_image().as_bytes(),
-                )
-                .map_err(err)?,
+                "sensor_msgs/msg/CompressedImage",
+                msg::defs::compressed_image(),
                 "/compressed",
             ),
-            Compress::None => (
-                w.add_schema(
-                    "sensor_msgs/msg/Image",
-                    "ros2msg",
-                    msg::defs::image().as_bytes(),
-                )
-                .map_err(err)?,
-                "",
-            ),
+            Compress::None => ("sensor_msgs/msg/Image", msg::defs::image(), ""),
         };
+        let schema = w.add_schema(name, "ros2msg", def.as_bytes()).map_err(err)?;
         let cams = (duration_ns as f64 * 1e-9 * CAMERA_HZ).floor() as u64;
         for (ci, cam) in opts.cameras.iter().enumerate() {
             let ch = w
@@ -185,28 +206,8 @@ pub(super) fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Resul
                 let f = ((t as f64 * 1e-9 * FPS).round() as usize).min(n - 1);
                 frame.clear();
                 renderer.render(&states[f], &mut frame);
-                let mut e = Encoder::new();
-                e.header(base + t, cam);
-                match opts.compress {
-                    Compress::Jpeg => {
-                        e.string("jpeg");
-                        e.bytes(&imaging::encode_jpeg_rgb(
-                            &frame,
-                            h,
-                            wd,
-                            imaging::ALOHA_JPEG_QUALITY,
-                        ));
-                    }
-                    Compress::None => {
-                        e.u32(h as u32);
-                        e.u32(wd as u32);
-                        e.string("rgb8");
-                        e.u8(0);
-                        e.u32((wd * 3) as u32);
-                        e.bytes(&frame);
-                    }
-                }
-                write(&mut w, ch, base + t, &e.buf).map_err(err)?;
+                let msg = image_message(opts.compress, base + t, cam, &frame, (h, wd));
+                write(&mut w, ch, base + t, &msg).map_err(err)?;
             }
         }
     }

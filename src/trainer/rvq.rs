@@ -515,14 +515,38 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     };
     let codes = encode_latents(rm, &run, &enc, (&manifest, &demos), &cp, p.pool)?;
     progress(log, &mut step, total_steps, BTreeMap::new())?;
+    let (spatial, temporal) = separations(&codes, (dim_sp, rep_sp), (dim_te, rep_te));
+    let better = |a: &Option<Separation>, b: &Option<Separation>| match (a, b) {
+        (Some(a), Some(b)) => Some(a.nmi > b.nmi),
+        _ => None,
+    };
+    let metrics = RvqMetrics {
+        temporal_separates_modes_better: better(&temporal.mode, &spatial.mode),
+        spatial_separates_tasks_better: better(&spatial.task, &temporal.task),
+        spatial,
+        temporal,
+        fit_chunks: m,
+        train_chunks: n_chunks,
+        rollout_chunks: codes.rollout_chunks,
+    };
+    write_outputs(&run, &p, &cp, &enc, &metrics, log)?;
+    Ok(metrics)
+}
+
+/// Each stream's metrics: its levels' errors, and how well its first-level codes separate the
+/// training chunks' tasks and modes (NMI).
+fn separations(
+    codes: &Codes,
+    (dim_sp, rep_sp): (usize, Vec<LevelReport>),
+    (dim_te, rep_te): (usize, Vec<LevelReport>),
+) -> (StreamMetrics, StreamMetrics) {
     let Codes {
         first_sp,
         first_te,
         tasks,
         modes,
-        rollout_chunks,
+        ..
     } = codes;
-
     let with_mode: Vec<usize> = (0..modes.len()).filter(|i| modes[*i].is_some()).collect();
     let mode_sep = |codes: &[i64]| {
         let c: Vec<i64> = with_mode.iter().map(|i| codes[*i]).collect();
@@ -535,30 +559,16 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     let spatial = StreamMetrics {
         dim: dim_sp,
         levels: rep_sp,
-        task: separation(&first_sp, &tasks),
-        mode: mode_sep(&first_sp),
+        task: separation(first_sp, tasks),
+        mode: mode_sep(first_sp),
     };
     let temporal = StreamMetrics {
         dim: dim_te,
         levels: rep_te,
-        task: separation(&first_te, &tasks),
-        mode: mode_sep(&first_te),
+        task: separation(first_te, tasks),
+        mode: mode_sep(first_te),
     };
-    let better = |a: &Option<Separation>, b: &Option<Separation>| match (a, b) {
-        (Some(a), Some(b)) => Some(a.nmi > b.nmi),
-        _ => None,
-    };
-    let metrics = RvqMetrics {
-        temporal_separates_modes_better: better(&temporal.mode, &spatial.mode),
-        spatial_separates_tasks_better: better(&spatial.task, &temporal.task),
-        spatial,
-        temporal,
-        fit_chunks: m,
-        train_chunks: n_chunks,
-        rollout_chunks,
-    };
-    write_outputs(&run, &p, &cp, &enc, &metrics, log)?;
-    Ok(metrics)
+    (spatial, temporal)
 }
 
 /// Swap partners whose spatial difference defines the mode directions (a strided sample of
