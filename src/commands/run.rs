@@ -13,7 +13,9 @@ pub fn execute(o: &RunOptions) -> Result<Outcome> {
     {
         // The stages' relative paths are recorded as written and mean "under the workdir", so
         // the commands must see it as the current directory: like `git -C`, the binary changes
-        // into it here, at its edge; the library never changes the process's directory.
+        // into it here, at its edge; the library never changes the process's directory. The
+        // file is checked first, so a bad one creates no workdir.
+        crate::pipeline::load_for(&o)?;
         std::fs::create_dir_all(&w).at(&w)?;
         o.pipeline = std::path::absolute(&o.pipeline).at(&o.pipeline)?;
         std::env::set_current_dir(&w).map_err(|e| Error::io(&w, e))?;

@@ -82,6 +82,23 @@ pub fn load(path: &Path) -> Result<Pipeline> {
     })
 }
 
+/// Load and validate the pipeline `o` names, and the stages its `--force` names: every check
+/// that needs nothing on disk besides the file (a caller runs it before creating the workdir).
+pub fn load_for(o: &RunOptions) -> Result<Pipeline> {
+    let file = std::path::absolute(&o.pipeline).at(&o.pipeline)?;
+    let pipeline = load(&file)?;
+    for f in &o.force {
+        if !pipeline.stages.iter().any(|s| &s.name == f) {
+            let names: Vec<&str> = pipeline.stages.iter().map(|s| s.name.as_str()).collect();
+            return Err(Error::Usage(format!(
+                "--force {f}: no such stage (stages: {})",
+                names.join(", ")
+            )));
+        }
+    }
+    Ok(pipeline)
+}
+
 /// `<workdir>/.momo/pending/<stage>.json`: written before a stage runs and removed once its
 /// output, provenance and stamp are all in place. Outside every output on purpose, so it
 /// survives a `--force` replacement: after a kill at any point, the next run knows the output
@@ -166,16 +183,7 @@ pub type Runner<'a> = &'a dyn Fn(Command) -> Result<Outcome>;
 pub fn run(o: &RunOptions, runner: Runner) -> Result<RunSummary> {
     let started = Instant::now();
     let file = std::path::absolute(&o.pipeline).at(&o.pipeline)?;
-    let pipeline = load(&file)?;
-    for f in &o.force {
-        if !pipeline.stages.iter().any(|s| &s.name == f) {
-            let names: Vec<&str> = pipeline.stages.iter().map(|s| s.name.as_str()).collect();
-            return Err(Error::Usage(format!(
-                "--force {f}: no such stage (stages: {})",
-                names.join(", ")
-            )));
-        }
-    }
+    let pipeline = load_for(o)?;
     if o.check {
         // Validation only: nothing is created, not even the workdir.
         let workdir = match &o.workdir {

@@ -166,6 +166,11 @@ run = "validate"
                    "line 7:", "invalid value 'three'"):
         assert needle in err, (needle, err)
     assert not (tmp_path / "wd" / "rec").exists()
+    # an invalid file (or --force naming no stage) does not even create the workdir
+    assert not (tmp_path / "wd").exists()
+    p = momo("run", DEMO, "--workdir", tmp_path / "wd2", "--force", "nosuch", check=False)
+    assert p.returncode == 2 and "no such stage" in p.stderr
+    assert not (tmp_path / "wd2").exists()
     # once the structure is right, the command lines are checked too (line of the stage)
     bad.write_text('[stage.rec]\nrun = "synth"\nout = "rec"\nepisodes = "three"\n')
     p = momo("run", bad, "--workdir", tmp_path / "wd", check=False)
