@@ -187,10 +187,10 @@ impl CsvReader {
             .trim(csv::Trim::All)
             .comment(Some(b'#'))
             .from_path(path)
-            .map_err(|e| Error::input(path, "file", e.to_string()))?;
+            .map_err(|e| Error::input(path, "file", crate::error::Invalid::from_error(e)))?;
         let headers = rdr
             .headers()
-            .map_err(|e| Error::input(path, "header", e.to_string()))?
+            .map_err(|e| Error::input(path, "header", crate::error::Invalid::from_error(e)))?
             .clone();
         Ok(CsvReader {
             path: path.to_path_buf(),

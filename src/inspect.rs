@@ -86,15 +86,20 @@ fn training_run(path: &Path) -> Result<Value> {
     let st = RunStatus::read(path)?;
     let mpath = path.join("manifest.json");
     let text = std::fs::read_to_string(&mpath).map_err(|e| Error::io(&mpath, e))?;
-    let m: RunManifest =
-        serde_json::from_str(&text).map_err(|e| Error::input(&mpath, "json", e.to_string()))?;
+    let m: RunManifest = serde_json::from_str(&text)
+        .map_err(|e| Error::input(&mpath, "json", crate::error::Invalid::from_error(e)))?;
     let mut counts = std::collections::BTreeMap::<&str, usize>::new();
     let mut last_progress = Value::Null;
     let epath = path.join("events.jsonl");
     if let Ok(events) = std::fs::read_to_string(&epath) {
         for (i, line) in events.lines().enumerate() {
-            let ev: Event = serde_json::from_str(line)
-                .map_err(|e| Error::input(&epath, format!("line {}", i + 1), e.to_string()))?;
+            let ev: Event = serde_json::from_str(line).map_err(|e| {
+                Error::input(
+                    &epath,
+                    format!("line {}", i + 1),
+                    crate::error::Invalid::from_error(e),
+                )
+            })?;
             let kind = match &ev {
                 Event::Progress { .. } => "progress",
                 Event::Log { .. } => "log",
@@ -162,11 +167,11 @@ fn dataset(path: &Path) -> Result<Value> {
 fn robomimic(path: &Path, f: &hdf5_pure::File) -> Result<Value> {
     let data = f
         .group("data")
-        .map_err(|e| Error::input(path, "/data", e.to_string()))?;
+        .map_err(|e| Error::input(path, "/data", crate::error::Invalid::from_error(e)))?;
     // Resolve every demo group in one pass (name lookups scan the whole link list).
     let groups: BTreeMap<String, hdf5_pure::Group> = data
         .iter_groups()
-        .map_err(|e| Error::input(path, "/data", e.to_string()))?
+        .map_err(|e| Error::input(path, "/data", crate::error::Invalid::from_error(e)))?
         .collect();
     let mut demos: Vec<String> = groups.keys().cloned().collect();
     demos.sort_by_key(|d| {
@@ -177,9 +182,13 @@ fn robomimic(path: &Path, f: &hdf5_pure::File) -> Result<Value> {
     let mut lengths = Vec::new();
     let mut cells = Vec::new();
     for d in &demos {
-        let attrs = groups[d]
-            .attrs()
-            .map_err(|e| Error::input(path, format!("/data/{d}"), e.to_string()))?;
+        let attrs = groups[d].attrs().map_err(|e| {
+            Error::input(
+                path,
+                format!("/data/{d}"),
+                crate::error::Invalid::from_error(e),
+            )
+        })?;
         lengths.push(
             attrs
                 .get("num_samples")

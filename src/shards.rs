@@ -153,7 +153,9 @@ impl PartWriter {
     /// Add the next non-empty unit (its own row group).
     pub fn write(&mut self, batch: &RecordBatch) -> Result<()> {
         let path = self.path.clone();
-        let err = |e: parquet::errors::ParquetError| Error::input(&path, "parquet", e.to_string());
+        let err = |e: parquet::errors::ParquetError| {
+            Error::input(&path, "parquet", crate::error::Invalid::from_error(e))
+        };
         if self.writer.is_none() {
             let f = File::create(&self.path).at(&self.path)?;
             self.writer = Some(
@@ -171,8 +173,9 @@ impl PartWriter {
     /// Close the rows, write `part.json` (with `extra`) last and commit the part.
     pub fn finish(mut self, extra: serde_json::Value) -> Result<PartSummary> {
         if let Some(w) = self.writer.take() {
-            w.close()
-                .map_err(|e| Error::input(&self.path, "parquet", e.to_string()))?;
+            w.close().map_err(|e| {
+                Error::input(&self.path, "parquet", crate::error::Invalid::from_error(e))
+            })?;
         }
         self.marker.rows = self.rows;
         self.marker.extra = extra;
@@ -429,7 +432,9 @@ pub fn read_units(dir: &Path, part: &StagePart) -> Result<Vec<RecordBatch>> {
     if part.rows.is_empty() {
         return Ok(Vec::new());
     }
-    let err = |e: parquet::errors::ParquetError| Error::input(&path, "parquet", e.to_string());
+    let err = |e: parquet::errors::ParquetError| {
+        Error::input(&path, "parquet", crate::error::Invalid::from_error(e))
+    };
     let f = File::open(&path).at(&path)?;
     let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(err)?;
     let groups = b.metadata().num_row_groups();
@@ -451,7 +456,7 @@ pub fn read_units(dir: &Path, part: &StagePart) -> Result<Vec<RecordBatch>> {
             .map_err(err)?;
         let batches: Vec<RecordBatch> = r
             .collect::<std::result::Result<_, _>>()
-            .map_err(|e| Error::input(&path, "parquet", e.to_string()))?;
+            .map_err(|e| Error::input(&path, "parquet", crate::error::Invalid::from_error(e)))?;
         let batch = match batches.len() {
             1 => batches.into_iter().next().expect("one"),
             _ => arrow_select::concat::concat_batches(
@@ -461,7 +466,7 @@ pub fn read_units(dir: &Path, part: &StagePart) -> Result<Vec<RecordBatch>> {
                     .unwrap_or_else(|| std::sync::Arc::new(arrow_schema::Schema::empty())),
                 &batches,
             )
-            .map_err(|e| Error::input(&path, "arrow", e.to_string()))?,
+            .map_err(|e| Error::input(&path, "arrow", crate::error::Invalid::from_error(e)))?,
         };
         if batch.num_rows() != rows {
             return Err(Error::input(

@@ -27,8 +27,8 @@ pub fn execute(a: &StatsArgs) -> Result<Outcome> {
 
 /// `cases` is a JSON array of `{"x": [...], "y": [...]}`; returns one result per case.
 pub fn spearman_cases(path: &Path) -> Result<Vec<Spearman>> {
-    let text =
-        std::fs::read_to_string(path).map_err(|e| Error::input(path, "file", e.to_string()))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::input(path, "file", crate::error::Invalid::from_error(e)))?;
     #[derive(serde::Deserialize)]
     struct Case {
         x: Vec<f64>,
@@ -76,8 +76,8 @@ pub struct KmeansResult {
 /// built-in trainer's Lloyd iterations (tolerance 0) from the given centroids.
 pub fn kmeans_cases(path: &Path) -> Result<Vec<KmeansResult>> {
     use crate::trainer::quantize::{FitParams, assign, lloyd};
-    let text =
-        std::fs::read_to_string(path).map_err(|e| Error::input(path, "file", e.to_string()))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::input(path, "file", crate::error::Invalid::from_error(e)))?;
     let cases: Vec<KmeansCase> = serde_json::from_str(&text).map_err(|e| {
         Error::input(
             path,

@@ -84,7 +84,7 @@ impl FeatureWriter {
         let pq_path = dir.join(crate::dataset::CHUNKS);
         let file = File::create(&pq_path).at(&pq_path)?;
         let writer = ArrowWriter::try_new(file, schema, Some(props()))
-            .map_err(|e| Error::input(&pq_path, "parquet", e.to_string()))?;
+            .map_err(|e| Error::input(&pq_path, "parquet", crate::error::Invalid::from_error(e)))?;
         // features.hdf5 grows batch by batch (appendable datasets), so memory holds one batch.
         let arrays = ChunkArrays::create(
             &dir.join(crate::dataset::FEATURE_ARRAYS),
@@ -104,7 +104,11 @@ impl FeatureWriter {
     /// Write one batch: one row group, one append.
     pub fn write(&mut self, batch: &RecordBatch, arr: &ArraysBatch) -> Result<()> {
         let pq_err = |e: parquet::errors::ParquetError| {
-            Error::input(&self.pq_path, "parquet", e.to_string())
+            Error::input(
+                &self.pq_path,
+                "parquet",
+                crate::error::Invalid::from_error(e),
+            )
         };
         // One row group per batch: the writer holds no more than a batch.
         self.writer.write(batch).map_err(pq_err)?;
@@ -130,7 +134,7 @@ impl FeatureWriter {
         let pq_path = self.pq_path.clone();
         self.writer
             .close()
-            .map_err(|e| Error::input(&pq_path, "parquet", e.to_string()))?;
+            .map_err(|e| Error::input(&pq_path, "parquet", crate::error::Invalid::from_error(e)))?;
         self.arrays.close()?;
         Ok(self.chunks)
     }

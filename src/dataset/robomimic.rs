@@ -21,13 +21,13 @@ impl Demos {
     /// Index the `data/demo_*` groups of the Robomimic file at `path`.
     pub fn open(path: &Path) -> Result<Demos> {
         let f = crate::fsutil::open_hdf5_streaming(path)
-            .map_err(|e| Error::input(path, "file", e.to_string()))?;
+            .map_err(|e| Error::input(path, "file", crate::error::Invalid::from_error(e)))?;
         let data = f
             .group("data")
             .map_err(|e| Error::input(path, "/data", format!("missing or unreadable: {e}")))?;
         let groups = data
             .iter_groups()
-            .map_err(|e| Error::input(path, "/data", e.to_string()))?
+            .map_err(|e| Error::input(path, "/data", crate::error::Invalid::from_error(e)))?
             .collect();
         Ok(Demos {
             path: path.to_path_buf(),

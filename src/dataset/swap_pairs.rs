@@ -85,7 +85,7 @@ pub fn batch(
     ];
     RecordBatch::try_new(schema(), cols)
         .map(Some)
-        .map_err(|e| Error::input(path, "arrow", e.to_string()))
+        .map_err(|e| Error::input(path, "arrow", crate::error::Invalid::from_error(e)))
 }
 
 /// Pairs of one task.
@@ -122,8 +122,9 @@ impl SwapPairsWriter {
         }
         let tmp = crate::fsutil::TempPath::for_dest(&out_path)?;
         let file = File::create(tmp.path()).at(tmp.path())?;
-        let w = ArrowWriter::try_new(file, schema(), Some(props()))
-            .map_err(|e| Error::input(&out_path, "parquet", e.to_string()))?;
+        let w = ArrowWriter::try_new(file, schema(), Some(props())).map_err(|e| {
+            Error::input(&out_path, "parquet", crate::error::Invalid::from_error(e))
+        })?;
         Ok(SwapPairsWriter {
             out_path,
             arrays_path: ds.swap_pair_arrays(),
@@ -163,7 +164,7 @@ impl SwapPairsWriter {
             .ok_or_else(|| Error::input(&path, "task", "not a string"))?;
         self.w
             .write(batch)
-            .map_err(|e| Error::input(&path, "parquet", e.to_string()))?;
+            .map_err(|e| Error::input(&path, "parquet", crate::error::Invalid::from_error(e)))?;
         let tc: Vec<f64> = cost.values().to_vec();
         let n = tc.len();
         self.per_task.insert(
@@ -183,9 +184,9 @@ impl SwapPairsWriter {
     /// neither.
     pub fn finish(self) -> Result<Written> {
         let out_path = self.out_path.clone();
-        self.w
-            .close()
-            .map_err(|e| Error::input(&out_path, "parquet", e.to_string()))?;
+        self.w.close().map_err(|e| {
+            Error::input(&out_path, "parquet", crate::error::Invalid::from_error(e))
+        })?;
         // The arrays go to a file of their own: features.hdf5 belongs to `features`.
         let h5_tmp = crate::fsutil::TempPath::for_dest(&self.arrays_path)?;
         write_arrays(

@@ -151,7 +151,13 @@ impl Job {
         } else {
             Some(
                 cols.finish(self.schema.clone(), self.dct_len)
-                    .map_err(|e| Error::input(self.ds.chunks(), "arrow", e.to_string()))?,
+                    .map_err(|e| {
+                        Error::input(
+                            self.ds.chunks(),
+                            "arrow",
+                            crate::error::Invalid::from_error(e),
+                        )
+                    })?,
             )
         };
         let actions = group.iter().map(|e| e.index).zip(actions).collect();

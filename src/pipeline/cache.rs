@@ -133,7 +133,7 @@ impl HashCache {
                 let p = if p.is_dir() { &dir_manifest } else { p };
                 let text = std::fs::read_to_string(p).at(p)?;
                 let mut v: serde_json::Value = serde_json::from_str(&text)
-                    .map_err(|e| Error::input(p, "json", e.to_string()))?;
+                    .map_err(|e| Error::input(p, "json", crate::error::Invalid::from_error(e)))?;
                 if let Some(o) = v.as_object_mut() {
                     o.remove("provenance");
                 }

@@ -147,9 +147,10 @@ fn plan_streams(files: &[PathBuf]) -> Result<Vec<Stream>> {
     let mut present: Option<Vec<String>> = None;
     let mut f64_streams: HashSet<String> = HashSet::new();
     for path in files {
-        let file = File::open(path).map_err(|e| Error::input(path, "file", e.to_string()))?;
+        let file = File::open(path)
+            .map_err(|e| Error::input(path, "file", crate::error::Invalid::from_error(e)))?;
         let b = ParquetRecordBatchReaderBuilder::try_new(file)
-            .map_err(|e| Error::input(path, "parquet", e.to_string()))?;
+            .map_err(|e| Error::input(path, "parquet", crate::error::Invalid::from_error(e)))?;
         let schema = b.schema().clone();
         for need in ["id", "source", "task", "mode_scaler"] {
             if schema.field_with_name(need).is_err() {
@@ -234,13 +235,15 @@ pub fn read(files: &[PathBuf]) -> Result<Latents> {
     let mut ids: HashSet<String> = HashSet::new();
     let mut first_width: Vec<Option<(PathBuf, String)>> = vec![None; streams.len()];
     for path in files {
-        let file = File::open(path).map_err(|e| Error::input(path, "file", e.to_string()))?;
+        let file = File::open(path)
+            .map_err(|e| Error::input(path, "file", crate::error::Invalid::from_error(e)))?;
         let reader = ParquetRecordBatchReaderBuilder::try_new(file)
             .and_then(|b| b.with_batch_size(4096).build())
-            .map_err(|e| Error::input(path, "parquet", e.to_string()))?;
+            .map_err(|e| Error::input(path, "parquet", crate::error::Invalid::from_error(e)))?;
         let mut row0 = 0usize;
         for batch in reader {
-            let batch = batch.map_err(|e| Error::input(path, "parquet", e.to_string()))?;
+            let batch = batch
+                .map_err(|e| Error::input(path, "parquet", crate::error::Invalid::from_error(e)))?;
             let is_train = labels(path, &batch, row0, &mut ids, &mut train, &mut rollout)?;
             for (si, st) in streams.iter_mut().enumerate() {
                 add_vectors(path, &batch, row0, &is_train, st, &mut first_width[si])?;

@@ -97,7 +97,8 @@ pub(super) fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Resul
     let parent = path.parent().expect("episode paths have a parent");
     std::fs::create_dir_all(parent).at(parent)?;
     let file = std::fs::File::create(path).at(path)?;
-    let err = |e: mcap::McapError| Error::input(path, "write", e.to_string());
+    let err =
+        |e: mcap::McapError| Error::input(path, "write", crate::error::Invalid::from_error(e));
     let mut w = mcap::WriteOptions::new()
         .profile("ros2")
         .library(concat!("momo-data synth ", env!("CARGO_PKG_VERSION")))

@@ -431,7 +431,7 @@ fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
     let parent = path.parent().expect("episode paths have a parent");
     std::fs::create_dir_all(parent).at(parent)?;
     fb.write(path)
-        .map_err(|e| Error::input(path, "write", e.to_string()))?;
+        .map_err(|e| Error::input(path, "write", crate::error::Invalid::from_error(e)))?;
     Ok(n)
 }
 

@@ -112,7 +112,7 @@ fn check_codes(path: &Path, required: bool) -> Result<usize> {
     use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
     let file = File::open(path).at(path)?;
     let b = ParquetRecordBatchReaderBuilder::try_new(file)
-        .map_err(|e| Error::input(path, "parquet", e.to_string()))?;
+        .map_err(|e| Error::input(path, "parquet", crate::error::Invalid::from_error(e)))?;
     let schema = b.schema().clone();
     let cols: Vec<&str> = ["codes_sp", "codes_te"]
         .into_iter()
@@ -132,11 +132,12 @@ fn check_codes(path: &Path, required: bool) -> Result<usize> {
     }
     let reader = b
         .build()
-        .map_err(|e| Error::input(path, "parquet", e.to_string()))?;
+        .map_err(|e| Error::input(path, "parquet", crate::error::Invalid::from_error(e)))?;
     let mut widths: Vec<Option<usize>> = vec![None; cols.len()];
     let mut rows = 0;
     for batch in reader {
-        let batch = batch.map_err(|e| Error::input(path, "parquet", e.to_string()))?;
+        let batch = batch
+            .map_err(|e| Error::input(path, "parquet", crate::error::Invalid::from_error(e)))?;
         for (ci, name) in cols.iter().enumerate() {
             let col = batch.column_by_name(name).expect("in schema");
             let Some((offsets, values)) = crate::report::latents::list_parts(col) else {

@@ -225,7 +225,8 @@ impl RunStatus {
     pub fn read(run: &Path) -> Result<RunStatus> {
         let path = Self::path(run);
         let text = std::fs::read_to_string(&path).at(&path)?;
-        serde_json::from_str(&text).map_err(|e| Error::input(&path, "json", e.to_string()))
+        serde_json::from_str(&text)
+            .map_err(|e| Error::input(&path, "json", crate::error::Invalid::from_error(e)))
     }
 
     pub(crate) fn write(&self, run: &Path) -> Result<()> {

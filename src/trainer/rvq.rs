@@ -188,8 +188,13 @@ fn chunk_params(rm: &RunManifest, m: &Manifest) -> Result<ChunkParams> {
                 "no `features` record: run `momo-data features` first",
             )
         })?;
-    let mut p: ChunkParams = serde_json::from_value(params)
-        .map_err(|e| Error::input(momo, "provenance features parameters", e.to_string()))?;
+    let mut p: ChunkParams = serde_json::from_value(params).map_err(|e| {
+        Error::input(
+            momo,
+            "provenance features parameters",
+            crate::error::Invalid::from_error(e),
+        )
+    })?;
     p.fps = m.fps;
     Ok(p)
 }
@@ -250,14 +255,17 @@ fn read_pairs(path: &Path, n_chunks: usize) -> Result<Vec<(i64, i64)>> {
     use arrow_array::types::Int64Type;
     use parquet::arrow::ProjectionMask;
     use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-    let pq_err = |e: parquet::errors::ParquetError| Error::input(path, "parquet", e.to_string());
+    let pq_err = |e: parquet::errors::ParquetError| {
+        Error::input(path, "parquet", crate::error::Invalid::from_error(e))
+    };
     let file = File::open(path).at(path)?;
     let b = ParquetRecordBatchReaderBuilder::try_new(file).map_err(pq_err)?;
     let mask = ProjectionMask::columns(b.parquet_schema(), ["base_chunk", "donor_chunk"]);
     let reader = b.with_projection(mask).build().map_err(pq_err)?;
     let mut out = Vec::new();
     for batch in reader {
-        let batch = batch.map_err(|e| Error::input(path, "parquet", e.to_string()))?;
+        let batch = batch
+            .map_err(|e| Error::input(path, "parquet", crate::error::Invalid::from_error(e)))?;
         let col = |n: &str| {
             batch
                 .column_by_name(n)
@@ -307,7 +315,7 @@ impl LatentsWriter {
             &["z_sp.list.item", "z_te.list.item"],
         );
         let writer = ArrowWriter::try_new(file, crate::report::latents::schema(), Some(props))
-            .map_err(|e| Error::input(path, "parquet", e.to_string()))?;
+            .map_err(|e| Error::input(path, "parquet", crate::error::Invalid::from_error(e)))?;
         Ok(LatentsWriter {
             writer,
             path: path.to_path_buf(),
@@ -356,18 +364,18 @@ impl LatentsWriter {
         ];
         // The builders' item fields must match the documented schema (nullable items).
         let batch = RecordBatch::try_new(crate::report::latents::schema(), cols)
-            .map_err(|e| Error::input(&self.path, "arrow", e.to_string()))?;
+            .map_err(|e| Error::input(&self.path, "arrow", crate::error::Invalid::from_error(e)))?;
         self.writer
             .write(&batch)
             .and_then(|_| self.writer.flush())
-            .map_err(|e| Error::input(&self.path, "parquet", e.to_string()))
+            .map_err(|e| Error::input(&self.path, "parquet", crate::error::Invalid::from_error(e)))
     }
 
     fn close(self) -> Result<()> {
         self.writer
             .close()
             .map(|_| ())
-            .map_err(|e| Error::input(&self.path, "parquet", e.to_string()))
+            .map_err(|e| Error::input(&self.path, "parquet", crate::error::Invalid::from_error(e)))
     }
 }
 

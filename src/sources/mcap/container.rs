@@ -60,7 +60,8 @@ pub(super) fn mcap_err(path: &Path, e: impl std::fmt::Display) -> Error {
 
 /// Read a whole file and check it is MCAP.
 pub fn load(path: &Path) -> Result<Vec<u8>> {
-    let buf = std::fs::read(path).map_err(|e| Error::input(path, "file", e.to_string()))?;
+    let buf = std::fs::read(path)
+        .map_err(|e| Error::input(path, "file", crate::error::Invalid::from_error(e)))?;
     if buf.len() < 8 || &buf[..8] != MAGIC {
         return Err(Error::input(path, "file", "not an MCAP file (bad magic)"));
     }
