@@ -197,6 +197,31 @@ pub struct StageShardArgs {
     pub merge: Option<PathBuf>,
 }
 
+/// Which way `features` / `pair-swaps` run, as their `--shard` / `--merge` flags ask.
+pub enum StageMode<'a> {
+    /// The whole dataset on this machine.
+    Whole,
+    /// One shard, written as a part directory.
+    Shard(crate::shards::ShardTarget),
+    /// The parts under this directory merged into the dataset.
+    Merge(&'a std::path::Path),
+}
+
+impl StageShardArgs {
+    /// The mode the flags ask for (clap has checked that `--shard` comes with `--out`).
+    pub fn mode(&self) -> StageMode<'_> {
+        match (self.shard, &self.out, &self.merge) {
+            (Some((shard, shards)), Some(out), _) => StageMode::Shard(crate::shards::ShardTarget {
+                shard,
+                shards,
+                out: out.clone(),
+            }),
+            (_, _, Some(parts)) => StageMode::Merge(parts),
+            _ => StageMode::Whole,
+        }
+    }
+}
+
 /// Parse `--shard K/N`.
 fn parse_shard(s: &str) -> Result<(usize, usize), Invalid> {
     let (k, n) = s

@@ -2,24 +2,22 @@
 //! one machine, as one shard, or merged from shards (the stage is [`crate::features::stage`]);
 //! this file picks the mode and prints the summary.
 
-use crate::cli::{FeaturesArgs, Outcome};
+use crate::cli::{FeaturesArgs, Outcome, StageMode};
 use crate::dataset::{Dataset, stamp_path};
 use crate::error::Result;
 use crate::features::stage::{run, run_merge, run_shard};
 use crate::pipeline::stage::{StageCommand, StageIo, StageSpec, dataset_inputs};
-use crate::shards::ShardTarget;
 
 /// Run `features` in the mode the flags ask for.
 pub fn execute(a: &FeaturesArgs) -> Result<Outcome> {
     let p = &a.options;
-    if let (Some((shard, shards)), Some(out)) = (a.sharding.shard, a.sharding.out.clone()) {
-        let target = ShardTarget { shard, shards, out };
-        let s = run_shard(&a.dataset, p, &target, a.force)?;
-        return Ok(Outcome::of(super::part_text(&s), &s));
-    }
-    let s = match &a.sharding.merge {
-        Some(parts) => run_merge(&a.dataset, p, parts, a.force)?,
-        None => run(&a.dataset, p, a.force)?,
+    let s = match a.sharding.mode() {
+        StageMode::Shard(target) => {
+            let s = run_shard(&a.dataset, p, &target, a.force)?;
+            return Ok(Outcome::of(super::part_text(&s), &s));
+        }
+        StageMode::Merge(parts) => run_merge(&a.dataset, p, parts, a.force)?,
+        StageMode::Whole => run(&a.dataset, p, a.force)?,
     };
     let text = format!(
         "{} chunks from {} episodes → {}\n",

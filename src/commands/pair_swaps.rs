@@ -2,25 +2,23 @@
 //! machine, as one shard, or merged from shards (the stage is [`crate::pairing::stage`]);
 //! this file picks the mode and prints the summary.
 
-use crate::cli::{Outcome, PairSwapsArgs};
+use crate::cli::{Outcome, PairSwapsArgs, StageMode};
 use crate::dataset::{Dataset, stamp_path};
 use crate::error::Result;
 use crate::pairing::stage::{run, run_merge, run_shard};
 use crate::pipeline::cache::Input;
 use crate::pipeline::stage::{StageCommand, StageIo, StageSpec, dataset_inputs};
-use crate::shards::ShardTarget;
 
 /// Run `pair-swaps` in the mode the flags ask for.
 pub fn execute(a: &PairSwapsArgs) -> Result<Outcome> {
     let p = a.params;
-    if let (Some((shard, shards)), Some(out)) = (a.sharding.shard, a.sharding.out.clone()) {
-        let target = ShardTarget { shard, shards, out };
-        let s = run_shard(&a.dataset, p, &target, a.force)?;
-        return Ok(Outcome::of(super::part_text(&s), &s));
-    }
-    let s = match &a.sharding.merge {
-        Some(parts) => run_merge(&a.dataset, p, parts, a.force)?,
-        None => run(&a.dataset, p, a.force)?,
+    let s = match a.sharding.mode() {
+        StageMode::Shard(target) => {
+            let s = run_shard(&a.dataset, p, &target, a.force)?;
+            return Ok(Outcome::of(super::part_text(&s), &s));
+        }
+        StageMode::Merge(parts) => run_merge(&a.dataset, p, parts, a.force)?,
+        StageMode::Whole => run(&a.dataset, p, a.force)?,
     };
     let mut text = format!("{} swap pairs ({})\n", s.pairs, p.strategy.as_str());
     for (t, tp) in &s.per_task {
