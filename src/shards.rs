@@ -255,23 +255,17 @@ pub fn check_parts(
     params: &serde_json::Value,
     units: usize,
 ) -> Result<Vec<(PathBuf, StagePart)>> {
-    let PartEntries {
-        numbered: found,
-        unnamed,
-    } = list_parts(parts)?;
-    let mut problems: Vec<String> = unnamed
-        .iter()
-        .map(|p| format!("{}: not named part-K", p.display()))
-        .collect();
-    if found.is_empty() {
+    let listed = list_parts(parts)?;
+    if listed.is_empty() {
         return Err(Error::input(
             parts,
             "directory",
             "holds no part-K directory",
         ));
     }
+    let mut problems = Vec::new();
     let mut read = Vec::new();
-    for (k, dir) in &found {
+    for (k, dir) in listed.numbered() {
         match read_part(dir) {
             Ok(p) => read.push((*k, dir.clone(), p)),
             Err(e) => problems.push(format!(
@@ -280,13 +274,15 @@ pub fn check_parts(
             )),
         }
     }
-    // N is what the parts say; they must agree.
+    // N is what the parts say (the first readable one): they must agree.
     let n = read
         .first()
         .map(|(_, _, p)| p.shards)
-        .unwrap_or(found.len());
+        .unwrap_or(listed.numbered().len());
+    problems.extend(listed.problems(n, "set"));
+    read.retain(|(k, _, _)| *k < n);
     for k in 0..n {
-        if !found.iter().any(|(j, _)| *j == k) {
+        if listed.get(k).is_none() {
             problems.push(format!(
                 "{}: missing (momo-data {stage} DATASET --shard {k}/{n} --out {})",
                 part_dir(parts, k).display(),
@@ -320,9 +316,7 @@ pub fn check_parts(
     }
     problems.sort();
     all_problems(parts, problems)?;
-    for k in 0..n {
-        crate::fsutil::clean_stale(&part_dir(parts, k))?;
-    }
+    listed.clean_stale(n)?;
     Ok(good)
 }
 
@@ -339,12 +333,7 @@ impl Expected<'_> {
     /// Why part `k` (which should start at unit `at`) does not belong, if it does not.
     fn mismatch(&self, k: usize, at: usize, p: &StagePart) -> Option<String> {
         let (n, stage, units) = (self.shards, self.stage, self.units);
-        if k >= n {
-            Some(format!(
-                "not a part of this set ({n} shards: part-0 … part-{})",
-                n - 1
-            ))
-        } else if p.stage != stage {
+        if p.stage != stage {
             Some(format!("a part of `{}`, not of `{stage}`", p.stage))
         } else if p.tool_version != env!("CARGO_PKG_VERSION") {
             Some(format!(
@@ -375,15 +364,20 @@ impl Expected<'_> {
     }
 }
 
-/// The `part-…` entries of a parts directory.
+/// What a parts directory holds: its `part-K` directories, and every other entry with what is
+/// wrong with it. The hidden staging siblings of killed shard attempts (`.part-K.tmp-…`) are
+/// neither: the merge removes them once the set is good.
 pub(crate) struct PartEntries {
-    /// `(K, path)` of each `part-K`, sorted by K.
-    pub numbered: Vec<(usize, PathBuf)>,
-    /// The paths named `part-…` without a number K, sorted.
-    pub unnamed: Vec<PathBuf>,
+    parts: PathBuf,
+    /// `(K, path)` of each `part-K` directory (K written without leading zeros), sorted by K.
+    numbered: Vec<(usize, PathBuf)>,
+    /// Every other entry and why it is not a part, sorted by name.
+    strays: Vec<(PathBuf, String)>,
 }
 
-/// The `part-…` entries of a parts directory (of ingest shards or of a later stage's).
+/// List every entry of a parts directory (of ingest shards or of a later stage's): a part set
+/// holds only parts, so a zero-padded `part-01`, a leftover copy, a file or an unrelated
+/// directory is a problem to report, never an entry to skip without a word.
 pub(crate) fn list_parts(parts: &Path) -> Result<PartEntries> {
     let entries = std::fs::read_dir(parts).map_err(|_| {
         Error::input(
@@ -392,22 +386,116 @@ pub(crate) fn list_parts(parts: &Path) -> Result<PartEntries> {
             "missing or unreadable (the shards write PARTS/part-K)",
         )
     })?;
-    let (mut found, mut unnamed) = (Vec::new(), Vec::new());
-    for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        if let Some(k) = name.strip_prefix("part-") {
-            match k.parse::<usize>() {
-                Ok(k) => found.push((k, e.path())),
-                Err(_) => unnamed.push(e.path()),
+    let mut names: Vec<(String, PathBuf, bool)> = Vec::new();
+    for e in entries {
+        let e = e.at(parts)?;
+        let is_dir = e.file_type().at(&e.path())?.is_dir();
+        names.push((
+            e.file_name().to_string_lossy().into_owned(),
+            e.path(),
+            is_dir,
+        ));
+    }
+    names.sort();
+    let canonical = |name: &str| -> Option<usize> {
+        let k: usize = name.strip_prefix("part-")?.parse().ok()?;
+        (format!("part-{k}") == name).then_some(k)
+    };
+    let (mut numbered, mut strays) = (Vec::new(), Vec::new());
+    for (name, path, is_dir) in &names {
+        if is_staging(name) {
+            continue;
+        }
+        let why = match (canonical(name), is_dir) {
+            (Some(k), true) => {
+                numbered.push((k, path.clone()));
+                continue;
+            }
+            (Some(_), false) => "a file, not a part directory; move it out of PARTS".to_string(),
+            (None, _) => match name
+                .strip_prefix("part-")
+                .and_then(|k| k.parse::<usize>().ok())
+            {
+                Some(k) if names.iter().any(|(n, ..)| *n == format!("part-{k}")) => {
+                    format!("not a part name (a copy of part-{k}?); move it out of PARTS")
+                }
+                Some(k) => {
+                    format!("not a part name; rename it to part-{k}, or move it out of PARTS")
+                }
+                None => "not a part (PARTS holds only part-K directories); move it out of PARTS"
+                    .to_string(),
+            },
+        };
+        strays.push((path.clone(), why));
+    }
+    numbered.sort();
+    Ok(PartEntries {
+        parts: parts.to_path_buf(),
+        numbered,
+        strays,
+    })
+}
+
+/// Whether `name` is a hidden sibling of a part's commit (`.part-K.tmp-…`, `.part-K.old-…`),
+/// which [`crate::fsutil::clean_stale`] owns.
+fn is_staging(name: &str) -> bool {
+    let Some(rest) = name.strip_prefix(".part-") else {
+        return false;
+    };
+    let k = rest.split('.').next().unwrap_or_default();
+    !k.is_empty()
+        && k.bytes().all(|b| b.is_ascii_digit())
+        && (rest[k.len()..].starts_with(".tmp-") || rest[k.len()..].starts_with(".old-"))
+}
+
+impl PartEntries {
+    /// Whether the directory holds no `part-K` at all.
+    pub fn is_empty(&self) -> bool {
+        self.numbered.is_empty()
+    }
+
+    /// The path of `part-K` when the directory holds it.
+    pub fn get(&self, k: usize) -> Option<&Path> {
+        self.numbered
+            .iter()
+            .find(|(j, _)| *j == k)
+            .map(|(_, p)| p.as_path())
+    }
+
+    /// `(K, path)` of every `part-K`, sorted by K.
+    pub fn numbered(&self) -> &[(usize, PathBuf)] {
+        &self.numbered
+    }
+
+    /// What is wrong with the directory as a set of `n` parts, apart from the parts' own
+    /// contents: every stray entry and every `part-K` with K ≥ n, each naming its path.
+    pub fn problems(&self, n: usize, set: &str) -> Vec<String> {
+        let mut out: Vec<(PathBuf, String)> = self.strays.clone();
+        for (k, p) in &self.numbered {
+            if *k >= n {
+                out.push((
+                    p.clone(),
+                    format!(
+                        "not a part of this {set} (it has {n} shard(s): part-0 … part-{}); move it out of PARTS",
+                        n.saturating_sub(1)
+                    ),
+                ));
             }
         }
+        out.sort();
+        out.into_iter()
+            .map(|(p, why)| format!("{}: {why}", p.display()))
+            .collect()
     }
-    found.sort();
-    unnamed.sort();
-    Ok(PartEntries {
-        numbered: found,
-        unnamed,
-    })
+
+    /// Remove the stale staging of killed attempts at part-0 … part-(n-1); what was removed.
+    pub fn clean_stale(&self, n: usize) -> Result<Vec<String>> {
+        let mut removed = Vec::new();
+        for k in 0..n {
+            removed.extend(crate::fsutil::clean_stale(&part_dir(&self.parts, k))?);
+        }
+        Ok(removed)
+    }
 }
 
 /// Every problem found with a part set, as one error (none: `Ok`).
@@ -478,4 +566,45 @@ pub fn read_units(dir: &Path, part: &StagePart) -> Result<Vec<RecordBatch>> {
         out.push(batch);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_canonical_part_directories_are_parts() {
+        let d = tempfile::tempdir().unwrap();
+        for name in [
+            "part-0",
+            "part-1",
+            "part-01",
+            "part-x",
+            "junk",
+            ".part-1.tmp-9-0",
+        ] {
+            std::fs::create_dir(d.path().join(name)).unwrap();
+        }
+        std::fs::write(d.path().join("part-2"), "x").unwrap();
+        std::fs::write(d.path().join(".DS_Store"), "x").unwrap();
+        let l = list_parts(d.path()).unwrap();
+        let ks: Vec<usize> = l.numbered().iter().map(|(k, _)| *k).collect();
+        assert_eq!(ks, [0, 1]);
+        let p = l.problems(1, "set");
+        let names: Vec<&str> = p
+            .iter()
+            .map(|s| s.rsplit('/').next().unwrap().split(':').next().unwrap())
+            .collect();
+        assert_eq!(
+            names,
+            [".DS_Store", "junk", "part-01", "part-1", "part-2", "part-x"]
+        );
+        assert!(p[2].contains("a copy of part-1?"), "{}", p[2]);
+        assert!(p[3].contains("not a part of this set"), "{}", p[3]);
+        assert!(p[4].contains("a file, not a part directory"), "{}", p[4]);
+        assert!(is_staging(".part-12.tmp-4-1") && is_staging(".part-3.old-77"));
+        assert!(
+            !is_staging(".part-.tmp-1") && !is_staging(".part-1x.tmp-1") && !is_staging("part-1")
+        );
+    }
 }

@@ -18,6 +18,7 @@ use super::writers::{Context, Role, Writers};
 use crate::dataset::{Dataset, Demos};
 use crate::error::{Error, Result};
 use crate::fsutil::StagedDir;
+use crate::shards::part_dir;
 use crate::sinks::lerobot::PartReader;
 
 /// Everything `merge` needs: the `momo-data merge` options (the doc comments are the `--help`
@@ -48,41 +49,19 @@ pub struct MergeSummary {
     pub removed: Vec<String>,
 }
 
-/// The directory of part `k`.
-pub fn part_dir(parts: &Path, k: usize) -> PathBuf {
-    parts.join(format!("part-{k}"))
-}
-
-/// Check every part against the plan; all problems at once, each naming its part.
-fn check_parts(plan: &PlanFile, parts: &Path) -> Result<Vec<Partial>> {
+/// Check every part against the plan, and every other entry of PARTS; all problems at once,
+/// each naming its entry. When the set is good, the stale staging of killed attempts is
+/// removed (what was removed comes back with the parts).
+fn check_parts(plan: &PlanFile, parts: &Path) -> Result<(Vec<Partial>, Vec<String>)> {
     let n = plan.shards.len();
     let listed = crate::shards::list_parts(parts)?;
-    // Names as listed (sorted as text): part-K beyond the plan and part-… without a number.
-    let mut extra: Vec<PathBuf> = listed.unnamed;
-    extra.extend(
-        listed
-            .numbered
-            .into_iter()
-            .filter(|(k, _)| *k >= n)
-            .map(|(_, p)| p),
-    );
-    extra.sort_by_key(|p| p.file_name().map(|f| f.to_string_lossy().into_owned()));
-    let mut problems: Vec<String> = extra
-        .iter()
-        .map(|p| {
-            format!(
-                "{}: not a part of this plan (it has {n} shards: part-0 … part-{})",
-                p.display(),
-                n - 1
-            )
-        })
-        .collect();
+    let mut problems = listed.problems(n, "plan");
     let formats = plan.settings.formats();
     let mut found = Vec::new();
     for (k, sp) in plan.shards.iter().enumerate() {
         let dir = part_dir(parts, k);
         let name = dir.display();
-        if !dir.is_dir() {
+        if listed.get(k).is_none() {
             problems.push(format!(
                 "{name}: missing (momo-data ingest --plan PLAN --shard {k}/{n} --out {name})"
             ));
@@ -99,7 +78,9 @@ fn check_parts(plan: &PlanFile, parts: &Path) -> Result<Vec<Partial>> {
         }
     }
     crate::shards::all_problems(parts, problems)?;
-    Ok(found)
+    // Attempts that were killed (SIGKILL, a lost node) leave unlocked staging siblings.
+    let removed = listed.clean_stale(n)?;
+    Ok((found, removed))
 }
 
 /// Why part `k` of `plan` (shard `sp`) is not the part the plan asks for, if it is not.
@@ -177,12 +158,7 @@ pub fn run(opts: &MergeOptions) -> Result<MergeSummary> {
             path: opts.out.clone(),
         });
     }
-    let partials = check_parts(&plan, &opts.parts)?;
-    // Attempts that were killed (SIGKILL, a lost node) leave unlocked staging siblings.
-    let mut removed = Vec::new();
-    for k in 0..plan.shards.len() {
-        removed.extend(crate::fsutil::clean_stale(&part_dir(&opts.parts, k))?);
-    }
+    let (partials, removed) = check_parts(&plan, &opts.parts)?;
     let staged = StagedDir::begin(&opts.out, opts.force)?;
     let ctx = Context {
         settings: &plan.settings,

@@ -326,3 +326,87 @@ def test_broken_stage_parts_are_refused(tmp_path, big_dataset):
     assert p.returncode == 1 and "computed from another dataset" in p.stderr, p.stderr
     p = momo("features", ds, "--shard", "0/2", check=False)
     assert p.returncode == 2 and "--out" in p.stderr
+
+
+@pytest.fixture(scope="module")
+def stage_parts(tmp_path_factory, big_dataset):
+    """3-shard part sets of features and of pair-swaps over the big dataset."""
+    d = tmp_path_factory.mktemp("stage_parts")
+    shutil.copytree(big_dataset / "ds", d / "ds")
+    for stage, opts in (("features", ["--chunk", "20", "--stride", "5"]), ("pair-swaps", ["--donors", "2"])):
+        for k in range(3):
+            momo(stage, d / "ds", *opts, "--shard", f"{k}/3", "--out", d / stage / f"part-{k}")
+    return d
+
+
+STRAYS = {
+    "padded": (lambda p: shutil.copytree(p / "part-1", p / "part-01"),
+               ["part-01: not a part name (a copy of part-1?); move it out of PARTS"]),
+    "padded-alone": (lambda p: (p / "part-2").rename(p / "part-02"),
+                     ["part-02: not a part name; rename it to part-2, or move it out of PARTS",
+                      "part-2: missing"]),
+    "junk": (lambda p: (p / "junk").mkdir(), ["junk: not a part (PARTS holds only part-K directories)"]),
+    "file": (lambda p: (p / "notes.txt").write_text("x"), ["notes.txt: not a part"]),
+    "part-file": (lambda p: (p / "part-5").write_text("x"), ["part-5: a file, not a part directory"]),
+    "out-of-range": (lambda p: shutil.copytree(p / "part-0", p / "part-7"),
+                     ["part-7: not a part of this", "(it has 3 shard(s): part-0 … part-2)"]),
+    "renamed": (lambda p: ((p / "part-1").rename(p / "x"), (p / "part-2").rename(p / "part-1"),
+                           (p / "x").rename(p / "part-2")),
+                ["part-1: holds shard 2/3 (a copy of part-2?), not 1/3",
+                 "part-2: holds shard 1/3 (a copy of part-1?), not 2/3"]),
+}
+
+
+def merge_of(which, parts_set, stage_parts, tmp_path):
+    """(copied PARTS, the merge command's arguments, what it would write) for one of the three merges."""
+    if which == "ingest":
+        parts = tmp_path / "parts"
+        shutil.copytree(parts_set / "parts", parts)
+        return parts, ["merge", parts_set / "plan.json", parts, "--out", tmp_path / "ds"], tmp_path / "ds"
+    ds = tmp_path / "ds"
+    shutil.copytree(stage_parts / "ds", ds)
+    if which == "features":
+        out = ds / "features"
+        shutil.rmtree(out)
+    else:
+        out = ds / "features" / "swap_pairs.parquet"
+        out.unlink()
+        (ds / "features" / "swap_pairs.hdf5").unlink()
+    parts = tmp_path / "parts"
+    shutil.copytree(stage_parts / which, parts)
+    opts = ["--chunk", "20", "--stride", "5"] if which == "features" else ["--donors", "2"]
+    return parts, [which, ds, *opts, "--merge", parts], out
+
+
+@pytest.mark.parametrize("which", ["ingest", "features", "pair-swaps"])
+@pytest.mark.parametrize("case", list(STRAYS))
+def test_part_sets_hold_only_parts(tmp_path, parts_set, stage_parts, which, case):
+    parts, cmd, out = merge_of(which, parts_set, stage_parts, tmp_path)
+    make, wants = STRAYS[case]
+    make(parts)
+    p = momo(*cmd, check=False)
+    assert p.returncode == 1, p.stderr
+    for want in wants:
+        assert want in p.stderr, (want, p.stderr)
+    assert not out.exists()
+    assert not any(x.name.startswith("." + out.name) for x in out.parent.iterdir()), list(out.parent.iterdir())
+
+
+@pytest.mark.parametrize("which", ["ingest", "features", "pair-swaps"])
+def test_every_stray_entry_is_named_at_once_and_staging_is_not_one(tmp_path, parts_set, stage_parts, which):
+    parts, cmd, out = merge_of(which, parts_set, stage_parts, tmp_path)
+    for case in ("padded", "junk", "file", "out-of-range"):
+        STRAYS[case][0](parts)
+    p = momo(*cmd, check=False)
+    assert p.returncode == 1 and "4 problem(s) with the parts" in p.stderr, p.stderr
+    for case in ("padded", "junk", "file", "out-of-range"):
+        for want in STRAYS[case][1]:
+            assert want in p.stderr, (want, p.stderr)
+    # with the strays gone, a dead attempt's hidden staging is cleaned, not refused
+    for name in ("part-01", "junk", "notes.txt", "part-7"):
+        x = parts / name
+        shutil.rmtree(x) if x.is_dir() else x.unlink()
+    (parts / ".part-1.tmp-999999999-0").mkdir()
+    p = momo(*cmd)
+    assert "removed" in p.stderr and not (parts / ".part-1.tmp-999999999-0").exists(), p.stderr
+    assert out.exists()
