@@ -86,15 +86,18 @@ Examples:
   momo-data pair-swaps dataset --shard 1/3 --out pparts/part-1   # tasks balanced on DTW cost
   momo-data pair-swaps dataset --merge pparts")]
     PairSwaps(PairSwapsArgs),
-    /// Train a tokenizer on a dataset: the built-in `rvq` or an external trainer (SPEC.toml)
-    /// speaking the JSON-lines protocol → RUN/ (manifest.json, events.jsonl, status.json,
-    /// latents.parquet, …).
+    /// Train a tokenizer on a dataset: the built-in `rvq`, the bundled MoMo model (`momo`,
+    /// PyTorch) or an external trainer (SPEC.toml) speaking the JSON-lines protocol → RUN/
+    /// (manifest.json, events.jsonl, status.json, latents.parquet, …).
     #[command(after_help = "\
 Examples:
   momo-data train dataset --out run                           # built-in rvq (residual k-means)
   momo-data train dataset --encode rollouts_ds --out run      # + rollout latents for report
   momo-data train dataset --set spatial_levels=64,256 --set iterations=5 --out run --force
   momo-data train dataset --trainer pipelines/trainers/example.toml --set codebook=32 --out r2
+  momo-data train dataset --trainer momo --encode rollouts_ds --out run   # the MoMo model (PyTorch)
+  momo-data train dataset --trainer momo --set nproc=2 --set steps=2000 --out run   # torchrun, 2 processes
+  momo-data train dataset --trainer trainers/momo/momo-paper.toml --out run         # the paper's sizes
 
 Protocol: RUN/manifest.json lists the dataset, features and pairs paths, parameters, seed and
 output directory; the trainer finds it through $MOMO_MANIFEST and prints JSON lines on stdout:

@@ -34,3 +34,8 @@ echo "== cargo test"
 cargo test --release
 echo "== python interop tests"
 MOMO_BIN="$PWD/target/release/momo-data" "$venv/bin/python" -m pytest -q tests/python
+# The MoMo model (trainers/momo): its own tests need torch, so they run in the LeRobot venv
+# (torch, numpy, h5py, pyarrow, safetensors, pytest), through the same binary.
+echo "== MoMo model tests (trainers/momo/tests)"
+MOMO_BIN="$PWD/target/release/momo-data" MOMO_PYTHON="$lerobot_venv/bin/python" \
+  "$lerobot_venv/bin/python" -m pytest -q -p no:cacheprovider trainers/momo/tests

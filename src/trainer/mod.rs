@@ -35,18 +35,40 @@ pub enum TrainerChoice {
     External(PathBuf),
 }
 
+/// The bundled trainers: a name that stands for a spec file shipped with momo-data.
+pub const BUNDLED: [(&str, &str); 1] = [("momo", "momo/momo.toml")];
+
+/// Where the bundled trainers live: `$MOMO_TRAINERS` when set, else the `trainers/` directory
+/// of the source tree the binary was built from.
+pub fn trainers_dir() -> PathBuf {
+    match std::env::var_os("MOMO_TRAINERS") {
+        Some(d) if !d.is_empty() => PathBuf::from(d),
+        _ => Path::new(env!("CARGO_MANIFEST_DIR")).join("trainers"),
+    }
+}
+
 impl TrainerChoice {
-    /// `rvq`, or a path to a `.toml` spec.
+    /// `rvq`, a bundled trainer's name (`momo`), or a path to a `.toml` spec.
     pub fn parse(s: &str) -> Result<TrainerChoice> {
         if s == "rvq" {
             return Ok(TrainerChoice::Rvq);
+        }
+        if let Some((_, rel)) = BUNDLED.iter().find(|(name, _)| *name == s) {
+            let spec = trainers_dir().join(rel);
+            if !spec.is_file() {
+                return Err(Error::Usage(format!(
+                    "the bundled trainer `{s}` is not at {} (set MOMO_TRAINERS to the directory that holds {rel})",
+                    spec.display()
+                )));
+            }
+            return Ok(TrainerChoice::External(spec));
         }
         let p = PathBuf::from(s);
         if p.extension().is_some_and(|e| e == "toml") {
             return Ok(TrainerChoice::External(p));
         }
         Err(Error::Usage(format!(
-            "{s:?}: expected the built-in `rvq` or a trainer spec file (*.toml)"
+            "{s:?}: expected the built-in `rvq`, the bundled `momo` or a trainer spec file (*.toml)"
         )))
     }
 }
@@ -57,8 +79,9 @@ impl TrainerChoice {
 pub struct TrainOptions {
     /// The training dataset (after `features`; `pair-swaps` optional).
     pub dataset: PathBuf,
-    /// `rvq` (built in) or a trainer spec file (*.toml).
-    #[arg(long, value_name = "rvq|SPEC.toml", default_value = "rvq", value_parser = TrainerChoice::parse)]
+    /// `rvq` (built in, no Python), `momo` (the MoMo model in PyTorch, trainers/momo) or a
+    /// trainer spec file (*.toml).
+    #[arg(long, value_name = "rvq|momo|SPEC.toml", default_value = "rvq", value_parser = TrainerChoice::parse)]
     pub trainer: TrainerChoice,
     /// The run directory (must not exist unless --force).
     #[arg(long, value_name = "RUN")]

@@ -1,0 +1,120 @@
+"""The inference API of a finished MoMo run (README, "The MoMo model"):
+
+    import momo_torch
+    m = momo_torch.load("RUN")
+    out = m.encode(actions)                  # N × T × J float32 → codes_sp, codes_te, zq_sp, zq_te
+    a = m.decode(out["codes_sp"], donor["codes_te"])   # → N × T × J
+    chunk = m.act(observation, "pick", 0.9)  # observation keyed as robomimic.hdf5's obs/ group
+"""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import torch
+
+from .model import MomoConfig, Stage1, Policy
+from . import data as D
+
+
+@torch.no_grad()
+def act_batch(pol, stage1, images, qpos, task, s, device):
+    """Stage 2 inference on a batch: argmax codes → summed code embeddings per stack → fuse →
+    decode → + offset (§III-E). Returns (raw actions B × T × J, codes_sp, codes_te)."""
+    cfg = pol.cfg
+    logits, off = pol(None if images is None else images.to(device), qpos.to(device), task.to(device), s.to(device))
+    csp, cte = Policy.argmax_codes(logits, len(cfg.sp_levels))
+    B = qpos.shape[0]
+    zs = stage1.rvq_sp.lookup(csp.reshape(B * cfg.K, -1)).view(B, cfg.K, cfg.D)
+    zt = stage1.rvq_te.lookup(cte.reshape(B * cfg.K, -1)).view(B, cfg.K, cfg.D)
+    a = stage1.denorm_a(stage1.decode_latents(zs, zt) + off.float())
+    return a.cpu(), csp.cpu(), cte.cpu()
+
+
+class Momo:
+    """A loaded run: the frozen Stage 1 tokenizer and (when trained) the Stage 2 policy."""
+
+    def __init__(self, cfg, stage1, policy, chunk_params, joint_names, device):
+        self.cfg, self.stage1, self.policy = cfg, stage1, policy
+        self.chunk_params, self.joint_names, self.device = chunk_params, joint_names, device
+
+    def _check(self, actions):
+        a = np.asarray(actions, dtype=np.float32)
+        if a.ndim != 3 or a.shape[1:] != (self.cfg.T, self.cfg.J):
+            raise ValueError(f"actions of shape {a.shape}: expected N × {self.cfg.T} × {self.cfg.J}")
+        return a
+
+    @torch.no_grad()
+    def encode(self, actions):
+        """N × T × J raw chunks (as features.hdf5 stores them) → dict of codes_sp (N × K × L_sp),
+        codes_te (N × K × L_te), zq_sp and zq_te (N × K × D). The DCT of joint deltas is
+        computed as `features` does, with its recorded coefficients and norm."""
+        from .train import encode_all
+        a = self._check(actions)
+        e = encode_all(self.stage1, a, D.dct_of(a, self.cfg.C, self.cfg.dct_norm), self.device)
+        return {k: e[k].numpy() for k in ("codes_sp", "codes_te", "zq_sp", "zq_te")}
+
+    @torch.no_grad()
+    def decode(self, codes_sp, codes_te):
+        """Codes (any mix, e.g. a base's spatial and a donor's temporal codes) → N × T × J."""
+        from .train import decode_all
+        cs, ct = torch.as_tensor(np.asarray(codes_sp), dtype=torch.long), torch.as_tensor(np.asarray(codes_te), dtype=torch.long)
+        if cs.shape[0] != ct.shape[0] or cs.shape[1:] != (self.cfg.K, len(self.cfg.sp_levels)) \
+                or ct.shape[1:] != (self.cfg.K, len(self.cfg.te_levels)):
+            raise ValueError(f"codes of shapes {tuple(cs.shape)} and {tuple(ct.shape)}: expected "
+                             f"N × {self.cfg.K} × {len(self.cfg.sp_levels)} and N × {self.cfg.K} × {len(self.cfg.te_levels)}")
+        return decode_all(self.stage1, cs, ct, self.device).numpy()
+
+    def task_index(self, task):
+        if isinstance(task, (int, np.integer)):
+            return int(task)
+        if task not in self.cfg.tasks:
+            raise ValueError(f"task {task!r}: the model knows {self.cfg.tasks}")
+        return self.cfg.tasks.index(task)
+
+    @torch.no_grad()
+    def act(self, observation, task, s, return_codes=False):
+        """One observation (arrays keyed as robomimic.hdf5's obs/: "qpos", "<camera>_image"
+        H × W × 3 uint8), a task (name or index) and s → the action chunk T × J (float32);
+        with return_codes, also the predicted codes (K × L_sp, K × L_te)."""
+        if self.policy is None:
+            raise ValueError("this run has no Stage 2 policy (trained with s2_steps = 0)")
+        q = torch.as_tensor(np.asarray(observation["qpos"], dtype=np.float32))[None]
+        imgs = None
+        if self.cfg.cameras:
+            try:
+                frames = [np.asarray(observation[f"{c}_image"], dtype=np.uint8) for c in self.cfg.cameras]
+            except KeyError as e:
+                raise ValueError(f"observation has no {e.args[0]!r} (the model's cameras: {self.cfg.cameras})") from None
+            want = tuple(self.cfg.image_hw) + (3,)
+            for c, f in zip(self.cfg.cameras, frames):
+                if f.shape != want:
+                    raise ValueError(f"{c}_image of shape {f.shape}: the model was trained on {want}")
+            imgs = torch.from_numpy(np.stack(frames)).permute(0, 3, 1, 2)[None]
+        a, cs, ct = act_batch(self.policy, self.stage1, imgs, q, torch.tensor([self.task_index(task)]),
+                              torch.tensor([float(s)]), self.device)
+        chunk = a[0].numpy().astype(np.float32)
+        return (chunk, cs[0].numpy(), ct[0].numpy()) if return_codes else chunk
+
+
+def load(run, device="cpu"):
+    """Load a finished run directory (its checkpoint/)."""
+    from safetensors.torch import load_file
+    d = os.path.join(run, "checkpoint")
+    cfg_path = os.path.join(d, "config.json")
+    if not os.path.isfile(cfg_path):
+        raise FileNotFoundError(f"{cfg_path}: not a finished MoMo run (no checkpoint/config.json)")
+    with open(cfg_path) as f:
+        meta = json.load(f)
+    cfg = MomoConfig.from_dict(meta["config"])
+    dev = torch.device(device)
+    stage1 = Stage1(cfg).to(dev)
+    stage1.load_state_dict(load_file(os.path.join(d, "stage1.safetensors"), device=str(dev)))
+    stage1.eval()
+    pol = None
+    if meta.get("stage2"):
+        pol = Policy(cfg).to(dev)
+        pol.load_state_dict(load_file(os.path.join(d, "stage2.safetensors"), device=str(dev)))
+        pol.eval()
+    return Momo(cfg, stage1, pol, meta["chunk_params"], meta["joint_names"], dev)

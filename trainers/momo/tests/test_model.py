@@ -1,0 +1,254 @@
+"""The MoMo model's pieces against their definitions: the residual VQ against a numpy
+reference (indices, residual chain, the deferred EMA formula, dead-code replacement), where
+gradients go (contrastive → temporal codebooks, straight-through → encoders), every term of
+eq. (4) finite and non-zero, the swap decode's inputs, the DCT of eq. (1) against `features`,
+Stage 2's loss (eq. (5)), and the two bundled specs against the presets."""
+import tomllib
+from dataclasses import fields
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from momo_torch import model as M
+from momo_torch.model import MomoConfig, PRESETS, ResidualVQ, Stage1, Policy
+from momo_torch.train import RUN_PARAMS
+
+torch.set_num_threads(1)
+
+
+def fixed_rvq(sizes=(4, 3), dim=2, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    q = ResidualVQ(dim, sizes, decay=0.9, eps=1e-5, dead_threshold=0.5)
+    for e in q.codebooks:
+        e.data.copy_(torch.randn(e.shape, generator=g))
+    for l, n in enumerate(sizes):
+        q.counts(l).fill_(3.0)
+    q.initted.fill_(True)
+    return q
+
+
+def numpy_rvq(x, books):
+    r, codes, resid = x.copy(), [], []
+    for e in books:
+        resid.append(r.copy())
+        i = ((r[:, None, :] - e[None]) ** 2).sum(-1).argmin(1)
+        codes.append(i)
+        r = r - e[i]
+    return np.stack(codes, 1), resid
+
+
+def test_rvq_indices_and_residual_chain_equal_a_numpy_reference():
+    q = fixed_rvq()
+    x = torch.randn(50, 2, generator=torch.Generator().manual_seed(1))
+    out = q.eval()(x)
+    books = [e.detach().numpy().astype(np.float64) for e in q.codebooks]
+    codes, resid = numpy_rvq(x.numpy().astype(np.float64), books)
+    assert (out["codes"].numpy() == codes).all()
+    for a, b in zip(out["residuals"], resid):
+        assert np.allclose(a.detach().numpy(), b, atol=1e-6)
+    assert np.allclose(out["q"].detach().numpy(), sum(books[l][codes[:, l]] for l in range(2)), atol=1e-6)
+    # lookup() of the codes is the same sum
+    assert torch.allclose(q.lookup(out["codes"]), out["q"], atol=1e-6)
+
+
+def test_forward_never_changes_a_codebook_and_update_applies_the_ema_formula():
+    q = fixed_rvq().train()
+    x = torch.randn(60, 2, generator=torch.Generator().manual_seed(2))
+    before = [e.detach().clone() for e in q.codebooks]
+    counts = [q.counts(l).clone() for l in range(2)]
+    out = q(x)
+    out = q(x)                       # twice: still nothing applied
+    for e, b in zip(q.codebooks, before):
+        assert torch.equal(e.detach(), b)
+    # expected, from the cached statistics of the last forward (numpy)
+    codes = out["codes"].numpy()
+    exp_e, exp_n = [], []
+    for l in range(2):
+        e = before[l].numpy().astype(np.float64)
+        r = out["residuals"][l].detach().numpy().astype(np.float64)
+        n_i = np.bincount(codes[:, l], minlength=e.shape[0]).astype(np.float64)
+        s_i = np.zeros_like(e)
+        np.add.at(s_i, codes[:, l], r)
+        N = counts[l].numpy().astype(np.float64)
+        lap = lambda c: (c + 1e-5) / (c.sum() + len(c) * 1e-5) * c.sum()
+        old = lap(N)
+        N = 0.9 * N + 0.1 * n_i
+        new = lap(N)
+        exp_e.append((0.9 * old[:, None] * e + 0.1 * s_i) / new[:, None])
+        exp_n.append(N)
+    q.update()
+    for l in range(2):
+        got = q.codebooks[l].detach().numpy()
+        alive = exp_n[l] >= 0.5
+        assert np.allclose(got[alive], exp_e[l][alive], atol=1e-5)
+        assert np.allclose(q.counts(l).numpy()[alive], exp_n[l][alive], atol=1e-5)
+        assert not np.allclose(got, before[l].numpy())
+    q.update()                       # the cache is used once
+    assert np.allclose(q.codebooks[0].detach().numpy()[exp_n[0] >= 0.5], exp_e[0][exp_n[0] >= 0.5], atol=1e-5)
+
+
+def test_a_dead_code_is_replaced_and_its_statistics_reset():
+    q = fixed_rvq(sizes=(4,))
+    with torch.no_grad():
+        q.codebooks[0].data[3] = torch.tensor([100.0, 100.0])     # never the nearest
+        q.counts(0)[3] = 0.52                                      # 0.9 × 0.52 < 0.5: dead after one step
+    x = torch.randn(40, 2, generator=torch.Generator().manual_seed(3))
+    q.train()(x)
+    q.update()
+    e = q.codebooks[0].detach()
+    assert (e[3] - torch.tensor([100.0, 100.0])).abs().min() > 50       # replaced
+    assert any(torch.allclose(e[3], v) for v in x)                       # by a batch vector
+    assert float(q.counts(0)[3]) == pytest.approx(0.5)                   # statistics reset
+
+
+def small_cfg(**kw):
+    c = dict(T=20, J=3, C=5, K=4, D=8, te_hidden=16, sp_levels=[4, 6], te_levels=[5, 5], enc_blocks=1,
+             batch=8, tasks=["a", "b"], kmeans_iters=2, dead_threshold=0.0)
+    c.update(kw)
+    return MomoConfig(**c).check()
+
+
+def batch(cfg, n=8, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    t = torch.linspace(0, 1, cfg.T)[None, :, None]
+    speed = torch.where(torch.arange(n) % 2 == 0, 1.0, 3.0)[:, None, None]
+    a = torch.sin(speed * 6 * t + torch.randn(n, 1, cfg.J, generator=g)) + 0.05 * torch.randn(n, cfg.T, cfg.J, generator=g)
+    d = M.delta_dct(a.double(), M.dct_matrix(cfg.T, cfg.C, dtype=torch.float64)).float()
+    modes = (torch.arange(n) % 2).long()
+    return a, d, modes
+
+
+def model_and_batch(**kw):
+    torch.manual_seed(0)
+    cfg = small_cfg(**kw)
+    m = Stage1(cfg)
+    a, d, modes = batch(cfg)
+    m.set_stats(a, d)
+    m.train()
+    m(a, d, modes, None, 0.0)          # k-means init on the first batch
+    return m, a, d, modes
+
+
+def test_every_loss_term_is_finite_and_non_zero():
+    m, a, d, modes = model_and_batch()
+    pairs = torch.tensor([[0, 1], [2, 3], [5, 4]])
+    total, t = m(a, d, modes, pairs, 0.5)
+    assert set(t) == {"recon", "dct", "swap_task", "swap_mode", "con", "mi", "mi_confusion", "commit"}
+    for k, v in t.items():
+        assert torch.isfinite(v) and float(v.detach()) != 0.0, (k, v)
+    assert torch.isfinite(total)
+
+
+def grads_of(m, loss):
+    m.zero_grad()
+    loss.backward(retain_graph=True)
+    return {n: (p.grad.abs().sum().item() if p.grad is not None else 0.0) for n, p in m.named_parameters()}
+
+
+def test_contrastive_gradient_reaches_temporal_codebooks_and_straight_through_reaches_encoders():
+    m, a, d, modes = model_and_batch()
+    _, t = m(a, d, modes, None, 0.0)
+    g = grads_of(m, t["con"])
+    # the residual chain carries the contrastive gradient to the earlier temporal levels' entries
+    assert g["rvq_te.codebooks.0"] > 0
+    assert g["enc_te.mlp.0.weight"] > 0
+    assert g["rvq_sp.codebooks.0"] == 0          # nothing of the spatial stack
+    _, t = m(a, d, modes, None, 0.0)
+    g = grads_of(m, t["recon"])
+    assert g["enc_sp.inp.weight"] > 0 and g["enc_te.mlp.0.weight"] > 0     # straight-through
+    assert g["rvq_sp.codebooks.0"] == 0 and g["rvq_te.codebooks.0"] == 0   # not the codebooks
+    # the adversary: its classifier learns from a detached z_sp; the encoder only through
+    # the confusion term
+    _, t = m(a, d, modes, None, 1.0)
+    g = grads_of(m, t["mi"])
+    assert g["mode_clf.0.weight"] > 0 and g["enc_sp.inp.weight"] == 0
+    _, t = m(a, d, modes, None, 1.0)
+    g = grads_of(m, t["mi_confusion"])
+    assert g["enc_sp.inp.weight"] > 0 and g["mode_clf.0.weight"] == 0
+
+
+def test_the_swap_decode_takes_the_bases_spatial_and_the_donors_temporal_codes(monkeypatch):
+    m, a, d, modes = model_and_batch()
+    m.eval()
+    seen = []
+    real = m.decode_latents
+    monkeypatch.setattr(m, "decode_latents", lambda zs, zt: (seen.append((zs.detach(), zt.detach())), real(zs, zt))[1])
+    q = m.quantize(a, d)
+    assert not torch.equal(q["zq_sp"][0], q["zq_sp"][1]) and not torch.equal(q["zq_te"][0], q["zq_te"][1])
+    m(a, d, modes, torch.tensor([[0, 1]]), 0.0)
+    zs, zt = seen[1]                                   # [0] is the reconstruction
+    assert torch.equal(zs[0], q["zq_sp"][0]) and torch.equal(zt[0], q["zq_te"][1])
+    # and decoding the codes that way gives the same chunk
+    K = m.cfg.K
+    cs, ct = q["sp"]["codes"].view(8, K, -1), q["te"]["codes"].view(8, K, -1)
+    mixed = m.decode_codes(cs[[0]], ct[[1]])
+    assert torch.allclose(m.norm_a(mixed), real(q["zq_sp"][[0]], q["zq_te"][[1]]), atol=1e-5)
+
+
+def test_removing_a_term_changes_what_the_encoders_learn():
+    """Each weighted term reaches the parameters it is meant to train (so a zero weight is a
+    different model): the swap terms the decoder and both encoders, the DCT head."""
+    m, a, d, modes = model_and_batch()
+    pairs = torch.tensor([[0, 1], [2, 3]])
+    for term, params in (("swap_task", ["dec.out.weight", "enc_sp.inp.weight", "enc_te.mlp.0.weight"]),
+                         ("swap_mode", ["dec.out.weight", "enc_te.mlp.0.weight"]),
+                         ("dct", ["dct_head.1.weight", "enc_te.mlp.0.weight"])):
+        _, t = m(a, d, modes, pairs, 0.0)
+        g = grads_of(m, t[term])
+        for p in params:
+            assert g[p] > 0, (term, p)
+
+
+def test_stage2_loss_is_mean_ce_over_every_head_plus_l1_offset():
+    cfg = small_cfg(cameras=["cam"], image_hw=[16, 16], backbone="small", d_model=16, heads=2, layers=1)
+    torch.manual_seed(0)
+    pol = Policy(cfg)
+    B = 3
+    imgs = torch.randint(0, 255, (B, 1, 3, 16, 16), dtype=torch.uint8)
+    logits, off = pol(imgs, torch.randn(B, 3), torch.tensor([0, 1, 0]), torch.tensor([0.1, 0.5, 0.9]))
+    assert len(logits) == 4 and [lg.shape[-1] for lg in logits] == [4, 6, 5, 5]
+    assert all(lg.shape[:2] == (B, cfg.K) for lg in logits) and off.shape == (B, cfg.T, cfg.J)
+    csp = torch.stack([torch.randint(0, n, (B, cfg.K)) for n in cfg.sp_levels], -1)
+    cte = torch.stack([torch.randint(0, n, (B, cfg.K)) for n in cfg.te_levels], -1)
+    target = torch.randn(B, cfg.T, cfg.J)
+    loss, t = pol.loss(logits, off, csp, cte, target)
+    tg = [csp[..., 0], csp[..., 1], cte[..., 0], cte[..., 1]]
+    ce = np.mean([torch.nn.functional.cross_entropy(lg.reshape(-1, lg.shape[-1]), y.reshape(-1)).item()
+                  for lg, y in zip(logits, tg)])
+    assert float(t["ce"]) == pytest.approx(ce, rel=1e-5)
+    assert float(loss) == pytest.approx(ce + (off - target).abs().mean().item(), rel=1e-5)
+    # s changes the prediction
+    l2, _ = pol.eval()(imgs, torch.zeros(B, 3), torch.tensor([0, 0, 0]), torch.tensor([0.9, 0.9, 0.9]))
+    l1, _ = pol(imgs, torch.zeros(B, 3), torch.tensor([0, 0, 0]), torch.tensor([0.1, 0.1, 0.1]))
+    assert not torch.allclose(l1[0], l2[0])
+
+
+def test_dct_equals_the_features_stage(small):
+    with h5py.File(small / "features" / "features.hdf5", "r") as f:
+        a, d = f["actions"][:200], f["dct"][:200]
+        norm = f.attrs["dct_norm"]
+    from momo_torch.data import dct_of
+    got = dct_of(a, d.shape[1], norm.decode() if isinstance(norm, bytes) else str(norm))
+    assert np.allclose(got, d, atol=1e-5, rtol=1e-5)
+    # ortho scaling = the paper's × sqrt(1/N) for c = 0 and sqrt(2/N) otherwise (N = T − 1)
+    o = dct_of(a[:3], d.shape[1], "ortho")
+    n = a.shape[1] - 1
+    assert np.allclose(o[:, 0], got[:3, 0] * np.sqrt(1 / n), atol=1e-6)
+    assert np.allclose(o[:, 1:], got[:3, 1:] * np.sqrt(2 / n), atol=1e-6)
+
+
+def test_kmeans_init_needs_a_vector_per_code():
+    with pytest.raises(ValueError, match="k-means initialisation"):
+        MomoConfig(batch=2, K=20).check()
+
+
+@pytest.mark.parametrize("spec,preset", [("momo.toml", "cpu"), ("momo-paper.toml", "paper")])
+def test_bundled_specs_are_the_presets(spec, preset):
+    doc = tomllib.loads((Path(__file__).parents[1] / spec).read_text())
+    want = MomoConfig(**PRESETS[preset])
+    data = {"T", "J", "C", "dct_norm", "fps", "tasks", "cameras", "image_hw"}
+    expect = {**RUN_PARAMS, **{f.name: getattr(want, f.name) for f in fields(MomoConfig) if f.name not in data}}
+    assert doc["params"] == expect

@@ -1,0 +1,132 @@
+"""`momo-data train --trainer momo` end to end through the real binary and the trainer
+protocol: artifacts accepted by momo-data's checks, `report --latents` of them, a checkpoint
+that reloads to the same codes, the inference API, the same codes for the same seed, a
+2-process torchrun (gloo) whose ranks hold identical codebooks, and the set-up message when
+torch is missing."""
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import h5py
+
+from conftest import FAST, momo
+
+import momo_torch
+
+
+@pytest.fixture(scope="module")
+def run(small, tmp_path_factory):
+    d = tmp_path_factory.mktemp("momo_run")
+    momo("synth", "--out", d / "rrec", "--episodes", "1", "--duration", "6", "--image-size", "32x32",
+         "--cameras", "cam_high", "--mode-scaler", "0.1,0.9", "--seed", "11")
+    momo("ingest", d / "rrec", "--annotations", d / "rrec" / "annotations.csv", "--out", d / "rds",
+         "--formats", "robomimic")
+    p = momo("train", small, "--trainer", "momo", "--encode", d / "rds", "--out", d / "run", "--json", *FAST)
+    return d, json.loads(p.stdout)
+
+
+def test_artifacts_pass_the_protocol_checks_and_report_reads_the_latents(small, run):
+    d, summary = run
+    st = json.loads((d / "run" / "status.json").read_text())
+    assert st["state"] == "succeeded"
+    kinds = {a["kind"] for a in st["artifacts"]}
+    assert kinds == {"latents", "codes", "checkpoint", "metrics"}
+    lat = pq.read_table(d / "run" / "latents.parquet").to_pandas()
+    chunks = pq.read_table(small / "features" / "chunks.parquet").to_pandas()
+    train = lat[lat.source == "train"]
+    assert len(train) == len(chunks) and (train.chunk_id.values == chunks.chunk_id.values).all()
+    assert (train.task.values == chunks.task.values).all()
+    cfg = json.loads((d / "run" / "checkpoint" / "config.json").read_text())["config"]
+    assert {len(v) for v in lat.z_sp} == {cfg["K"] * cfg["D"]}
+    assert {len(v) for v in lat.codes_sp} == {cfg["K"] * len(cfg["sp_levels"])}
+    roll = lat[lat.source == "rollout"]
+    assert len(roll) > 0 and set(roll.mode_scaler) == {0.1, 0.9}
+    # codes within their codebooks, position-major
+    cs = np.stack(train.codes_sp.values).reshape(len(train), cfg["K"], -1)
+    assert (cs.max(axis=(0, 1)) < np.array(cfg["sp_levels"])).all() and cs.min() >= 0
+    m = json.loads((d / "run" / "metrics.json").read_text())
+    for stream in ("spatial", "temporal"):
+        for lv in m["stage1"][stream]["levels"]:
+            assert 1.0 <= lv["perplexity"] <= lv["size"] and 0 < lv["used_fraction"] <= 1
+    for stream in ("zq_sp", "zq_te"):
+        for what in ("task", "mode"):
+            assert 0 <= m["stage1"]["probe"][stream][what] <= 1
+    assert 0 <= m["stage1"]["swap_effect"]["donor_nearer"] <= 1
+    assert 0 <= m["stage2"]["conditioning"]["faster_at_low_s"] <= 1
+    momo("report", d / "rds", "--train", small, "--latents", d / "run" / "latents.parquet",
+         "--out", d / "report", "--formats", "json")
+    rep = json.loads((d / "report" / "report.json").read_text())
+    assert {p["stream"] for p in rep["pca"]} == {"z_sp", "z_te"}
+    assert all(p["n_rollout"] == len(roll) for p in rep["pca"])
+
+
+def test_the_checkpoint_reloads_to_the_same_codes_and_the_api_works(small, run):
+    d, _ = run
+    m = momo_torch.load(str(d / "run"))
+    with h5py.File(small / "features" / "features.hdf5", "r") as f:
+        actions = f["actions"][:64]
+    out = m.encode(actions)
+    codes = pq.read_table(d / "run" / "codes.parquet").to_pandas()
+    K = m.cfg.K
+    want_sp = np.stack(codes.codes_sp.values[:64]).reshape(64, K, -1)
+    want_te = np.stack(codes.codes_te.values[:64]).reshape(64, K, -1)
+    assert (out["codes_sp"] == want_sp).all() and (out["codes_te"] == want_te).all()
+    assert out["zq_sp"].shape == (64, K, m.cfg.D) and out["zq_te"].shape == (64, K, m.cfg.D)
+    a = m.decode(out["codes_sp"], out["codes_te"])
+    assert a.shape == actions.shape and np.isfinite(a).all()
+    mixed = m.decode(out["codes_sp"][:1], out["codes_te"][1:2])
+    assert mixed.shape == (1,) + actions.shape[1:]
+    with h5py.File(small / "robomimic.hdf5", "r") as f:
+        obs = {k: f["data/demo_0/obs"][k][0] for k in f["data/demo_0/obs"]}
+    chunk, csp, cte = m.act(obs, "pick", 0.1, return_codes=True)
+    assert chunk.shape == actions.shape[1:] and chunk.dtype == np.float32 and np.isfinite(chunk).all()
+    assert csp.shape == (K, len(m.cfg.sp_levels)) and cte.shape == (K, len(m.cfg.te_levels))
+    with pytest.raises(ValueError, match="task 'nope'"):
+        m.act(obs, "nope", 0.5)
+    with pytest.raises(ValueError, match="cam_high_image"):
+        m.act({"qpos": obs["qpos"]}, "pick", 0.5)
+    with pytest.raises(ValueError, match="expected N"):
+        m.encode(actions[:, :10])
+
+
+def test_the_same_seed_gives_the_same_codes(small, tmp_path):
+    for name in ("a", "b"):
+        momo("train", small, "--trainer", "momo", "--out", tmp_path / name, "--seed", "4", *FAST,
+             "--set", "s2_steps=0")
+    a, b = (pq.read_table(tmp_path / n / "codes.parquet").to_pydict() for n in ("a", "b"))
+    assert a["codes_sp"] == b["codes_sp"] and a["codes_te"] == b["codes_te"]
+    assert (tmp_path / "a" / "checkpoint" / "stage1.safetensors").read_bytes() == \
+        (tmp_path / "b" / "checkpoint" / "stage1.safetensors").read_bytes()
+
+
+def test_two_torchrun_processes_hold_identical_codebooks(small, tmp_path):
+    momo("train", small, "--trainer", "momo", "--out", tmp_path / "ddp", *FAST, "--set", "nproc=2",
+         "--set", "s2_steps=4")
+    m = json.loads((tmp_path / "ddp" / "metrics.json").read_text())
+    assert m["ddp"]["world_size"] == 2 and m["ddp"]["codebooks_equal"], m["ddp"]
+    lat = pq.read_table(tmp_path / "ddp" / "latents.parquet")
+    assert lat.num_rows == pq.read_table(small / "features" / "chunks.parquet").num_rows
+
+
+def test_missing_torch_names_the_set_up_command(small, tmp_path):
+    p = momo("train", small, "--trainer", "momo", "--out", tmp_path / "r", check=False,
+             env={"MOMO_PYTHON": "/usr/bin/python3"})
+    assert p.returncode == 1
+    assert "cannot import torch" in p.stderr and "pip install -e" in p.stderr, p.stderr
+    assert json.loads((tmp_path / "r" / "status.json").read_text())["state"] == "failed"
+    p = momo("train", small, "--trainer", "momo", "--out", tmp_path / "r2", check=False,
+             env={"MOMO_PYTHON": "/nonexistent/python"})
+    assert p.returncode == 1 and "no Python interpreter" in p.stderr, p.stderr
+
+
+def test_a_dataset_without_features_is_refused(small, tmp_path):
+    ds = tmp_path / "ds"
+    shutil.copytree(small, ds)
+    shutil.rmtree(ds / "features")
+    p = momo("train", ds, "--trainer", "momo", "--out", tmp_path / "r", check=False)
+    assert p.returncode == 1 and "momo-data features" in p.stderr, p.stderr
