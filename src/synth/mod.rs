@@ -214,7 +214,7 @@ fn plan(opts: &SynthOptions) -> Result<Vec<Plan>> {
                     task: task.clone(),
                     mode,
                     s,
-                    seed_label: format!("{task}/{dir}/{i}"),
+                    seed_label: seed_label(task, &dir, i),
                 });
             }
         }
@@ -296,17 +296,51 @@ struct Generated {
     pub states: Vec<FrameState>,
 }
 
-fn generate(opts: &SynthOptions, p: &Plan) -> Generated {
-    let mut rng = Rng::derive(opts.seed, &p.seed_label);
-    let alpha = ((p.s - 0.1) / 0.8).clamp(0.0, 1.0);
-    let scene = Scene {
+/// A-ness of a motion-mode scaler: 1 = Mode A at s = 0.9, 0 = Mode B at s = 0.1.
+pub fn alpha_of(s: f64) -> f64 {
+    ((s - 0.1) / 0.8).clamp(0.0, 1.0)
+}
+
+/// The scene of an episode, the first draws of its generator.
+pub fn draw_scene(rng: &mut Rng) -> Scene {
+    Scene {
         object_yaw: rng.range(-0.15, 0.15),
         reach: rng.range(-0.08, 0.08),
-    };
-    let mut arm = motion::generate(&p.task, alpha, scene, &mut rng);
-    if let Some(d) = opts.duration {
+    }
+}
+
+/// Where a scene's object rests on the table before anything moves it.
+pub fn object_start(scene: Scene) -> [f64; 3] {
+    let r = 0.40 + 0.5 * scene.reach;
+    [r * scene.object_yaw.cos(), r * scene.object_yaw.sin(), 0.02]
+}
+
+/// The seed label of episode `i` of a task–mode cell (`dir` as in the output layout).
+pub fn seed_label(task: &str, dir: &str, i: usize) -> String {
+    format!("{task}/{dir}/{i}")
+}
+
+/// The demonstrator's motion for one episode: its scene and the arm motion, drawn from the
+/// episode's generator exactly as `synth` draws them (also the rollout simulation's expert).
+pub fn demonstration(
+    seed: u64,
+    label: &str,
+    task: &str,
+    s: f64,
+    duration: Option<f64>,
+) -> (Scene, ArmMotion, Rng) {
+    let mut rng = Rng::derive(seed, label);
+    let scene = draw_scene(&mut rng);
+    let mut arm = motion::generate(task, alpha_of(s), scene, &mut rng);
+    if let Some(d) = duration {
         arm = retime(&arm, (d * FPS).round().max(2.0) as usize);
     }
+    (scene, arm, rng)
+}
+
+fn generate(opts: &SynthOptions, p: &Plan) -> Generated {
+    let (scene, arm, mut rng) =
+        demonstration(opts.seed, &p.seed_label, &p.task, p.s, opts.duration);
     let n = arm.leader.len();
     let arms: Vec<ArmMotion> = if opts.dof == 14 {
         vec![arm, motion::resting(n, &mut rng)]
@@ -314,14 +348,13 @@ fn generate(opts: &SynthOptions, p: &Plan) -> Generated {
         vec![arm]
     };
     // Object position: on the table until grasped, then carried, then left where released.
-    let r = 0.40 + 0.5 * scene.reach;
-    let mut object = [r * scene.object_yaw.cos(), r * scene.object_yaw.sin(), 0.02];
+    let mut object = object_start(scene);
     let states: Vec<FrameState> = (0..n)
         .map(|f| {
             let ee = render::ee_pose(&arms[0].follower[f]);
             let held = arms[0].held[f];
             if held {
-                object = [ee.pos[0], ee.pos[1], (ee.pos[2] - 0.04).max(0.02)];
+                object = carried(ee.pos);
             }
             FrameState { ee, object, held }
         })
@@ -329,14 +362,52 @@ fn generate(opts: &SynthOptions, p: &Plan) -> Generated {
     Generated { arms, n, states }
 }
 
+/// Where a held object is: just below the gripper, never under the table.
+pub fn carried(ee: [f64; 3]) -> [f64; 3] {
+    [ee[0], ee[1], (ee[2] - 0.04).max(0.02)]
+}
+
 /// Generate one episode and write it in the ALOHA layout; returns its frame count.
 fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
     let Generated { arms, n, states } = generate(opts, p);
-    let j = opts.dof;
+    let layout = AlohaLayout {
+        dof: opts.dof,
+        cameras: &opts.cameras,
+        images: opts.images(),
+        compress: opts.compress,
+        seed: opts.seed,
+    };
+    write_aloha(&layout, &p.task, &arms, &states, path)?;
+    Ok(n)
+}
+
+/// How an ALOHA episode file is laid out: joint width, cameras and their storage.
+pub struct AlohaLayout<'a> {
+    pub dof: usize,
+    pub cameras: &'a [String],
+    /// Frame size, or `None` for no images.
+    pub images: Option<(usize, usize)>,
+    pub compress: Compress,
+    /// Seeds the renderers' sensor noise.
+    pub seed: u64,
+}
+
+/// Write one episode in the exact ALOHA layout: `arms` (one, or two for 14 dof) give
+/// `/action` (leader), `/observations/{qpos,qvel,effort}` (follower); the cameras are
+/// rendered from `states`, one per frame.
+pub fn write_aloha(
+    layout: &AlohaLayout,
+    task: &str,
+    arms: &[ArmMotion],
+    states: &[FrameState],
+    path: &Path,
+) -> Result<()> {
+    let n = states.len();
+    let j = layout.dof;
     let pack = |get: &dyn Fn(&ArmMotion, usize) -> [f64; 7]| -> Vec<f32> {
         let mut v = Vec::with_capacity(n * j);
         for f in 0..n {
-            for a in &arms {
+            for a in arms {
                 v.extend(get(a, f).iter().map(|x| *x as f32));
             }
         }
@@ -351,7 +422,7 @@ fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
     fb.set_attr("sim", AttrValue::I8(0));
     fb.set_attr(
         "compress",
-        AttrValue::I8((opts.compress == Compress::Jpeg) as i8),
+        AttrValue::I8((layout.compress == Compress::Jpeg) as i8),
     );
     let mut obs = fb.create_group("observations");
     let shape = [n as u64, j as u64];
@@ -366,17 +437,17 @@ fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
         .with_shape(&shape);
 
     let mut compress_len: Vec<f32> = Vec::new();
-    if let Some((h, w)) = opts.images() {
+    if let Some((h, w)) = layout.images {
         let mut images = obs.create_group("images");
         let mut jpegs: Vec<Vec<Vec<u8>>> = Vec::new();
-        for (ci, cam) in opts.cameras.iter().enumerate() {
-            let view = View::for_camera(cam, opts.dof == 14);
+        for (ci, cam) in layout.cameras.iter().enumerate() {
+            let view = View::for_camera(cam, j == 14);
             let mut renderer =
-                Renderer::new(view, h, w, &p.task, opts.seed ^ ((ci as u64 + 1) << 32));
-            match opts.compress {
+                Renderer::new(view, h, w, task, layout.seed ^ ((ci as u64 + 1) << 32));
+            match layout.compress {
                 Compress::None => {
                     let mut frames = Vec::with_capacity(n * h * w * 3);
-                    for s in &states {
+                    for s in states {
                         renderer.render(s, &mut frames);
                     }
                     images
@@ -388,7 +459,7 @@ fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
                 Compress::Jpeg => {
                     let mut frame = Vec::with_capacity(h * w * 3);
                     let mut encoded = Vec::with_capacity(n);
-                    for s in &states {
+                    for s in states {
                         frame.clear();
                         renderer.render(s, &mut frame);
                         encoded.push(imaging::encode_jpeg(
@@ -402,9 +473,9 @@ fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
                 }
             }
         }
-        if opts.compress == Compress::Jpeg {
+        if layout.compress == Compress::Jpeg {
             let padded = jpegs.iter().flatten().map(Vec::len).max().unwrap_or(0);
-            for (cam, encoded) in opts.cameras.iter().zip(&jpegs) {
+            for (cam, encoded) in layout.cameras.iter().zip(&jpegs) {
                 let mut buf = vec![0u8; n * padded];
                 for (f, e) in encoded.iter().enumerate() {
                     buf[f * padded..f * padded + e.len()].copy_from_slice(e);
@@ -426,17 +497,17 @@ fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
     if !compress_len.is_empty() {
         fb.create_dataset("compress_len")
             .with_f32_data(&compress_len)
-            .with_shape(&[opts.cameras.len() as u64, n as u64]);
+            .with_shape(&[layout.cameras.len() as u64, n as u64]);
     }
     let parent = path.parent().expect("episode paths have a parent");
     std::fs::create_dir_all(parent).at(parent)?;
     fb.write(path)
         .map_err(|e| Error::input(path, "write", crate::error::Invalid::from_error(e)))?;
-    Ok(n)
+    Ok(())
 }
 
 /// Resample a motion to exactly `n` frames (linear in time), for fixed-length sets.
-fn retime(m: &ArmMotion, n: usize) -> ArmMotion {
+pub fn retime(m: &ArmMotion, n: usize) -> ArmMotion {
     let src = m.leader.len();
     let at = |v: &Vec<[f64; 7]>, f: usize| -> [f64; 7] {
         let x = f as f64 * (src - 1) as f64 / (n - 1) as f64;

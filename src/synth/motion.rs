@@ -10,6 +10,11 @@ pub const FPS: f64 = 50.0;
 /// ALOHA `START_ARM_POSE` arm joints.
 pub const START_ARM: [f64; 6] = [0.0, -0.96, 1.16, 0.0, -0.3, 0.0];
 
+/// The hand drift's low-pass coefficient per frame (two stages) and gain: a stationary
+/// standard deviation of ~2 mrad, ~0.3 rad/s² of second-difference noise per joint.
+const HAND_LOWPASS: f64 = 0.9;
+const HAND_DRIFT_GAIN: f64 = 0.0123;
+
 /// Approach pitch (rad, positive down) that Mode A holds throughout: "gripper kept level".
 const PITCH_A: f64 = 0.12;
 
@@ -193,10 +198,15 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
     limit(&mut leader);
     let (mut follower, mut velocity, mut effort) = follow(&leader, &held);
 
-    // Sensor and hand noise.
+    // Hand noise (a slow drift: white noise through two first-order low-passes, ~2 mrad,
+    // so it is not what the acceleration metric measures — white hand noise of 1.5 mrad a
+    // frame was ~22 rad/s² of it and drowned the modes' difference) and sensor noise.
+    let mut drift = [[0.0f64; 7]; 2];
     for f in 0..n {
         for j in 0..7 {
-            leader[f][j] += 0.0015 * rng.normal();
+            drift[0][j] = HAND_LOWPASS * drift[0][j] + (1.0 - HAND_LOWPASS) * rng.normal();
+            drift[1][j] = HAND_LOWPASS * drift[1][j] + (1.0 - HAND_LOWPASS) * drift[0][j];
+            leader[f][j] += HAND_DRIFT_GAIN * drift[1][j];
             follower[f][j] += 0.0008 * rng.normal();
             velocity[f][j] += 0.01 * rng.normal();
             effort[f][j] += 0.03 * rng.normal();
@@ -351,22 +361,42 @@ fn limit(leader: &mut [[f64; 7]]) {
 /// Joint samples of one arm: positions, velocities, efforts per frame.
 type Samples = Vec<[f64; 7]>;
 
-/// The follower: first-order tracking lag behind the leader, gripper blocked by a held
-/// object; its velocities (central differences) and efforts (gravity load + inertia).
+/// The follower's tracking gain per frame: arm joints, gripper (first-order lag).
+const TRACK_ARM: f64 = 0.45;
+const TRACK_GRIPPER: f64 = 0.25;
+/// How far a held object keeps the follower's gripper open (normalized).
+pub const HELD_GRIPPER: f64 = 0.34;
+
+/// One frame of the leader → follower model: first-order lag behind the command, the
+/// gripper blocked by a held object.
+pub fn track(cur: &mut [f64; 7], cmd: &[f64; 7], held: bool) {
+    for j in 0..7 {
+        let k = if j == 6 { TRACK_GRIPPER } else { TRACK_ARM };
+        cur[j] += (cmd[j] - cur[j]) * k;
+    }
+    if held {
+        cur[6] = cur[6].max(HELD_GRIPPER);
+    }
+}
+
+/// The follower: [`track`] frame by frame from the leader's first pose; its velocities and
+/// efforts ([`dynamics`]).
 fn follow(leader: &[[f64; 7]], held: &[bool]) -> (Samples, Samples, Samples) {
     let n = leader.len();
     let mut follower = Vec::with_capacity(n);
     let mut cur = leader[0];
     for f in 0..n {
-        for j in 0..7 {
-            let k = if j == 6 { 0.25 } else { 0.45 };
-            cur[j] += (leader[f][j] - cur[j]) * k;
-        }
-        if held[f] {
-            cur[6] = cur[6].max(0.34);
-        }
+        track(&mut cur, &leader[f], held[f]);
         follower.push(cur);
     }
+    let (velocity, effort) = dynamics(&follower, held);
+    (follower, velocity, effort)
+}
+
+/// Velocities (central differences) and efforts (gravity load, heavier when holding, plus
+/// inertia) of a follower trajectory.
+pub fn dynamics(follower: &[[f64; 7]], held: &[bool]) -> (Samples, Samples) {
+    let n = follower.len();
     let mut velocity = vec![[0.0; 7]; n];
     for f in 0..n {
         let (a, c) = (f.saturating_sub(1), (f + 1).min(n - 1));
@@ -396,7 +426,25 @@ fn follow(leader: &[[f64; 7]], held: &[bool]) -> (Samples, Samples, Samples) {
             if held[f] { 0.6 } else { 0.05 },
         ];
     }
-    (follower, velocity, effort)
+    (velocity, effort)
+}
+
+/// A task's key poses for a scene: the (waist, shoulder, elbow) of each of its waypoints in
+/// order (what places the wrist; the wrist angles carry the mode's pitch), for completion.
+pub fn key_poses(task: &str, scene: Scene) -> Vec<[f64; 3]> {
+    task_waypoints(task, scene)
+        .iter()
+        .map(|w| [w.waist, w.shoulder, w.elbow])
+        .collect()
+}
+
+/// The arm pose of a task's grasp waypoint (the first that closes on the object) at A-ness
+/// `alpha`, if the task grasps.
+pub fn grasp_pose(task: &str, scene: Scene, alpha: f64) -> Option<[f64; 7]> {
+    task_waypoints(task, scene)
+        .iter()
+        .find(|w| w.grasp == Some(true))
+        .map(|w| pose(w, alpha))
 }
 
 /// A resting second arm (bimanual files): the start pose with a slight sway.
