@@ -107,6 +107,24 @@ output directory; the trainer finds it through $MOMO_MANIFEST and prints JSON li
 Artifacts are checked (latents: schemas/latents.table.json). A trainer that fails, times out or
 writes a malformed artifact leaves RUN/status.json marked failed; exit 1.")]
     Train(TrainArgs),
+    /// Closed-loop rollouts in the kinematic simulation of synth's world: the expert or a
+    /// policy (protocol v1) at each s → ALOHA recordings + annotations.csv + rollouts.parquet.
+    #[command(after_help = "\
+Examples:
+  momo-data rollout --policy expert --episodes 20 --no-images --out rollouts     # the upper bound
+  momo-data rollout --policy momo --model run --image-size 32x32 --cameras cam_high --out rollouts
+  momo-data rollout --policy my_policy.toml --tasks pick,push --mode-scaler 0.1,0.9 --query-every 10 --out r
+  momo-data ingest rollouts --annotations rollouts/annotations.csv --out rollouts_ds
+  momo-data report rollouts_ds --train dataset --rollouts rollouts/rollouts.parquet --out report
+
+Policy protocol v1 (stdin / stdout of a long-lived child started from the spec's directory):
+  → {\"type\":\"reset\",\"task\":\"pick\",\"mode_scaler\":0.9,\"cameras\":[...],\"image_shape\":[H,W,3],...}
+  ← {\"type\":\"ready\"}
+  → {\"type\":\"observe\",\"frame\":0,\"qpos\":[...],\"qvel\":[...],\"images\":[...],\"payload_bytes\":N} + N raw bytes
+  ← {\"type\":\"chunk\",\"actions\":[[...], ...],\"codes_sp\":[...],\"codes_te\":[...]}
+  → {\"type\":\"close\"}
+The chunks are temporally ensembled (ACT: w_i = exp(-0.01 i), i = 0 the oldest).")]
+    Rollout(RolloutArgs),
     /// Run a staged pipeline (synth → ingest → features → pair-swaps → train → report),
     /// skipping every stage whose inputs and parameters did not change.
     #[command(after_help = "\
@@ -165,6 +183,14 @@ Examples:
 pub struct SynthArgs {
     #[command(flatten)]
     pub options: crate::synth::SynthOptions,
+    #[command(flatten)]
+    pub common: Common,
+}
+
+#[derive(Debug, Args)]
+pub struct RolloutArgs {
+    #[command(flatten)]
+    pub options: crate::sim::RolloutOptions,
     #[command(flatten)]
     pub common: Common,
 }
@@ -392,13 +418,14 @@ impl Outcome {
 
 impl Command {
     /// The commands a pipeline stage may run, in the order the pipeline documents them.
-    pub fn stage_specs() -> [StageSpec; 6] {
+    pub fn stage_specs() -> [StageSpec; 7] {
         [
             SynthArgs::spec(),
             IngestArgs::spec(),
             FeaturesArgs::spec(),
             PairSwapsArgs::spec(),
             TrainArgs::spec(),
+            RolloutArgs::spec(),
             ReportArgs::spec(),
         ]
     }
@@ -416,6 +443,7 @@ impl Command {
             Command::Features(a) => a,
             Command::PairSwaps(a) => a,
             Command::Train(a) => a,
+            Command::Rollout(a) => a,
             Command::Report(a) => a,
             _ => return None,
         })
@@ -431,6 +459,7 @@ impl Command {
             Command::Features(a) => &a.common,
             Command::PairSwaps(a) => &a.common,
             Command::Train(a) => &a.common,
+            Command::Rollout(a) => &a.common,
             Command::Run(a) => &a.common,
             Command::Inspect(a) => &a.common,
             Command::Report(a) => &a.common,
@@ -450,6 +479,7 @@ impl Command {
             Command::Features(_) => "features",
             Command::PairSwaps(_) => "pair-swaps",
             Command::Train(_) => "train",
+            Command::Rollout(_) => "rollout",
             Command::Run(_) => "run",
             Command::Inspect(_) => "inspect",
             Command::Report(_) => "report",
@@ -485,8 +515,9 @@ mod tests {
 
     #[test]
     fn stage_commands_parse_as_stages_and_others_do_not() {
-        let lines: [&[&str]; 7] = [
+        let lines: [&[&str]; 8] = [
             &["synth", "--out", "r"],
+            &["rollout", "--out", "r"],
             &["ingest", "r", "--out", "d"],
             &["features", "d"],
             &["pair-swaps", "d"],

@@ -79,6 +79,7 @@ pub mod report;
 pub(crate) mod rng;
 pub(crate) mod schemas;
 pub(crate) mod shards;
+pub mod sim;
 pub mod sinks;
 pub mod sources;
 pub mod synth;

@@ -35,7 +35,16 @@ pub fn all() -> Vec<(&'static str, serde_json::Value)> {
             ),
         ),
     ];
+    all.push((
+        "rollouts.table.json",
+        table(
+            "ROLLOUTS/rollouts.parquet (momo-data rollout; report --rollouts)",
+            "One row per rollout episode: completion = key poses reached in order / key poses of the task, success = all reached, clamps = joint commands clamped to the position or velocity limits, policy_latency_ms null unless --record-latency; query_frames and, when the policy returned them, its codes per query.",
+            &crate::sim::rollouts::schema(),
+        ),
+    ));
     all.extend(crate::trainer::schemas());
+    all.extend(crate::sim::policy::schemas());
     all
 }
 

@@ -3,8 +3,8 @@
 
 use crate::cli::{Command, Outcome};
 use crate::commands::{
-    features, ingest, inspect, merge, pair_swaps, plan, report, run, schemas, stats, synth, train,
-    validate,
+    features, ingest, inspect, merge, pair_swaps, plan, report, rollout, run, schemas, stats,
+    synth, train, validate,
 };
 use crate::error::Result;
 
@@ -22,6 +22,7 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
         Command::Inspect(a) => inspect::execute(&a.path),
         Command::Validate(a) => validate::execute(&a.dataset),
         Command::Train(a) => train::execute(&a.options),
+        Command::Rollout(a) => rollout::execute(&a.options),
         Command::Run(a) => run::execute(&a.options),
         Command::Schemas(a) => schemas::execute(&a),
     }

@@ -9,6 +9,7 @@ pub mod merge;
 pub mod pair_swaps;
 pub mod plan;
 pub mod report;
+pub mod rollout;
 pub mod run;
 pub mod schemas;
 pub mod stats;

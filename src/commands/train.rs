@@ -78,16 +78,7 @@ impl StageCommand for TrainArgs {
             inputs.extend(dataset_inputs(e));
         }
         if let TrainerChoice::External(spec) = &o.trainer {
-            inputs.push(Input::File(spec.clone()));
-            // The files a spec's command names (its scripts) count as inputs too.
-            if let Ok(s) = crate::trainer::spec::Spec::load(spec) {
-                for part in &s.command {
-                    let p = s.dir.join(part);
-                    if p.is_file() {
-                        inputs.push(Input::File(p));
-                    }
-                }
-            }
+            inputs.extend(crate::trainer::spec::spec_inputs(spec));
         }
         StageIo {
             inputs,

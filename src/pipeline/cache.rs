@@ -17,7 +17,8 @@ pub enum Input {
     File(PathBuf),
     /// A file that is hashed when present.
     Optional(PathBuf),
-    /// Every file under a directory (or one file), skipping `.momo/` stamps.
+    /// Every file under a directory (or one file), skipping `.momo/` stamps and
+    /// `__pycache__/`.
     Tree(PathBuf),
     /// A dataset manifest without its `provenance` (later stages add records there without
     /// changing the data).
@@ -150,7 +151,8 @@ fn walk(root: &Path, dir: &Path, out: &mut Vec<String>) -> Result<()> {
         let e = e.at(dir)?;
         let p = e.path();
         let name = e.file_name().to_string_lossy().into_owned();
-        if name == crate::dataset::STAMPS || name.contains(".tmp-") {
+        // Stamps, staging, and Python's byte-code caches (written by running the code).
+        if name == crate::dataset::STAMPS || name.contains(".tmp-") || name == "__pycache__" {
             continue;
         }
         if p.is_dir() {

@@ -39,6 +39,7 @@ pub fn all(
     let mut figs = cells(r)?;
     figs.extend(projections(r)?);
     figs.extend(ratings(r)?);
+    figs.extend(completion(r)?);
     figs.extend(trajectories(r, segments)?);
     Ok(figs)
 }
@@ -324,6 +325,53 @@ fn ratings(r: &Report) -> std::result::Result<Vec<(String, Figure)>, Invalid> {
         ));
     }
     Ok(figs)
+}
+
+/// Task completion of the simulated rollouts per task and scaler (none without `--rollouts`).
+fn completion(r: &Report) -> std::result::Result<Vec<(String, Figure)>, Invalid> {
+    if r.completion.is_empty() {
+        return Ok(Vec::new());
+    }
+    let task_idx = |t: &str| r.tasks.iter().position(|x| x == t).unwrap_or(0);
+    let panel = |title: &str, f: &dyn Fn(&model::CompletionCell) -> (f64, f64)| BarPanel {
+        title: title.into(),
+        y_label: "fraction".into(),
+        bars: r
+            .completion
+            .iter()
+            .map(|c| {
+                let (mean, sem) = f(c);
+                Bar {
+                    group: task_idx(&c.task),
+                    scaler: c.mode_scaler,
+                    mean,
+                    sem,
+                    hatched: c.transfer,
+                }
+            })
+            .collect(),
+        y_range: Some((0.0, 1.0)),
+    };
+    let bars = Bars {
+        groups: r.tasks.clone(),
+        scalers: r.scalers.clone(),
+        panels: vec![
+            panel("key poses reached", &|c| {
+                (c.completion.mean, c.completion.sem)
+            }),
+            panel("success rate", &|c| (c.success_rate, 0.0)),
+        ],
+        hatch_legend: r.completion.iter().any(|c| c.transfer),
+    };
+    Ok(vec![(
+        "completion".into(),
+        figures::render(
+            "completion",
+            "Task completion in simulation per task and scaler",
+            "Fraction of the task's key poses reached in order (mean ± SEM over rollouts) and the fraction of rollouts that reached all of them.".into(),
+            &bars,
+        )?,
+    )])
 }
 
 /// Each task's end-effector paths per scaler, coloured by speed.

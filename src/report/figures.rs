@@ -108,18 +108,10 @@ fn ramp(anchors: &[(u8, u8, u8)], t: f64) -> RGBColor {
     RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
 }
 
-/// Viridis-like colour of a scaler s ∈ [0, 1].
+/// Colour of a scaler s ∈ [0, 1], the paper's: Mode B (low s) yellow, interpolated green,
+/// Mode A (high s) blue.
 pub fn scaler_color(s: f64) -> RGBColor {
-    ramp(
-        &[
-            (68, 1, 84),
-            (59, 82, 139),
-            (33, 145, 140),
-            (94, 201, 98),
-            (253, 231, 37),
-        ],
-        s,
-    )
+    ramp(&[(236, 184, 24), (64, 168, 84), (40, 92, 196)], s)
 }
 
 /// Plasma-like colour of a speed on [0, SPEED_CLIP].

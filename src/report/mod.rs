@@ -136,6 +136,57 @@ pub struct RatingCell {
     pub task_completion: MeanSem,
 }
 
+/// Task completion of one (task, s) cell of simulated rollouts.
+#[derive(Debug, Clone, Serialize)]
+pub struct CompletionCell {
+    pub task: String,
+    pub mode_scaler: f64,
+    pub n: usize,
+    pub transfer: bool,
+    /// Fraction of the task's key poses reached in order, mean ± SEM over rollouts.
+    pub completion: MeanSem,
+    /// Fraction of rollouts that reached every key pose.
+    pub success_rate: f64,
+}
+
+/// Group rollout outcomes into (task, s) cells, in the order of `cells` (transfer flags from
+/// there); rollouts of episodes the evaluated dataset does not hold are left out with a note.
+pub fn completion_cells(
+    outcomes: &[crate::sim::rollouts::Outcome],
+    cells: &[Cell],
+    notes: &mut Vec<String>,
+) -> Vec<CompletionCell> {
+    let mut groups: BTreeMap<(String, u64), Vec<&crate::sim::rollouts::Outcome>> = BTreeMap::new();
+    for o in outcomes {
+        groups
+            .entry((o.task.clone(), o.mode_scaler.to_bits()))
+            .or_default()
+            .push(o);
+    }
+    let mut out = Vec::new();
+    for c in cells {
+        if let Some(g) = groups.remove(&(c.task.clone(), c.mode_scaler.to_bits())) {
+            let x: Vec<f64> = g.iter().map(|o| o.completion).collect();
+            out.push(CompletionCell {
+                task: c.task.clone(),
+                mode_scaler: c.mode_scaler,
+                n: g.len(),
+                transfer: c.transfer,
+                completion: crate::analysis::summary::mean_sem(&x),
+                success_rate: g.iter().filter(|o| o.success).count() as f64 / g.len() as f64,
+            });
+        }
+    }
+    for ((task, s), g) in groups {
+        notes.push(format!(
+            "rollouts: {} rollout(s) of {task} at s = {} have no cell in the evaluated dataset (left out)",
+            g.len(),
+            f64::from_bits(s)
+        ));
+    }
+    out
+}
+
 /// Whether a task's mean style adhesion moves monotonically with s.
 #[derive(Debug, Clone, Serialize)]
 pub struct Monotonic {
@@ -164,6 +215,9 @@ pub struct Report {
     pub pca: Vec<PcaStream>,
     pub ratings: Vec<RatingCell>,
     pub style_monotonic: Vec<Monotonic>,
+    /// Task completion per (task, s) from the simulation's `rollouts.parquet` (`--rollouts`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub completion: Vec<CompletionCell>,
     /// Problems the report worked around, shown at the top of every rendering.
     pub notes: Vec<String>,
 }

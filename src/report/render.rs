@@ -97,6 +97,16 @@ struct MonoRow {
 }
 
 #[derive(Serialize)]
+struct CompletionRow {
+    task: String,
+    s: String,
+    n: usize,
+    transfer: bool,
+    completion: String,
+    success: String,
+}
+
+#[derive(Serialize)]
 struct FigView<'a> {
     section: &'a str,
     name: &'a str,
@@ -114,6 +124,7 @@ struct View<'a> {
     pca: Vec<PcaView>,
     ratings: Vec<RatingRow>,
     mono: Vec<MonoRow>,
+    completion: Vec<CompletionRow>,
     figures: Vec<FigView<'a>>,
     training: Option<Vec<String>>,
     scalers: Vec<String>,
@@ -184,6 +195,18 @@ fn view<'a>(r: &'a Report, figures: &'a [(String, Figure)]) -> View<'a> {
             completion: pm(c.task_completion.mean, c.task_completion.sem),
         })
         .collect();
+    let completion: Vec<CompletionRow> = r
+        .completion
+        .iter()
+        .map(|c| CompletionRow {
+            task: c.task.clone(),
+            s: trim_float(c.mode_scaler),
+            n: c.n,
+            transfer: c.transfer,
+            completion: pm(c.completion.mean, c.completion.sem),
+            success: format!("{:.2}", c.success_rate),
+        })
+        .collect();
     let mono: Vec<MonoRow> = r
         .style_monotonic
         .iter()
@@ -226,6 +249,7 @@ fn view<'a>(r: &'a Report, figures: &'a [(String, Figure)]) -> View<'a> {
         pca,
         ratings,
         mono,
+        completion,
         figures: figs,
         training,
         scalers: r.scalers.iter().map(|s| trim_float(*s)).collect(),

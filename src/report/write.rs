@@ -45,6 +45,9 @@ pub struct ReportOptions {
     /// Human ratings CSV: rater,rollout,style_adhesion,task_completion.
     #[arg(long, value_name = "CSV")]
     pub ratings: Option<PathBuf>,
+    /// The simulation's rollouts.parquet (`momo-data rollout`): task completion per cell.
+    #[arg(long, value_name = "FILE")]
+    pub rollouts: Option<PathBuf>,
     /// Evaluation segments CSV: episode,segment_start,segment_end (overrides the annotations').
     #[arg(long, value_name = "CSV")]
     pub segments: Option<PathBuf>,
@@ -148,6 +151,10 @@ pub fn run(o: &ReportOptions) -> Result<ReportSummary> {
         }
         None => (Vec::new(), Vec::new()),
     };
+    let completion = match &o.rollouts {
+        Some(p) => model::completion_cells(&crate::sim::rollouts::read(p)?, &cells, &mut notes),
+        None => Vec::new(),
+    };
     let report = Report {
         schema_version: model::REPORT_SCHEMA_VERSION,
         tool_version: env!("CARGO_PKG_VERSION").into(),
@@ -163,6 +170,7 @@ pub fn run(o: &ReportOptions) -> Result<ReportSummary> {
         pca,
         ratings,
         style_monotonic,
+        completion,
         notes,
     };
     let want = |f: Format| o.formats.contains(&f);

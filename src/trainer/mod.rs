@@ -104,7 +104,7 @@ pub struct TrainOptions {
 }
 
 /// Parse `--set KEY=VALUE` (clap's value parser: the message is shown under the flag).
-fn parse_set(s: &str) -> Result<(String, String), Invalid> {
+pub(crate) fn parse_set(s: &str) -> Result<(String, String), Invalid> {
     let (k, v) = s
         .split_once('=')
         .ok_or_else(|| format!("{s:?} is not KEY=VALUE"))?;

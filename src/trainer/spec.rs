@@ -33,8 +33,33 @@ pub struct SpecFile {
     #[serde(default)]
     #[schemars(with = "BTreeMap<String, serde_json::Value>")]
     pub params: toml::Table,
-    /// Stop the trainer after this many seconds and mark the run failed.
+    /// Stop the trainer after this many seconds and mark the run failed (for a policy: the
+    /// longest wait for one answer).
     pub timeout_s: Option<f64>,
+    /// Files and directories (relative to the spec) the program's behaviour depends on beyond
+    /// the files its command names, e.g. its Python package: a pipeline re-runs the stage
+    /// when they change.
+    #[serde(default)]
+    pub sources: Vec<String>,
+}
+
+/// What a pipeline stage running a spec depends on: the spec, the files its command names
+/// (its scripts) and its `sources`.
+pub fn spec_inputs(spec: &Path) -> Vec<crate::pipeline::cache::Input> {
+    use crate::pipeline::cache::Input;
+    let mut inputs = vec![Input::File(spec.to_path_buf())];
+    if let Ok(s) = Spec::load(spec) {
+        for part in &s.command {
+            let p = s.dir.join(part);
+            if p.is_file() {
+                inputs.push(Input::File(p));
+            }
+        }
+        for src in &s.sources {
+            inputs.push(Input::Tree(s.dir.join(src)));
+        }
+    }
+    inputs
 }
 
 /// A loaded spec.
@@ -46,6 +71,8 @@ pub struct Spec {
     pub env: BTreeMap<String, String>,
     pub params: BTreeMap<String, serde_json::Value>,
     pub timeout_s: Option<f64>,
+    /// `sources`, as written (relative to `dir`).
+    pub sources: Vec<String>,
     /// The directory the command runs in.
     pub dir: PathBuf,
 }
@@ -115,6 +142,7 @@ impl Spec {
                 .map(|(k, v)| (k.clone(), toml_to_json(v)))
                 .collect(),
             timeout_s: f.timeout_s,
+            sources: f.sources,
             dir,
         })
     }

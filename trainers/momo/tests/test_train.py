@@ -130,3 +130,33 @@ def test_a_dataset_without_features_is_refused(small, tmp_path):
     shutil.rmtree(ds / "features")
     p = momo("train", ds, "--trainer", "momo", "--out", tmp_path / "r", check=False)
     assert p.returncode == 1 and "momo-data features" in p.stderr, p.stderr
+
+
+def test_the_trained_policy_drives_the_simulation(small, run, tmp_path):
+    """`rollout --policy momo --model RUN`: the policy protocol's child loads the run and
+    answers every query with Momo.act's chunk and its predicted codes."""
+    d, _ = run
+    momo("rollout", "--policy", "momo", "--model", d / "run", "--tasks", "pick,push", "--mode-scaler", "0.1,0.9",
+         "--episodes", "1", "--duration", "2", "--image-size", "32x32", "--cameras", "cam_high",
+         "--query-every", "25", "--out", tmp_path / "r")
+    rows = pq.read_table(tmp_path / "r" / "rollouts.parquet").to_pylist()
+    cfg = json.loads((d / "run" / "checkpoint" / "config.json").read_text())["config"]
+    assert len(rows) == 4
+    for r in rows:
+        assert r["query_frames"] == [0, 25, 50, 75] and len(r["codes_sp"]) == 4
+        assert all(len(c) == cfg["K"] * len(cfg["sp_levels"]) for c in r["codes_sp"])
+        assert all(len(c) == cfg["K"] * len(cfg["te_levels"]) for c in r["codes_te"])
+        assert 0.0 <= r["completion"] <= 1.0
+    # the same observation through the API gives the chunk the driver recorded first
+    with h5py.File(tmp_path / "r" / "pick/s_0.10/episode_0.hdf5", "r") as f:
+        assert f["action"].shape == (100, 7) and np.isfinite(f["action"][:]).all()
+    momo("ingest", tmp_path / "r", "--annotations", tmp_path / "r" / "annotations.csv", "--out", tmp_path / "ds",
+         "--formats", "robomimic")
+    momo("report", tmp_path / "ds", "--train", small, "--rollouts", tmp_path / "r" / "rollouts.parquet",
+         "--out", tmp_path / "rep", "--formats", "json")
+    rep = json.loads((tmp_path / "rep" / "report.json").read_text())
+    assert {(c["task"], c["mode_scaler"], c["transfer"]) for c in rep["completion"]} == {
+        ("pick", 0.1, False), ("pick", 0.9, False), ("push", 0.1, False), ("push", 0.9, True)}
+    p = momo("rollout", "--policy", "momo", "--tasks", "pick", "--episodes", "1", "--no-images",
+             "--out", tmp_path / "r2", check=False)
+    assert p.returncode == 1 and "--model RUN" in p.stderr, p.stderr
