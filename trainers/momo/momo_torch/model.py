@@ -49,6 +49,7 @@ class MomoConfig:
     kmeans_iters: int = 10
     commit_beta: float = 0.25
     # eq. (4) weights
+    w_vel: float = 1.0               # the joint-delta part of L_recon (see Stage1.losses)
     w_dct: float = 1.0
     w_swap_task: float = 0.25
     w_swap_mode: float = 2.0
@@ -340,14 +341,16 @@ class TemporalEncoder(nn.Module):
 
 
 class Decoder(nn.Module):
-    """ψ: fused K × D latent → 1D upsampling (transposed conv, ×T/K) → T × J."""
+    """ψ: fused K × D latent → 1D upsampling (linear interpolation ×T/K, then convs; a strided
+    transposed conv made every position an independent 5-frame block, jittery frame to frame)
+    → T × J."""
 
     def __init__(self, cfg):
         super().__init__()
         d, s = cfg.D, _stride(cfg)
         self.T = cfg.T
         self.pre = nn.Sequential(*[ResBlock(d) for _ in range(cfg.enc_blocks)])
-        self.up = nn.ConvTranspose1d(d, d, s, stride=s)
+        self.up = nn.Upsample(scale_factor=s, mode="linear", align_corners=False)
         self.post = nn.Sequential(*[ResBlock(d) for _ in range(cfg.enc_blocks)])
         self.out = nn.Conv1d(d, cfg.J, 3, padding=1)
 
@@ -462,7 +465,10 @@ class Stage1(nn.Module):
         a_n = self.norm_a(actions)
         recon = self.decode_latents(out["zq_sp"], out["zq_te"])
         t = {}
-        t["recon"] = (recon - a_n).abs().mean()
+        # L1 of the chunk and, weighted w_vel, of its joint deltas: the position L1 alone
+        # barely sees frame-to-frame jitter, which the speed metric measures
+        t["recon"] = (recon - a_n).abs().mean() + cfg.w_vel * (
+            (recon[:, 1:] - recon[:, :-1]) - (a_n[:, 1:] - a_n[:, :-1])).abs().mean()
         t["dct"] = (self.dct_head(out["zq_te"]).view(B, cfg.C, cfg.J) - self.norm_d(dct)).abs().mean()
         if pairs is not None and len(pairs):
             b, d = pairs[:, 0], pairs[:, 1]

@@ -166,6 +166,8 @@ def stage1_metrics(model, chunks, pairs, enc, device):
         spatial=dict(levels=model.rvq_sp.usage(enc["codes_sp"].flatten(0, 1))),
         temporal=dict(levels=model.rvq_te.usage(enc["codes_te"].flatten(0, 1))),
         recon_l1=dict(train=float(err[~chunks.valid].mean()), valid=float(err[chunks.valid].mean()) if v.any() else None),
+        # how fast the decoded chunks move against the chunks themselves (1 = as fast)
+        recon_speed_ratio=float(D.speed_mean(recon, fps).mean() / max(D.speed_mean(chunks.actions, fps).mean(), 1e-9)),
         chunks=dict(train=int((~v).sum()), valid=int(v.sum())),
     )
     n_tasks = len(chunks.tasks)
