@@ -7,7 +7,7 @@
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
-use std::process::{Child, ChildStdin, Command, Stdio};
+use std::process::{Child, ChildStdin, Stdio};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -38,30 +38,18 @@ pub struct External {
 impl External {
     /// Start the spec's command (in the spec's directory); its stderr goes to `stderr_log`.
     pub fn start(spec: &Spec, stderr_log: &Path) -> Result<External, Invalid> {
-        let mut cmd = Command::new(&spec.command[0]);
-        cmd.args(&spec.command[1..])
-            .current_dir(&spec.dir)
-            .envs(&spec.env)
+        let mut child = crate::trainer::spec::supervised_command(spec)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
-            .stderr(Stdio::piped());
-        #[cfg(unix)]
-        {
-            use std::os::unix::process::CommandExt;
-            cmd.process_group(0);
-            let parent = std::process::id();
-            // SAFETY: die_with_parent makes only async-signal-safe calls (prctl, getppid).
-            unsafe {
-                cmd.pre_exec(move || crate::interrupt::die_with_parent(parent));
-            }
-        }
-        let mut child = cmd.spawn().map_err(|e| {
-            Invalid::from(format!(
-                "could not start {:?} (in {}): {e}",
-                spec.command[0],
-                spec.dir.display()
-            ))
-        })?;
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| {
+                Invalid::from(format!(
+                    "could not start {:?} (in {}): {e}",
+                    spec.command[0],
+                    spec.dir.display()
+                ))
+            })?;
         let pid = child.id();
         let guard = crate::interrupt::register_child(pid);
         let stdin = child.stdin.take();
@@ -343,9 +331,25 @@ pub fn parse_chunk(v: &serde_json::Value) -> Result<Chunk, Invalid> {
             Some(x) => Err(format!("{k} is {x}, not an array of integers").into()),
         }
     };
+    let floats = |k: &str| -> Result<Option<Vec<f64>>, Invalid> {
+        match v.get(k) {
+            None | Some(serde_json::Value::Null) => Ok(None),
+            Some(serde_json::Value::Array(a)) => a
+                .iter()
+                .map(|x| {
+                    x.as_f64()
+                        .ok_or_else(|| format!("{k} holds {x}, not a number").into())
+                })
+                .collect::<Result<Vec<_>, Invalid>>()
+                .map(Some),
+            Some(x) => Err(format!("{k} is {x}, not an array of numbers").into()),
+        }
+    };
     Ok(Chunk {
         actions,
         codes_sp: codes("codes_sp")?,
         codes_te: codes("codes_te")?,
+        z_sp: floats("z_sp")?,
+        z_te: floats("z_te")?,
     })
 }

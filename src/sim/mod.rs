@@ -51,14 +51,9 @@ impl PolicyChoice {
             return Ok(PolicyChoice::Expert);
         }
         if let Some((_, rel)) = BUNDLED.iter().find(|(n, _)| *n == s) {
-            let spec = crate::trainer::trainers_dir().join(rel);
-            if !spec.is_file() {
-                return Err(Error::Usage(format!(
-                    "the bundled policy `{s}` is not at {} (set MOMO_TRAINERS to the directory that holds {rel})",
-                    spec.display()
-                )));
-            }
-            return Ok(PolicyChoice::External(spec));
+            return Ok(PolicyChoice::External(crate::trainer::spec::bundled(
+                "policy", s, rel,
+            )?));
         }
         let p = PathBuf::from(s);
         if p.extension().is_some_and(|e| e == "toml") {
@@ -168,7 +163,7 @@ struct Planned {
     label: String,
 }
 
-fn plan(o: &RolloutOptions) -> Result<(Vec<String>, Vec<Planned>)> {
+fn plan(o: &RolloutOptions) -> Result<Vec<Planned>> {
     let tasks: Vec<String> = match &o.tasks {
         Some(t) => t.clone(),
         None => synth::DEFAULT_COVERAGE
@@ -214,7 +209,7 @@ fn plan(o: &RolloutOptions) -> Result<(Vec<String>, Vec<Planned>)> {
             }
         }
     }
-    Ok((tasks, out))
+    Ok(out)
 }
 
 /// Joint names of the simulated follower (one vx300s arm + gripper, ALOHA's order).
@@ -230,7 +225,7 @@ pub const JOINT_NAMES: [&str; 7] = [
 
 /// Run `rollout`.
 pub fn run(o: &RolloutOptions) -> Result<RolloutSummary> {
-    let (_tasks, plans) = plan(o)?;
+    let plans = plan(o)?;
     let spec = match &o.policy {
         PolicyChoice::Expert => None,
         PolicyChoice::External(p) => Some(crate::trainer::spec::Spec::load(p)?),
@@ -304,6 +299,7 @@ pub fn run(o: &RolloutOptions) -> Result<RolloutSummary> {
     let ann = root.join(synth::ANNOTATIONS_FILE);
     std::fs::write(&ann, csv).at(&ann)?;
     rollouts::write(&root.join(rollouts::ROLLOUTS), &rows, o.record_latency)?;
+    rollouts::write_latents(&root.join(rollouts::LATENTS), &rows)?;
     crate::interrupt::check()?;
     let out = staged.commit()?;
     let queries: usize = rows.iter().map(|r| r.queries).sum();
@@ -439,6 +435,7 @@ impl Ctx<'_> {
         );
         let (mut query_frames, mut codes_sp, mut codes_te) = (Vec::new(), Vec::new(), Vec::new());
         let mut has_codes = true;
+        let mut latents: Option<Vec<(Vec<f64>, Vec<f64>)>> = Some(Vec::new());
         let mut latency = 0.0;
         let mut prev: Option<[f64; 7]> = None;
         for f in 0..n {
@@ -483,6 +480,10 @@ impl Ctx<'_> {
                         codes_te.push(b.clone());
                     }
                     _ => has_codes = false,
+                }
+                match (&chunk.z_sp, &chunk.z_te, latents.as_mut()) {
+                    (Some(a), Some(b), Some(l)) => l.push((a.clone(), b.clone())),
+                    _ => latents = None,
                 }
                 ens.push(f, chunk.actions);
             }
@@ -531,6 +532,7 @@ impl Ctx<'_> {
             query_frames,
             codes_sp: (has_codes && queries > 0).then_some(codes_sp),
             codes_te: (has_codes && queries > 0).then_some(codes_te),
+            latents: latents.filter(|l| !l.is_empty()),
         })
     }
 }

@@ -62,7 +62,8 @@ pub struct ImageRef {
 }
 
 /// The answer to `observe` (one JSON line): T rows of J actions for frames frame … frame+T−1,
-/// optionally the codes the policy predicted (flattened, e.g. position-major K × L).
+/// optionally the codes the policy predicted (flattened, e.g. position-major K × L) and their
+/// latents (flattened; written to `ROLLOUTS/latents.parquet` for `report --latents`).
 #[derive(Debug, Clone, serde::Deserialize, schemars::JsonSchema)]
 #[allow(dead_code)]
 pub struct ChunkMessage {
@@ -71,6 +72,8 @@ pub struct ChunkMessage {
     pub actions: Vec<Vec<f64>>,
     pub codes_sp: Option<Vec<u64>>,
     pub codes_te: Option<Vec<u64>>,
+    pub z_sp: Option<Vec<f64>>,
+    pub z_te: Option<Vec<f64>>,
 }
 
 /// The JSON Schemas of the protocol's messages.
@@ -108,6 +111,9 @@ pub struct Chunk {
     pub actions: Vec<Vec<f64>>,
     pub codes_sp: Option<Vec<i64>>,
     pub codes_te: Option<Vec<i64>>,
+    /// The latents of the predicted codes (flattened), for the report's PCA.
+    pub z_sp: Option<Vec<f64>>,
+    pub z_te: Option<Vec<f64>>,
 }
 
 /// Something that turns observations into action chunks.
@@ -144,6 +150,8 @@ impl Policy for Expert {
             actions,
             codes_sp: None,
             codes_te: None,
+            z_sp: None,
+            z_te: None,
         })
     }
 }
@@ -167,6 +175,13 @@ pub fn check_chunk(c: &Chunk, joints: usize, min_rows: usize) -> Result<(), Inva
         }
         if let Some((j, v)) = row.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(format!("chunk row {r}, joint {j} is {v} (not finite)").into());
+        }
+    }
+    for (name, z) in [("z_sp", &c.z_sp), ("z_te", &c.z_te)] {
+        if let Some(z) = z
+            && let Some((i, v)) = z.iter().enumerate().find(|(_, v)| !v.is_finite())
+        {
+            return Err(format!("{name}[{i}] is {v} (not finite)").into());
         }
     }
     for (name, codes) in [("codes_sp", &c.codes_sp), ("codes_te", &c.codes_te)] {

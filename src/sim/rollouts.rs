@@ -44,6 +44,76 @@ pub struct RolloutRow {
     pub codes_sp: Option<Vec<Vec<i64>>>,
     #[serde(skip)]
     pub codes_te: Option<Vec<Vec<i64>>>,
+    /// The latents of the predicted codes per query (when the policy returned them).
+    #[serde(skip)]
+    pub latents: Option<Vec<(Vec<f64>, Vec<f64>)>>,
+}
+
+/// `ROLLOUTS/latents.parquet`: the latents of the codes the policy predicted, one row per
+/// query, in the latents table `report --latents` reads (id `rollout/<episode>/<frame>`).
+pub const LATENTS: &str = "latents.parquet";
+
+/// Write the predicted latents of every row that has them; false when none has.
+pub fn write_latents(path: &Path, rows: &[RolloutRow]) -> Result<bool> {
+    let mut ids = Vec::new();
+    let (mut task, mut s, mut ep) = (Vec::new(), Vec::new(), Vec::new());
+    let f32_list = || ListBuilder::new(arrow_array::builder::Float32Builder::new());
+    let (mut zs, mut zt) = (f32_list(), f32_list());
+    let (mut cs, mut ct) = (
+        ListBuilder::new(Int64Builder::new()),
+        ListBuilder::new(Int64Builder::new()),
+    );
+    for (i, r) in rows.iter().enumerate() {
+        let Some(lat) = &r.latents else { continue };
+        for (q, (a, b)) in lat.iter().enumerate() {
+            ids.push(format!("rollout/{}/{}", r.episode, r.query_frames[q]));
+            task.push(r.task.clone());
+            s.push(r.mode_scaler);
+            ep.push(i as i64);
+            zs.values().extend(a.iter().map(|x| Some(*x as f32)));
+            zs.append(true);
+            zt.values().extend(b.iter().map(|x| Some(*x as f32)));
+            zt.append(true);
+            for (builder, codes) in [(&mut cs, &r.codes_sp), (&mut ct, &r.codes_te)] {
+                match codes.as_ref().and_then(|c| c.get(q)) {
+                    Some(c) => {
+                        builder.values().append_slice(c);
+                        builder.append(true);
+                    }
+                    None => builder.append(false),
+                }
+            }
+        }
+    }
+    if ids.is_empty() {
+        return Ok(false);
+    }
+    let n = ids.len();
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(StringArray::from(ids)),
+        Arc::new(StringArray::from_iter_values(std::iter::repeat_n(
+            "rollout", n,
+        ))),
+        Arc::new(StringArray::from(task)),
+        Arc::new(Float64Array::from(s)),
+        Arc::new(zs.finish()),
+        Arc::new(zt.finish()),
+        Arc::new(Int64Array::from(ep)),
+        Arc::new(Int64Array::from(vec![None::<i64>; n])),
+        Arc::new(cs.finish()),
+        Arc::new(ct.finish()),
+    ];
+    let schema = crate::report::latents::schema();
+    let batch = RecordBatch::try_new(schema.clone(), cols)
+        .map_err(|e| Error::input(path, "arrow", Invalid::from_error(e)))?;
+    let f = File::create(path).at(path)?;
+    let mut w = ArrowWriter::try_new(f, schema, Some(crate::sinks::parquet_properties(None)))
+        .map_err(|e| Error::input(path, "parquet", Invalid::from_error(e)))?;
+    w.write(&batch)
+        .map_err(|e| Error::input(path, "parquet", Invalid::from_error(e)))?;
+    w.close()
+        .map_err(|e| Error::input(path, "parquet", Invalid::from_error(e)))?;
+    Ok(true)
 }
 
 fn list_of_lists() -> DataType {

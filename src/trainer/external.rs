@@ -5,7 +5,7 @@
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -220,26 +220,13 @@ pub fn run(
 /// Start the trainer in its own process group, with the manifest's path in `MOMO_MANIFEST`
 /// and its stdout and stderr piped.
 fn spawn(spec: &Spec, manifest: &Path) -> std::io::Result<std::process::Child> {
-    let mut cmd = Command::new(&spec.command[0]);
-    cmd.args(&spec.command[1..])
-        .current_dir(&spec.dir)
-        .envs(&spec.env)
+    // A SIGKILLed momo-data must not leave its trainer running (nor one stuck on a pipe).
+    super::spec::supervised_command(spec)
         .env("MOMO_MANIFEST", manifest)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    #[cfg(unix)]
-    {
-        use std::os::unix::process::CommandExt;
-        cmd.process_group(0);
-        // A SIGKILLed momo-data must not leave its trainer running (nor one stuck on a pipe).
-        let parent = std::process::id();
-        // SAFETY: die_with_parent makes only async-signal-safe calls (prctl, getppid).
-        unsafe {
-            cmd.pre_exec(move || crate::interrupt::die_with_parent(parent));
-        }
-    }
-    cmd.spawn()
+        .stderr(Stdio::piped())
+        .spawn()
 }
 
 /// A thread sending each stdout line (`None` at the end).

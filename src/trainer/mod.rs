@@ -54,14 +54,7 @@ impl TrainerChoice {
             return Ok(TrainerChoice::Rvq);
         }
         if let Some((_, rel)) = BUNDLED.iter().find(|(name, _)| *name == s) {
-            let spec = trainers_dir().join(rel);
-            if !spec.is_file() {
-                return Err(Error::Usage(format!(
-                    "the bundled trainer `{s}` is not at {} (set MOMO_TRAINERS to the directory that holds {rel})",
-                    spec.display()
-                )));
-            }
-            return Ok(TrainerChoice::External(spec));
+            return Ok(TrainerChoice::External(spec::bundled("trainer", s, rel)?));
         }
         let p = PathBuf::from(s);
         if p.extension().is_some_and(|e| e == "toml") {

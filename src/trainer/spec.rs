@@ -62,6 +62,40 @@ pub fn spec_inputs(spec: &Path) -> Vec<crate::pipeline::cache::Input> {
     inputs
 }
 
+/// A spec command for `spec`: its program and arguments, run in the spec's directory with the
+/// spec's environment, in a process group of its own that dies with momo-data (SIGKILL
+/// included, `PR_SET_PDEATHSIG`), so neither a trainer nor a policy outlives us.
+pub fn supervised_command(spec: &Spec) -> std::process::Command {
+    let mut cmd = std::process::Command::new(&spec.command[0]);
+    cmd.args(&spec.command[1..])
+        .current_dir(&spec.dir)
+        .envs(&spec.env);
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::CommandExt;
+        cmd.process_group(0);
+        let parent = std::process::id();
+        // SAFETY: die_with_parent makes only async-signal-safe calls (prctl, getppid).
+        unsafe {
+            cmd.pre_exec(move || crate::interrupt::die_with_parent(parent));
+        }
+    }
+    cmd
+}
+
+/// The spec file of a bundled trainer or policy (`what` is "trainer" or "policy"), checked to
+/// exist under [`super::trainers_dir`].
+pub fn bundled(what: &str, name: &str, rel: &str) -> Result<PathBuf> {
+    let spec = super::trainers_dir().join(rel);
+    if !spec.is_file() {
+        return Err(Error::Usage(format!(
+            "the bundled {what} `{name}` is not at {} (set MOMO_TRAINERS to the directory that holds {rel})",
+            spec.display()
+        )));
+    }
+    Ok(spec)
+}
+
 /// A loaded spec.
 #[derive(Debug, Clone)]
 pub struct Spec {

@@ -66,6 +66,19 @@ class Momo:
                              f"N × {self.cfg.K} × {len(self.cfg.sp_levels)} and N × {self.cfg.K} × {len(self.cfg.te_levels)}")
         return decode_all(self.stage1, cs, ct, self.device).numpy()
 
+    @torch.no_grad()
+    def latents(self, codes_sp, codes_te):
+        """The quantized latents z_sp^q, z_te^q (K × D each, or N × K × D) of codes: the sum of
+        each stack's code embeddings at every position."""
+        cs, ct = np.asarray(codes_sp), np.asarray(codes_te)
+        one = cs.ndim == 2
+        cs, ct = (cs[None], ct[None]) if one else (cs, ct)
+        n, K = cs.shape[0], self.cfg.K
+        zs = self.stage1.rvq_sp.lookup(torch.as_tensor(cs, dtype=torch.long, device=self.device).reshape(n * K, -1))
+        zt = self.stage1.rvq_te.lookup(torch.as_tensor(ct, dtype=torch.long, device=self.device).reshape(n * K, -1))
+        zs, zt = zs.view(n, K, -1).cpu().numpy(), zt.view(n, K, -1).cpu().numpy()
+        return (zs[0], zt[0]) if one else (zs, zt)
+
     def task_index(self, task):
         if isinstance(task, (int, np.integer)):
             return int(task)

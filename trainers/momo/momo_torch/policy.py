@@ -9,7 +9,8 @@ answers on stdout:
     → {"type":"close"}
 
 Each chunk is `Momo.act` of the observation (argmax codes → decode → + offset); the predicted
-codes go back with it, flattened position-major as in latents.parquet.
+codes and their quantized latents (z_sp^q, z_te^q) go back with it, flattened position-major
+as in latents.parquet (momo-data writes them to ROLLOUTS/latents.parquet for the report's PCA).
 """
 from __future__ import annotations
 
@@ -55,8 +56,10 @@ def main():
             obs[f"{im['camera']}_image"] = np.frombuffer(payload, dtype=np.uint8, count=h * w * c,
                                                          offset=im["offset"]).reshape(h, w, c)
         chunk, cs, ct = model.act(obs, info["task"], info["mode_scaler"], return_codes=True)
+        zs, zt = model.latents(cs, ct)
         out.write(json.dumps({"type": "chunk", "actions": chunk.astype(float).round(7).tolist(),
-                              "codes_sp": cs.flatten().tolist(), "codes_te": ct.flatten().tolist()}) + "\n")
+                              "codes_sp": cs.flatten().tolist(), "codes_te": ct.flatten().tolist(),
+                              "z_sp": zs.flatten().round(6).tolist(), "z_te": zt.flatten().round(6).tolist()}) + "\n")
         out.flush()
 
 

@@ -152,9 +152,20 @@ def test_the_trained_policy_drives_the_simulation(small, run, tmp_path):
         assert f["action"].shape == (100, 7) and np.isfinite(f["action"][:]).all()
     momo("ingest", tmp_path / "r", "--annotations", tmp_path / "r" / "annotations.csv", "--out", tmp_path / "ds",
          "--formats", "robomimic")
+    # the predicted codes' latents, one row per query, beside the training latents
+    lat = pq.read_table(tmp_path / "r" / "latents.parquet").to_pandas()
+    assert len(lat) == 16 and set(lat.source) == {"rollout"}
+    assert {len(v) for v in lat.z_sp} == {cfg["K"] * cfg["D"]}
+    m = momo_torch.load(str(d / "run"))
+    first = rows[0]
+    zs, zt = m.latents(np.array(first["codes_sp"][0]).reshape(cfg["K"], -1), np.array(first["codes_te"][0]).reshape(cfg["K"], -1))
+    assert np.allclose(lat.z_sp.iloc[0], zs.flatten(), atol=1e-5) and np.allclose(lat.z_te.iloc[0], zt.flatten(), atol=1e-5)
     momo("report", tmp_path / "ds", "--train", small, "--rollouts", tmp_path / "r" / "rollouts.parquet",
+         "--latents", d / "run" / "latents.parquet", tmp_path / "r" / "latents.parquet",
          "--out", tmp_path / "rep", "--formats", "json")
     rep = json.loads((tmp_path / "rep" / "report.json").read_text())
+    encoded = int((pq.read_table(d / "run" / "latents.parquet").to_pandas().source == "rollout").sum())
+    assert all(p["n_rollout"] == 16 + encoded for p in rep["pca"])
     assert {(c["task"], c["mode_scaler"], c["transfer"]) for c in rep["completion"]} == {
         ("pick", 0.1, False), ("pick", 0.9, False), ("push", 0.1, False), ("push", 0.9, True)}
     p = momo("rollout", "--policy", "momo", "--tasks", "pick", "--episodes", "1", "--no-images",
