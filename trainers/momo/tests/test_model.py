@@ -252,3 +252,15 @@ def test_bundled_specs_are_the_presets(spec, preset):
     data = {"T", "J", "C", "dct_norm", "fps", "tasks", "cameras", "image_hw"}
     expect = {**RUN_PARAMS, **{f.name: getattr(want, f.name) for f in fields(MomoConfig) if f.name not in data}}
     assert doc["params"] == expect
+
+
+def test_the_reconstruction_sees_frame_to_frame_jitter():
+    """L_recon includes the L1 of the joint deltas (weight w_vel): the same decode costs more
+    with it than with the position L1 alone, which let a jittery decoder go unpunished."""
+    m, a, d, modes = model_and_batch()
+    m.eval()
+    _, t1 = m(a, d, modes, None, 0.0)
+    m.cfg.w_vel = 0.0
+    _, t0 = m(a, d, modes, None, 0.0)
+    assert float(t1["recon"]) > float(t0["recon"]) > 0
+    m.cfg.w_vel = 1.0
