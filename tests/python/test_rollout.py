@@ -214,3 +214,16 @@ def test_bad_options(tmp_path):
     p = momo("rollout", "--tasks", "pick", "--episodes", "1", "--no-images", "--duration", "1", "--out", tmp_path / "r",
              check=False)
     assert p.returncode == 1 and "already exists" in p.stderr
+
+
+def test_the_expert_pipeline_runs_and_then_skips(tmp_path):
+    """pipelines/expert.toml end to end (synth → ingest → rollout → ingest → report), then a
+    second run with every stage up to date; pipelines/momo.toml at least checks."""
+    p = momo("run", ROOT / "pipelines" / "expert.toml", "--workdir", tmp_path, "--json")
+    fates = {s["name"]: s["status"] for s in json.loads(p.stdout)["stages"]}
+    assert fates == dict.fromkeys(["recordings", "dataset", "rollouts", "rollout_dataset", "report"], "ran"), fates
+    rep = json.loads((tmp_path / "expert" / "report" / "report.json").read_text())
+    assert len(rep["completion"]) == 18 and all(s["rho"] < -0.85 for s in rep["spearman"])
+    p = momo("run", ROOT / "pipelines" / "expert.toml", "--workdir", tmp_path, "--json")
+    assert {s["status"] for s in json.loads(p.stdout)["stages"]} == {"skipped"}, p.stdout
+    momo("run", ROOT / "pipelines" / "momo.toml", "--check")
