@@ -344,19 +344,21 @@ fn write_slurm(opts: &PlanOptions, file: &PlanFile) -> Result<PathBuf> {
 # Written by momo-data {ver} `plan --emit slurm` for {plan_name} ({n} shards, plan {hash}).
 # Submits one Slurm job array of shard ingests (task K runs `ingest --shard K/{n}`) and the merge,
 # which runs only when every shard succeeded (afterok). The binary, the recordings, the plan and
-# PARTS must be on a filesystem every node sees. Re-running skips finished parts.
+# PARTS must be on a filesystem every node sees. Re-running skips finished parts. The jobs' logs
+# go to LOGS (default PARTS.logs, beside PARTS: a part set holds only parts).
 # Pass extra sbatch options (partition, account, time) in SBATCH_EXTRA.
 set -euo pipefail
 MOMO=${{MOMO:-{exe}}}
 PLAN={plan}
 PARTS=${{PARTS:-{parts}}}
 DATASET=${{DATASET:-{dataset}}}
-mkdir -p "$PARTS"
+LOGS=${{LOGS:-$PARTS.logs}}
+mkdir -p "$PARTS" "$LOGS"
 array=$(sbatch --parsable ${{SBATCH_EXTRA:-}} --job-name=momo-ingest --array=0-{last} \
-  --cpus-per-task=1 --mem={mem_mb}M --requeue --output="$PARTS/slurm-%A_%a.out" \
+  --cpus-per-task=1 --mem={mem_mb}M --requeue --output="$LOGS/slurm-%A_%a.out" \
   --wrap "exec $(printf '%q' "$MOMO") ingest --plan $(printf '%q' "$PLAN") --shard \${{SLURM_ARRAY_TASK_ID}}/{n} --out $(printf '%q' "$PARTS")/part-\${{SLURM_ARRAY_TASK_ID}} --jobs 1")
 merge=$(sbatch --parsable ${{SBATCH_EXTRA:-}} --job-name=momo-merge --dependency=afterok:"${{array%%;*}}" \
-  --cpus-per-task=1 --mem=2G --output="$PARTS/slurm-merge-%j.out" \
+  --cpus-per-task=1 --mem=2G --output="$LOGS/slurm-merge-%j.out" \
   --wrap "exec $(printf '%q' "$MOMO") merge $(printf '%q' "$PLAN") $(printf '%q' "$PARTS") --out $(printf '%q' "$DATASET")")
 echo "shards: job array $array (0-{last}); merge: job $merge -> $DATASET"
 "#,

@@ -132,8 +132,9 @@ def test_emitted_array_and_dependent_merge_on_slurm(slurm, tmp_path):
          and not subprocess.run(["squeue", "-h"], env=slurm["env"], capture_output=True, text=True).stdout.strip(),
          120, "the array and the merge")
     assert_same_tree(tmp_path / "one", tmp_path / "ds")
-    logs = sorted(p.name for p in (tmp_path / "parts").glob("slurm-*.out"))
-    assert len(logs) == 4, logs  # 3 array tasks and the merge
+    logs = sorted(p.name for p in (tmp_path / "parts.logs").glob("slurm-*.out"))
+    assert len(logs) == 4, logs  # 3 array tasks and the merge, beside PARTS (which holds only parts)
+    assert sorted(p.name for p in (tmp_path / "parts").iterdir()) == ["part-0", "part-1", "part-2"]
     # the daemons listen on 127.0.0.1 only
     ports = {f"{port:04X}" for port in slurm["ports"]}
     for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
