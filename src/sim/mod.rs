@@ -212,17 +212,6 @@ fn plan(o: &RolloutOptions) -> Result<Vec<Planned>> {
     Ok(out)
 }
 
-/// Joint names of the simulated follower (one vx300s arm + gripper, ALOHA's order).
-pub const JOINT_NAMES: [&str; 7] = [
-    "waist",
-    "shoulder",
-    "elbow",
-    "forearm_roll",
-    "wrist_angle",
-    "wrist_rotate",
-    "gripper",
-];
-
 /// Run `rollout`.
 pub fn run(o: &RolloutOptions) -> Result<RolloutSummary> {
     let plans = plan(o)?;
@@ -396,7 +385,11 @@ impl Ctx<'_> {
             task_index: p.task_index,
             mode_scaler: p.s,
             fps: FPS,
-            joint_names: JOINT_NAMES.iter().map(|s| s.to_string()).collect(),
+            // One vx300s arm + gripper, in ALOHA's order.
+            joint_names: crate::episode::ARM_JOINTS
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
             cameras: if shape.is_some() {
                 o.cameras.clone()
             } else {
