@@ -218,8 +218,8 @@ def test_stage2_loss_is_mean_ce_over_every_head_plus_l1_offset():
     tg = [csp[..., 0], csp[..., 1], cte[..., 0], cte[..., 1]]
     ce = np.mean([torch.nn.functional.cross_entropy(lg.reshape(-1, lg.shape[-1]), y.reshape(-1)).item()
                   for lg, y in zip(logits, tg)])
-    assert float(t["ce"]) == pytest.approx(ce, rel=1e-5)
-    assert float(loss) == pytest.approx(ce + (off - target).abs().mean().item(), rel=1e-5)
+    assert float(t["ce"].detach()) == pytest.approx(ce, rel=1e-5)
+    assert float(loss.detach()) == pytest.approx(ce + (off - target).abs().mean().item(), rel=1e-5)
     # s changes the prediction
     l2, _ = pol.eval()(imgs, torch.zeros(B, 3), torch.tensor([0, 0, 0]), torch.tensor([0.9, 0.9, 0.9]))
     l1, _ = pol(imgs, torch.zeros(B, 3), torch.tensor([0, 0, 0]), torch.tensor([0.1, 0.1, 0.1]))
@@ -262,5 +262,5 @@ def test_the_reconstruction_sees_frame_to_frame_jitter():
     _, t1 = m(a, d, modes, None, 0.0)
     m.cfg.w_vel = 0.0
     _, t0 = m(a, d, modes, None, 0.0)
-    assert float(t1["recon"]) > float(t0["recon"]) > 0
+    assert float(t1["recon"].detach()) > float(t0["recon"].detach()) > 0
     m.cfg.w_vel = 1.0
