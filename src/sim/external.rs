@@ -129,15 +129,18 @@ impl External {
         format!("policy {:?} {what}{}", self.name, self.stderr_tail()).into()
     }
 
-    /// Send one message: a JSON header line and its payload.
-    fn send(&mut self, header: &serde_json::Value, payload: &[u8]) -> Result<(), Invalid> {
+    /// Send one message: a JSON header line and its payload, in pieces.
+    fn send(&mut self, header: &serde_json::Value, payload: &[&[u8]]) -> Result<(), Invalid> {
         let mut line = serde_json::to_vec(header).expect("json");
         line.push(b'\n');
         let res = match self.stdin.as_mut() {
-            Some(w) => w
-                .write_all(&line)
-                .and_then(|_| w.write_all(payload))
-                .and_then(|_| w.flush()),
+            Some(w) => {
+                let mut r = w.write_all(&line);
+                for piece in payload {
+                    r = r.and_then(|_| w.write_all(piece));
+                }
+                r.and_then(|_| w.flush())
+            }
             None => Err(std::io::Error::other("stdin closed")),
         };
         res.map_err(|e| {
@@ -273,23 +276,8 @@ impl Policy for External {
             payload_bytes: offset,
         })
         .expect("json");
-        let mut line = serde_json::to_vec(&header).expect("json");
-        line.push(b'\n');
-        let res = match self.stdin.as_mut() {
-            Some(w) => {
-                let mut r = w.write_all(&line);
-                for (_, img) in obs.images {
-                    r = r.and_then(|_| w.write_all(img));
-                }
-                r.and_then(|_| w.flush())
-            }
-            None => Err(std::io::Error::other("stdin closed")),
-        };
-        res.map_err(|e| {
-            self.fail(format!(
-                "stopped reading its input ({e}): it exited or crashed"
-            ))
-        })?;
+        let pieces: Vec<&[u8]> = obs.images.iter().map(|(_, img)| img.as_slice()).collect();
+        self.send(&header, &pieces)?;
         let v = self.answer("chunk")?;
         parse_chunk(&v).map_err(|e| self.fail(format!("sent a malformed chunk: {e}")))
     }
