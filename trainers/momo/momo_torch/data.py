@@ -6,7 +6,6 @@ donor), and `robomimic.hdf5` (the start frame of each chunk for Stage 2, read on
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 
 import h5py
@@ -158,7 +157,3 @@ def demo_keys(momo_json):
 def sample(rng, n, k):
     """k indices in [0, n), without replacement when possible."""
     return rng.choice(n, size=k, replace=k > n)
-
-
-def ceil_div(a, b):
-    return int(math.ceil(a / b))

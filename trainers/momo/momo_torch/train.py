@@ -265,11 +265,12 @@ def write_latents(path, rows):
     pq.write_table(t, path)
 
 
-def latent_rows(source, tasks, task_idx, s, episode, chunk_id, start, enc):
+def latent_rows(source, task_names, s, episode, chunk_id, start, enc):
+    """Rows of latents.parquet: one per encoded chunk, `task_names[i]` its task."""
     rows = []
-    for i in range(len(task_idx)):
+    for i, task in enumerate(task_names):
         rows.append(dict(
-            id=f"{source}/{int(episode[i])}/{int(start[i])}", source=source, task=tasks[i] if isinstance(tasks, list) and len(tasks) == len(task_idx) else tasks[int(task_idx[i])],
+            id=f"{source}/{int(episode[i])}/{int(start[i])}", source=source, task=task,
             mode_scaler=float(s[i]), z_sp=enc["zq_sp"][i].flatten().numpy(), z_te=enc["zq_te"][i].flatten().numpy(),
             episode_index=int(episode[i]), chunk_id=None if chunk_id is None else int(chunk_id[i]),
             codes_sp=enc["codes_sp"][i].flatten().tolist(), codes_te=enc["codes_te"][i].flatten().tolist()))
@@ -305,7 +306,7 @@ def encode_rollouts(model, ev, cfg, chunk_params, device):
                 continue
             enc = encode_all(model, ch, D.dct_of(ch, cfg.C, cfg.dct_norm), device)
             n = len(starts)
-            rows += latent_rows("rollout", [e["task"]] * n, range(n), [e["mode_scaler"]] * n,
+            rows += latent_rows("rollout", [e["task"]] * n, [e["mode_scaler"]] * n,
                                 [e["index"]] * n, None, starts, enc)
     return rows
 
@@ -420,7 +421,7 @@ def main():
         metrics["ddp"] = dict(world_size=WORLD, codebook_checksums=[float(x) for x in every],
                               codebooks_equal=len({float(x) for x in every}) == 1)
     if RANK == 0:
-        rows = latent_rows("train", chunks.tasks, chunks.task, chunks.s, chunks.episode, chunks.chunk_id,
+        rows = latent_rows("train", [chunks.tasks[i] for i in chunks.task], chunks.s, chunks.episode, chunks.chunk_id,
                            chunks.start, enc)
         write_codes(os.path.join(run, "codes.parquet"), rows, cfg)
         if m.get("encode"):
