@@ -203,8 +203,28 @@ fn unsupported(e: &std::io::Error) -> bool {
     matches!(e.raw_os_error(), Some(libc::EINVAL) | Some(libc::ENOSYS))
 }
 
+/// Whether another open file holds the lock on the staging directory `path` (its builder is
+/// alive).
+pub fn is_locked(path: &Path) -> bool {
+    path.is_dir() && try_lock(path).is_none()
+}
+
+/// The filesystem `path` is on (its device id), for a rename's same-filesystem check.
+pub fn device_of(path: &Path) -> Result<u64> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        Ok(std::fs::metadata(path).at(path)?.dev())
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = path;
+        Ok(0)
+    }
+}
+
 /// Rename `from` to `to`, failing with [`Error::Exists`] if `to` exists.
-fn rename_noreplace(from: &Path, to: &Path) -> Result<()> {
+pub fn rename_noreplace(from: &Path, to: &Path) -> Result<()> {
     #[cfg(target_os = "linux")]
     match renameat2(from, to, libc::RENAME_NOREPLACE) {
         Ok(()) => return Ok(()),
@@ -261,12 +281,25 @@ pub struct StagedDir {
     staging: PathBuf,
     force: bool,
     committed: bool,
+    /// Left in place when dropped uncommitted: its owner cleans it up (`merge --adopt`, whose
+    /// staging holds files moved out of the parts until its journal rolls them back).
+    keep: bool,
     _lock: Option<File>,
 }
 
 impl StagedDir {
     /// Start building `target`. Fails if it exists and `force` is false.
     pub fn begin(target: &Path, force: bool) -> Result<Self> {
+        Self::begin_as(target, force, "tmp", false)
+    }
+
+    /// Start building `target` in a staging directory `.NAME.adopt-PID-N` that neither a drop
+    /// nor [`clean_stale`] removes: what it holds is accounted for by its owner's journal.
+    pub fn begin_kept(target: &Path, force: bool) -> Result<Self> {
+        Self::begin_as(target, force, "adopt", true)
+    }
+
+    fn begin_as(target: &Path, force: bool, kind: &str, keep: bool) -> Result<Self> {
         let parent = parent_of(target);
         std::fs::create_dir_all(&parent).at(&parent)?;
         clean_stale(target)?;
@@ -275,7 +308,7 @@ impl StagedDir {
                 path: target.to_path_buf(),
             });
         }
-        let staging = sibling(target, "tmp")?;
+        let staging = sibling(target, kind)?;
         std::fs::create_dir(&staging).at(&staging)?;
         ours().insert(staging.clone());
         let lock = match lock_new(&staging) {
@@ -291,6 +324,7 @@ impl StagedDir {
             staging,
             force,
             committed: false,
+            keep,
             _lock: Some(lock),
         })
     }
@@ -331,8 +365,10 @@ impl StagedDir {
 
 impl Drop for StagedDir {
     fn drop(&mut self) {
-        if !self.committed {
+        if !self.committed && !self.keep {
             let _ = std::fs::remove_dir_all(&self.staging);
+        }
+        if !self.committed {
             ours().remove(&self.staging);
         }
     }

@@ -169,10 +169,8 @@ fn robomimic(path: &Path, f: &hdf5_pure::File) -> Result<Value> {
         .group("data")
         .map_err(|e| Error::input(path, "/data", crate::error::Invalid::from_error(e)))?;
     // Resolve every demo group in one pass (name lookups scan the whole link list).
-    let groups: BTreeMap<String, hdf5_pure::Group> = data
-        .iter_groups()
-        .map_err(|e| Error::input(path, "/data", crate::error::Invalid::from_error(e)))?
-        .collect();
+    let groups = crate::dataset::robomimic::demo_groups(path, &data)
+        .map_err(|(field, why)| Error::input(path, field, why))?;
     let mut demos: Vec<String> = groups.keys().cloned().collect();
     demos.sort_by_key(|d| {
         d.strip_prefix("demo_")

@@ -13,8 +13,9 @@ pub fn execute(o: &MergeOptions) -> Result<Outcome> {
     let s = run(o)?;
     let d = &s.dataset;
     let text = format!(
-        "merged {} parts: {} episodes ({} frames, {} tasks) into {} in {:.1} s\n",
+        "merged {} parts{}: {} episodes ({} frames, {} tasks) into {} in {:.1} s\n",
         s.parts,
+        if s.adopted { " (files moved)" } else { "" },
         d.episodes,
         d.frames,
         d.tasks.len(),

@@ -17,6 +17,42 @@ pub struct Demos {
     groups: std::collections::HashMap<String, hdf5_pure::Group>,
 }
 
+/// The groups under `/data` of the Robomimic file at `path`, by name, resolved in one pass:
+/// its own groups and, in an adopted dataset (`merge --adopt`), the groups its external links
+/// name, each target file opened once (a relative file name is relative to `path`'s
+/// directory, as the HDF5 library resolves it). On failure, the field and why.
+pub fn demo_groups(
+    path: &Path,
+    data: &hdf5_pure::Group,
+) -> std::result::Result<std::collections::BTreeMap<String, hdf5_pure::Group>, (String, String)> {
+    let invalid = |e: hdf5_pure::Error| crate::error::Invalid::from_error(e).to_string();
+    let mut groups: std::collections::BTreeMap<String, hdf5_pure::Group> = data
+        .iter_groups()
+        .map_err(|e| ("/data".to_string(), invalid(e)))?
+        .collect();
+    let links = data
+        .external_links()
+        .map_err(|e| ("/data".to_string(), invalid(e)))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut files: std::collections::HashMap<String, hdf5_pure::File> = Default::default();
+    for (name, file, object) in links {
+        let field = format!("/data/{name}");
+        let target = || format!("external link to {file}:{object}");
+        if !files.contains_key(&file) {
+            let f = crate::fsutil::open_hdf5_streaming(&dir.join(&file))
+                .map_err(|e| (field.clone(), format!("{}: {}", target(), invalid(e))))?;
+            files.insert(file.clone(), f);
+        }
+        let g = files[&file]
+            .group(&object)
+            .map_err(|e| (field.clone(), format!("{}: {}", target(), invalid(e))))?;
+        if groups.insert(name.clone(), g).is_some() {
+            return Err((field, "named twice (a group and a link)".into()));
+        }
+    }
+    Ok(groups)
+}
+
 impl Demos {
     /// Index the `data/demo_*` groups of the Robomimic file at `path`.
     pub fn open(path: &Path) -> Result<Demos> {
@@ -25,9 +61,9 @@ impl Demos {
         let data = f
             .group("data")
             .map_err(|e| Error::input(path, "/data", format!("missing or unreadable: {e}")))?;
-        let groups = data
-            .iter_groups()
-            .map_err(|e| Error::input(path, "/data", crate::error::Invalid::from_error(e)))?
+        let groups = demo_groups(path, &data)
+            .map_err(|(field, why)| Error::input(path, field, why))?
+            .into_iter()
             .collect();
         Ok(Demos {
             path: path.to_path_buf(),

@@ -5,6 +5,7 @@
 //! episodes go, in global order, through the same writers one-machine ingest uses: Robomimic
 //! demos are copied array by array, LeRobot rows column by column (already PNG-encoded), and
 //! the per-episode statistics come from the parts, so nothing is decoded or encoded again.
+//! With `--adopt` the parts' files are moved into the dataset instead ([`super::adopt`]).
 
 use std::path::{Path, PathBuf};
 
@@ -14,7 +15,7 @@ use super::Format;
 use super::IngestSummary;
 use super::plan_file::{PlanFile, ShardPlan};
 use super::shard::{PARTIAL, Partial};
-use super::writers::{Context, Role, Writers};
+use super::writers::{Context, Writers};
 use crate::dataset::{Dataset, Demos};
 use crate::error::{Error, Result};
 use crate::fsutil::StagedDir;
@@ -37,6 +38,12 @@ pub struct MergeOptions {
     /// Replace an existing dataset.
     #[arg(long)]
     pub force: bool,
+    /// Move the parts' files into the dataset instead of rewriting them: the merge then takes
+    /// time per file, not per byte, and PARTS is consumed. Robomimic demos become external
+    /// links into robomimic/part-K.hdf5, LeRobot files are renumbered; the content equals the
+    /// copying merge's, the file layout does not. PARTS and DATASET must share a filesystem.
+    #[arg(long)]
+    pub adopt: bool,
 }
 
 /// What `merge` wrote.
@@ -45,8 +52,12 @@ pub struct MergeSummary {
     #[serde(flatten)]
     pub dataset: IngestSummary,
     pub parts: usize,
+    /// Whether the parts' files were moved into the dataset (`--adopt`).
+    pub adopted: bool,
     /// Stale staging directories of killed shard attempts that were removed.
     pub removed: Vec<String>,
+    /// What was done about an interrupted `merge --adopt` of these parts before this merge.
+    pub recovered: Vec<String>,
 }
 
 /// Check every part against the plan, and every other entry of PARTS; all problems at once,
@@ -153,12 +164,39 @@ fn mismatch(
 /// Run `merge`.
 pub fn run(opts: &MergeOptions) -> Result<MergeSummary> {
     let plan = PlanFile::read(&opts.plan)?;
+    // A killed `--adopt` left PARTS half-moved: finish or undo it before looking at the parts
+    // (or at the output, which it may have committed).
+    let recovery = super::adopt::recover(&opts.parts)?;
+    let recovered = recovery.notes;
+    if let Some(target) = recovery.finished
+        && std::path::absolute(&opts.out).ok() == Some(target)
+    {
+        // Rolled forward: the interrupted merge into this very dataset had committed it.
+        let m = crate::manifest::Manifest::read(&Dataset::at(&opts.out).manifest_path())?;
+        return Ok(MergeSummary {
+            dataset: IngestSummary::of_manifest(opts.out.clone(), &m),
+            parts: plan.shards.len(),
+            adopted: true,
+            removed: Vec::new(),
+            recovered,
+        });
+    }
     if opts.out.exists() && !opts.force {
         return Err(Error::Exists {
             path: opts.out.clone(),
         });
     }
     let (partials, removed) = check_parts(&plan, &opts.parts)?;
+    if opts.adopt {
+        let dataset = super::adopt::run(opts, &plan, partials)?;
+        return Ok(MergeSummary {
+            dataset,
+            parts: plan.shards.len(),
+            adopted: true,
+            removed,
+            recovered,
+        });
+    }
     let staged = StagedDir::begin(&opts.out, opts.force)?;
     let ctx = Context {
         settings: &plan.settings,
@@ -166,7 +204,7 @@ pub fn run(opts: &MergeOptions) -> Result<MergeSummary> {
         tasks: &plan.tasks,
         planned: &plan.episodes,
     };
-    let mut w = Writers::create(staged.path(), &ctx, Role::Dataset, 0, plan.episodes.len())?;
+    let mut w = Writers::create(staged.path(), &ctx, 0, plan.episodes.len())?;
     let layout = &plan.shape.layout;
     for (k, p) in partials.into_iter().enumerate() {
         let dir = Dataset::at(part_dir(&opts.parts, k));
@@ -211,6 +249,8 @@ pub fn run(opts: &MergeOptions) -> Result<MergeSummary> {
     Ok(MergeSummary {
         dataset,
         parts: plan.shards.len(),
+        adopted: false,
         removed,
+        recovered,
     })
 }

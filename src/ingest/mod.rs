@@ -6,11 +6,13 @@
 //! - [`plan_file`] is `momo-data plan`: the same plan plus lengths and shard ranges, on disk.
 //! - [`shard`] is `ingest --plan P --shard K/N`: one range of the plan as a part directory.
 //! - [`merge`] is `momo-data merge`: the parts, checked, through the same writers in global
-//!   order, so the dataset is byte-identical to the one-machine run's.
+//!   order, so the dataset is byte-identical to the one-machine run's; [`adopt`] is its
+//!   `--adopt` mode, which moves the parts' files into the dataset instead.
 //!
 //! Episodes stream through (`stream`): read and encoded in parallel, written in order, so
 //! memory is bounded and bytes do not depend on the thread count.
 
+pub mod adopt;
 pub mod merge;
 pub mod plan;
 pub mod plan_file;
@@ -253,6 +255,28 @@ pub struct IngestSummary {
     pub notes: Vec<String>,
 }
 
+impl IngestSummary {
+    /// The summary of the dataset at `out` whose manifest is `m` (what was written earlier).
+    pub fn of_manifest(out: PathBuf, m: &crate::manifest::Manifest) -> IngestSummary {
+        let mut tasks: Vec<String> = m.episodes.iter().map(|e| e.task.clone()).collect();
+        tasks.sort();
+        tasks.dedup();
+        IngestSummary {
+            out,
+            episodes: m.episodes.len(),
+            frames: m.episodes.iter().map(|e| e.length).sum(),
+            tasks,
+            coverage: m.coverage.clone(),
+            formats: m
+                .formats
+                .iter()
+                .filter_map(|f| serde_json::from_value(serde_json::json!(f)).ok())
+                .collect(),
+            notes: Vec::new(),
+        }
+    }
+}
+
 /// Parts of a recording split at its gaps that are shorter than this (s) are left out.
 pub const MIN_PART_S: f64 = 1.0;
 
@@ -287,13 +311,7 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
         tasks: &tasks,
         planned: &planned,
     };
-    let mut w = Writers::create(
-        staged.path(),
-        &ctx,
-        writers::Role::Dataset,
-        0,
-        planned.len(),
-    )?;
+    let mut w = Writers::create(staged.path(), &ctx, 0, planned.len())?;
 
     // Episodes are read + encoded in parallel and written in order while later ones are read;
     // one more in flight than there are workers keeps them all busy while one is written.

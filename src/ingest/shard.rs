@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::plan::{self, Shape};
 use super::plan_file::PlanFile;
-use super::writers::{Context, Role, Writers};
+use super::writers::{Context, Writers};
 use super::{Format, stream_in_order};
 use crate::error::{Error, IoContext, Result};
 use crate::fsutil::StagedDir;
@@ -116,14 +116,8 @@ pub fn run(opts: &ShardOptions) -> Result<ShardSummary> {
         planned: &plan.episodes,
     };
     let sopts = plan::source_options(s);
-    let mut w = Writers::create(
-        staged.path(),
-        &ctx,
-        Role::Part,
-        sp.first_frame,
-        sp.to - sp.from,
-    )?
-    .first_episode(sp.from);
+    let mut w = Writers::create(staged.path(), &ctx, sp.first_frame, sp.to - sp.from)?
+        .first_episode(sp.from);
     // A recording split at its gaps is planned as several episodes, each charged its share.
     let mut parts_of: std::collections::HashMap<&Path, u64> = std::collections::HashMap::new();
     for p in &plan.episodes {

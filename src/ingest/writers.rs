@@ -50,13 +50,6 @@ impl Context<'_> {
     }
 }
 
-/// Whether the writers make a dataset or one shard's part of it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Role {
-    Dataset,
-    Part,
-}
-
 /// The open writers of one output.
 pub(crate) struct Writers {
     root: PathBuf,
@@ -71,21 +64,17 @@ pub(crate) struct Writers {
 impl Writers {
     /// Open the writers under `root` for `count` episodes, the first of which starts at
     /// global frame `first_frame` (0 for a dataset).
-    pub fn create(
-        root: &Path,
-        ctx: &Context,
-        role: Role,
-        first_frame: u64,
-        count: usize,
-    ) -> Result<Writers> {
+    pub fn create(root: &Path, ctx: &Context, first_frame: u64, count: usize) -> Result<Writers> {
         let ds = Dataset::at(root);
         let rm = if ctx.wants(Format::Robomimic) {
             Some(RobomimicWriter::create(
                 &ds.robomimic(),
                 RobomimicOptions {
-                    // a part holds obs only: the merge writes next_obs as ingest does
-                    next_obs: ctx.settings.next_obs && role == Role::Dataset,
-                    env_name: "momo_aloha".into(),
+                    // A part's file holds what the dataset's will (next_obs too), so that
+                    // `merge --adopt` can make it a file of the dataset as it is; the copying
+                    // merge reads obs only and writes next_obs as ingest does.
+                    next_obs: ctx.settings.next_obs,
+                    env_name: ENV_NAME.into(),
                 },
             )?)
         } else {
@@ -200,6 +189,23 @@ impl Writers {
         if let Some(w) = lr {
             w.finish()?;
         }
+        write_manifest(&root, ctx, entries, out, notes)
+    }
+}
+
+/// `data.attrs["env_args"]["env_name"]` of the Robomimic file.
+pub(crate) const ENV_NAME: &str = "momo_aloha";
+
+/// Write the dataset's `momo.json` under `root` (listing `entries`, in global order) and return
+/// the summary of what the dataset holds.
+pub(crate) fn write_manifest(
+    root: &Path,
+    ctx: &Context,
+    entries: Vec<EpisodeEntry>,
+    out: PathBuf,
+    notes: Vec<String>,
+) -> Result<IngestSummary> {
+    {
         let s = ctx.settings;
         let coverage = Coverage::compute(entries.iter().map(|e| (e.task.as_str(), e.mode)));
         let frames = entries.iter().map(|e| e.length).sum();
@@ -237,7 +243,7 @@ impl Writers {
                 inputs: ctx.planned.iter().map(|p| p.source.clone()).collect(),
             }],
         };
-        let mpath = Dataset::at(&root).manifest_path();
+        let mpath = Dataset::at(root).manifest_path();
         std::fs::write(
             &mpath,
             serde_json::to_string_pretty(&manifest).expect("json") + "\n",
@@ -256,7 +262,7 @@ impl Writers {
 }
 
 /// Robomimic filter keys: the splits, each task, each mode, each task × mode.
-fn masks(entries: &[EpisodeEntry]) -> BTreeMap<String, Vec<String>> {
+pub(crate) fn masks(entries: &[EpisodeEntry]) -> BTreeMap<String, Vec<String>> {
     let mut masks: BTreeMap<String, Vec<String>> = BTreeMap::new();
     masks.insert("train".into(), vec![]);
     masks.insert("valid".into(), vec![]);

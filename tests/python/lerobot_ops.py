@@ -7,7 +7,8 @@ OPs: load ROOT; epoch ROOT; delete ROOT OUT; split ROOT OUT; append ROOT; aggreg
 twin ROOT OUT (write the same episodes with LeRobotDataset.create + add_frame + save_episode +
 finalize, so the test can compare the two on disk; video cameras encoded by LeRobot as H.264);
 frames ROOT ROBOMIMIC (decode every camera frame at every timestamp, with a ±2-frame
-delta_timestamps window, and compare it with the Robomimic file's frame: PSNR).
+delta_timestamps window, and compare it with the Robomimic file's frame: PSNR); digest ROOT (a
+hash of every item, key by key, and the loaded statistics).
 
 Videos decode with LeRobot's PyAV backend: its default, torchcodec, needs the system's FFmpeg
 libraries, which this machine lacks.
@@ -159,6 +160,23 @@ def main():
                             for e in base.meta.episodes}) for c in base.meta.video_keys}
         s = {"frames": len(psnr), "misplaced": misplaced, "timing_checked": int(checked), "min_psnr": float(np.min(psnr)), "mean_psnr": float(np.mean(psnr)),
              "files": {c: len(v) for c, v in files.items()}, "len": len(ds)}
+    elif op == "digest":
+        # Every item of the dataset (decoded images and videos included), hashed key by key in
+        # order, with the dataset statistics LeRobot loaded: two datasets with equal digests
+        # hold the same frames and values, whatever their file layout.
+        import hashlib
+        ds = open_ds(args[0])
+        h = {}
+        for i in range(len(ds)):
+            item = ds[i]
+            for k in sorted(item):
+                v = item[k]
+                b = v.numpy().tobytes() if hasattr(v, "numpy") else json.dumps(v).encode()
+                h.setdefault(k, hashlib.sha256()).update(b)
+        stats = {k: {s: np.asarray(v).tolist() for s, v in st.items()} for k, st in ds.meta.stats.items()}
+        s = {"len": len(ds), "episodes": ds.meta.total_episodes,
+             "digest": {k: d.hexdigest() for k, d in h.items()}, "stats": stats,
+             "tasks": ds.meta.tasks.index.tolist()}
     else:
         sys.exit(f"unknown op {op}")
     print(json.dumps(s))

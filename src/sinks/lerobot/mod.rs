@@ -9,7 +9,7 @@ mod part;
 pub mod videos;
 
 pub use doc::Doc;
-pub use part::PartReader;
+pub use part::{PartReader, part_files};
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -106,7 +106,7 @@ fn stream<'a>(ep: &'a Episode, feature: &str) -> &'a Matrix {
     }
 }
 
-fn image_key(cam: &str) -> String {
+pub(crate) fn image_key(cam: &str) -> String {
     format!("observation.images.{cam}")
 }
 
@@ -350,6 +350,11 @@ pub struct PartEpisode {
     /// Global frame index of its first row.
     pub from: u64,
     pub stats: Vec<(String, FeatureStats)>,
+    /// The part's data file holding its rows (`data/chunk-CCC/file-FFF.parquet` of the part).
+    pub chunk: usize,
+    pub file: usize,
+    /// Where each camera's video of it is in the part's video files (video storage only).
+    pub videos: Vec<Placed>,
 }
 
 /// Prepare `ep` as LeRobot episode `episode_index` with task index `task_index`.
@@ -564,6 +569,9 @@ impl LeRobotWriter {
                 length: r.length,
                 from: r.from,
                 stats: r.stats.into_iter().filter(|(k, _)| k != "index").collect(),
+                chunk: r.chunk,
+                file: r.file,
+                videos: r.videos,
             })
             .collect())
     }
@@ -596,6 +604,31 @@ impl LeRobotWriter {
             d.writer.close().map_err(|e| pq_err(&d.path, e))?;
         }
         Ok(())
+    }
+
+    /// List an episode of a shard's part whose files were moved into this dataset
+    /// (`merge --adopt`): its rows are in data file `data` (chunk, file) and its videos at
+    /// `videos`, both in this dataset's numbering. Only the metadata is written, by
+    /// [`finish`](Self::finish), which reads the moved data files for the exact quantiles.
+    pub fn adopt_episode(&mut self, row: PartEpisode, data: (usize, usize), videos: Vec<Placed>) {
+        let (from, to) = (row.from, row.from + row.length as u64);
+        let mut stats = row.stats;
+        stats.push((
+            "index".into(),
+            column_stats((from..to).map(|v| v as f64), row.length),
+        ));
+        self.rows.push(EpisodeRow {
+            episode_index: row.episode_index,
+            task: row.task,
+            length: row.length,
+            chunk: data.0,
+            file: data.1,
+            from,
+            to,
+            videos,
+            stats,
+        });
+        self.index = to;
     }
 
     /// Append a prepared episode (one row group) to the current data file.

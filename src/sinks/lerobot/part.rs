@@ -108,6 +108,25 @@ fn chunked_files(dir: &Path, ext: &str) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
+/// A part's data files, and each video camera's `(feature key, files)`.
+pub type PartFiles = (Vec<PathBuf>, Vec<(String, Vec<PathBuf>)>);
+
+/// Every data file of a part's `lerobot/` directory and, when it stores video, every video
+/// file of each camera (by feature key, in layout order), in chunk then file order: what
+/// `merge --adopt` moves.
+pub fn part_files(root: &Path, layout: &Layout, images: Images) -> Result<PartFiles> {
+    let data = chunked_files(&root.join(files::DATA_DIR), "parquet")?;
+    let mut videos = Vec::new();
+    if images == Images::Video {
+        for c in &layout.cameras {
+            let key = image_key(&c.name);
+            let dir = root.join(files::VIDEO_DIR).join(&key);
+            videos.push((key, chunked_files(&dir, "mp4")?));
+        }
+    }
+    Ok((data, videos))
+}
+
 /// Rows per batch read back: a few PNG frames each, so a part never sits in memory whole.
 const READ_BATCH: usize = 64;
 

@@ -17,7 +17,7 @@ use crate::sinks::video::EncodedVideo;
 pub const VIDEO_FILE_SIZE_MB: f64 = 200.0;
 
 /// Where one camera's episode went: its file and its time span inside it (s).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Placed {
     pub chunk: usize,
     pub file: usize,

@@ -70,10 +70,10 @@ pub fn check(m: &Manifest, path: &Path, v: &mut Vec<String>) -> ActionRange {
         }
     };
     // Resolve every demo group in one pass (name lookups scan the whole link list).
-    let groups: BTreeMap<String, hdf5_pure::Group> = match data.iter_groups() {
-        Ok(it) => it.collect(),
-        Err(e) => {
-            v.push(format!("{p}: /data: unreadable: {e}"));
+    let groups = match crate::dataset::robomimic::demo_groups(path, &data) {
+        Ok(g) => g,
+        Err((field, why)) => {
+            v.push(format!("{p}: {field}: unreadable: {why}"));
             return range;
         }
     };

@@ -189,16 +189,8 @@ impl RobomimicWriter {
         let data = self.file.group("data").map_err(|e| err(p, "/data", e))?;
         data.set_attr("total", AttrValue::I64(self.total as i64))
             .map_err(|e| err(p, "/data.attrs[total]", e))?;
-        let env_args = serde_json::json!({
-            "env_name": self.opts.env_name,
-            "type": 2,
-            "env_kwargs": {},
-        });
-        data.set_attr(
-            "env_args",
-            AttrValue::VarLenString(serde_json::to_string_pretty(&env_args).expect("json")),
-        )
-        .map_err(|e| err(p, "/data.attrs[env_args]", e))?;
+        data.set_attr("env_args", env_args(&self.opts.env_name))
+            .map_err(|e| err(p, "/data.attrs[env_args]", e))?;
         if !masks.is_empty() {
             let mask = self
                 .file
@@ -206,22 +198,10 @@ impl RobomimicWriter {
                 .create_group("mask")
                 .map_err(|e| err(p, "/mask", e))?;
             for (name, demos) in masks {
-                let refs: Vec<&str> = demos.iter().map(String::as_str).collect();
                 let field = format!("/mask/{name}");
-                // Fixed-length byte strings ('S<maxlen>'), as robomimic's mask writer makes them.
                 let mut failure = None;
-                mask.create_dataset(name, |b| {
-                    if refs.is_empty() {
-                        // An empty filter key still needs a string type; S1 of shape (0,).
-                        if let Err(e) = b.with_ascii_strings_sized(&[], 1) {
-                            failure = Some(e.to_string());
-                        }
-                        b.with_shape(&[0]);
-                    } else if let Err(e) = b.with_ascii_strings(&refs) {
-                        failure = Some(e.to_string());
-                    }
-                })
-                .map_err(|e| err(p, &field, e))?;
+                mask.create_dataset(name, |b| failure = mask_dataset(b, demos))
+                    .map_err(|e| err(p, &field, e))?;
                 if let Some(f) = failure {
                     return Err(Error::input(p, &field, f));
                 }
@@ -231,4 +211,69 @@ impl RobomimicWriter {
         self.file.close().map_err(|e| err(p, "file", e))?;
         Ok(())
     }
+}
+
+/// `data.attrs["env_args"]`, as robomimic records the environment.
+fn env_args(env_name: &str) -> AttrValue {
+    let env_args = serde_json::json!({
+        "env_name": env_name,
+        "type": 2,
+        "env_kwargs": {},
+    });
+    AttrValue::VarLenString(serde_json::to_string_pretty(&env_args).expect("json"))
+}
+
+/// Fill one filter key's dataset: fixed-length byte strings (`S<maxlen>`), as robomimic's
+/// mask writer makes them. The failure to encode, if any.
+fn mask_dataset(b: &mut hdf5_pure::DatasetBuilder, demos: &[String]) -> Option<String> {
+    let refs: Vec<&str> = demos.iter().map(String::as_str).collect();
+    if refs.is_empty() {
+        // An empty filter key still needs a string type; S1 of shape (0,).
+        let failure = b.with_ascii_strings_sized(&[], 1).err();
+        b.with_shape(&[0]);
+        failure.map(|e| e.to_string())
+    } else {
+        b.with_ascii_strings(&refs).err().map(|e| e.to_string())
+    }
+}
+
+/// One demo of a linked Robomimic file: `data/<demo_key>` is an HDF5 external link to the
+/// group of the same name in `file` (relative to the linking file's directory).
+#[derive(Debug, Clone)]
+pub struct DemoLink {
+    pub demo_key: String,
+    pub file: String,
+    pub length: usize,
+}
+
+/// Write the Robomimic file of an adopted dataset (`merge --adopt`) at `path`: `data/demo_N`
+/// as external links into the parts' files, with `data` attrs `total` and `env_args` and the
+/// `mask/` filter keys, as [`RobomimicWriter::finish`] writes them. h5py, robomimic and
+/// [`crate::dataset::Demos`] follow the links; the relative file names keep the dataset
+/// directory movable.
+pub fn write_links(
+    path: &Path,
+    links: &[DemoLink],
+    env_name: &str,
+    masks: &BTreeMap<String, Vec<String>>,
+) -> Result<()> {
+    let mut b = hdf5_pure::FileBuilder::new();
+    let mut data = b.create_group("data");
+    let total: usize = links.iter().map(|l| l.length).sum();
+    data.set_attr("total", AttrValue::I64(total as i64));
+    data.set_attr("env_args", env_args(env_name));
+    for l in links {
+        data.add_external_link(&l.demo_key, &l.file, &format!("/data/{}", l.demo_key));
+    }
+    b.add_group(data.finish());
+    if !masks.is_empty() {
+        let mut mask = b.create_group("mask");
+        for (name, demos) in masks {
+            if let Some(f) = mask_dataset(mask.create_dataset(name), demos) {
+                return Err(Error::input(path, format!("/mask/{name}"), f));
+            }
+        }
+        b.add_group(mask.finish());
+    }
+    b.write(path).map_err(|e| err(path, "file", e))
 }

@@ -1,0 +1,297 @@
+"""`merge --adopt`: the parts' files moved into the dataset instead of rewritten. For ALOHA
+(LeRobot PNG and video cameras) and MCAP ingests sharded N ∈ {1, 3, 7} ways, the adopted dataset
+holds what the one-machine dataset holds — every frame and value read back by the real LeRobot,
+`stats.json` and `momo.json` byte for byte, every Robomimic demo through its external link, read by
+h5py and by robomimic's SequenceDataset (also with the dataset moved, from another working
+directory) — and `validate` is clean. A SIGKILL at every rename leaves PARTS whole or the dataset
+complete once the next run has rolled the journal back or forward."""
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import BIN, momo, write_aloha_episode
+from test_lerobot import lerobot
+from test_mcap import annotations, write_ros2
+
+STRACE = shutil.which("strace")
+
+
+def shard(tmp, inputs, opts, n, name):
+    """plan → every shard; returns (plan path, parts dir)."""
+    plan = tmp / f"{name}.plan.json"
+    momo("plan", *inputs, *opts, "--shards", n, "--out", plan)
+    parts = tmp / f"{name}.parts"
+    for k in range(n):
+        momo("ingest", "--plan", plan, "--shard", f"{k}/{n}", "--out", parts / f"part-{k}")
+    return plan, parts
+
+
+def h5_tree(path):
+    """{object path: (attrs, array)} of every group and dataset, links followed."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        def visit(g, p):
+            out[p] = ({k: np.asarray(v).tolist() for k, v in g.attrs.items()}, None)
+            for k in g:
+                x = g[k]
+                if isinstance(x, h5py.Group):
+                    visit(x, f"{p}/{k}")
+                else:
+                    out[f"{p}/{k}"] = ({k2: np.asarray(v).tolist() for k2, v in x.attrs.items()},
+                                       x[()].tobytes() + str(x.dtype).encode() + str(x.shape).encode())
+        visit(f, "")
+    return out
+
+
+def assert_same_content(one, adopted, lerobot_too=True):
+    """Equal in content: momo.json and the LeRobot metadata byte for byte, every Robomimic object
+    through the links, every LeRobot item as the real LeRobot reads it."""
+    assert (one / "momo.json").read_bytes() == (adopted / "momo.json").read_bytes()
+    if (one / "robomimic.hdf5").exists():
+        with h5py.File(adopted / "robomimic.hdf5", "r") as f:
+            link = f["data"].get("demo_0", getlink=True)
+            assert isinstance(link, h5py.ExternalLink) and not Path(link.filename).is_absolute()
+        a, b = h5_tree(one / "robomimic.hdf5"), h5_tree(adopted / "robomimic.hdf5")
+        assert sorted(a) == sorted(b)
+        assert [k for k in a if a[k] != b[k]] == []
+    if (one / "lerobot").exists():
+        for rel in ("meta/stats.json", "meta/tasks.parquet"):
+            assert (one / "lerobot" / rel).read_bytes() == (adopted / "lerobot" / rel).read_bytes(), rel
+        ia, ib = (json.loads((d / "lerobot/meta/info.json").read_text()) for d in (one, adopted))
+        assert ia == ib
+        if lerobot_too:
+            da, db = lerobot("digest", one / "lerobot"), lerobot("digest", adopted / "lerobot")
+            assert da == db
+    v = momo("validate", adopted, "--json")
+    assert json.loads(v.stdout)["violations"] == []
+
+
+@pytest.fixture(scope="module")
+def aloha(tmp_path_factory):
+    """Bimanual ALOHA recordings, two cameras: 2 tasks × 2 modes × 2 episodes (8 episodes)."""
+    d = tmp_path_factory.mktemp("adopt_aloha")
+    momo("synth", "--out", d / "rec", "--tasks", "pick,place", "--episodes", "2", "--dof", "14",
+         "--image-size", "24x32", "--duration", "1.6")
+    return d / "rec"
+
+
+@pytest.mark.parametrize("images", ["png", "video"])
+@pytest.mark.parametrize("n", [1, 3, 7])
+def test_adopted_aloha_equals_one_machine(tmp_path, aloha, images, n):
+    opts = ["--annotations", aloha / "annotations.csv", "--valid-fraction", "0.34",
+            "--lerobot-images", images]
+    momo("ingest", aloha, *opts, "--out", tmp_path / "one")
+    plan, parts = shard(tmp_path, [aloha], opts, n, "s")
+    r = momo("merge", plan, parts, "--out", tmp_path / "adopted", "--adopt", "--json")
+    s = json.loads(r.stdout)
+    assert s["adopted"] is True and s["parts"] == n
+    assert list(parts.iterdir()) == []  # the parts are consumed
+    adopted = tmp_path / "adopted"
+    assert sorted(p.name for p in (adopted / "robomimic").iterdir()) == [f"part-{k}.hdf5" for k in range(n)]
+    assert_same_content(tmp_path / "one", adopted)
+
+
+def test_adopted_next_obs_and_format_subsets(tmp_path, aloha):
+    for extra in (["--next-obs", "--formats", "robomimic"], ["--formats", "lerobot"]):
+        opts = ["--annotations", aloha / "annotations.csv", *extra]
+        name = "-".join(x.strip("-") for x in extra)
+        one = tmp_path / f"one-{name}"
+        momo("ingest", aloha, *opts, "--out", one)
+        plan, parts = shard(tmp_path, [aloha], opts, 3, name)
+        momo("merge", plan, parts, "--out", tmp_path / name, "--adopt")
+        assert_same_content(one, tmp_path / name, lerobot_too=False)
+    with h5py.File(tmp_path / "next-obs-formats-robomimic" / "robomimic.hdf5", "r") as f:
+        assert "next_obs" in f["data/demo_0"]
+
+
+@pytest.fixture(scope="module")
+def mcaps(tmp_path_factory):
+    """Eight ROS 2 MCAP recordings (JPEG and raw cameras) with their annotations."""
+    d = tmp_path_factory.mktemp("adopt_mcap")
+    rows = []
+    for i in range(8):
+        h5 = d / f"e{i}.hdf5"
+        write_aloha_episode(h5, T=60 + 7 * i, dof=7, cams=("cam_high",), hw=(16, 16), seed=i)
+        write_ros2(d / f"r{i}.mcap", h5, cams={"cam_high": "jpeg" if i % 2 else "raw_rgb8"}, seed=i)
+        rows.append((f"r{i}.mcap", ["pick", "pour"][i % 2], "AB"[(i // 2) % 2]))
+    return sorted(d.glob("*.mcap")), annotations(d / "a.csv", rows)
+
+
+@pytest.mark.parametrize("n", [1, 3, 7])
+def test_adopted_mcap_equals_one_machine(tmp_path, mcaps, n):
+    inputs, ann = mcaps
+    opts = ["--annotations", ann, "--valid-fraction", "0.25"]
+    momo("ingest", *inputs, *opts, "--out", tmp_path / "one")
+    plan, parts = shard(tmp_path, inputs, opts, n, "m")
+    momo("merge", plan, parts, "--out", tmp_path / "adopted", "--adopt")
+    assert_same_content(tmp_path / "one", tmp_path / "adopted")
+
+
+def test_robomimic_reads_every_demo_through_the_links_after_a_move(tmp_path, aloha):
+    import robomimic.utils.obs_utils as ObsUtils
+    from robomimic.utils.dataset import SequenceDataset
+
+    opts = ["--annotations", aloha / "annotations.csv", "--valid-fraction", "0.34"]
+    momo("ingest", aloha, *opts, "--out", tmp_path / "one")
+    plan, parts = shard(tmp_path, [aloha], opts, 3, "s")
+    momo("merge", plan, parts, "--out", tmp_path / "adopted", "--adopt")
+    moved = tmp_path / "elsewhere" / "deeper" / "dataset"
+    moved.parent.mkdir(parents=True)
+    shutil.move(tmp_path / "adopted", moved)
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    ObsUtils.initialize_obs_utils_with_obs_specs(
+        {"obs": {"low_dim": ["qpos", "qvel", "effort"], "rgb": ["cam_high_image"]}})
+    keys = ("qpos", "qvel", "effort", "cam_high_image")
+
+    def every_item(path):
+        ds = SequenceDataset(hdf5_path=str(path), obs_keys=keys, dataset_keys=("actions", "rewards", "dones"),
+                             seq_length=10, hdf5_cache_mode=None, load_next_obs=False,
+                             filter_by_attribute="train")
+        items = [ds[i] for i in range(len(ds))]
+        return len(ds), [np.concatenate([it["actions"].ravel()] + [it["obs"][k].ravel().astype(np.float32)
+                                                                   for k in keys]) for it in items]
+
+    here = os.getcwd()
+    try:
+        os.chdir(elsewhere)
+        n_one, one = every_item(tmp_path / "one" / "robomimic.hdf5")
+        n_ad, ad = every_item(os.path.relpath(moved / "robomimic.hdf5"))
+    finally:
+        os.chdir(here)
+    assert n_one == n_ad > 0
+    assert all(np.array_equal(a, b) for a, b in zip(one, ad))
+    # our own readers follow the links from the moved directory and another working directory
+    r = subprocess.run([str(BIN), "validate", str(moved), "--json"], capture_output=True, text=True,
+                       cwd=elsewhere)
+    assert r.returncode == 0 and json.loads(r.stdout)["violations"] == [], r.stderr
+    momo("features", moved)
+    momo("inspect", moved)
+
+
+def test_a_missing_part_file_is_named_by_validate(tmp_path, aloha):
+    opts = ["--annotations", aloha / "annotations.csv"]
+    plan, parts = shard(tmp_path, [aloha], opts, 3, "s")
+    momo("merge", plan, parts, "--out", tmp_path / "adopted", "--adopt")
+    (tmp_path / "adopted" / "robomimic" / "part-1.hdf5").unlink()
+    r = momo("validate", tmp_path / "adopted", check=False)
+    assert r.returncode == 1 and "external link to robomimic/part-1.hdf5" in r.stdout + r.stderr
+
+
+def test_adopt_refuses_strays_and_leaves_parts_untouched(tmp_path, aloha):
+    opts = ["--annotations", aloha / "annotations.csv", "--lerobot-images", "video"]
+    plan, parts = shard(tmp_path, [aloha], opts, 3, "s")
+    before = sorted(str(p.relative_to(parts)) for p in parts.rglob("*"))
+    stray = parts / "part-1" / "lerobot" / "data" / "chunk-000" / "file-009.parquet"
+    stray.write_bytes(b"x")
+    r = momo("merge", plan, parts, "--out", tmp_path / "adopted", "--adopt", check=False)
+    assert r.returncode == 1 and "part-1/lerobot/data/chunk-000/file-009.parquet: holds no episode" in r.stderr
+    stray.unlink()
+    assert sorted(str(p.relative_to(parts)) for p in parts.rglob("*")) == before
+    assert not (tmp_path / "adopted").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".adopted")]
+    # --force over an existing dataset: replaced only once the adopted one is complete
+    (tmp_path / "adopted").mkdir()
+    (tmp_path / "adopted" / "old").write_text("old")
+    r = momo("merge", plan, parts, "--out", tmp_path / "adopted", "--adopt", check=False)
+    assert r.returncode == 1 and "exists" in r.stderr
+    momo("merge", plan, parts, "--out", tmp_path / "adopted", "--adopt", "--force")
+    assert not (tmp_path / "adopted" / "old").exists() and (tmp_path / "adopted" / "momo.json").exists()
+
+
+@pytest.mark.skipif(not Path("/dev/shm").is_dir() or os.stat("/dev/shm").st_dev == os.stat("/tmp").st_dev,
+                    reason="no second filesystem to merge across")
+def test_adopt_across_filesystems_stops_before_moving(tmp_path, aloha):
+    opts = ["--annotations", aloha / "annotations.csv"]
+    plan, parts = shard(tmp_path, [aloha], opts, 2, "s")
+    before = sorted(str(p.relative_to(parts)) for p in parts.rglob("*"))
+    out = Path(f"/dev/shm/momo-adopt-{os.getpid()}") / "ds"
+    try:
+        r = momo("merge", plan, parts, "--out", out, "--adopt", check=False)
+        assert r.returncode == 1 and "different filesystems" in r.stderr and "without --adopt" in r.stderr
+        assert not out.exists()
+    finally:
+        shutil.rmtree(out.parent, ignore_errors=True)
+    assert sorted(str(p.relative_to(parts)) for p in parts.rglob("*")) == before
+
+
+KILL_AT = "renameat2,unlink,unlinkat,rmdir"
+
+
+def calls_of(args, cwd):
+    """The journal/move/commit renames and the removals after them of a clean `merge --adopt`, in
+    order, as (syscall, its ordinal among calls of that name, the call line)."""
+    p = subprocess.run([STRACE, "-qq", "-e", f"trace={KILL_AT}", "-o", "/dev/stderr", str(BIN), *map(str, args)],
+                       capture_output=True, text=True, cwd=cwd, timeout=300)
+    assert p.returncode == 0, p.stderr
+    seen, out = {}, []
+    for line in p.stderr.splitlines():
+        name = line.partition("(")[0]
+        if name in KILL_AT.split(","):
+            seen[name] = seen.get(name, 0) + 1
+            out.append((name, seen[name], line))
+    return out
+
+
+@pytest.mark.skipif(STRACE is None and os.environ.get("MOMO_REQUIRE_STRACE") != "1",
+                    reason="strace not installed (.ci/run installs it)")
+def test_sigkill_at_every_rename_then_the_next_run_finishes_or_rolls_back(tmp_path, aloha):
+    assert STRACE, "strace is required (MOMO_REQUIRE_STRACE=1)"
+    opts = ["--annotations", aloha / "annotations.csv", "--valid-fraction", "0.34", "--lerobot-images", "video"]
+    momo("ingest", aloha, *opts, "--out", tmp_path / "one")
+    plan, pristine = shard(tmp_path, [aloha], opts, 3, "s")
+    work = tmp_path / "work"
+    work.mkdir()
+
+    def fresh():
+        for d in work.iterdir():
+            shutil.rmtree(d)
+        shutil.copytree(pristine, work / "parts")
+
+    def files(d):
+        return {str(p.relative_to(d)): p.read_bytes() for p in d.rglob("*") if p.is_file()}
+
+    fresh()
+    whole = files(work / "parts")
+    args = ["merge", plan, "parts", "--out", "ds", "--adopt"]
+    calls = calls_of(args, work)
+    renames = [c for c in calls if c[0] == "renameat2"]
+    # the journal, one move per file (3 Robomimic files, 3 data files, 3 × 2 videos), the commit
+    assert len(renames) == 1 + 3 + 3 + 6 + 1, renames
+    commit = calls.index(renames[-1])
+    after = calls[commit + 1:]
+    assert after, "the parts' leftovers and the journal are removed after the commit"
+    # every rename, then the first and the last removal after the commit
+    points = [(calls.index(c), c) for c in renames] + [(commit + 1, after[0]), (len(calls) - 1, after[-1])]
+    one = files(tmp_path / "one")
+    for i, (name, nth, line) in points:
+        fresh()
+        p = subprocess.run([STRACE, "-qq", "-o", os.devnull, "-e", f"trace={name}", "-e",
+                            f"inject={name}:signal=SIGKILL:when={nth}", str(BIN), *map(str, args)],
+                           capture_output=True, text=True, cwd=work, timeout=300)
+        assert p.returncode != 0, line
+        committed = (work / "ds").exists()
+        assert committed == (i > commit), line
+        if committed:
+            # the dataset is complete already; the next run removes the leftovers
+            assert_same_content(tmp_path / "one", work / "ds", lerobot_too=False)
+        elif nth % 2:
+            # the next run is a plain merge: it rolls the moves back, then copies
+            momo("merge", plan, work / "parts", "--out", work / "copy")
+            assert files(work / "parts") == whole, line
+            assert files(work / "copy") == one, line
+            shutil.rmtree(work / "copy")
+        r = momo("merge", plan, work / "parts", "--out", work / "ds", "--adopt", "--json")
+        assert json.loads(r.stdout)["adopted"] is True
+        if committed:
+            assert "finished an interrupted merge --adopt" in r.stderr, (line, r.stderr)
+        assert list((work / "parts").iterdir()) == [], line
+        assert [p.name for p in work.iterdir() if p.name.startswith(".")] == [], line
+        assert_same_content(tmp_path / "one", work / "ds", lerobot_too=False)
