@@ -8,6 +8,7 @@
 //! DATASET/
 //!   momo.json              manifest (crate::manifest)
 //!   robomimic.hdf5         written by sinks::robomimic, read through dataset::robomimic
+//!   robomimic/part-K.hdf5  after `merge --adopt`: the parts' files robomimic.hdf5 links to
 //!   lerobot/               written by sinks::lerobot (file names: dataset::lerobot)
 //!   features/              chunks.parquet + features.hdf5 (dataset::features),
 //!                          swap_pairs.parquet + swap_pairs.hdf5 (pair-swaps)
@@ -31,6 +32,8 @@ pub use robomimic::Demos;
 pub const MANIFEST: &str = "momo.json";
 /// `robomimic.hdf5`.
 pub const ROBOMIMIC: &str = "robomimic.hdf5";
+/// `robomimic/`: the parts' Robomimic files an adopted dataset's demos link to.
+pub const ROBOMIMIC_PARTS: &str = "robomimic";
 /// `lerobot/`.
 pub const LEROBOT: &str = "lerobot";
 /// `features/`: what `features` and `pair-swaps` add.
@@ -81,6 +84,11 @@ impl Dataset {
     /// `robomimic.hdf5`.
     pub fn robomimic(&self) -> PathBuf {
         self.root.join(ROBOMIMIC)
+    }
+
+    /// `robomimic/` (an adopted dataset's part files).
+    pub fn robomimic_parts(&self) -> PathBuf {
+        self.root.join(ROBOMIMIC_PARTS)
     }
 
     /// `lerobot/`.

@@ -23,19 +23,17 @@ use super::plan_file::PlanFile;
 use super::shard::Partial;
 use super::writers::{self, Context};
 use super::{Format, IngestSummary};
-use crate::dataset::Dataset;
 use crate::dataset::lerobot::{data_path, video_path};
+use crate::dataset::{Dataset, ROBOMIMIC_PARTS};
 use crate::error::{Error, IoContext, Result};
 use crate::fsutil::{StagedDir, device_of, is_locked, rename_noreplace};
 use crate::shards::part_dir;
 use crate::sinks::lerobot::videos::Placed;
-use crate::sinks::lerobot::{self, CHUNKS_SIZE, LeRobotWriter};
+use crate::sinks::lerobot::{self, CHUNKS_SIZE};
 use crate::sinks::robomimic::{self, DemoLink};
 
 /// The journal of a `merge --adopt` in progress, in PARTS.
 pub const JOURNAL: &str = ".adopt.json";
-/// The directory of the parts' Robomimic files inside an adopted dataset.
-pub const ROBOMIMIC_PARTS: &str = "robomimic";
 
 /// Version of the journal's layout.
 const JOURNAL_VERSION: u32 = 1;
@@ -511,16 +509,7 @@ fn write_metadata(
     let mut entries = Vec::with_capacity(plan.episodes.len());
     let mut links = Vec::new();
     let mut lr = if formats.contains(&Format::Lerobot) {
-        Some(LeRobotWriter::create(
-            &ds.lerobot(),
-            plan.shape.layout.clone(),
-            plan.shape.robot_type(),
-            plan.tasks.clone(),
-            lerobot::CameraStorage {
-                images: plan.settings.lerobot_images,
-                video_file_mb: plan.settings.lerobot_video_file_mb,
-            },
-        )?)
+        Some(ctx.lerobot_writer(&ds)?)
     } else {
         None
     };

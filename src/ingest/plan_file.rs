@@ -185,6 +185,10 @@ pub struct PlanOptions {
     /// With --emit: where the merge writes the dataset (default: dataset/ beside the plan).
     #[arg(long, value_name = "DIR")]
     pub dataset: Option<PathBuf>,
+    /// With --emit: the merge job moves the parts' files into the dataset (`merge --adopt`)
+    /// instead of copying them (the script's MERGE_ARGS, which can also be set when it runs).
+    #[arg(long)]
+    pub adopt: bool,
     /// Replace an existing plan file.
     #[arg(long)]
     pub force: bool,
@@ -353,13 +357,14 @@ PLAN={plan}
 PARTS=${{PARTS:-{parts}}}
 DATASET=${{DATASET:-{dataset}}}
 LOGS=${{LOGS:-$PARTS.logs}}
+MERGE_ARGS=${{MERGE_ARGS-{merge_args}}}  # --adopt: move the parts' files instead of copying them
 mkdir -p "$PARTS" "$LOGS"
 array=$(sbatch --parsable ${{SBATCH_EXTRA:-}} --job-name=momo-ingest --array=0-{last} \
   --cpus-per-task=1 --mem={mem_mb}M --requeue --output="$LOGS/slurm-%A_%a.out" \
   --wrap "exec $(printf '%q' "$MOMO") ingest --plan $(printf '%q' "$PLAN") --shard \${{SLURM_ARRAY_TASK_ID}}/{n} --out $(printf '%q' "$PARTS")/part-\${{SLURM_ARRAY_TASK_ID}} --jobs 1")
 merge=$(sbatch --parsable ${{SBATCH_EXTRA:-}} --job-name=momo-merge --dependency=afterok:"${{array%%;*}}" \
   --cpus-per-task=1 --mem=2G --output="$LOGS/slurm-merge-%j.out" \
-  --wrap "exec $(printf '%q' "$MOMO") merge $(printf '%q' "$PLAN") $(printf '%q' "$PARTS") --out $(printf '%q' "$DATASET")")
+  --wrap "exec $(printf '%q' "$MOMO") merge $(printf '%q' "$PLAN") $(printf '%q' "$PARTS") --out $(printf '%q' "$DATASET") $MERGE_ARGS")
 echo "shards: job array $array (0-{last}); merge: job $merge -> $DATASET"
 "#,
         ver = env!("CARGO_PKG_VERSION"),
@@ -370,6 +375,7 @@ echo "shards: job array $array (0-{last}); merge: job $merge -> $DATASET"
         parts = d(&parts),
         dataset = d(&dataset),
         last = n - 1,
+        merge_args = if opts.adopt { "--adopt" } else { "" },
     );
     let out = PathBuf::from(format!("{}.slurm.sh", opts.out.display()));
     let out = match opts.out.extension().and_then(|e| e.to_str()) {

@@ -32,6 +32,20 @@ impl Context<'_> {
         self.settings.formats.contains(&f)
     }
 
+    /// Start the LeRobot dataset of `ds` for this ingest's layout, tasks and camera storage.
+    pub fn lerobot_writer(&self, ds: &Dataset) -> Result<LeRobotWriter> {
+        LeRobotWriter::create(
+            &ds.lerobot(),
+            self.shape.layout.clone(),
+            self.shape.robot_type(),
+            self.tasks.to_vec(),
+            lerobot::CameraStorage {
+                images: self.settings.lerobot_images,
+                video_file_mb: self.settings.lerobot_video_file_mb,
+            },
+        )
+    }
+
     /// Encode `ep` (global index `idx`) for the sinks: the CPU-heavy part, done in parallel.
     pub fn prepare(&self, idx: usize, ep: Episode) -> Result<Item> {
         let prepared = self
@@ -81,16 +95,7 @@ impl Writers {
             None
         };
         let lr = if ctx.wants(Format::Lerobot) {
-            let mut w = LeRobotWriter::create(
-                &ds.lerobot(),
-                ctx.shape.layout.clone(),
-                ctx.shape.robot_type(),
-                ctx.tasks.to_vec(),
-                lerobot::CameraStorage {
-                    images: ctx.settings.lerobot_images,
-                    video_file_mb: ctx.settings.lerobot_video_file_mb,
-                },
-            )?;
+            let mut w = ctx.lerobot_writer(&ds)?;
             w.start_at(first_frame);
             Some(w)
         } else {

@@ -15,7 +15,7 @@ use crate::fsutil::{sha256_bytes, sha256_file};
 pub enum Input {
     /// One file, which must exist.
     File(PathBuf),
-    /// A file that is hashed when present.
+    /// A file, or every file under a directory, hashed when present.
     Optional(PathBuf),
     /// Every file under a directory (or one file), skipping `.momo/` stamps and
     /// `__pycache__/`.
@@ -111,6 +111,8 @@ impl HashCache {
             Input::Optional(p) => {
                 if p.is_file() {
                     self.file(p).map(Some)
+                } else if p.is_dir() {
+                    self.input(&Input::Tree(p.clone()))
                 } else {
                     Ok(None)
                 }

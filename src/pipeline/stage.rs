@@ -62,11 +62,13 @@ pub trait StageCommand {
     }
 }
 
-/// The two inputs every stage reading a dataset depends on: its Robomimic file and `momo.json`.
-pub fn dataset_inputs(ds: &Path) -> [Input; 2] {
+/// The inputs every stage reading a dataset depends on: its Robomimic file (with the part
+/// files its demos link to, in a dataset `merge --adopt` made) and `momo.json`.
+pub fn dataset_inputs(ds: &Path) -> [Input; 3] {
     let ds = Dataset::at(ds);
     [
         Input::File(ds.robomimic()),
+        Input::Optional(ds.robomimic_parts()),
         Input::Manifest(ds.manifest_path()),
     ]
 }

@@ -110,6 +110,16 @@ def test_three_shards_on_two_workers_are_byte_identical(cluster, recordings, tmp
     _, err = p.communicate(timeout=300)
     assert p.returncode == 0 and err.count("already done") == 3, err
     assert_same_tree(recordings / "one", tmp_path / "ds2")
+    # --adopt: the finished parts are moved into the dataset (equal in content, parts consumed)
+    from test_adopt import assert_same_content
+    p = driver(cluster, recordings, tmp_path / "work", tmp_path / "ds3", "--adopt")
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 0 and err.count("already done") == 3, err
+    assert_same_content(recordings / "one", tmp_path / "ds3", lerobot_too=False)
+    assert list((tmp_path / "work" / "parts").iterdir()) == []
+    p = driver(cluster, recordings, tmp_path / "work", tmp_path / "ds3", "--adopt")
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 0 and "skipping" in err, err
     new = listeners() - cluster["before"]
     assert new, "the cluster opened no listener?"
     assert all(ip in ("127.0.0.1", "::ffff:127.0.0.1") for ip, _ in new), sorted(new)

@@ -135,6 +135,17 @@ def test_emitted_array_and_dependent_merge_on_slurm(slurm, tmp_path):
     logs = sorted(p.name for p in (tmp_path / "parts.logs").glob("slurm-*.out"))
     assert len(logs) == 4, logs  # 3 array tasks and the merge, beside PARTS (which holds only parts)
     assert sorted(p.name for p in (tmp_path / "parts").iterdir()) == ["part-0", "part-1", "part-2"]
+    # the same script with MERGE_ARGS=--adopt: the finished parts are skipped, then moved into
+    # the dataset by the merge job
+    from test_adopt import assert_same_content
+    env = dict(slurm["env"], MERGE_ARGS="--adopt", DATASET=str(tmp_path / "adopted"))
+    p = subprocess.run(["bash", str(tmp_path / "plan.slurm.sh")], env=env, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    wait(lambda: (tmp_path / "adopted" / "momo.json").exists()
+         and not subprocess.run(["squeue", "-h"], env=slurm["env"], capture_output=True, text=True).stdout.strip(),
+         120, "the array and the adopting merge")
+    assert_same_content(tmp_path / "one", tmp_path / "adopted", lerobot_too=False)
+    assert list((tmp_path / "parts").iterdir()) == []
     # the daemons listen on 127.0.0.1 only
     ports = {f"{port:04X}" for port in slurm["ports"]}
     for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:

@@ -102,6 +102,9 @@ def main(argv=None):
     ap.add_argument("--pair-swaps", action="store_true",
                     help="then `pair-swaps`, sharded by task (implies --features)")
     ap.add_argument("--force", action="store_true", help="replace an existing dataset")
+    ap.add_argument("--adopt", action="store_true",
+                    help="merge by moving the parts' files into the dataset (merge --adopt): time per "
+                         "file, not per byte; the parts are consumed")
     args, extra = ap.parse_known_args(argv)
     extra = [a for a in extra if a != "--"]
     momo = str(Path(args.momo).resolve()) if os.sep in args.momo else args.momo
@@ -125,7 +128,12 @@ def main(argv=None):
         print(f"error: {plan} has {n} shards, not {args.shards} (remove it to plan again)", file=sys.stderr)
         return 2
 
-    # 2. one ingest task per shard, sized from the plan
+    # 2. one ingest task per shard, sized from the plan (an adopting merge consumed the parts:
+    # with its dataset in place there is nothing to ingest again)
+    if args.adopt and args.out.exists() and not args.force and not args.features and not args.pair_swaps:
+        print(f"merge --adopt: {args.out.resolve()} exists; skipping (pass --force to ingest and merge again)",
+              file=sys.stderr)
+        return 0
     ray.init(address=args.address, log_to_driver=False)
     tasks = {}
     for s in doc["shards"]:
@@ -144,7 +152,8 @@ def main(argv=None):
         print(f"merge: {out} exists; skipping (pass --force to merge again)", file=sys.stderr)
         summary = {"out": out, "parts": n, "skipped": True}
     else:
-        merge = ["merge", str(plan), str(parts), "--out", out] + (["--force"] if args.force else [])
+        merge = (["merge", str(plan), str(parts), "--out", out] + (["--force"] if args.force else [])
+                 + (["--adopt"] if args.adopt else []))
         summary = ray.get(run_stage.remote(momo, merge))
         print(f"merged {summary['parts']} parts: {summary['episodes']} episodes into {out}", file=sys.stderr)
 
