@@ -18,7 +18,6 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::merge::MergeOptions;
 use super::plan_file::PlanFile;
 use super::shard::Partial;
 use super::writers::{self, Context};
@@ -435,10 +434,16 @@ fn same_filesystem(parts: &Path, out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Run `merge --adopt` on checked parts (`partials`, in order).
-pub fn run(opts: &MergeOptions, plan: &PlanFile, partials: Vec<Partial>) -> Result<IngestSummary> {
-    let parts = &opts.parts;
-    same_filesystem(parts, &opts.out)?;
+/// Run `merge --adopt` of the checked parts (`partials`, in order) under `parts` into `out`
+/// (replacing an existing dataset under `force`).
+pub fn run(
+    parts: &Path,
+    out: &Path,
+    force: bool,
+    plan: &PlanFile,
+    partials: Vec<Partial>,
+) -> Result<IngestSummary> {
+    same_filesystem(parts, out)?;
     let mut next_data = (0, 0);
     let mut next_video = vec![(0, 0); plan.shape.layout.cameras.len()];
     let mut plans = Vec::with_capacity(partials.len());
@@ -454,12 +459,12 @@ pub fn run(opts: &MergeOptions, plan: &PlanFile, partials: Vec<Partial>) -> Resu
         )?);
     }
     let moves: Vec<(String, String)> = plans.iter().flat_map(|p| p.moves.clone()).collect();
-    remove_orphans(&opts.out)?;
-    let staged = StagedDir::begin_kept(&opts.out, opts.force)?;
+    remove_orphans(out)?;
+    let staged = StagedDir::begin_kept(out, force)?;
     let abs = |p: &Path| std::path::absolute(p).at(p);
     let journal = Journal {
         schema_version: JOURNAL_VERSION,
-        target: abs(&opts.out)?,
+        target: abs(out)?,
         staging: abs(staged.path())?,
         parts: partials.len(),
         probe: moves.first().and_then(|(src, _)| file_id(&parts.join(src))),
@@ -471,7 +476,7 @@ pub fn run(opts: &MergeOptions, plan: &PlanFile, partials: Vec<Partial>) -> Resu
     }
     let done = (|| {
         move_all(parts, staged.path(), &journal.moves)?;
-        let summary = write_metadata(staged.path(), plan, partials, plans, opts.out.clone())?;
+        let summary = write_metadata(staged.path(), plan, partials, plans, out.to_path_buf())?;
         staged.commit()?;
         Ok(summary)
     })();

@@ -188,7 +188,7 @@ pub fn run(opts: &MergeOptions) -> Result<MergeSummary> {
     }
     let (partials, removed) = check_parts(&plan, &opts.parts)?;
     if opts.adopt {
-        let dataset = super::adopt::run(opts, &plan, partials)?;
+        let dataset = super::adopt::run(&opts.parts, &opts.out, opts.force, &plan, partials)?;
         return Ok(MergeSummary {
             dataset,
             parts: plan.shards.len(),
