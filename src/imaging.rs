@@ -8,6 +8,8 @@ use zune_core::colorspace::ColorSpace;
 use zune_core::options::DecoderOptions;
 use zune_jpeg::JpegDecoder;
 
+mod jpeg_planes;
+
 /// JPEG quality ALOHA's recorders use (`cv2.IMWRITE_JPEG_QUALITY, 50`).
 pub const ALOHA_JPEG_QUALITY: u8 = 50;
 
@@ -59,6 +61,7 @@ pub struct FrameResampler {
     swap_rb: bool,
     full: Vec<u8>,
     resizer: Option<Resizer>,
+    planes: jpeg_planes::JpegPlanes,
 }
 
 impl FrameResampler {
@@ -69,6 +72,7 @@ impl FrameResampler {
             swap_rb,
             full: Vec::new(),
             resizer: None,
+            planes: jpeg_planes::JpegPlanes::new(dst),
         }
     }
 
@@ -102,9 +106,25 @@ impl FrameResampler {
 
     /// Decode a JPEG (see [`decode_jpeg`]), resample it and append it to `out`; returns the
     /// source size.
+    ///
+    /// With `MOMO_JPEG_DCT=1` in the environment (experimental, off by default), frames at
+    /// least 1.5× larger than the output on both axes are area-averaged in the DCT domain
+    /// instead (see `jpeg_planes`): within ±2 of OpenCV, but not yet faster on every kind of
+    /// frame, so the default stays the full decode.
     pub fn jpeg(&mut self, buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize), Invalid> {
+        if dct_domain()
+            && let Some(src) = self.planes.decode(buf, self.swap_rb, out)?
+        {
+            return Ok(src);
+        }
         self.decode_with(|b| decode_jpeg_into(buf, b), out)
     }
+}
+
+/// Whether `MOMO_JPEG_DCT=1` asks for the DCT-domain JPEG path (read once).
+fn dct_domain() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| std::env::var_os("MOMO_JPEG_DCT").is_some_and(|v| v == "1"))
 }
 
 thread_local! {

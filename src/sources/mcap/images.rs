@@ -29,8 +29,11 @@ pub(super) fn decode_resampled(
     dst: (usize, usize),
     out: &mut Vec<u8>,
 ) -> std::result::Result<(usize, usize), Invalid> {
-    imaging::with_resampler(dst, false, |rs| {
-        rs.decode_with(|b| decode_image_into(s, b), out)
+    imaging::with_resampler(dst, false, |rs| match &s.kind {
+        ImageKind::Compressed { format } if matches!(codec(format)?, Codec::Jpeg) => {
+            rs.jpeg(&s.data, out)
+        }
+        _ => rs.decode_with(|b| decode_image_into(s, b), out),
     })
 }
 
