@@ -119,6 +119,27 @@ impl FrameResampler {
         }
         self.decode_with(|b| decode_jpeg_into(buf, b), out)
     }
+
+    /// The experimental DCT-domain path alone (what `MOMO_JPEG_DCT=1` turns on), for
+    /// benchmarks: `Ok(None)` where it does not apply (see [`FrameResampler::jpeg`]).
+    pub fn jpeg_dct(
+        &mut self,
+        buf: &[u8],
+        out: &mut Vec<u8>,
+    ) -> Result<Option<(usize, usize)>, Invalid> {
+        self.planes.decode(buf, self.swap_rb, out)
+    }
+
+    /// The full decode and RGB resampler alone (the default path), for benchmarks.
+    pub fn jpeg_full(&mut self, buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize), Invalid> {
+        self.decode_with(|b| decode_jpeg_into(buf, b), out)
+    }
+}
+
+/// Entropy-decode a JPEG and nothing more (`Ok(false)` for frames other than one-scan
+/// baseline grayscale / YCbCr): the floor under any decode, for benchmarks.
+pub fn jpeg_entropy_only(buf: &[u8]) -> Result<bool, Invalid> {
+    jpeg_planes::entropy_only(buf)
 }
 
 /// Whether `MOMO_JPEG_DCT=1` asks for the DCT-domain JPEG path (read once).

@@ -21,70 +21,52 @@ use zune_core::options::DecoderOptions;
 use zune_jpeg::JpegDecoder;
 use zune_jpeg::blocks::{BlockLayout, BlockSink};
 
-/// Most outputs one block row (column) may touch on this path; frames enlarged further along
-/// an axis are decoded in full.
+/// Most outputs one block row (column) may touch on this path.
 const MAX_SPAN: usize = 12;
 
-/// Reusable per-thread state: the output-size accumulators of the last frame and the axis
-/// weights (kept while the frame layout stays the same).
+/// A block's 8×8 samples, level shift removed.
+type Samples = [[f32; 8]; 8];
+
+/// No coefficients kept for this block (it is DC-only).
+const DC_ONLY: u32 = u32::MAX;
+
+/// Reusable per-thread state: the output-size accumulators and block grids of the last frame,
+/// and the axis weights (kept while the frame layout stays the same).
 pub(super) struct JpegPlanes {
     dst: (usize, usize),
     layout: Option<BlockLayout>,
     components: Vec<Component>,
     /// False when the layout cannot take this path (see [`MAX_SPAN`]).
     usable: bool,
-    /// The last three MCU rows' blocks (three-component frames), for the gamut check: a row
-    /// is checked once the row below it is decoded, as upsampling reads chroma across rows.
-    rows: Vec<McuRow>,
-    /// Blocks per MCU, MCUs per row, MCUs decoded this frame.
-    mcu_size: usize,
-    mcus_per_row: usize,
-    mcus_done: usize,
-    /// Per component: first block's offset within an MCU, sampling factors, coded samples
-    /// `(rows, cols)`.
-    offsets: Vec<usize>,
-    sampling: Vec<(usize, usize)>,
-    coded: Vec<(usize, usize)>,
-    /// False once a block arrived out of the expected order (the frame is decoded in full).
-    in_order: bool,
+    /// Coefficients of the blocks that are not DC-only (for the gamut correction), 64 each.
+    arena: Vec<i32>,
     /// Per RGB channel, `dst`-size sums of `clamp(rgb) − rgb` over pixels the colour
-    /// conversion takes out of 0..=255 (see [`JpegPlanes::finish_mcu`]).
+    /// conversion takes out of 0..=255 (see [`JpegPlanes::correct_gamut`]).
     correction: [Vec<f32>; 3],
     corrected: bool,
+    /// Scratch: one block row of the DC grid resampled along the columns.
+    row_tmp: Vec<f32>,
 }
 
-/// A block kept until its gamut check: its place, the coefficients a decoder could have
-/// made non-zero (the rest are zero) and its sample range bound.
-struct McuBlock {
-    component: usize,
-    bx: usize,
-    by: usize,
-    /// `coeffs[at..at + kept]` of the row's arena are the first `kept` coefficients.
-    at: usize,
-    kept: usize,
-    range: (f32, f32),
-}
-
-/// A block's 8×8 samples, level shift removed.
-type Samples = [[f32; 8]; 8];
-
-/// One MCU row's blocks in decoding order, their samples once rebuilt, and the MCUs whose
-/// colours may leave 0..=255.
-#[derive(Default)]
-struct McuRow {
-    index: usize,
-    blocks: Vec<McuBlock>,
-    coeffs: Vec<i32>,
-    rebuilt: Vec<Option<Box<[[f32; 8]; 8]>>>,
-    out_of_gamut: Vec<usize>,
-}
-
-/// One component's accumulated output, and how its blocks map onto the output grid.
+/// One component: its accumulated output, its block grid for this frame and how blocks map
+/// onto the output grid.
 struct Component {
     rows: AxisBasis,
     cols: AxisBasis,
     /// `dst.0 × dst.1` sums of `a_rᵀ F a_c` (the level shift is added at conversion).
     acc: Vec<f32>,
+    /// Per block (row-major, `block_cols` wide): the block's mean, level shift removed; its
+    /// share of every output goes in after decoding, one separable pass for all blocks.
+    dc: Vec<f32>,
+    /// Per block: bounds on its samples (0..=255), for the gamut check.
+    range: Vec<(f32, f32)>,
+    /// Per block: where its coefficients are in the arena, or [`DC_ONLY`].
+    at: Vec<u32>,
+    block_cols: usize,
+    h_samp: usize,
+    v_samp: usize,
+    /// Coded samples `(rows, cols)`, as the decoder counts them.
+    coded: (usize, usize),
     got: usize,
     want: usize,
 }
@@ -200,16 +182,10 @@ impl JpegPlanes {
             layout: None,
             components: Vec::new(),
             usable: false,
-            rows: Vec::new(),
-            mcu_size: 0,
-            mcus_per_row: 0,
-            mcus_done: 0,
-            offsets: Vec::new(),
-            sampling: Vec::new(),
-            coded: Vec::new(),
-            in_order: true,
+            arena: Vec::new(),
             correction: Default::default(),
             corrected: false,
+            row_tmp: Vec::new(),
         }
     }
 
@@ -240,18 +216,57 @@ impl JpegPlanes {
         if !decoded || !self.usable || self.components.iter().any(|c| c.got != c.want) {
             return Ok(None);
         }
-        if self.mcu_size > 0 && self.mcus_per_row > 0 {
-            let rows = self.mcus_done / self.mcus_per_row;
-            if rows > 0 {
-                self.check_row(rows - 1);
-            }
+        for c in &mut self.components {
+            c.add_means(&mut self.row_tmp, dst.1);
         }
-        if !self.in_order {
-            return Ok(None);
+        if self.components.len() == 3 {
+            self.correct_gamut();
         }
         let correction = self.corrected.then_some(&self.correction);
         convert(&self.components, correction, swap_rb, out);
         Ok(Some(src))
+    }
+}
+
+/// Entropy-decode `buf` and nothing else (every block handed to a sink that drops it): the
+/// part of any JPEG decode no output size can shrink. For benchmarks (`benches/jpeg_decode.rs`).
+pub(super) fn entropy_only(buf: &[u8]) -> Result<bool, Invalid> {
+    struct Drop;
+    impl BlockSink for Drop {
+        fn begin(&mut self, _: &BlockLayout) {}
+        fn block(&mut self, _: usize, _: usize, _: usize, _: &[i32; 64], _: usize) {}
+    }
+    let mut dec = JpegDecoder::new_with_options(ZCursor::new(buf), DecoderOptions::default());
+    dec.decode_blocks(&mut Drop)
+        .map_err(|e| format!("JPEG decode failed: {e:?}").into())
+}
+
+impl Component {
+    /// `acc += R · DC · Cᵀ`: every block's mean weighted by the share of each output its
+    /// samples cover, separably (along the columns into one row of `tmp`, then down).
+    fn add_means(&mut self, tmp: &mut Vec<f32>, dw: usize) {
+        let bc = self.block_cols;
+        for (by, means) in self.dc.chunks_exact(bc).enumerate() {
+            let rows = self.rows.of(by);
+            if rows.is_empty() {
+                continue;
+            }
+            tmp.clear();
+            tmp.resize(dw, 0.0);
+            for (bx, &m) in means.iter().enumerate() {
+                if m != 0.0 {
+                    for tc in self.cols.of(bx) {
+                        tmp[tc.out] += m * tc.share;
+                    }
+                }
+            }
+            for tr in rows {
+                let row = &mut self.acc[tr.out * dw..(tr.out + 1) * dw];
+                for (a, &t) in row.iter_mut().zip(tmp.iter()) {
+                    *a += tr.share * t;
+                }
+            }
+        }
     }
 }
 
@@ -267,64 +282,37 @@ impl BlockSink for JpegPlanes {
                     let (fx, fy) = (layout.h_max / c.h_samp, layout.v_max / c.v_samp);
                     let sw = (layout.width * c.h_samp).div_ceil(layout.h_max);
                     let sh = (layout.height * c.v_samp).div_ceil(layout.v_max);
+                    let n = c.block_cols * c.block_rows;
                     Component {
                         rows: AxisBasis::new(layout.height, fy, sh, c.block_rows, dst.0),
                         cols: AxisBasis::new(layout.width, fx, sw, c.block_cols, dst.1),
                         acc: vec![0.0; dst.0 * dst.1],
+                        dc: vec![0.0; n],
+                        range: vec![(0.0, 0.0); n],
+                        at: vec![DC_ONLY; n],
+                        block_cols: c.block_cols,
+                        h_samp: c.h_samp,
+                        v_samp: c.v_samp,
+                        coded: (sh, sw),
                         got: 0,
-                        want: c.block_cols * c.block_rows,
+                        want: n,
                     }
                 })
                 .collect();
-            self.usable = self
-                .components
-                .iter()
-                .all(|c| c.rows.widest() <= MAX_SPAN && c.cols.widest() <= MAX_SPAN);
+            // Sampling factors above 2 (rare) would outgrow the gamut check's 4 × 4 blocks.
+            self.usable = self.components.iter().all(|c| {
+                c.rows.widest() <= MAX_SPAN
+                    && c.cols.widest() <= MAX_SPAN
+                    && c.h_samp <= 2
+                    && c.v_samp <= 2
+            });
             self.layout = Some(layout.clone());
         }
         for c in &mut self.components {
             c.acc.fill(0.0);
             c.got = 0;
         }
-        self.mcu_size = 0;
-        self.mcus_done = 0;
-        self.in_order = true;
-        if layout.components.len() == 3 {
-            self.sampling = layout
-                .components
-                .iter()
-                .map(|c| (c.h_samp, c.v_samp))
-                .collect();
-            self.offsets = self
-                .sampling
-                .iter()
-                .scan(0, |at, &(h, v)| {
-                    let o = *at;
-                    *at += h * v;
-                    Some(o)
-                })
-                .collect();
-            self.mcu_size = self.sampling.iter().map(|(h, v)| h * v).sum();
-            self.mcus_per_row = layout.components[0].block_cols / layout.components[0].h_samp;
-            self.coded = layout
-                .components
-                .iter()
-                .map(|c| {
-                    (
-                        (layout.height * c.v_samp).div_ceil(layout.v_max),
-                        (layout.width * c.h_samp).div_ceil(layout.h_max),
-                    )
-                })
-                .collect();
-            self.rows.resize_with(3, McuRow::default);
-            for r in &mut self.rows {
-                r.index = usize::MAX;
-                r.blocks.clear();
-                r.coeffs.clear();
-                r.rebuilt.clear();
-                r.out_of_gamut.clear();
-            }
-        }
+        self.arena.clear();
         if self.corrected {
             self.correction.iter_mut().for_each(|c| c.fill(0.0));
             self.corrected = false;
@@ -332,101 +320,291 @@ impl BlockSink for JpegPlanes {
     }
 
     fn block(&mut self, component: usize, bx: usize, by: usize, coeffs: &[i32; 64], len: usize) {
-        let dw = self.dst.1;
         let Some(c) = self.components.get_mut(component) else {
             return;
         };
+        let i = by * c.block_cols + bx;
+        if bx >= c.block_cols || i >= c.dc.len() {
+            return; // outside the declared grid: never counted, so the frame is decoded in full
+        }
         c.got += 1;
+        if len <= 1 {
+            // DC only (most blocks): flat at the decoder's own rounding of DC/8 + 128.
+            let v = ((coeffs[0] + 4 + 1024) >> 3).clamp(0, 255) as f32;
+            c.dc[i] = v - 128.0;
+            c.range[i] = (v, v);
+            c.at[i] = DC_ONLY;
+            return;
+        }
+        c.at[i] = self.arena.len() as u32;
+        self.arena.extend_from_slice(coeffs);
+        c.coded_block(i, bx, by, coeffs, len, self.dst.1);
+    }
+}
+
+impl Component {
+    /// A block with AC coefficients (kept out of line so that the DC-only path stays small).
+    #[inline(never)]
+    fn coded_block(
+        &mut self,
+        i: usize,
+        bx: usize,
+        by: usize,
+        coeffs: &[i32; 64],
+        len: usize,
+        dw: usize,
+    ) {
+        let c = self;
+        // The reconstruction stays within 128 + DC/8 ± Σ|AC|/4 (every product of two basis
+        // functions is at most ¼): inside 0..=255 the decoder's clamp cannot bite and the
+        // linear form is exact, the mean (DC/8) going in with the DC grid; otherwise rebuild
+        // the block's samples, clamp them, and weigh those. Only the top-left 4×4 can be
+        // non-zero when the last coded zig-zag index is < 10.
+        let n = if len <= 10 { 4 } else { 8 };
+        let ac: i32 = coeffs
+            .chunks_exact(8)
+            .take(n)
+            .flat_map(|r| &r[..n])
+            .map(|x| x.abs())
+            .sum::<i32>()
+            - coeffs[0].abs();
+        let mean = coeffs[0] as f32 / 8.0;
+        let spread = ac as f32 / 4.0;
         let (rows, cols) = (c.rows.of(by), c.cols.of(bx));
-        let range = if len <= 1 {
-            // DC only: the block is flat at the decoder's own rounding of DC/8 + 128.
-            let v = (((coeffs[0] + 4 + 1024) >> 3).clamp(0, 255) - 128) as f32;
-            for tr in rows {
-                let row = &mut c.acc[tr.out * dw..];
-                let vr = v * tr.share;
-                for tc in cols {
-                    row[tc.out] += vr * tc.share;
-                }
+        if 128.0 + mean - spread < 0.0 || 128.0 + mean + spread > 255.0 {
+            c.dc[i] = 0.0;
+            if !rows.is_empty() && !cols.is_empty() {
+                weigh(&samples(coeffs), rows, cols, &mut c.acc, dw);
             }
-            (v + 128.0, v + 128.0)
         } else {
-            // The reconstruction stays within 128 + DC/8 ± Σ|AC|/4 (every product of two basis
-            // functions is at most ¼): inside 0..=255 the decoder's clamp cannot bite and the
-            // linear form is exact; otherwise rebuild the block's samples, clamp them, and
-            // weight those. Only the top-left 4×4 can be non-zero when the last coded zig-zag
-            // index is < 10.
-            let n = if len <= 10 { 4 } else { 8 };
-            let ac: i32 = coeffs
-                .chunks_exact(8)
-                .take(n)
-                .flat_map(|r| &r[..n])
-                .map(|x| x.abs())
-                .sum::<i32>()
-                - coeffs[0].abs();
-            let mean = 128.0 + coeffs[0] as f32 / 8.0;
-            let spread = ac as f32 / 4.0;
-            if !(rows.is_empty() || cols.is_empty()) {
-                if mean - spread < 0.0 || mean + spread > 255.0 {
-                    weigh(&samples(coeffs), rows, cols, &mut c.acc, dw);
-                } else if n == 4 {
+            c.dc[i] = mean;
+            if !rows.is_empty() && !cols.is_empty() {
+                if n == 4 {
                     accumulate::<4>(coeffs, rows, cols, &mut c.acc, dw);
                 } else {
                     accumulate::<8>(coeffs, rows, cols, &mut c.acc, dw);
                 }
             }
-            ((mean - spread).max(0.0), (mean + spread).min(255.0))
-        };
-        if self.mcu_size == 0 {
-            return;
         }
-        let row = self.mcus_done / self.mcus_per_row.max(1);
-        let slot = &mut self.rows[row % 3];
-        if slot.index != row {
-            slot.index = row;
-            slot.blocks.clear();
-            slot.coeffs.clear();
-            slot.rebuilt.clear();
-            slot.out_of_gamut.clear();
-        }
-        let kept = if len <= 1 {
-            1
-        } else if len <= 10 {
-            32
-        } else {
-            64
-        };
-        slot.blocks.push(McuBlock {
-            component,
-            bx,
-            by,
-            at: slot.coeffs.len(),
-            kept,
-            range,
-        });
-        slot.coeffs.extend_from_slice(&coeffs[..kept]);
-        slot.rebuilt.push(None);
-        if slot.blocks.len().is_multiple_of(self.mcu_size) {
-            let m = slot.blocks.len() / self.mcu_size - 1;
-            if may_leave_gamut(&slot.blocks[m * self.mcu_size..]) {
-                slot.out_of_gamut.push(m);
+        c.range[i] = (
+            (128.0 + mean - spread).max(0.0),
+            (128.0 + mean + spread).min(255.0),
+        );
+    }
+}
+
+impl JpegPlanes {
+    /// Colour conversion commutes with the averaging except where it leaves 0..=255 and a
+    /// full decode clamps each pixel (saturated colours, chroma ringing). For each MCU whose
+    /// R, G or B may leave 0..=255 by more than a level, bounded from its blocks' sample
+    /// ranges, rebuild its pixels as a decoder does (chroma by the same fancy upsampling,
+    /// from the neighbouring MCUs too) and add what the clamp changes, `clamp(rgb) − rgb`,
+    /// to the correction the conversion adds back.
+    fn correct_gamut(&mut self) {
+        let Some(layout) = &self.layout else { return };
+        let (h_max, v_max) = (layout.h_max, layout.v_max);
+        let (luma, chroma) = self.components.split_at(1);
+        let luma = &luma[0];
+        let (h0, v0) = (luma.h_samp, luma.v_samp);
+        let mcu_cols = luma.block_cols / h0;
+        let mcu_rows = luma.dc.len() / luma.block_cols / v0;
+        let dw = self.dst.1;
+        let arena = &self.arena;
+        // Samples of block `i` of component `c`.
+        let rebuild = |c: &Component, i: usize| -> Samples {
+            match c.at[i] {
+                DC_ONLY => [[c.dc[i]; 8]; 8],
+                at => {
+                    let at = at as usize;
+                    samples(arena[at..at + 64].try_into().expect("64 coefficients"))
+                }
             }
-            self.mcus_done += 1;
-            if self.mcus_done.is_multiple_of(self.mcus_per_row) && row > 0 {
-                self.check_row(row - 1);
+        };
+        for my in 0..mcu_rows {
+            for mx in 0..mcu_cols {
+                // The MCU's bounds on Y, Cb and Cr.
+                let mut lo = [f32::MAX; 3];
+                let mut hi = [f32::MIN; 3];
+                for (k, c) in self.components.iter().enumerate() {
+                    for j in 0..c.v_samp {
+                        for i in 0..c.h_samp {
+                            let b = (my * c.v_samp + j) * c.block_cols + mx * c.h_samp + i;
+                            if let Some(&(l, h)) = c.range.get(b) {
+                                lo[k] = lo[k].min(l);
+                                hi[k] = hi[k].max(h);
+                            }
+                        }
+                    }
+                }
+                if !may_leave_gamut(lo, hi) {
+                    continue;
+                }
+                // The MCU's own blocks exactly (the chroma beside it by its bounds): most MCUs
+                // the first bound flags stop here.
+                let ys: Vec<Samples> = (0..v0 * h0)
+                    .map(|n| {
+                        rebuild(
+                            luma,
+                            (my * v0 + n / h0) * luma.block_cols + mx * h0 + n % h0,
+                        )
+                    })
+                    .collect();
+                let mut lo = [f32::MAX; 3];
+                let mut hi = [f32::MIN; 3];
+                for v in ys.iter().flatten().flatten() {
+                    lo[0] = lo[0].min(v + 128.0);
+                    hi[0] = hi[0].max(v + 128.0);
+                }
+                for (k, c) in chroma.iter().enumerate() {
+                    let (bh, bw) = (c.dc.len() / c.block_cols, c.block_cols);
+                    let (r0, c0) = (my * c.v_samp, mx * c.h_samp);
+                    for by in r0.saturating_sub(1)..(r0 + c.v_samp + 1).min(bh) {
+                        for bx in c0.saturating_sub(1)..(c0 + c.h_samp + 1).min(bw) {
+                            let b = by * bw + bx;
+                            let own = (r0..r0 + c.v_samp).contains(&by)
+                                && (c0..c0 + c.h_samp).contains(&bx);
+                            let (l, h) = if own {
+                                let s = rebuild(c, b);
+                                let mut r = (f32::MAX, f32::MIN);
+                                for v in s.iter().flatten() {
+                                    r = (r.0.min(v + 128.0), r.1.max(v + 128.0));
+                                }
+                                r
+                            } else {
+                                c.range[b]
+                            };
+                            lo[k + 1] = lo[k + 1].min(l);
+                            hi[k + 1] = hi[k + 1].max(h);
+                        }
+                    }
+                }
+                if !may_leave_gamut(lo, hi) {
+                    continue;
+                }
+                // Each chroma component's samples over the MCU, one sample of margin around
+                // (the image's edge samples repeated past it, as a decoder does).
+                let mut patches = Vec::with_capacity(2);
+                for c in chroma {
+                    let (h, v) = (c.h_samp, c.v_samp);
+                    let (rows_k, cols_k) = c.coded;
+                    let (y0, x0) = (my * v * 8, mx * h * 8);
+                    let (ph, pw) = (v * 8 + 2, h * 8 + 2);
+                    let mut patch = vec![0f32; ph * pw];
+                    // The blocks around the MCU's, rebuilt once each: slot (row, column)
+                    // relative to the block before the MCU's first.
+                    let (by0, bx0) = ((y0 / 8).wrapping_sub(1), (x0 / 8).wrapping_sub(1));
+                    let mut near: [Option<Samples>; 16] = [None; 16];
+                    for py in 0..ph {
+                        let cy = (y0 + py).saturating_sub(1).min(rows_k.max(1) - 1);
+                        for px in 0..pw {
+                            let cx = (x0 + px).saturating_sub(1).min(cols_k.max(1) - 1);
+                            let slot =
+                                (cy / 8).wrapping_sub(by0) * (h + 2) + (cx / 8).wrapping_sub(bx0);
+                            let b = (cy / 8) * c.block_cols + cx / 8;
+                            let s = near[slot].get_or_insert_with(|| rebuild(c, b));
+                            patch[py * pw + px] = s[cy % 8][cx % 8];
+                        }
+                    }
+                    patches.push((patch, pw, y0, x0, h, v));
+                }
+                // The exact ranges: chroma over the patches (upsampling only blends samples
+                // in them).
+                for (k, (patch, ..)) in patches.iter().enumerate() {
+                    lo[k + 1] = f32::MAX;
+                    hi[k + 1] = f32::MIN;
+                    for v in patch {
+                        lo[k + 1] = lo[k + 1].min(v + 128.0);
+                        hi[k + 1] = hi[k + 1].max(v + 128.0);
+                    }
+                }
+                if !may_leave_gamut(lo, hi) {
+                    continue;
+                }
+                // Per chroma component, per luma row and column of the MCU: the patch samples
+                // and weights of the decoder's upsampling.
+                let taps: Vec<_> = patches
+                    .iter()
+                    .map(|(_, _, y0, x0, h, v)| {
+                        let ty: Vec<_> = (0..8 * v0)
+                            .map(|y| {
+                                fancy(my * 8 * v0 + y, v_max / v)
+                                    .map(|(c, w)| (c.wrapping_add(1).wrapping_sub(*y0), w))
+                            })
+                            .collect();
+                        let tx: Vec<_> = (0..8 * h0)
+                            .map(|x| {
+                                fancy(mx * 8 * h0 + x, h_max / h)
+                                    .map(|(c, w)| (c.wrapping_add(1).wrapping_sub(*x0), w))
+                            })
+                            .collect();
+                        (ty, tx)
+                    })
+                    .collect();
+                // The chroma upsampled to the MCU's luma grid, separably: patch rows blended
+                // per luma row, then per luma column.
+                let (mh, mw) = (8 * v0, 8 * h0);
+                let mut up = [vec![0f32; mh * mw], vec![0f32; mh * mw]];
+                for ((u, (patch, pw, ..)), (ty, tx)) in up.iter_mut().zip(&patches).zip(&taps) {
+                    let mut blend = vec![0f32; *pw];
+                    for (y, &[(ra, wa), (rb, wb)]) in ty.iter().enumerate() {
+                        let (a, b) = (
+                            &patch[ra * pw..(ra + 1) * pw],
+                            &patch[rb * pw..(rb + 1) * pw],
+                        );
+                        for ((o, &a), &b) in blend.iter_mut().zip(a).zip(b) {
+                            *o = wa * a + wb * b;
+                        }
+                        for (x, &[(ca, va), (cb, vb)]) in tx.iter().enumerate() {
+                            u[y * mw + x] = va * blend[ca] + vb * blend[cb];
+                        }
+                    }
+                }
+                for j in 0..v0 {
+                    for i in 0..h0 {
+                        let (by, bx) = (my * v0 + j, mx * h0 + i);
+                        let ys = &ys[j * h0 + i];
+                        let mut corr = [[[0f32; 8]; 8]; 3];
+                        let mut any = false;
+                        for (y, yrow) in ys.iter().enumerate() {
+                            for (x, &yv) in yrow.iter().enumerate() {
+                                let at = (j * 8 + y) * mw + i * 8 + x;
+                                let yv = yv + 128.0;
+                                let (cb, cr) = (up[0][at], up[1][at]);
+                                let rgb = [
+                                    yv + 1.402 * cr,
+                                    yv - 0.344_136 * cb - 0.714_136 * cr,
+                                    yv + 1.772 * cb,
+                                ];
+                                for (c, v) in rgb.into_iter().enumerate() {
+                                    let d = v.clamp(0.0, 255.0) - v;
+                                    if d != 0.0 {
+                                        corr[c][y][x] = d;
+                                        any = true;
+                                    }
+                                }
+                            }
+                        }
+                        if !any {
+                            continue;
+                        }
+                        let (rows, cols) = (luma.rows.of(by), luma.cols.of(bx));
+                        for (c, p) in corr.iter().enumerate() {
+                            if self.correction[c].len() != self.dst.0 * dw {
+                                self.correction[c] = vec![0.0; self.dst.0 * dw];
+                            }
+                            weigh(p, rows, cols, &mut self.correction[c], dw);
+                        }
+                        self.corrected = true;
+                    }
+                }
             }
         }
     }
 }
 
-/// Whether an MCU's R, G or B may leave 0..=255, bounded from its blocks' sample ranges.
-fn may_leave_gamut(mcu: &[McuBlock]) -> bool {
-    let mut lo = [f32::MAX; 3];
-    let mut hi = [f32::MIN; 3];
-    for b in mcu {
-        let k = b.component.min(2);
-        lo[k] = lo[k].min(b.range.0);
-        hi[k] = hi[k].max(b.range.1);
-    }
+/// Whether R, G or B may leave 0..=255 by more than a level for Y, Cb and Cr within
+/// `lo..=hi` (overshoots below one level are left alone: the clamp moves no output by more).
+fn may_leave_gamut(lo: [f32; 3], hi: [f32; 3]) -> bool {
     let ([yl, bl, rl], [yh, bh, rh]) = (lo, hi);
     let (bl, bh, rl, rh) = (bl - 128.0, bh - 128.0, rl - 128.0, rh - 128.0);
     let bounds = [
@@ -437,147 +615,7 @@ fn may_leave_gamut(mcu: &[McuBlock]) -> bool {
         ),
         (yl + 1.772 * bl, yh + 1.772 * bh),
     ];
-    // Overshoots below one level are left alone: the clamp moves no output by more.
     !bounds.iter().all(|&(l, h)| l >= -1.0 && h <= 256.0)
-}
-
-impl JpegPlanes {
-    /// The samples of block `(k, bx, by)` if its MCU row is still kept (rebuilt once).
-    fn rebuilt(&mut self, k: usize, bx: usize, by: usize) -> Option<[[f32; 8]; 8]> {
-        let (h, v) = self.sampling[k];
-        let row = by / v;
-        let slot = &mut self.rows[row % 3];
-        if slot.index != row {
-            return None;
-        }
-        let at = (bx / h) * self.mcu_size + self.offsets[k] + (by % v) * h + bx % h;
-        let b = slot.blocks.get(at)?;
-        if (b.component, b.bx, b.by) != (k, bx, by) {
-            self.in_order = false;
-            return None;
-        }
-        let coeffs = &slot.coeffs[b.at..b.at + b.kept];
-        Some(**slot.rebuilt[at].get_or_insert_with(|| {
-            let mut full = [0; 64];
-            full[..coeffs.len()].copy_from_slice(coeffs);
-            Box::new(samples(&full))
-        }))
-    }
-
-    /// Colour conversion commutes with the averaging except where it leaves 0..=255 and a
-    /// full decode clamps each pixel (saturated colours, chroma ringing). For each MCU of
-    /// row `row` that may (see [`may_leave_gamut`]), rebuild its pixels as a decoder does
-    /// (chroma by the same fancy upsampling, from the rows above and below too) and add what
-    /// the clamp changes, `clamp(rgb) − rgb`, to the correction the conversion adds back.
-    fn check_row(&mut self, row: usize) {
-        let slot = &self.rows[row % 3];
-        if slot.index != row || slot.out_of_gamut.is_empty() {
-            return;
-        }
-        let mcus = slot.out_of_gamut.clone();
-        let Some(layout) = self.layout.clone() else {
-            return;
-        };
-        let (h_max, v_max) = (layout.h_max, layout.v_max);
-        let (h0, v0) = self.sampling[0];
-        let dw = self.dst.1;
-        for m in mcus {
-            // Each chroma component's samples over the MCU, one sample of margin around.
-            let mut patches = Vec::with_capacity(2);
-            for k in 1..3 {
-                let (h, v) = self.sampling[k];
-                let (rows_k, cols_k) = self.coded[k];
-                let (y0, x0) = (row * v * 8, m * h * 8);
-                let (ph, pw) = (v * 8 + 2, h * 8 + 2);
-                let mut patch = vec![0f32; ph * pw];
-                let mut cache: Vec<((usize, usize), Option<Samples>)> = Vec::new();
-                for py in 0..ph {
-                    for px in 0..pw {
-                        let cy = (y0 + py).saturating_sub(1).min(rows_k.max(1) - 1);
-                        let cx = (x0 + px).saturating_sub(1).min(cols_k.max(1) - 1);
-                        let key = (cx / 8, cy / 8);
-                        let blk = match cache.iter().find(|e| e.0 == key) {
-                            Some(e) => e.1,
-                            None => {
-                                let b = self.rebuilt(k, key.0, key.1);
-                                cache.push((key, b));
-                                b
-                            }
-                        };
-                        patch[py * pw + px] = match blk {
-                            Some(b) => b[cy % 8][cx % 8],
-                            // the row below is not decoded yet only past the image's end
-                            None => f32::NAN,
-                        };
-                    }
-                }
-                // Samples no kept row holds (never inside the MCU): the nearest one's value.
-                for py in 0..ph {
-                    for px in 0..pw {
-                        if patch[py * pw + px].is_nan() {
-                            let (qy, qx) = (py.clamp(1, ph - 2), px.clamp(1, pw - 2));
-                            patch[py * pw + px] = patch[qy * pw + qx];
-                        }
-                    }
-                }
-                patches.push((patch, pw, y0, x0, h, v));
-            }
-            for j in 0..v0 {
-                for i in 0..h0 {
-                    let (by, bx) = (row * v0 + j, m * h0 + i);
-                    let Some(ys) = self.rebuilt(0, bx, by) else {
-                        continue;
-                    };
-                    let mut corr = [[[0f32; 8]; 8]; 3];
-                    let mut any = false;
-                    for (y, yrow) in ys.iter().enumerate() {
-                        for (x, &yv) in yrow.iter().enumerate() {
-                            let (ly, lx) = (by * 8 + y, bx * 8 + x);
-                            let mut chroma = [0f32; 2];
-                            for (ch, (patch, pw, y0, x0, h, v)) in chroma.iter_mut().zip(&patches) {
-                                let ty = fancy(ly, v_max / v);
-                                let tx = fancy(lx, h_max / h);
-                                let mut acc = 0.0;
-                                for (cy, wy) in ty {
-                                    for (cx, wx) in tx {
-                                        let (py, px) = (cy + 1 - y0, cx + 1 - x0);
-                                        acc += wy * wx * patch[py * pw + px];
-                                    }
-                                }
-                                *ch = acc;
-                            }
-                            let yv = yv + 128.0;
-                            let [cb, cr] = chroma;
-                            let rgb = [
-                                yv + 1.402 * cr,
-                                yv - 0.344_136 * cb - 0.714_136 * cr,
-                                yv + 1.772 * cb,
-                            ];
-                            for (c, v) in rgb.into_iter().enumerate() {
-                                let d = v.clamp(0.0, 255.0) - v;
-                                if d != 0.0 {
-                                    corr[c][y][x] = d;
-                                    any = true;
-                                }
-                            }
-                        }
-                    }
-                    if !any {
-                        continue;
-                    }
-                    let luma = &self.components[0];
-                    let (rows, cols) = (luma.rows.of(by), luma.cols.of(bx));
-                    for (c, p) in corr.iter().enumerate() {
-                        if self.correction[c].len() != self.dst.0 * dw {
-                            self.correction[c] = vec![0.0; self.dst.0 * dw];
-                        }
-                        weigh(p, rows, cols, &mut self.correction[c], dw);
-                    }
-                    self.corrected = true;
-                }
-            }
-        }
-    }
 }
 
 /// The chroma samples (index, weight) a decoder's fancy upsampling blends for pixel `l` of a
@@ -598,20 +636,31 @@ fn fancy(l: usize, f: usize) -> [(usize, f32); 2] {
 /// A block's 8×8 samples by the orthonormal IDCT, rounded and clamped to 0..=255 as a
 /// decoder does, level shift removed (as the accumulators hold it).
 fn samples(coeffs: &[i32; 64]) -> [[f32; 8]; 8] {
-    let m = idct_matrix();
-    // t[v][x] = Σ_u F[v][u] · M[x][u], then p[y][x] = Σ_v M[y][v] · t[v][x].
+    let m = idct_matrix_t();
+    // t[v] = Σ_u F[v][u] · Mᵀ[u] (a row over x), then p[y] = Σ_v M[y][v] · t[v]: each step a
+    // scalar times an 8-lane row, which the compiler keeps in SIMD registers.
     let mut t = [[0f32; 8]; 8];
     for (v, tv) in t.iter_mut().enumerate() {
-        for (x, o) in tv.iter_mut().enumerate() {
-            *o = (0..8).map(|u| coeffs[v * 8 + u] as f32 * m[x][u]).sum();
+        for (u, mu) in m.iter().enumerate() {
+            let f = coeffs[v * 8 + u] as f32;
+            if f != 0.0 {
+                for x in 0..8 {
+                    tv[x] += f * mu[x];
+                }
+            }
         }
     }
     let mut p = [[0f32; 8]; 8];
     for (y, py) in p.iter_mut().enumerate() {
-        for (x, o) in py.iter_mut().enumerate() {
-            let s: f32 = (0..8).map(|v| m[y][v] * t[v][x]).sum();
+        for (v, tv) in t.iter().enumerate() {
+            let w = m[v][y];
+            for x in 0..8 {
+                py[x] += w * tv[x];
+            }
+        }
+        for o in py.iter_mut() {
             // Non-negative after the clamp, so truncation rounds (no libm floor call).
-            *o = (((s + 128.0).clamp(0.0, 255.0) + 0.5) as i32 - 128) as f32;
+            *o = (((*o + 128.0).clamp(0.0, 255.0) + 0.5) as i32 - 128) as f32;
         }
     }
     p
@@ -635,13 +684,14 @@ fn weigh(p: &[[f32; 8]; 8], rows: &[Tap], cols: &[Tap], acc: &mut [f32], dw: usi
     }
 }
 
-/// `M[x][u] = C(u)/2 · cos((2x + 1)uπ/16)`, the orthonormal 8-point IDCT.
-fn idct_matrix() -> &'static [[f32; 8]; 8] {
+/// `Mᵀ[u][x] = C(u)/2 · cos((2x + 1)uπ/16)`: row `u` is basis function `u` over the 8
+/// samples of the orthonormal 8-point IDCT.
+fn idct_matrix_t() -> &'static [[f32; 8]; 8] {
     static M: std::sync::OnceLock<[[f32; 8]; 8]> = std::sync::OnceLock::new();
     M.get_or_init(|| {
         let mut m = [[0f32; 8]; 8];
-        for (x, row) in m.iter_mut().enumerate() {
-            for (u, v) in row.iter_mut().enumerate() {
+        for (u, row) in m.iter_mut().enumerate() {
+            for (x, v) in row.iter_mut().enumerate() {
                 let cu = if u == 0 {
                     std::f64::consts::FRAC_1_SQRT_2
                 } else {
@@ -657,7 +707,7 @@ fn idct_matrix() -> &'static [[f32; 8]; 8] {
 }
 
 /// `acc[r][c] += a_rᵀ · F · a_c` for the block's outputs, with `F` zero outside its top-left
-/// `N × N`. Plain f32 multiplies and adds in a fixed order (Rust never fuses them), so every
+/// `N × N` and its DC term left out. Plain f32 multiplies and adds in a fixed order (Rust never fuses them), so every
 /// x86-64 CPU gives the same sums.
 #[inline(always)]
 fn accumulate<const N: usize>(
@@ -674,6 +724,7 @@ fn accumulate<const N: usize>(
             ft[u][v] = coeffs[v * 8 + u] as f32;
         }
     }
+    ft[0][0] = 0.0; // the mean goes in with the DC grid (`Component::add_means`)
     // g[j][v] = Σ_u F[v][u] · a_cj[u]: the coefficient rows against each output column.
     let mut g = [[0f32; N]; MAX_SPAN];
     for (gj, tc) in g.iter_mut().zip(cols) {
@@ -705,31 +756,46 @@ fn convert(
     swap_rb: bool,
     out: &mut Vec<u8>,
 ) {
-    let q = |v: f32| (v.clamp(0.0, 255.0) + 0.5) as u8;
+    // Clamped first, so the unchecked conversion (a plain SIMD truncation) is in range;
+    // truncating v + 0.5 ≥ 0 rounds.
+    let q = |v: f32| {
+        // SAFETY: v.clamp(0, 255) + 0.5 is finite and within i32.
+        unsafe { (v.clamp(0.0, 255.0) + 0.5).to_int_unchecked::<i32>() as u8 }
+    };
+    let base = out.len();
     match components {
         [y] => {
-            out.reserve(y.acc.len() * 3);
-            for &v in &y.acc {
-                let g = q(v + 128.0);
-                out.extend_from_slice(&[g, g, g]);
+            out.resize(base + y.acc.len() * 3, 0);
+            for (px, &v) in out[base..].chunks_exact_mut(3).zip(&y.acc) {
+                px.fill(q(v + 128.0));
             }
         }
         [y, cb, cr, ..] => {
-            out.reserve(y.acc.len() * 3);
-            for (i, ((&y, &cb), &cr)) in y.acc.iter().zip(&cb.acc).zip(&cr.acc).enumerate() {
-                let y = y + 128.0;
-                let mut rgb = [
-                    y + 1.402 * cr,
-                    y - 0.344_136 * cb - 0.714_136 * cr,
-                    y + 1.772 * cb,
-                ];
-                if let Some(c) = correction {
-                    for (v, c) in rgb.iter_mut().zip(c) {
-                        *v += c[i];
+            let n = y.acc.len();
+            out.resize(base + n * 3, 0);
+            let (r_at, b_at) = if swap_rb { (2, 0) } else { (0, 2) };
+            let (ys, cbs, crs) = (&y.acc[..n], &cb.acc[..n], &cr.acc[..n]);
+            let dst = &mut out[base..base + n * 3];
+            for i in 0..n {
+                let (y, cb, cr) = (ys[i] + 128.0, cbs[i], crs[i]);
+                let px = &mut dst[i * 3..i * 3 + 3];
+                px[r_at] = q(y + 1.402 * cr);
+                px[1] = q(y - 0.344_136 * cb - 0.714_136 * cr);
+                px[b_at] = q(y + 1.772 * cb);
+            }
+            if let Some([c0, c1, c2]) = correction {
+                // Rare (saturated colours): redo the pixels with the clamp's correction.
+                for i in 0..n {
+                    let d = [c0[i], c1[i], c2[i]];
+                    if d == [0.0; 3] {
+                        continue;
                     }
+                    let (y, cb, cr) = (ys[i] + 128.0, cbs[i], crs[i]);
+                    let px = &mut dst[i * 3..i * 3 + 3];
+                    px[r_at] = q(y + 1.402 * cr + d[0]);
+                    px[1] = q(y - 0.344_136 * cb - 0.714_136 * cr + d[1]);
+                    px[b_at] = q(y + 1.772 * cb + d[2]);
                 }
-                let [r, g, b] = rgb.map(q);
-                out.extend_from_slice(&if swap_rb { [b, g, r] } else { [r, g, b] });
             }
         }
         _ => {}

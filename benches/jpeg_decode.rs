@@ -1,0 +1,67 @@
+//! JPEG shrink timing harness for `benches/jpeg_decode.py`: per frame, one thread, the three
+//! ways to a `DST` frame — entropy decoding only (the floor under any decode), the default full
+//! decode + RGB area resampler (`FrameResampler::jpeg_full`) and the experimental DCT-domain
+//! path (`FrameResampler::jpeg_dct`, `MOMO_JPEG_DCT=1`) — and prints the medians as JSON.
+//!
+//! `cargo bench --bench jpeg_decode -- HxW REPEATS FRAME.jpg...`
+
+use std::time::Instant;
+
+use momo_data::imaging::{self, FrameResampler};
+
+/// Median seconds per frame of `f` over all frames, `repeats` passes.
+fn per_frame(frames: &[Vec<u8>], repeats: usize, mut f: impl FnMut(&[u8])) -> f64 {
+    let mut passes: Vec<f64> = (0..repeats)
+        .map(|_| {
+            let t = Instant::now();
+            for fr in frames {
+                f(fr);
+            }
+            t.elapsed().as_secs_f64() / frames.len() as f64
+        })
+        .collect();
+    passes.sort_by(f64::total_cmp);
+    passes[passes.len() / 2]
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    if args.len() < 3 {
+        eprintln!("usage: jpeg_decode HxW REPEATS FRAME.jpg...");
+        std::process::exit(2);
+    }
+    let dst = imaging::parse_size(&args[0]).expect("HxW");
+    let repeats: usize = args[1].parse().expect("REPEATS");
+    let frames: Vec<Vec<u8>> = args[2..]
+        .iter()
+        .map(|p| std::fs::read(p).expect("read frame"))
+        .collect();
+    let mut rs = FrameResampler::new(dst, false);
+    let mut out = Vec::new();
+    let mut dct_frames = 0;
+    for fr in &frames {
+        out.clear();
+        dct_frames += usize::from(rs.jpeg_dct(fr, &mut out).expect("decode").is_some());
+    }
+    let floor = per_frame(&frames, repeats, |fr| {
+        imaging::jpeg_entropy_only(fr).expect("decode");
+    });
+    let full = per_frame(&frames, repeats, |fr| {
+        out.clear();
+        rs.jpeg_full(fr, &mut out).expect("decode");
+    });
+    let dct = per_frame(&frames, repeats, |fr| {
+        out.clear();
+        rs.jpeg_dct(fr, &mut out).expect("decode");
+    });
+    println!(
+        "{{\"frames\": {}, \"dct_frames\": {dct_frames}, \"entropy_ms\": {:.4}, \"full_ms\": {:.4}, \"dct_ms\": {:.4}}}",
+        frames.len(),
+        floor * 1e3,
+        full * 1e3,
+        dct * 1e3
+    );
+}
