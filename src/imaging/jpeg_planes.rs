@@ -19,7 +19,7 @@ use crate::error::Invalid;
 use zune_core::bytestream::ZCursor;
 use zune_core::options::DecoderOptions;
 use zune_jpeg::JpegDecoder;
-use zune_jpeg::blocks::{BlockLayout, BlockSink};
+use zune_jpeg::blocks::{BlockLayout, BlockSink, Idct};
 
 /// Most outputs one block row (column) may touch on this path.
 const MAX_SPAN: usize = 12;
@@ -633,34 +633,19 @@ fn fancy(l: usize, f: usize) -> [(usize, f32); 2] {
     }
 }
 
-/// A block's 8×8 samples by the orthonormal IDCT, rounded and clamped to 0..=255 as a
-/// decoder does, level shift removed (as the accumulators hold it).
+/// A block's 8×8 samples as a full decode gives them (rounded and clamped to 0..=255), level
+/// shift removed (as the accumulators hold it).
 fn samples(coeffs: &[i32; 64]) -> [[f32; 8]; 8] {
-    let m = idct_matrix_t();
-    // t[v] = Σ_u F[v][u] · Mᵀ[u] (a row over x), then p[y] = Σ_v M[y][v] · t[v]: each step a
-    // scalar times an 8-lane row, which the compiler keeps in SIMD registers.
-    let mut t = [[0f32; 8]; 8];
-    for (v, tv) in t.iter_mut().enumerate() {
-        for (u, mu) in m.iter().enumerate() {
-            let f = coeffs[v * 8 + u] as f32;
-            if f != 0.0 {
-                for x in 0..8 {
-                    tv[x] += f * mu[x];
-                }
-            }
-        }
-    }
+    // The decoder's own IDCT (SIMD, and the same integers a full decode gives).
+    static IDCT: std::sync::OnceLock<Idct> = std::sync::OnceLock::new();
+    let idct = IDCT.get_or_init(|| Idct::new(&DecoderOptions::default()));
+    let mut scratch = *coeffs;
+    let mut out = [0i16; 64];
+    idct.run(&mut scratch, &mut out);
     let mut p = [[0f32; 8]; 8];
-    for (y, py) in p.iter_mut().enumerate() {
-        for (v, tv) in t.iter().enumerate() {
-            let w = m[v][y];
-            for x in 0..8 {
-                py[x] += w * tv[x];
-            }
-        }
-        for o in py.iter_mut() {
-            // Non-negative after the clamp, so truncation rounds (no libm floor call).
-            *o = (((*o + 128.0).clamp(0.0, 255.0) + 0.5) as i32 - 128) as f32;
+    for (row, src) in p.iter_mut().zip(out.chunks_exact(8)) {
+        for (o, &v) in row.iter_mut().zip(src) {
+            *o = (v - 128) as f32;
         }
     }
     p
@@ -682,28 +667,6 @@ fn weigh(p: &[[f32; 8]; 8], rows: &[Tap], cols: &[Tap], acc: &mut [f32], dw: usi
             row[tc.out] += s;
         }
     }
-}
-
-/// `Mᵀ[u][x] = C(u)/2 · cos((2x + 1)uπ/16)`: row `u` is basis function `u` over the 8
-/// samples of the orthonormal 8-point IDCT.
-fn idct_matrix_t() -> &'static [[f32; 8]; 8] {
-    static M: std::sync::OnceLock<[[f32; 8]; 8]> = std::sync::OnceLock::new();
-    M.get_or_init(|| {
-        let mut m = [[0f32; 8]; 8];
-        for (u, row) in m.iter_mut().enumerate() {
-            for (x, v) in row.iter_mut().enumerate() {
-                let cu = if u == 0 {
-                    std::f64::consts::FRAC_1_SQRT_2
-                } else {
-                    1.0
-                };
-                *v = (cu / 2.0
-                    * ((2 * x + 1) as f64 * u as f64 * std::f64::consts::PI / 16.0).cos())
-                    as f32;
-            }
-        }
-        m
-    })
 }
 
 /// `acc[r][c] += a_rᵀ · F · a_c` for the block's outputs, with `F` zero outside its top-left
