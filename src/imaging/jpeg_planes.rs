@@ -1,19 +1,22 @@
-//! JPEG frames decoded straight to a smaller size: every coefficient block is area-averaged
-//! into the output grid in the DCT domain, per component on its own sampling grid (chroma is
-//! never upsampled), and only the output pixels are colour-converted.
+//! The experimental JPEG shrink (`MOMO_JPEG_DCT=1`, off by default): every coefficient block
+//! is area-averaged into the output grid in the DCT domain, per component on its own sampling
+//! grid (chroma is never upsampled), and only the output pixels are colour-converted.
 //!
 //! Why: shrinking a 480×640 frame to 128×128 throws away 18 of every 19 pixels, yet a full
 //! decode runs the IDCT, upsamples chroma and colour-converts all of them. Area averaging is
 //! linear, and so is the IDCT: output pixel `(r, c)` of a component is
 //! `128 + Σ_blocks a_rᵀ · F · a_c`, where `F` is a block's dequantized coefficients and `a_r`
 //! (`a_c`) is the IDCT basis weighted by how much of output row `r` (column `c`) each of the
-//! block's 8 rows (columns) covers, exactly the coverage `cv2.resize(…, INTER_AREA)` uses.
-//! A block overlaps ~3 × 3 outputs at 480×640 → 128×128, and most blocks have few non-zero
-//! coefficients, so this costs less than the IDCT alone. What is left is the entropy decoding,
-//! which no scale can shrink. Colour conversion is linear too, so it commutes with the
-//! averaging; the clamp to 0..=255 and the rounding do not, hence an accuracy contract (every
-//! channel within ±2 of OpenCV's `cv2.resize(cv2.imdecode(…), INTER_AREA)`, tested in
-//! `tests/python/test_jpeg_resize.py`) instead of bit-equality with a full decode.
+//! block's 8 rows (columns) covers, exactly the coverage `cv2.resize(…, INTER_AREA)` uses, with
+//! the decoder's ¾/¼ chroma upsampling folded in. A block's mean goes through one separable
+//! pass over the grid of means (most blocks are DC-only); its AC terms are a few products. What
+//! is left is the entropy decoding, which no scale can shrink. Colour conversion is linear too,
+//! so it commutes with the averaging; the clamps to 0..=255 do not: blocks whose samples may
+//! leave the range are rebuilt and clamped, and MCUs whose colours may leave it have
+//! `clamp(rgb) − rgb` added back per pixel. Hence an accuracy contract (every channel within ±2
+//! of OpenCV's `cv2.resize(cv2.imdecode(…), INTER_AREA)`, `tests/python/test_jpeg_resize.py`)
+//! instead of bit-equality with a full decode. It is not yet faster than the full decode on
+//! every kind of frame (BENCHMARKS.md), which is why it is not the default.
 
 use crate::error::Invalid;
 use zune_core::bytestream::ZCursor;
@@ -46,6 +49,25 @@ pub(super) struct JpegPlanes {
     corrected: bool,
     /// Scratch: one block row of the DC grid resampled along the columns.
     row_tmp: Vec<f32>,
+    /// Scratch of the gamut check, kept from MCU to MCU.
+    scratch: GamutScratch,
+}
+
+/// Two (index, weight) taps of the decoder's chroma upsampling (see [`fancy`]).
+type Taps2 = [(usize, f32); 2];
+
+/// The gamut check's buffers for one MCU (see [`JpegPlanes::correct_gamut`]).
+#[derive(Default)]
+struct GamutScratch {
+    ys: Vec<Samples>,
+    /// Per chroma component: its samples over the MCU with a margin, and the patch width.
+    patches: [Vec<f32>; 2],
+    /// Per chroma component: its upsampling taps per luma row and column of the MCU.
+    taps: [(Vec<Taps2>, Vec<Taps2>); 2],
+    /// Per chroma component: upsampled to the MCU's luma grid.
+    up: [Vec<f32>; 2],
+    blend: Vec<f32>,
+    row_blocks: Vec<(usize, Samples)>,
 }
 
 /// One component: its accumulated output, its block grid for this frame and how blocks map
@@ -186,6 +208,7 @@ impl JpegPlanes {
             correction: Default::default(),
             corrected: false,
             row_tmp: Vec::new(),
+            scratch: GamutScratch::default(),
         }
     }
 
@@ -401,15 +424,24 @@ impl JpegPlanes {
     /// from the neighbouring MCUs too) and add what the clamp changes, `clamp(rgb) − rgb`,
     /// to the correction the conversion adds back.
     fn correct_gamut(&mut self) {
-        let Some(layout) = &self.layout else { return };
+        let JpegPlanes {
+            layout,
+            components,
+            arena,
+            correction,
+            corrected,
+            scratch: sc,
+            dst,
+            ..
+        } = self;
+        let Some(layout) = layout else { return };
         let (h_max, v_max) = (layout.h_max, layout.v_max);
-        let (luma, chroma) = self.components.split_at(1);
+        let (luma, chroma) = components.split_at(1);
         let luma = &luma[0];
         let (h0, v0) = (luma.h_samp, luma.v_samp);
         let mcu_cols = luma.block_cols / h0;
         let mcu_rows = luma.dc.len() / luma.block_cols / v0;
-        let dw = self.dst.1;
-        let arena = &self.arena;
+        let dw = dst.1;
         // Samples of block `i` of component `c`.
         let rebuild = |c: &Component, i: usize| -> Samples {
             match c.at[i] {
@@ -420,12 +452,13 @@ impl JpegPlanes {
                 }
             }
         };
+        let (mh, mw) = (8 * v0, 8 * h0);
         for my in 0..mcu_rows {
             for mx in 0..mcu_cols {
                 // The MCU's bounds on Y, Cb and Cr.
                 let mut lo = [f32::MAX; 3];
                 let mut hi = [f32::MIN; 3];
-                for (k, c) in self.components.iter().enumerate() {
+                for (k, c) in components.iter().enumerate() {
                     for j in 0..c.v_samp {
                         for i in 0..c.h_samp {
                             let b = (my * c.v_samp + j) * c.block_cols + mx * c.h_samp + i;
@@ -439,137 +472,109 @@ impl JpegPlanes {
                 if !may_leave_gamut(lo, hi) {
                     continue;
                 }
-                // The MCU's own blocks exactly (the chroma beside it by its bounds): most MCUs
-                // the first bound flags stop here.
-                let ys: Vec<Samples> = (0..v0 * h0)
-                    .map(|n| {
-                        rebuild(
-                            luma,
-                            (my * v0 + n / h0) * luma.block_cols + mx * h0 + n % h0,
-                        )
-                    })
-                    .collect();
-                let mut lo = [f32::MAX; 3];
-                let mut hi = [f32::MIN; 3];
-                for v in ys.iter().flatten().flatten() {
-                    lo[0] = lo[0].min(v + 128.0);
-                    hi[0] = hi[0].max(v + 128.0);
+                // The MCU's luma samples, and each chroma component's over the MCU with one
+                // sample of margin (the image's edge samples repeated past it, as a decoder
+                // does); the chroma blocks of each block row rebuilt once.
+                sc.ys.clear();
+                for n in 0..v0 * h0 {
+                    let b = (my * v0 + n / h0) * luma.block_cols + mx * h0 + n % h0;
+                    sc.ys.push(rebuild(luma, b));
                 }
                 for (k, c) in chroma.iter().enumerate() {
-                    let (bh, bw) = (c.dc.len() / c.block_cols, c.block_cols);
-                    let (r0, c0) = (my * c.v_samp, mx * c.h_samp);
-                    for by in r0.saturating_sub(1)..(r0 + c.v_samp + 1).min(bh) {
-                        for bx in c0.saturating_sub(1)..(c0 + c.h_samp + 1).min(bw) {
-                            let b = by * bw + bx;
-                            let own = (r0..r0 + c.v_samp).contains(&by)
-                                && (c0..c0 + c.h_samp).contains(&bx);
-                            let (l, h) = if own {
-                                let s = rebuild(c, b);
-                                let mut r = (f32::MAX, f32::MIN);
-                                for v in s.iter().flatten() {
-                                    r = (r.0.min(v + 128.0), r.1.max(v + 128.0));
-                                }
-                                r
-                            } else {
-                                c.range[b]
-                            };
-                            lo[k + 1] = lo[k + 1].min(l);
-                            hi[k + 1] = hi[k + 1].max(h);
-                        }
-                    }
-                }
-                if !may_leave_gamut(lo, hi) {
-                    continue;
-                }
-                // Each chroma component's samples over the MCU, one sample of margin around
-                // (the image's edge samples repeated past it, as a decoder does).
-                let mut patches = Vec::with_capacity(2);
-                for c in chroma {
                     let (h, v) = (c.h_samp, c.v_samp);
                     let (rows_k, cols_k) = c.coded;
                     let (y0, x0) = (my * v * 8, mx * h * 8);
                     let (ph, pw) = (v * 8 + 2, h * 8 + 2);
-                    let mut patch = vec![0f32; ph * pw];
-                    // The blocks around the MCU's, rebuilt once each: slot (row, column)
-                    // relative to the block before the MCU's first.
-                    let (by0, bx0) = ((y0 / 8).wrapping_sub(1), (x0 / 8).wrapping_sub(1));
-                    let mut near: [Option<Samples>; 16] = [None; 16];
+                    let patch = &mut sc.patches[k];
+                    patch.clear();
+                    patch.resize(ph * pw, 0.0);
+                    sc.row_blocks.clear();
+                    let mut block_row = usize::MAX;
                     for py in 0..ph {
                         let cy = (y0 + py).saturating_sub(1).min(rows_k.max(1) - 1);
+                        if cy / 8 != block_row {
+                            block_row = cy / 8;
+                            sc.row_blocks.clear();
+                        }
                         for px in 0..pw {
                             let cx = (x0 + px).saturating_sub(1).min(cols_k.max(1) - 1);
-                            let slot =
-                                (cy / 8).wrapping_sub(by0) * (h + 2) + (cx / 8).wrapping_sub(bx0);
-                            let b = (cy / 8) * c.block_cols + cx / 8;
-                            let s = near[slot].get_or_insert_with(|| rebuild(c, b));
-                            patch[py * pw + px] = s[cy % 8][cx % 8];
+                            let b = block_row * c.block_cols + cx / 8;
+                            let at = match sc.row_blocks.iter().position(|e| e.0 == b) {
+                                Some(at) => at,
+                                None => {
+                                    sc.row_blocks.push((b, rebuild(c, b)));
+                                    sc.row_blocks.len() - 1
+                                }
+                            };
+                            patch[py * pw + px] = sc.row_blocks[at].1[cy % 8][cx % 8];
                         }
                     }
-                    patches.push((patch, pw, y0, x0, h, v));
+                    // Exact ranges: upsampling only blends samples of the patch.
+                    lo[k + 1] = patch.iter().fold(f32::MAX, |a, &v| a.min(v)) + 128.0;
+                    hi[k + 1] = patch.iter().fold(f32::MIN, |a, &v| a.max(v)) + 128.0;
+                    // The decoder's upsampling taps per luma row and column, as patch indices.
+                    let (ty, tx) = &mut sc.taps[k];
+                    ty.clear();
+                    ty.extend((0..mh).map(|y| {
+                        fancy(my * mh + y, v_max / v)
+                            .map(|(c, w)| (c.wrapping_add(1).wrapping_sub(y0), w))
+                    }));
+                    tx.clear();
+                    tx.extend((0..mw).map(|x| {
+                        fancy(mx * mw + x, h_max / h)
+                            .map(|(c, w)| (c.wrapping_add(1).wrapping_sub(x0), w))
+                    }));
                 }
-                // The exact ranges: chroma over the patches (upsampling only blends samples
-                // in them).
-                for (k, (patch, ..)) in patches.iter().enumerate() {
-                    lo[k + 1] = f32::MAX;
-                    hi[k + 1] = f32::MIN;
-                    for v in patch {
-                        lo[k + 1] = lo[k + 1].min(v + 128.0);
-                        hi[k + 1] = hi[k + 1].max(v + 128.0);
-                    }
-                }
+                lo[0] = sc
+                    .ys
+                    .iter()
+                    .flatten()
+                    .flatten()
+                    .fold(f32::MAX, |a, &v| a.min(v))
+                    + 128.0;
+                hi[0] = sc
+                    .ys
+                    .iter()
+                    .flatten()
+                    .flatten()
+                    .fold(f32::MIN, |a, &v| a.max(v))
+                    + 128.0;
                 if !may_leave_gamut(lo, hi) {
                     continue;
                 }
-                // Per chroma component, per luma row and column of the MCU: the patch samples
-                // and weights of the decoder's upsampling.
-                let taps: Vec<_> = patches
-                    .iter()
-                    .map(|(_, _, y0, x0, h, v)| {
-                        let ty: Vec<_> = (0..8 * v0)
-                            .map(|y| {
-                                fancy(my * 8 * v0 + y, v_max / v)
-                                    .map(|(c, w)| (c.wrapping_add(1).wrapping_sub(*y0), w))
-                            })
-                            .collect();
-                        let tx: Vec<_> = (0..8 * h0)
-                            .map(|x| {
-                                fancy(mx * 8 * h0 + x, h_max / h)
-                                    .map(|(c, w)| (c.wrapping_add(1).wrapping_sub(*x0), w))
-                            })
-                            .collect();
-                        (ty, tx)
-                    })
-                    .collect();
                 // The chroma upsampled to the MCU's luma grid, separably: patch rows blended
                 // per luma row, then per luma column.
-                let (mh, mw) = (8 * v0, 8 * h0);
-                let mut up = [vec![0f32; mh * mw], vec![0f32; mh * mw]];
-                for ((u, (patch, pw, ..)), (ty, tx)) in up.iter_mut().zip(&patches).zip(&taps) {
-                    let mut blend = vec![0f32; *pw];
+                for k in 0..2 {
+                    let pw = chroma[k].h_samp * 8 + 2;
+                    let (patch, (ty, tx), u) = (&sc.patches[k], &sc.taps[k], &mut sc.up[k]);
+                    u.clear();
+                    u.resize(mh * mw, 0.0);
+                    sc.blend.clear();
+                    sc.blend.resize(pw, 0.0);
                     for (y, &[(ra, wa), (rb, wb)]) in ty.iter().enumerate() {
                         let (a, b) = (
                             &patch[ra * pw..(ra + 1) * pw],
                             &patch[rb * pw..(rb + 1) * pw],
                         );
-                        for ((o, &a), &b) in blend.iter_mut().zip(a).zip(b) {
+                        for ((o, &a), &b) in sc.blend.iter_mut().zip(a).zip(b) {
                             *o = wa * a + wb * b;
                         }
                         for (x, &[(ca, va), (cb, vb)]) in tx.iter().enumerate() {
-                            u[y * mw + x] = va * blend[ca] + vb * blend[cb];
+                            u[y * mw + x] = va * sc.blend[ca] + vb * sc.blend[cb];
                         }
                     }
                 }
                 for j in 0..v0 {
                     for i in 0..h0 {
                         let (by, bx) = (my * v0 + j, mx * h0 + i);
-                        let ys = &ys[j * h0 + i];
+                        let ys = &sc.ys[j * h0 + i];
                         let mut corr = [[[0f32; 8]; 8]; 3];
                         let mut any = false;
                         for (y, yrow) in ys.iter().enumerate() {
-                            for (x, &yv) in yrow.iter().enumerate() {
-                                let at = (j * 8 + y) * mw + i * 8 + x;
-                                let yv = yv + 128.0;
-                                let (cb, cr) = (up[0][at], up[1][at]);
+                            let at = (j * 8 + y) * mw + i * 8;
+                            let (cbs, crs) = (&sc.up[0][at..at + 8], &sc.up[1][at..at + 8]);
+                            for x in 0..8 {
+                                let (yv, cb, cr) = (yrow[x] + 128.0, cbs[x], crs[x]);
                                 let rgb = [
                                     yv + 1.402 * cr,
                                     yv - 0.344_136 * cb - 0.714_136 * cr,
@@ -577,10 +582,8 @@ impl JpegPlanes {
                                 ];
                                 for (c, v) in rgb.into_iter().enumerate() {
                                     let d = v.clamp(0.0, 255.0) - v;
-                                    if d != 0.0 {
-                                        corr[c][y][x] = d;
-                                        any = true;
-                                    }
+                                    corr[c][y][x] = d;
+                                    any |= d != 0.0;
                                 }
                             }
                         }
@@ -589,12 +592,12 @@ impl JpegPlanes {
                         }
                         let (rows, cols) = (luma.rows.of(by), luma.cols.of(bx));
                         for (c, p) in corr.iter().enumerate() {
-                            if self.correction[c].len() != self.dst.0 * dw {
-                                self.correction[c] = vec![0.0; self.dst.0 * dw];
+                            if correction[c].len() != dst.0 * dw {
+                                correction[c] = vec![0.0; dst.0 * dw];
                             }
-                            weigh(p, rows, cols, &mut self.correction[c], dw);
+                            weigh(p, rows, cols, &mut correction[c], dw);
                         }
-                        self.corrected = true;
+                        *corrected = true;
                     }
                 }
             }
@@ -621,7 +624,7 @@ fn may_leave_gamut(lo: [f32; 3], hi: [f32; 3]) -> bool {
 /// The chroma samples (index, weight) a decoder's fancy upsampling blends for pixel `l` of a
 /// `f`× subsampled axis: ¾ of the nearer sample and ¼ of the next (indices may be one past
 /// either end; the patch holds the edge's value there). Other factors replicate.
-fn fancy(l: usize, f: usize) -> [(usize, f32); 2] {
+fn fancy(l: usize, f: usize) -> Taps2 {
     let i = l / f;
     if f != 2 {
         return [(i, 1.0), (i, 0.0)];
