@@ -89,8 +89,8 @@ struct Component {
     v_samp: usize,
     /// Coded samples `(rows, cols)`, as the decoder counts them.
     coded: (usize, usize),
+    /// Blocks delivered this frame (a frame is complete when every block of `dc` came).
     got: usize,
-    want: usize,
 }
 
 /// For each block index along one axis, the outputs it overlaps and for each the sample
@@ -236,7 +236,7 @@ impl JpegPlanes {
         let decoded = dec
             .decode_blocks(self)
             .map_err(|e| format!("JPEG decode failed: {e:?}"))?;
-        if !decoded || !self.usable || self.components.iter().any(|c| c.got != c.want) {
+        if !decoded || !self.usable || self.components.iter().any(|c| c.got != c.dc.len()) {
             return Ok(None);
         }
         for c in &mut self.components {
@@ -318,7 +318,6 @@ impl BlockSink for JpegPlanes {
                         v_samp: c.v_samp,
                         coded: (sh, sw),
                         got: 0,
-                        want: n,
                     }
                 })
                 .collect();
@@ -510,8 +509,7 @@ impl JpegPlanes {
                         }
                     }
                     // Exact ranges: upsampling only blends samples of the patch.
-                    lo[k + 1] = patch.iter().fold(f32::MAX, |a, &v| a.min(v)) + 128.0;
-                    hi[k + 1] = patch.iter().fold(f32::MIN, |a, &v| a.max(v)) + 128.0;
+                    (lo[k + 1], hi[k + 1]) = extent(patch.iter());
                     // The decoder's upsampling taps per luma row and column, as patch indices.
                     let (ty, tx) = &mut sc.taps[k];
                     ty.clear();
@@ -525,20 +523,7 @@ impl JpegPlanes {
                             .map(|(c, w)| (c.wrapping_add(1).wrapping_sub(x0), w))
                     }));
                 }
-                lo[0] = sc
-                    .ys
-                    .iter()
-                    .flatten()
-                    .flatten()
-                    .fold(f32::MAX, |a, &v| a.min(v))
-                    + 128.0;
-                hi[0] = sc
-                    .ys
-                    .iter()
-                    .flatten()
-                    .flatten()
-                    .fold(f32::MIN, |a, &v| a.max(v))
-                    + 128.0;
+                (lo[0], hi[0]) = extent(sc.ys.iter().flatten().flatten());
                 if !may_leave_gamut(lo, hi) {
                     continue;
                 }
@@ -603,6 +588,12 @@ impl JpegPlanes {
             }
         }
     }
+}
+
+/// The smallest and largest of level-shifted samples, as sample values (level shift undone).
+fn extent<'a>(samples: impl Iterator<Item = &'a f32>) -> (f32, f32) {
+    let (lo, hi) = samples.fold((f32::MAX, f32::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+    (lo + 128.0, hi + 128.0)
 }
 
 /// Whether R, G or B may leave 0..=255 by more than a level for Y, Cb and Cr within
