@@ -46,14 +46,18 @@ fn main() {
         out.clear();
         dct_frames += usize::from(rs.jpeg_dct(fr, &mut out).expect("decode").is_some());
     }
-    let floor = per_frame(&frames, repeats, |fr| {
+    // `JPEG_BENCH_ONLY=floor|full|dct` times one path alone (for profiling it).
+    let only = std::env::var("JPEG_BENCH_ONLY").ok();
+    let run = |name: &str| only.as_deref().is_none_or(|o| o == name);
+    let reps = |name: &str| if run(name) { repeats } else { 1 };
+    let floor = per_frame(&frames, reps("floor"), |fr| {
         imaging::jpeg_entropy_only(fr).expect("decode");
     });
-    let full = per_frame(&frames, repeats, |fr| {
+    let full = per_frame(&frames, reps("full"), |fr| {
         out.clear();
         rs.jpeg_full(fr, &mut out).expect("decode");
     });
-    let dct = per_frame(&frames, repeats, |fr| {
+    let dct = per_frame(&frames, reps("dct"), |fr| {
         out.clear();
         rs.jpeg_dct(fr, &mut out).expect("decode");
     });

@@ -56,18 +56,57 @@ pub(super) struct JpegPlanes {
 /// Two (index, weight) taps of the decoder's chroma upsampling (see [`fancy`]).
 type Taps2 = [(usize, f32); 2];
 
-/// The gamut check's buffers for one MCU (see [`JpegPlanes::correct_gamut`]).
+/// The gamut check's buffers, kept from MCU to MCU and frame to frame (see
+/// [`JpegPlanes::correct_gamut`]).
 #[derive(Default)]
 struct GamutScratch {
-    ys: Vec<Samples>,
-    /// Per chroma component: its samples over the MCU with a margin, and the patch width.
+    /// Blocks rebuilt this frame, shared by the neighbouring MCUs that need them.
+    cache: SampleCache,
+    /// Per MCU of a row: the lower and upper bounds on its Y, Cb and Cr.
+    bounds: Vec<([f32; 3], [f32; 3])>,
+    /// Per chroma component: its samples over the MCU with a margin.
     patches: [Vec<f32>; 2],
     /// Per chroma component: its upsampling taps per luma row and column of the MCU.
     taps: [(Vec<Taps2>, Vec<Taps2>); 2],
     /// Per chroma component: upsampled to the MCU's luma grid.
     up: [Vec<f32>; 2],
     blend: Vec<f32>,
-    row_blocks: Vec<(usize, Samples)>,
+}
+
+/// Rebuilt samples of the blocks one frame's gamut check has needed.
+#[derive(Default)]
+struct SampleCache {
+    /// Per component, per block: its index in `blocks`, or [`DC_ONLY`] while not rebuilt.
+    at: [Vec<u32>; 3],
+    blocks: Vec<Samples>,
+}
+
+impl SampleCache {
+    /// Forget the last frame's blocks (sized for this frame's components).
+    fn reset(&mut self, components: &[Component]) {
+        for (at, c) in self.at.iter_mut().zip(components) {
+            at.clear();
+            at.resize(c.dc.len(), DC_ONLY);
+        }
+        self.blocks.clear();
+    }
+
+    /// Where the samples of block `b` of component `k` (`c`) are in `blocks`, rebuilding them
+    /// on first use.
+    fn get(&mut self, k: usize, c: &Component, arena: &[i32], b: usize) -> usize {
+        let at = &mut self.at[k][b];
+        if *at == DC_ONLY {
+            *at = self.blocks.len() as u32;
+            self.blocks.push(match c.at[b] {
+                DC_ONLY => [[c.dc[b]; 8]; 8],
+                a => {
+                    let a = a as usize;
+                    samples(arena[a..a + 64].try_into().expect("64 coefficients"))
+                }
+            });
+        }
+        *at as usize
+    }
 }
 
 /// One component: its accumulated output, its block grid for this frame and how blocks map
@@ -435,83 +474,93 @@ impl JpegPlanes {
         } = self;
         let Some(layout) = layout else { return };
         let (h_max, v_max) = (layout.h_max, layout.v_max);
-        let (luma, chroma) = components.split_at(1);
-        let luma = &luma[0];
+        let luma = &components[0];
         let (h0, v0) = (luma.h_samp, luma.v_samp);
         let mcu_cols = luma.block_cols / h0;
         let mcu_rows = luma.dc.len() / luma.block_cols / v0;
         let dw = dst.1;
-        // Samples of block `i` of component `c`.
-        let rebuild = |c: &Component, i: usize| -> Samples {
-            match c.at[i] {
-                DC_ONLY => [[c.dc[i]; 8]; 8],
-                at => {
-                    let at = at as usize;
-                    samples(arena[at..at + 64].try_into().expect("64 coefficients"))
-                }
-            }
-        };
         let (mh, mw) = (8 * v0, 8 * h0);
+        let GamutScratch {
+            cache,
+            bounds,
+            patches,
+            taps,
+            up,
+            blend,
+        } = sc;
+        cache.reset(components);
         for my in 0..mcu_rows {
-            for mx in 0..mcu_cols {
-                // The MCU's bounds on Y, Cb and Cr.
-                let mut lo = [f32::MAX; 3];
-                let mut hi = [f32::MIN; 3];
-                for (k, c) in components.iter().enumerate() {
-                    for j in 0..c.v_samp {
-                        for i in 0..c.h_samp {
-                            let b = (my * c.v_samp + j) * c.block_cols + mx * c.h_samp + i;
-                            if let Some(&(l, h)) = c.range.get(b) {
-                                lo[k] = lo[k].min(l);
-                                hi[k] = hi[k].max(h);
-                            }
+            // The bounds on Y, Cb and Cr of each MCU of the row, from its blocks' ranges.
+            bounds.clear();
+            bounds.resize(mcu_cols, ([f32::MAX; 3], [f32::MIN; 3]));
+            for (k, c) in components.iter().enumerate() {
+                for j in 0..c.v_samp {
+                    let start = (my * c.v_samp + j) * c.block_cols;
+                    let row = c.range.get(start..).unwrap_or_default();
+                    for ((lo, hi), blocks) in bounds.iter_mut().zip(row.chunks(c.h_samp)) {
+                        for &(l, h) in blocks {
+                            lo[k] = if l < lo[k] { l } else { lo[k] };
+                            hi[k] = if h > hi[k] { h } else { hi[k] };
                         }
                     }
                 }
+            }
+            for mx in 0..mcu_cols {
+                let (mut lo, mut hi) = bounds[mx];
                 if !may_leave_gamut(lo, hi) {
                     continue;
                 }
-                // The MCU's luma samples, and each chroma component's over the MCU with one
-                // sample of margin (the image's edge samples repeated past it, as a decoder
-                // does); the chroma blocks of each block row rebuilt once.
-                sc.ys.clear();
-                for n in 0..v0 * h0 {
+                // The MCU's luma blocks, and each chroma component's samples over the MCU with
+                // one sample of margin (the image's edge samples repeated past it, as a
+                // decoder does).
+                let mut ys = [0usize; 4];
+                for (n, y) in ys.iter_mut().enumerate().take(v0 * h0) {
                     let b = (my * v0 + n / h0) * luma.block_cols + mx * h0 + n % h0;
-                    sc.ys.push(rebuild(luma, b));
+                    *y = cache.get(0, luma, arena, b);
                 }
-                for (k, c) in chroma.iter().enumerate() {
+                for (k, c) in components[1..].iter().enumerate() {
                     let (h, v) = (c.h_samp, c.v_samp);
                     let (rows_k, cols_k) = c.coded;
                     let (y0, x0) = (my * v * 8, mx * h * 8);
                     let (ph, pw) = (v * 8 + 2, h * 8 + 2);
-                    let patch = &mut sc.patches[k];
+                    // The component's sample column of each patch column.
+                    let mut xs = [0usize; 18];
+                    for (px, x) in xs.iter_mut().enumerate().take(pw) {
+                        *x = (x0 + px).saturating_sub(1).min(cols_k.max(1) - 1);
+                    }
+                    let (first, last) = (xs[0] / 8, xs[pw - 1] / 8);
+                    let patch = &mut patches[k];
                     patch.clear();
                     patch.resize(ph * pw, 0.0);
-                    sc.row_blocks.clear();
-                    let mut block_row = usize::MAX;
-                    for py in 0..ph {
+                    for (py, row) in patch.chunks_exact_mut(pw).enumerate() {
                         let cy = (y0 + py).saturating_sub(1).min(rows_k.max(1) - 1);
-                        if cy / 8 != block_row {
-                            block_row = cy / 8;
-                            sc.row_blocks.clear();
+                        // The (at most four) blocks this patch row crosses.
+                        let mut at = [0usize; 4];
+                        for (a, bc) in at.iter_mut().zip(first..=last) {
+                            *a = cache.get(k + 1, c, arena, cy / 8 * c.block_cols + bc);
                         }
-                        for px in 0..pw {
-                            let cx = (x0 + px).saturating_sub(1).min(cols_k.max(1) - 1);
-                            let b = block_row * c.block_cols + cx / 8;
-                            let at = match sc.row_blocks.iter().position(|e| e.0 == b) {
-                                Some(at) => at,
-                                None => {
-                                    sc.row_blocks.push((b, rebuild(c, b)));
-                                    sc.row_blocks.len() - 1
-                                }
-                            };
-                            patch[py * pw + px] = sc.row_blocks[at].1[cy % 8][cx % 8];
+                        for (o, &x) in row.iter_mut().zip(&xs) {
+                            *o = cache.blocks[at[x / 8 - first]][cy % 8][x % 8];
                         }
                     }
                     // Exact ranges: upsampling only blends samples of the patch.
                     (lo[k + 1], hi[k + 1]) = extent(patch.iter());
-                    // The decoder's upsampling taps per luma row and column, as patch indices.
-                    let (ty, tx) = &mut sc.taps[k];
+                }
+                (lo[0], hi[0]) = extent(
+                    ys[..v0 * h0]
+                        .iter()
+                        .flat_map(|&y| cache.blocks[y].iter().flatten()),
+                );
+                if !may_leave_gamut(lo, hi) {
+                    continue;
+                }
+                // The chroma upsampled to the MCU's luma grid, separably: patch rows blended
+                // per luma row, then per luma column, with the decoder's taps.
+                for (k, c) in components[1..].iter().enumerate() {
+                    let (h, v) = (c.h_samp, c.v_samp);
+                    let (y0, x0) = (my * v * 8, mx * h * 8);
+                    let pw = h * 8 + 2;
+                    let (ty, tx) = &mut taps[k];
                     ty.clear();
                     ty.extend((0..mh).map(|y| {
                         fancy(my * mh + y, v_max / v)
@@ -522,68 +571,59 @@ impl JpegPlanes {
                         fancy(mx * mw + x, h_max / h)
                             .map(|(c, w)| (c.wrapping_add(1).wrapping_sub(x0), w))
                     }));
-                }
-                (lo[0], hi[0]) = extent(sc.ys.iter().flatten().flatten());
-                if !may_leave_gamut(lo, hi) {
-                    continue;
-                }
-                // The chroma upsampled to the MCU's luma grid, separably: patch rows blended
-                // per luma row, then per luma column.
-                for k in 0..2 {
-                    let pw = chroma[k].h_samp * 8 + 2;
-                    let (patch, (ty, tx), u) = (&sc.patches[k], &sc.taps[k], &mut sc.up[k]);
+                    let (patch, u) = (&patches[k], &mut up[k]);
                     u.clear();
                     u.resize(mh * mw, 0.0);
-                    sc.blend.clear();
-                    sc.blend.resize(pw, 0.0);
-                    for (y, &[(ra, wa), (rb, wb)]) in ty.iter().enumerate() {
+                    blend.clear();
+                    blend.resize(pw, 0.0);
+                    for (&[(ra, wa), (rb, wb)], urow) in ty.iter().zip(u.chunks_exact_mut(mw)) {
                         let (a, b) = (
                             &patch[ra * pw..(ra + 1) * pw],
                             &patch[rb * pw..(rb + 1) * pw],
                         );
-                        for ((o, &a), &b) in sc.blend.iter_mut().zip(a).zip(b) {
+                        for ((o, &a), &b) in blend.iter_mut().zip(a).zip(b) {
                             *o = wa * a + wb * b;
                         }
-                        for (x, &[(ca, va), (cb, vb)]) in tx.iter().enumerate() {
-                            u[y * mw + x] = va * sc.blend[ca] + vb * sc.blend[cb];
+                        for (o, &[(ca, va), (cb, vb)]) in urow.iter_mut().zip(tx.iter()) {
+                            *o = va * blend[ca] + vb * blend[cb];
                         }
                     }
                 }
-                for j in 0..v0 {
-                    for i in 0..h0 {
-                        let (by, bx) = (my * v0 + j, mx * h0 + i);
-                        let ys = &sc.ys[j * h0 + i];
-                        let mut corr = [[[0f32; 8]; 8]; 3];
-                        let mut any = false;
-                        for (y, yrow) in ys.iter().enumerate() {
-                            let at = (j * 8 + y) * mw + i * 8;
-                            let (cbs, crs) = (&sc.up[0][at..at + 8], &sc.up[1][at..at + 8]);
-                            for x in 0..8 {
-                                let (yv, cb, cr) = (yrow[x] + 128.0, cbs[x], crs[x]);
-                                let rgb = [
-                                    yv + 1.402 * cr,
-                                    yv - 0.344_136 * cb - 0.714_136 * cr,
-                                    yv + 1.772 * cb,
-                                ];
-                                for (c, v) in rgb.into_iter().enumerate() {
-                                    let d = v.clamp(0.0, 255.0) - v;
-                                    corr[c][y][x] = d;
-                                    any |= d != 0.0;
-                                }
+                // Per luma block: what the clamp changes, weighed into the outputs.
+                for (n, &yb) in ys.iter().enumerate().take(v0 * h0) {
+                    let (j, i) = (n / h0, n % h0);
+                    let mut corr = [[[0f32; 8]; 8]; 3];
+                    // Per lane, how far the clamp moved any channel (lanes keep this SIMD).
+                    let mut moved = [0f32; 8];
+                    for (y, yrow) in cache.blocks[yb].iter().enumerate() {
+                        let at = (j * 8 + y) * mw + i * 8;
+                        let (cbs, crs) = (&up[0][at..at + 8], &up[1][at..at + 8]);
+                        for x in 0..8 {
+                            let (yv, cb, cr) = (yrow[x] + 128.0, cbs[x], crs[x]);
+                            let rgb = [
+                                yv + 1.402 * cr,
+                                yv - 0.344_136 * cb - 0.714_136 * cr,
+                                yv + 1.772 * cb,
+                            ];
+                            for (c, v) in rgb.into_iter().enumerate() {
+                                let d = clamp_u8(v) - v;
+                                corr[c][y][x] = d;
+                                moved[x] += d.abs();
                             }
                         }
-                        if !any {
-                            continue;
-                        }
-                        let (rows, cols) = (luma.rows.of(by), luma.cols.of(bx));
-                        for (c, p) in corr.iter().enumerate() {
-                            if correction[c].len() != dst.0 * dw {
-                                correction[c] = vec![0.0; dst.0 * dw];
-                            }
-                            weigh(p, rows, cols, &mut correction[c], dw);
-                        }
-                        *corrected = true;
                     }
+                    if moved == [0.0; 8] {
+                        continue;
+                    }
+                    let (by, bx) = (my * v0 + j, mx * h0 + i);
+                    let (rows, cols) = (luma.rows.of(by), luma.cols.of(bx));
+                    for (c, p) in corr.iter().enumerate() {
+                        if correction[c].len() != dst.0 * dw {
+                            correction[c] = vec![0.0; dst.0 * dw];
+                        }
+                        weigh(p, rows, cols, &mut correction[c], dw);
+                    }
+                    *corrected = true;
                 }
             }
         }
@@ -645,22 +685,38 @@ fn samples(coeffs: &[i32; 64]) -> [[f32; 8]; 8] {
     p
 }
 
-/// `acc[r][c] += Σ_y Σ_x w_r[y] · w_c[x] · p[y][x]`: 8×8 values weighted into the outputs.
+/// `acc[r][c] += Σ_y Σ_x w_r[y] · w_c[x] · p[y][x]`: 8×8 values weighted into the outputs,
+/// separably (each row against the column weights, then those down the row weights).
 fn weigh(p: &[[f32; 8]; 8], rows: &[Tap], cols: &[Tap], acc: &mut [f32], dw: usize) {
+    // t[j][y] = Σ_x w_cj[x] · p[y][x]
+    let mut t = [[0f32; 8]; MAX_SPAN];
+    for (tj, tc) in t.iter_mut().zip(cols) {
+        for (ty, py) in tj.iter_mut().zip(p) {
+            let mut s = 0.0;
+            for x in 0..8 {
+                s += py[x] * tc.weights[x];
+            }
+            *ty = s;
+        }
+    }
     for tr in rows {
         let row = &mut acc[tr.out * dw..];
-        for tc in cols {
+        for (tj, tc) in t.iter().zip(cols) {
             let mut s = 0.0;
-            for (y, py) in p.iter().enumerate() {
-                let mut sx = 0.0;
-                for x in 0..8 {
-                    sx += py[x] * tc.weights[x];
-                }
-                s += tr.weights[y] * sx;
+            for y in 0..8 {
+                s += tr.weights[y] * tj[y];
             }
             row[tc.out] += s;
         }
     }
+}
+
+/// `v` clamped to 0..=255 (as a compare and select, which vectorizes; `f32::clamp`'s NaN
+/// handling does not, and no NaN reaches here).
+#[inline(always)]
+fn clamp_u8(v: f32) -> f32 {
+    let v = if v > 0.0 { v } else { 0.0 };
+    if v < 255.0 { v } else { 255.0 }
 }
 
 /// `acc[r][c] += a_rᵀ · F · a_c` for the block's outputs, with `F` zero outside its top-left
@@ -713,18 +769,12 @@ fn convert(
     swap_rb: bool,
     out: &mut Vec<u8>,
 ) {
-    // Clamped first, so the unchecked conversion (a plain SIMD truncation) is in range;
-    // truncating v + 0.5 ≥ 0 rounds.
-    let q = |v: f32| {
-        // SAFETY: v.clamp(0, 255) + 0.5 is finite and within i32.
-        unsafe { (v.clamp(0.0, 255.0) + 0.5).to_int_unchecked::<i32>() as u8 }
-    };
     let base = out.len();
     match components {
         [y] => {
             out.resize(base + y.acc.len() * 3, 0);
             for (px, &v) in out[base..].chunks_exact_mut(3).zip(&y.acc) {
-                px.fill(q(v + 128.0));
+                px.fill(quantize(v + 128.0));
             }
         }
         [y, cb, cr, ..] => {
@@ -733,30 +783,64 @@ fn convert(
             let (r_at, b_at) = if swap_rb { (2, 0) } else { (0, 2) };
             let (ys, cbs, crs) = (&y.acc[..n], &cb.acc[..n], &cr.acc[..n]);
             let dst = &mut out[base..base + n * 3];
-            for i in 0..n {
-                let (y, cb, cr) = (ys[i] + 128.0, cbs[i], crs[i]);
-                let px = &mut dst[i * 3..i * 3 + 3];
-                px[r_at] = q(y + 1.402 * cr);
-                px[1] = q(y - 0.344_136 * cb - 0.714_136 * cr);
-                px[b_at] = q(y + 1.772 * cb);
-            }
-            if let Some([c0, c1, c2]) = correction {
-                // Rare (saturated colours): redo the pixels with the clamp's correction.
-                for i in 0..n {
-                    let d = [c0[i], c1[i], c2[i]];
-                    if d == [0.0; 3] {
-                        continue;
-                    }
-                    let (y, cb, cr) = (ys[i] + 128.0, cbs[i], crs[i]);
-                    let px = &mut dst[i * 3..i * 3 + 3];
-                    px[r_at] = q(y + 1.402 * cr + d[0]);
-                    px[1] = q(y - 0.344_136 * cb - 0.714_136 * cr + d[1]);
-                    px[b_at] = q(y + 1.772 * cb + d[2]);
+            match correction {
+                Some([c0, c1, c2]) => {
+                    let d = [&c0[..n], &c1[..n], &c2[..n]];
+                    ycbcr_to_rgb::<true>([ys, cbs, crs], d, [r_at, b_at], dst);
                 }
+                None => ycbcr_to_rgb::<false>([ys, cbs, crs], [&[]; 3], [r_at, b_at], dst),
             }
         }
         _ => {}
     }
+}
+
+/// Interleaved RGB of the `ycc` planes (level shift removed from Y), plus the clamp's
+/// correction `d` per channel when `CORRECT`; R goes to byte `rb.0` of a pixel, B to `rb.1`.
+fn ycbcr_to_rgb<const CORRECT: bool>(
+    ycc: [&[f32]; 3],
+    d: [&[f32]; 3],
+    rb: [usize; 2],
+    dst: &mut [u8],
+) {
+    // 16 pixels at a time: planar (SIMD), then interleaved.
+    const L: usize = 16;
+    let n = ycc[0].len();
+    for (k, px) in dst.chunks_mut(3 * L).enumerate() {
+        let i0 = k * L;
+        let m = (px.len() / 3).min(n - i0);
+        let [ys, cbs, crs] = ycc.map(|p| &p[i0..i0 + m]);
+        let mut rgb = [[0u8; L]; 3];
+        for l in 0..m {
+            let (y, cb, cr) = (ys[l] + 128.0, cbs[l], crs[l]);
+            let mut v = [
+                y + 1.402 * cr,
+                y - 0.344_136 * cb - 0.714_136 * cr,
+                y + 1.772 * cb,
+            ];
+            if CORRECT {
+                for (v, d) in v.iter_mut().zip(d) {
+                    *v += d[i0 + l];
+                }
+            }
+            for (c, v) in v.into_iter().enumerate() {
+                rgb[c][l] = quantize(v);
+            }
+        }
+        for (l, p) in px.chunks_exact_mut(3).enumerate() {
+            p[rb[0]] = rgb[0][l];
+            p[1] = rgb[1][l];
+            p[rb[1]] = rgb[2][l];
+        }
+    }
+}
+
+/// `v` rounded to the nearest level within 0..=255.
+#[inline(always)]
+fn quantize(v: f32) -> u8 {
+    // SAFETY: clamp_u8(v) + 0.5 is within 0.5..=255.5, so it is finite and fits i32; truncating
+    // v + 0.5 ≥ 0 rounds.
+    unsafe { (clamp_u8(v) + 0.5).to_int_unchecked::<i32>() as u8 }
 }
 
 #[cfg(test)]
