@@ -1,7 +1,7 @@
 //! JPEG shrink timing harness for `benches/jpeg_decode.py`: per frame, one thread, the three
 //! ways to a `DST` frame — entropy decoding only (the floor under any decode), the default full
 //! decode + RGB area resampler (`FrameResampler::jpeg_full`) and the experimental DCT-domain
-//! path (`FrameResampler::jpeg_dct`, `MOMO_JPEG_DCT=1`) — and prints the medians as JSON.
+//! path (`FrameResampler::jpeg_dct`, `MOMO_JPEG_DCT=1`) — and prints the fastest passes as JSON.
 //!
 //! `cargo bench --bench jpeg_decode -- HxW REPEATS FRAME.jpg...`
 
@@ -9,9 +9,10 @@ use std::time::Instant;
 
 use momo_data::imaging::{self, FrameResampler};
 
-/// Median seconds per frame of `f` over all frames, `repeats` passes.
+/// Seconds per frame of `f` over all frames: the fastest of `repeats` passes (the machine's
+/// noise only ever adds time, and a pass is a few milliseconds).
 fn per_frame(frames: &[Vec<u8>], repeats: usize, mut f: impl FnMut(&[u8])) -> f64 {
-    let mut passes: Vec<f64> = (0..repeats)
+    let passes: Vec<f64> = (0..repeats)
         .map(|_| {
             let t = Instant::now();
             for fr in frames {
@@ -20,8 +21,7 @@ fn per_frame(frames: &[Vec<u8>], repeats: usize, mut f: impl FnMut(&[u8])) -> f6
             t.elapsed().as_secs_f64() / frames.len() as f64
         })
         .collect();
-    passes.sort_by(f64::total_cmp);
-    passes[passes.len() / 2]
+    passes.into_iter().fold(f64::INFINITY, f64::min)
 }
 
 fn main() {

@@ -139,6 +139,10 @@ struct AxisBasis {
     /// Per block: `(start, len)` into `entries`.
     spans: Vec<(usize, usize)>,
     entries: Vec<Tap>,
+    /// The same, transposed for the block means: per output `(start, len)` into `terms`,
+    /// each term a block and its share of the output.
+    into: Vec<(u32, u32)>,
+    terms: Vec<(u32, f32)>,
 }
 
 /// One output a block overlaps: its index, the weighted basis and the sample weights.
@@ -223,7 +227,25 @@ impl AxisBasis {
                 }
             }));
         }
-        AxisBasis { spans, entries }
+        let mut into = Vec::with_capacity(dst);
+        let mut terms = Vec::new();
+        for o in 0..dst {
+            let start = terms.len() as u32;
+            for (b, &(at, len)) in spans.iter().enumerate() {
+                for t in &entries[at..at + len] {
+                    if t.out == o {
+                        terms.push((b as u32, t.share));
+                    }
+                }
+            }
+            into.push((start, terms.len() as u32 - start));
+        }
+        AxisBasis {
+            spans,
+            entries,
+            into,
+            terms,
+        }
     }
 
     fn of(&self, block: usize) -> &[Tap] {
@@ -314,14 +336,15 @@ impl Component {
                 continue;
             }
             tmp.clear();
-            tmp.resize(dw, 0.0);
-            for (bx, &m) in means.iter().enumerate() {
-                if m != 0.0 {
-                    for tc in self.cols.of(bx) {
-                        tmp[tc.out] += m * tc.share;
-                    }
+            // Per output column, the sum over the blocks that cover it (in registers, rather
+            // than block by block into memory).
+            tmp.extend(self.cols.into.iter().map(|&(start, len)| {
+                let mut t = 0.0;
+                for &(bx, share) in &self.cols.terms[start as usize..(start + len) as usize] {
+                    t += means[bx as usize] * share;
                 }
-            }
+                t
+            }));
             for tr in rows {
                 let row = &mut self.acc[tr.out * dw..(tr.out + 1) * dw];
                 for (a, &t) in row.iter_mut().zip(tmp.iter()) {
@@ -532,6 +555,9 @@ impl JpegPlanes {
                     let patch = &mut patches[k];
                     patch.clear();
                     patch.resize(ph * pw, 0.0);
+                    // Away from the left and right edges a patch row is the last sample of
+                    // one block, `h` whole block rows and the first sample of the next.
+                    let inner = x0 >= 1 && x0 + 8 * h < cols_k;
                     for (py, row) in patch.chunks_exact_mut(pw).enumerate() {
                         let cy = (y0 + py).saturating_sub(1).min(rows_k.max(1) - 1);
                         // The (at most four) blocks this patch row crosses.
@@ -539,8 +565,17 @@ impl JpegPlanes {
                         for (a, bc) in at.iter_mut().zip(first..=last) {
                             *a = cache.get(k + 1, c, arena, cy / 8 * c.block_cols + bc);
                         }
-                        for (o, &x) in row.iter_mut().zip(&xs) {
-                            *o = cache.blocks[at[x / 8 - first]][cy % 8][x % 8];
+                        let line = |b: usize| &cache.blocks[at[b]][cy % 8];
+                        if inner {
+                            row[0] = line(0)[7];
+                            for (j, seg) in row[1..=8 * h].chunks_exact_mut(8).enumerate() {
+                                seg.copy_from_slice(line(j + 1));
+                            }
+                            row[pw - 1] = line(h + 1)[0];
+                        } else {
+                            for (o, &x) in row.iter_mut().zip(&xs) {
+                                *o = line(x / 8 - first)[x % 8];
+                            }
                         }
                     }
                     // Exact ranges: upsampling only blends samples of the patch.
@@ -584,8 +619,18 @@ impl JpegPlanes {
                         for ((o, &a), &b) in blend.iter_mut().zip(a).zip(b) {
                             *o = wa * a + wb * b;
                         }
-                        for (o, &[(ca, va), (cb, vb)]) in urow.iter_mut().zip(tx.iter()) {
-                            *o = va * blend[ca] + vb * blend[cb];
+                        if h_max / h == 2 && mw == 16 * h {
+                            // The taps of a 2× axis, unrolled: pixel 2j is ¾ of sample j and ¼
+                            // of sample j − 1, pixel 2j + 1 ¾ of j and ¼ of j + 1 (patch
+                            // indices one higher).
+                            for (j, o) in urow.chunks_exact_mut(2).enumerate() {
+                                o[0] = 0.75 * blend[j + 1] + 0.25 * blend[j];
+                                o[1] = 0.75 * blend[j + 1] + 0.25 * blend[j + 2];
+                            }
+                        } else {
+                            for (o, &[(ca, va), (cb, vb)]) in urow.iter_mut().zip(tx.iter()) {
+                                *o = va * blend[ca] + vb * blend[cb];
+                            }
                         }
                     }
                 }
@@ -803,15 +848,31 @@ fn ycbcr_to_rgb<const CORRECT: bool>(
     rb: [usize; 2],
     dst: &mut [u8],
 ) {
-    // 16 pixels at a time: planar (SIMD), then interleaved.
+    // 16 pixels at a time: planar (SIMD), then interleaved. The last chunk, if short, is
+    // padded from the planes' start (its extra lanes are computed and dropped).
     const L: usize = 16;
     let n = ycc[0].len();
     for (k, px) in dst.chunks_mut(3 * L).enumerate() {
-        let i0 = k * L;
-        let m = (px.len() / 3).min(n - i0);
-        let [ys, cbs, crs] = ycc.map(|p| &p[i0..i0 + m]);
+        let i0 = (k * L).min(n.saturating_sub(L));
+        let lane = |p: &[f32]| -> [f32; L] {
+            match p.get(i0..i0 + L) {
+                Some(src) => src.try_into().expect("L samples"),
+                None => {
+                    // Fewer than L pixels in all.
+                    let mut a = [0f32; L];
+                    a[..p.len()].copy_from_slice(p);
+                    a
+                }
+            }
+        };
+        let (ys, cbs, crs) = (lane(ycc[0]), lane(ycc[1]), lane(ycc[2]));
+        let ds = if CORRECT {
+            [lane(d[0]), lane(d[1]), lane(d[2])]
+        } else {
+            [[0f32; L]; 3]
+        };
         let mut rgb = [[0u8; L]; 3];
-        for l in 0..m {
+        for l in 0..L {
             let (y, cb, cr) = (ys[l] + 128.0, cbs[l], crs[l]);
             let mut v = [
                 y + 1.402 * cr,
@@ -819,18 +880,20 @@ fn ycbcr_to_rgb<const CORRECT: bool>(
                 y + 1.772 * cb,
             ];
             if CORRECT {
-                for (v, d) in v.iter_mut().zip(d) {
-                    *v += d[i0 + l];
+                for (v, d) in v.iter_mut().zip(&ds) {
+                    *v += d[l];
                 }
             }
             for (c, v) in v.into_iter().enumerate() {
                 rgb[c][l] = quantize(v);
             }
         }
+        // A short last chunk's pixels are the last lanes.
+        let skip = k * L - i0;
         for (l, p) in px.chunks_exact_mut(3).enumerate() {
-            p[rb[0]] = rgb[0][l];
-            p[1] = rgb[1][l];
-            p[rb[1]] = rgb[2][l];
+            p[rb[0]] = rgb[0][skip + l];
+            p[1] = rgb[1][skip + l];
+            p[rb[1]] = rgb[2][skip + l];
         }
     }
 }
