@@ -300,15 +300,42 @@ impl JpegPlanes {
         if !decoded || !self.usable || self.components.iter().any(|c| c.got != c.dc.len()) {
             return Ok(None);
         }
+        self.finish(swap_rb, out);
+        Ok(Some(src))
+    }
+
+    /// Everything after entropy decoding: the block means into the output grid, the gamut
+    /// correction, the conversion. Built for AVX2 too, used when the CPU has it: that doubles
+    /// the SIMD width of its f32 loops and, without FMA, gives the same IEEE results.
+    fn finish(&mut self, swap_rb: bool, out: &mut Vec<u8>) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                unsafe { self.finish_avx2(swap_rb, out) };
+                return;
+            }
+        }
+        self.finish_generic(swap_rb, out)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn finish_avx2(&mut self, swap_rb: bool, out: &mut Vec<u8>) {
+        self.finish_generic(swap_rb, out)
+    }
+
+    #[inline(always)]
+    fn finish_generic(&mut self, swap_rb: bool, out: &mut Vec<u8>) {
+        let dw = self.dst.1;
         for c in &mut self.components {
-            c.add_means(&mut self.row_tmp, dst.1);
+            c.add_means(&mut self.row_tmp, dw);
         }
         if self.components.len() == 3 {
             self.correct_gamut();
         }
         let correction = self.corrected.then_some(&self.correction);
         convert(&self.components, correction, swap_rb, out);
-        Ok(Some(src))
     }
 }
 
@@ -328,6 +355,7 @@ pub(super) fn entropy_only(buf: &[u8]) -> Result<bool, Invalid> {
 impl Component {
     /// `acc += R · DC · Cᵀ`: every block's mean weighted by the share of each output its
     /// samples cover, separably (along the columns into one row of `tmp`, then down).
+    #[inline(always)]
     fn add_means(&mut self, tmp: &mut Vec<f32>, dw: usize) {
         let bc = self.block_cols;
         for (by, means) in self.dc.chunks_exact(bc).enumerate() {
@@ -484,6 +512,7 @@ impl JpegPlanes {
     /// ranges, rebuild its pixels as a decoder does (chroma by the same fancy upsampling,
     /// from the neighbouring MCUs too) and add what the clamp changes, `clamp(rgb) − rgb`,
     /// to the correction the conversion adds back.
+    #[inline(always)]
     fn correct_gamut(&mut self) {
         let JpegPlanes {
             layout,
@@ -642,17 +671,22 @@ impl JpegPlanes {
                     let mut moved = [0f32; 8];
                     for (y, yrow) in cache.blocks[yb].iter().enumerate() {
                         let at = (j * 8 + y) * mw + i * 8;
-                        let (cbs, crs) = (&up[0][at..at + 8], &up[1][at..at + 8]);
+                        let eight = |p: &[f32]| -> [f32; 8] {
+                            p[at..at + 8].try_into().expect("8 samples")
+                        };
+                        let (cbs, crs) = (eight(&up[0]), eight(&up[1]));
+                        // Channel by channel, lane by lane (SIMD).
+                        let mut rgb = [[0f32; 8]; 3];
                         for x in 0..8 {
                             let (yv, cb, cr) = (yrow[x] + 128.0, cbs[x], crs[x]);
-                            let rgb = [
-                                yv + 1.402 * cr,
-                                yv - 0.344_136 * cb - 0.714_136 * cr,
-                                yv + 1.772 * cb,
-                            ];
-                            for (c, v) in rgb.into_iter().enumerate() {
-                                let d = clamp_u8(v) - v;
-                                corr[c][y][x] = d;
+                            rgb[0][x] = yv + 1.402 * cr;
+                            rgb[1][x] = yv - 0.344_136 * cb - 0.714_136 * cr;
+                            rgb[2][x] = yv + 1.772 * cb;
+                        }
+                        for (v, c) in rgb.iter().zip(corr.iter_mut()) {
+                            for x in 0..8 {
+                                let d = clamp_u8(v[x]) - v[x];
+                                c[y][x] = d;
                                 moved[x] += d.abs();
                             }
                         }
@@ -694,7 +728,10 @@ fn may_leave_gamut(lo: [f32; 3], hi: [f32; 3]) -> bool {
         ),
         (yl + 1.772 * bl, yh + 1.772 * bh),
     ];
-    !bounds.iter().all(|&(l, h)| l >= -1.0 && h <= 256.0)
+    // Without short circuits: one branch per MCU rather than up to six.
+    bounds
+        .iter()
+        .fold(false, |out, &(l, h)| out | (l < -1.0) | (h > 256.0))
 }
 
 /// The chroma samples (index, weight) a decoder's fancy upsampling blends for pixel `l` of a
@@ -732,6 +769,7 @@ fn samples(coeffs: &[i32; 64]) -> [[f32; 8]; 8] {
 
 /// `acc[r][c] += Σ_y Σ_x w_r[y] · w_c[x] · p[y][x]`: 8×8 values weighted into the outputs,
 /// separably (each row against the column weights, then those down the row weights).
+#[inline(always)]
 fn weigh(p: &[[f32; 8]; 8], rows: &[Tap], cols: &[Tap], acc: &mut [f32], dw: usize) {
     // t[j][y] = Σ_x w_cj[x] · p[y][x]
     let mut t = [[0f32; 8]; MAX_SPAN];
@@ -808,6 +846,7 @@ fn accumulate<const N: usize>(
 /// JFIF YCbCr → RGB (ITU-R BT.601 full range) at the output size, plus the clamp's
 /// `correction`, interleaved into `out` (channels 0 and 2 swapped with `swap_rb`); one
 /// component is grayscale.
+#[inline(always)]
 fn convert(
     components: &[Component],
     correction: Option<&[Vec<f32>; 3]>,
@@ -842,6 +881,7 @@ fn convert(
 
 /// Interleaved RGB of the `ycc` planes (level shift removed from Y), plus the clamp's
 /// correction `d` per channel when `CORRECT`; R goes to byte `rb.0` of a pixel, B to `rb.1`.
+#[inline(always)]
 fn ycbcr_to_rgb<const CORRECT: bool>(
     ycc: [&[f32]; 3],
     d: [&[f32]; 3],
@@ -957,5 +997,55 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The AVX2 build of the post-decode stages gives the same bytes as the baseline build,
+    /// on a saturated colour frame (4:2:0, quality 50) that exercises the gamut correction.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn avx2_build_gives_the_baseline_bytes() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let (h, w) = (96usize, 160usize);
+        let mut rng = crate::rng::Rng::new(9);
+        let mut img = vec![0u8; h * w * 3];
+        for (i, px) in img.chunks_exact_mut(3).enumerate() {
+            let (y, x) = ((i / w) as i32, (i % w) as i32);
+            let disc = (y - 40).pow(2) + (x - 60).pow(2) < 900;
+            let bar = (70..80).contains(&y);
+            let rgb = match (disc, bar) {
+                (true, _) => [250, 10, 20],
+                (_, true) => [255, 230, 0],
+                _ => [20, 40, 230],
+            };
+            for (p, v) in px.iter_mut().zip(rgb) {
+                *p = (v as i32 + (rng.next_u64() % 9) as i32 - 4).clamp(0, 255) as u8;
+            }
+        }
+        let mut jpg = Vec::new();
+        let mut enc = jpeg_encoder::Encoder::new(&mut jpg, 50);
+        enc.set_sampling_factor(jpeg_encoder::SamplingFactor::R_4_2_0);
+        enc.encode(&img, w as u16, h as u16, jpeg_encoder::ColorType::Rgb)
+            .unwrap();
+        let run = |avx2: bool| {
+            let mut planes = JpegPlanes::new((37, 51));
+            let mut dec =
+                JpegDecoder::new_with_options(ZCursor::new(&jpg[..]), DecoderOptions::default());
+            assert!(dec.decode_blocks(&mut planes).unwrap());
+            let mut out = Vec::new();
+            if avx2 {
+                // SAFETY: AVX2 support was checked above.
+                unsafe { planes.finish_avx2(false, &mut out) };
+            } else {
+                planes.finish_generic(false, &mut out);
+            }
+            assert!(
+                planes.corrected,
+                "the frame should need the gamut correction"
+            );
+            out
+        };
+        assert_eq!(run(true), run(false));
     }
 }
