@@ -1020,7 +1020,7 @@ mod tests {
                 _ => [20, 40, 230],
             };
             for (p, v) in px.iter_mut().zip(rgb) {
-                *p = (v as i32 + (rng.next_u64() % 9) as i32 - 4).clamp(0, 255) as u8;
+                *p = (v + (rng.next_u64() % 9) as i32 - 4).clamp(0, 255) as u8;
             }
         }
         let mut jpg = Vec::new();
