@@ -1,14 +1,15 @@
 """Benchmark: the camera path's JPEG shrink per frame, against its floor, in one run. For two
 kinds of 480x640 frame — `momo-data synth` camera frames (ALOHA recordings as the benches ingest
-them) and the saturated, textured frames of tests/python/test_jpeg_resize.py at quality 50 and
-4:2:0 — it times, on one thread, per frame to 128x128:
+them), the saturated, textured frames of tests/python/test_jpeg_resize.py at quality 50 and
+4:2:0, and textured frames in muted colours with sensor noise at quality 75 (OpenCV's 4:2:0, the
+bit rate of a real camera more than the synth frames' smooth shading) — it times, on one thread, per frame to 128x128:
 
 - entropy (Huffman) decoding only: the floor under any decode;
 - the default path: full decode (zune-jpeg) + the RGB area resampler;
 - the experimental DCT-domain path (`MOMO_JPEG_DCT=1`);
 - OpenCV: `cv2.resize(cv2.imdecode(...), INTER_AREA)`, what a Python converter runs.
 
-    python benches/jpeg_decode.py [--work /tmp/jpeg-bench] [--repeats 7]
+    python benches/jpeg_decode.py [--work /tmp/jpeg-bench] [--repeats 30]
 """
 
 import argparse
@@ -47,6 +48,24 @@ def saturated_frames(n):
     return [encode(scene(480, 640, seed), "420", 50).tobytes() for seed in range(n)]
 
 
+def textured_frames(n):
+    """Muted shading, flat-coloured discs, a fine grain and sensor noise, quality 75."""
+    rng = np.random.default_rng(3)
+    y, x = np.mgrid[0:480, 0:640].astype(np.float32)
+    out = []
+    for k in range(n):
+        img = np.stack([90 + 40 * np.sin(x / 37 + k) + 20 * np.cos(y / 23),
+                        110 + 30 * np.sin((x + y) / 51),
+                        100 + 35 * np.cos(y / 29 - k)], axis=-1)
+        for _ in range(12):
+            cx, cy, r = rng.integers(0, 640), rng.integers(0, 480), rng.integers(15, 80)
+            img[(x - cx) ** 2 + (y - cy) ** 2 < r * r] = rng.integers(40, 200, 3)
+        img += 8 * np.sin(x / 3.1 + y / 7.3)[..., None] + rng.normal(0, 4, img.shape)
+        ok, buf = cv2.imencode(".jpg", np.clip(img, 0, 255).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 75])
+        out.append(buf.tobytes())
+    return out
+
+
 def opencv_ms(frames, repeats):
     arrs = [np.frombuffer(f, np.uint8) for f in frames]
     best = []
@@ -55,13 +74,13 @@ def opencv_ms(frames, repeats):
         for a in arrs:
             cv2.resize(cv2.imdecode(a, cv2.IMREAD_COLOR), (128, 128), interpolation=cv2.INTER_AREA)
         best.append((time.perf_counter() - t) / len(arrs) * 1e3)
-    return sorted(best)[len(best) // 2]
+    return min(best)  # the fastest pass, as the Rust harness reports
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--work", type=Path, default=Path("/tmp/jpeg-bench"))
-    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--frames", type=int, default=40)
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
@@ -70,7 +89,8 @@ def main():
     print("| frames | entropy only ms | full decode + resample ms | DCT path ms | OpenCV ms | full / floor | DCT / floor |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for name, frames in [("synth camera frames", synth_frames(args.work, args.frames)),
-                         ("saturated test scenes, q50 4:2:0", saturated_frames(args.frames // 4))]:
+                         ("saturated test scenes, q50 4:2:0", saturated_frames(args.frames // 4)),
+                         ("textured muted frames, q75 4:2:0", textured_frames(args.frames // 4))]:
         d = args.work / name.split()[0]
         d.mkdir(exist_ok=True)
         paths = []

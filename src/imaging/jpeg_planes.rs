@@ -97,13 +97,15 @@ impl SampleCache {
         let at = &mut self.at[k][b];
         if *at == DC_ONLY {
             *at = self.blocks.len() as u32;
-            self.blocks.push(match c.at[b] {
-                DC_ONLY => [[c.dc[b]; 8]; 8],
+            match c.at[b] {
+                DC_ONLY => self.blocks.push([[c.dc[b]; 8]; 8]),
                 a => {
                     let a = a as usize;
-                    samples(arena[a..a + 64].try_into().expect("64 coefficients"))
+                    self.blocks.push([[0.0; 8]; 8]);
+                    let p = self.blocks.last_mut().expect("just pushed");
+                    samples(arena[a..a + 64].try_into().expect("64 coefficients"), p);
                 }
-            });
+            }
         }
         *at as usize
     }
@@ -310,7 +312,7 @@ impl JpegPlanes {
     fn finish(&mut self, swap_rb: bool, out: &mut Vec<u8>) {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if use_avx2() {
                 // SAFETY: the CPU supports AVX2, checked just above.
                 unsafe { self.finish_avx2(swap_rb, out) };
                 return;
@@ -337,6 +339,17 @@ impl JpegPlanes {
         let correction = self.corrected.then_some(&self.correction);
         convert(&self.components, correction, swap_rb, out);
     }
+}
+
+/// Whether to run the AVX2 builds of the f32 stages: the CPU has AVX2 (and a test has not
+/// asked its thread for the baseline build).
+#[cfg(target_arch = "x86_64")]
+fn use_avx2() -> bool {
+    #[cfg(test)]
+    if tests::BASELINE.get() {
+        return false;
+    }
+    std::arch::is_x86_feature_detected!("avx2")
 }
 
 /// Entropy-decode `buf` and nothing else (every block handed to a sink that drops it): the
@@ -455,9 +468,45 @@ impl BlockSink for JpegPlanes {
 }
 
 impl Component {
-    /// A block with AC coefficients (kept out of line so that the DC-only path stays small).
+    /// A block with AC coefficients (kept out of line so that the DC-only path stays small;
+    /// built for AVX2 too, as [`JpegPlanes::finish`] is).
     #[inline(never)]
     fn coded_block(
+        &mut self,
+        i: usize,
+        bx: usize,
+        by: usize,
+        coeffs: &[i32; 64],
+        len: usize,
+        dw: usize,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if use_avx2() {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                unsafe { self.coded_block_avx2(i, bx, by, coeffs, len, dw) };
+                return;
+            }
+        }
+        self.coded_block_generic(i, bx, by, coeffs, len, dw)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn coded_block_avx2(
+        &mut self,
+        i: usize,
+        bx: usize,
+        by: usize,
+        coeffs: &[i32; 64],
+        len: usize,
+        dw: usize,
+    ) {
+        self.coded_block_generic(i, bx, by, coeffs, len, dw)
+    }
+
+    #[inline(always)]
+    fn coded_block_generic(
         &mut self,
         i: usize,
         bx: usize,
@@ -473,20 +522,17 @@ impl Component {
         // the block's samples, clamp them, and weigh those. Only the top-left 4×4 can be
         // non-zero when the last coded zig-zag index is < 10.
         let n = if len <= 10 { 4 } else { 8 };
-        let ac: i32 = coeffs
-            .chunks_exact(8)
-            .take(n)
-            .flat_map(|r| &r[..n])
-            .map(|x| x.abs())
-            .sum::<i32>()
-            - coeffs[0].abs();
+        // (Outside the top-left n × n every coefficient is zero, so all 64 can be summed.)
+        let ac: i32 = coeffs.iter().map(|x| x.abs()).sum::<i32>() - coeffs[0].abs();
         let mean = coeffs[0] as f32 / 8.0;
         let spread = ac as f32 / 4.0;
         let (rows, cols) = (c.rows.of(by), c.cols.of(bx));
         if 128.0 + mean - spread < 0.0 || 128.0 + mean + spread > 255.0 {
             c.dc[i] = 0.0;
             if !rows.is_empty() && !cols.is_empty() {
-                weigh(&samples(coeffs), rows, cols, &mut c.acc, dw);
+                let mut p = [[0.0; 8]; 8];
+                samples(coeffs, &mut p);
+                weigh(&p, rows, cols, &mut c.acc, dw);
             }
         } else {
             c.dc[i] = mean;
@@ -608,13 +654,14 @@ impl JpegPlanes {
                         }
                     }
                     // Exact ranges: upsampling only blends samples of the patch.
-                    (lo[k + 1], hi[k + 1]) = extent(patch.iter());
+                    (lo[k + 1], hi[k + 1]) = extent(patch);
                 }
-                (lo[0], hi[0]) = extent(
-                    ys[..v0 * h0]
-                        .iter()
-                        .flat_map(|&y| cache.blocks[y].iter().flatten()),
-                );
+                (lo[0], hi[0]) = ys[..v0 * h0]
+                    .iter()
+                    .map(|&y| extent(cache.blocks[y].as_flattened()))
+                    .fold((f32::MAX, f32::MIN), |(l, h), (a, b)| {
+                        (if a < l { a } else { l }, if b > h { b } else { h })
+                    });
                 if !may_leave_gamut(lo, hi) {
                     continue;
                 }
@@ -710,9 +757,24 @@ impl JpegPlanes {
 }
 
 /// The smallest and largest of level-shifted samples, as sample values (level shift undone).
-fn extent<'a>(samples: impl Iterator<Item = &'a f32>) -> (f32, f32) {
-    let (lo, hi) = samples.fold((f32::MAX, f32::MIN), |(l, h), &v| (l.min(v), h.max(v)));
-    (lo + 128.0, hi + 128.0)
+#[inline(always)]
+fn extent(samples: &[f32]) -> (f32, f32) {
+    // Eight lanes (SIMD) with compare-and-select, then the lanes and the rest.
+    let (mut lo, mut hi) = ([f32::MAX; 8], [f32::MIN; 8]);
+    let chunks = samples.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for x in 0..8 {
+            lo[x] = if c[x] < lo[x] { c[x] } else { lo[x] };
+            hi[x] = if c[x] > hi[x] { c[x] } else { hi[x] };
+        }
+    }
+    let (mut l, mut h) = (f32::MAX, f32::MIN);
+    for (&a, &b) in lo.iter().chain(rest).zip(hi.iter().chain(rest)) {
+        l = if a < l { a } else { l };
+        h = if b > h { b } else { h };
+    }
+    (l + 128.0, h + 128.0)
 }
 
 /// Whether R, G or B may leave 0..=255 by more than a level for Y, Cb and Cr within
@@ -750,21 +812,19 @@ fn fancy(l: usize, f: usize) -> Taps2 {
 }
 
 /// A block's 8×8 samples as a full decode gives them (rounded and clamped to 0..=255), level
-/// shift removed (as the accumulators hold it).
-fn samples(coeffs: &[i32; 64]) -> [[f32; 8]; 8] {
+/// shift removed (as the accumulators hold it), into `p`.
+fn samples(coeffs: &[i32; 64], p: &mut Samples) {
     // The decoder's own IDCT (SIMD, and the same integers a full decode gives).
     static IDCT: std::sync::OnceLock<Idct> = std::sync::OnceLock::new();
     let idct = IDCT.get_or_init(|| Idct::new(&DecoderOptions::default()));
     let mut scratch = *coeffs;
     let mut out = [0i16; 64];
     idct.run(&mut scratch, &mut out);
-    let mut p = [[0f32; 8]; 8];
     for (row, src) in p.iter_mut().zip(out.chunks_exact(8)) {
         for (o, &v) in row.iter_mut().zip(src) {
             *o = (v - 128) as f32;
         }
     }
-    p
 }
 
 /// `acc[r][c] += Σ_y Σ_x w_r[y] · w_c[x] · p[y][x]`: 8×8 values weighted into the outputs,
@@ -950,6 +1010,11 @@ fn quantize(v: f32) -> u8 {
 mod tests {
     use super::*;
 
+    thread_local! {
+        /// Set: this thread runs the baseline builds even on an AVX2 CPU.
+        pub(super) static BASELINE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    }
+
     /// A frame shrunk on this path equals the full decode shrunk with exact (f64) area
     /// weights to within rounding, on a grayscale frame where the IDCT's clamp never bites.
     #[test]
@@ -999,8 +1064,9 @@ mod tests {
         }
     }
 
-    /// The AVX2 build of the post-decode stages gives the same bytes as the baseline build,
-    /// on a saturated colour frame (4:2:0, quality 50) that exercises the gamut correction.
+    /// The AVX2 builds (coefficient blocks, then everything after entropy decoding) give the
+    /// same bytes as the baseline builds, on a saturated colour frame (4:2:0, quality 50) that
+    /// exercises the clamped blocks and the gamut correction.
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn avx2_build_gives_the_baseline_bytes() {
@@ -1028,24 +1094,24 @@ mod tests {
         enc.set_sampling_factor(jpeg_encoder::SamplingFactor::R_4_2_0);
         enc.encode(&img, w as u16, h as u16, jpeg_encoder::ColorType::Rgb)
             .unwrap();
-        let run = |avx2: bool| {
+        let run = |baseline: bool| {
+            BASELINE.set(baseline);
             let mut planes = JpegPlanes::new((37, 51));
-            let mut dec =
-                JpegDecoder::new_with_options(ZCursor::new(&jpg[..]), DecoderOptions::default());
-            assert!(dec.decode_blocks(&mut planes).unwrap());
             let mut out = Vec::new();
-            if avx2 {
-                // SAFETY: AVX2 support was checked above.
-                unsafe { planes.finish_avx2(false, &mut out) };
-            } else {
-                planes.finish_generic(false, &mut out);
-            }
+            assert_eq!(planes.decode(&jpg, false, &mut out).unwrap(), Some((h, w)));
             assert!(
                 planes.corrected,
                 "the frame should need the gamut correction"
             );
+            let clamped = planes.components.iter().any(|c| {
+                c.at.iter()
+                    .zip(&c.dc)
+                    .any(|(&at, &m)| at != DC_ONLY && m == 0.0)
+            });
+            assert!(clamped, "the frame should have blocks the IDCT clamps");
+            BASELINE.set(false);
             out
         };
-        assert_eq!(run(true), run(false));
+        assert_eq!(run(false), run(true));
     }
 }
