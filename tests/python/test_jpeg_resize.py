@@ -95,12 +95,8 @@ CASES = [
 @pytest.mark.parametrize("path", ["full", "dct"])
 @pytest.mark.parametrize("sampling", ["420", "422", "444", "gray"])
 @pytest.mark.parametrize("src,dst", CASES, ids=lambda v: f"{v[0]}x{v[1]}")
-def test_shrunk_jpeg_frames_are_within_2_of_opencv(tmp_path, bin_path, monkeypatch, request, sampling, src, dst,
+def test_shrunk_jpeg_frames_are_within_2_of_opencv(tmp_path, bin_path, monkeypatch, sampling, src, dst,
                                                    path):
-    if dst == (119, 150) and sampling == "420":
-        request.applymarker(pytest.mark.xfail(
-            strict=True, reason="known: the full decode's 4:2:0 chroma on the bottom row is off by up "
-                                "to 14 at factors just above 1 (the DCT path decodes these in full too)"))
     if path == "dct":
         monkeypatch.setenv("MOMO_JPEG_DCT", "1")
     frames = [scene(*src, seed) for seed in range(3)]
