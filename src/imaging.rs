@@ -109,8 +109,8 @@ impl FrameResampler {
     ///
     /// With `MOMO_JPEG_DCT=1` in the environment (experimental, off by default), frames at
     /// least 1.5× larger than the output on both axes are area-averaged in the DCT domain
-    /// instead (see `jpeg_planes`): within ±2 of OpenCV, but not yet faster on every kind of
-    /// frame, so the default stays the full decode.
+    /// instead (see `jpeg_planes`): within ±2 of OpenCV, faster on smooth frames but slower
+    /// on textured ones, so the default stays the full decode.
     pub fn jpeg(&mut self, buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize), Invalid> {
         if dct_domain()
             && let Some(src) = self.planes.decode(buf, self.swap_rb, out)?

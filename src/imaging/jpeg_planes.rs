@@ -15,8 +15,10 @@
 //! leave the range are rebuilt and clamped, and MCUs whose colours may leave it have
 //! `clamp(rgb) − rgb` added back per pixel. Hence an accuracy contract (every channel within ±2
 //! of OpenCV's `cv2.resize(cv2.imdecode(…), INTER_AREA)`, `tests/python/test_jpeg_resize.py`)
-//! instead of bit-equality with a full decode. It is not yet faster than the full decode on
-//! every kind of frame (BENCHMARKS.md), which is why it is not the default.
+//! instead of bit-equality with a full decode. It is faster than the full decode on smooth
+//! frames (most blocks DC-only, like the synth cameras') and slower on textured ones, where a
+//! coefficient block's f32 products cost more than zune-jpeg's integer SIMD IDCT, upsampling
+//! and conversion of it (BENCHMARKS.md), which is why it is not the default.
 
 use crate::error::Invalid;
 use zune_core::bytestream::ZCursor;
