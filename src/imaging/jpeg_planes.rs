@@ -465,58 +465,60 @@ impl BlockSink for JpegPlanes {
         }
         c.at[i] = self.arena.len() as u32;
         self.arena.extend_from_slice(coeffs);
-        c.coded_block(i, bx, by, coeffs, len, self.dst.1);
+        c.coded_block(
+            CodedBlock {
+                i,
+                bx,
+                by,
+                coeffs,
+                len,
+            },
+            self.dst.1,
+        );
     }
+}
+
+/// A block with AC coefficients as the sink gets it: its index in the component's grid, its
+/// column and row, its coefficients and its last zig-zag index.
+struct CodedBlock<'a> {
+    i: usize,
+    bx: usize,
+    by: usize,
+    coeffs: &'a [i32; 64],
+    len: usize,
 }
 
 impl Component {
     /// A block with AC coefficients (kept out of line so that the DC-only path stays small;
     /// built for AVX2 too, as [`JpegPlanes::finish`] is).
     #[inline(never)]
-    fn coded_block(
-        &mut self,
-        i: usize,
-        bx: usize,
-        by: usize,
-        coeffs: &[i32; 64],
-        len: usize,
-        dw: usize,
-    ) {
+    fn coded_block(&mut self, b: CodedBlock<'_>, dw: usize) {
         #[cfg(target_arch = "x86_64")]
         {
             if use_avx2() {
                 // SAFETY: the CPU supports AVX2, checked just above.
-                unsafe { self.coded_block_avx2(i, bx, by, coeffs, len, dw) };
+                unsafe { self.coded_block_avx2(b, dw) };
                 return;
             }
         }
-        self.coded_block_generic(i, bx, by, coeffs, len, dw)
+        self.coded_block_generic(b, dw)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn coded_block_avx2(
-        &mut self,
-        i: usize,
-        bx: usize,
-        by: usize,
-        coeffs: &[i32; 64],
-        len: usize,
-        dw: usize,
-    ) {
-        self.coded_block_generic(i, bx, by, coeffs, len, dw)
+    unsafe fn coded_block_avx2(&mut self, b: CodedBlock<'_>, dw: usize) {
+        self.coded_block_generic(b, dw)
     }
 
     #[inline(always)]
-    fn coded_block_generic(
-        &mut self,
-        i: usize,
-        bx: usize,
-        by: usize,
-        coeffs: &[i32; 64],
-        len: usize,
-        dw: usize,
-    ) {
+    fn coded_block_generic(&mut self, b: CodedBlock<'_>, dw: usize) {
+        let CodedBlock {
+            i,
+            bx,
+            by,
+            coeffs,
+            len,
+        } = b;
         let c = self;
         // The reconstruction stays within 128 + DC/8 ± Σ|AC|/4 (every product of two basis
         // functions is at most ¼): inside 0..=255 the decoder's clamp cannot bite and the
