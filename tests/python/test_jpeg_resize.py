@@ -1,12 +1,12 @@
 """The camera path's accuracy contract: a JPEG frame shrunk by `--image-size` is within ±2 of
 OpenCV's `cv2.resize(cv2.imdecode(frame), INTER_AREA)` in every channel of every pixel, whatever
 the size (odd sizes too) and chroma subsampling (4:4:4, 4:2:2, 4:2:0, grayscale), on the
-experimental DCT-domain path (`MOMO_JPEG_DCT=1`,
-src/imaging/jpeg_planes.rs: blocks area-averaged in the DCT domain, colour converted at the
-output size, with the clamp's effect on out-of-gamut pixels added back), which is why this is a
-contract, not bit-equality. The default full decode (zune-jpeg, then the RGB resampler) is
-held to the ±3 it measures (±2 on grayscale). Frames are encoded by OpenCV (the recorders' encoder) and stored the
-way the ALOHA recorders store them, with h5py."""
+experimental DCT-domain path (`MOMO_JPEG_DCT=1`, src/imaging/jpeg_planes.rs: blocks
+area-averaged in the DCT domain, colour converted at the output size, with the clamp's effect on
+out-of-gamut pixels added back), which is why this is a contract, not bit-equality. The default
+full decode (zune-jpeg, then the RGB resampler) is held to the ±3 it measures (±2 on grayscale).
+Frames are encoded by OpenCV (the recorders' encoder) and stored the way the ALOHA recorders
+store them, with h5py."""
 
 import h5py
 import numpy as np
