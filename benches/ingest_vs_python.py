@@ -67,13 +67,13 @@ def main():
     pout = args.work / "out_python"
     shutil.rmtree(pout, ignore_errors=True)
     pt, pm = measure([sys.executable, ROOT / "benches" / "python_converter.py", rec, pout, "--image-size", "128x128"])
-    # The experimental DCT-domain JPEG path (issue 24), same input, same run.
-    dout = args.work / "out_momo_dct"
+    # The full JPEG decode the planes path replaced (issue 24), same input, same run.
+    dout = args.work / "out_momo_full"
     shutil.rmtree(dout, ignore_errors=True)
     dt, dm = measure([BIN, "ingest", rec, "--out", dout, "--image-size", "128x128", "--jobs", str(args.jobs)],
-                     env={"MOMO_JPEG_DCT": "1"})
+                     env={"MOMO_JPEG_FULL": "1"})
     rows.append((f"{n} episodes: momo-data ingest --jobs {args.jobs}", mt, mm))
-    rows.append((f"{n} episodes: momo-data ingest --jobs {args.jobs}, MOMO_JPEG_DCT=1", dt, dm))
+    rows.append((f"{n} episodes: momo-data ingest --jobs {args.jobs}, MOMO_JPEG_FULL=1", dt, dm))
     rows.append((f"{n} episodes: Python h5py+OpenCV+pyarrow converter", pt, pm))
     for k in [int(x) for x in args.flat.split(",") if x]:
         r = recordings(args.work, k)
@@ -85,7 +85,7 @@ def main():
     print("|---|---:|---:|")
     for name, t, m in rows:
         print(f"| {name} | {t:.1f} | {m:.0f} |")
-    print(f"\nspeed-up vs Python: {pt / mt:.2f}x (MOMO_JPEG_DCT=1: {pt / dt:.2f}x); decoded 480x640x3 episode = {900 * 2 * 480 * 640 * 3 / 2**20:.0f} MiB")
+    print(f"\nspeed-up vs Python: {pt / mt:.2f}x (MOMO_JPEG_FULL=1: {pt / dt:.2f}x); decoded 480x640x3 episode = {900 * 2 * 480 * 640 * 3 / 2**20:.0f} MiB")
 
 
 if __name__ == "__main__":

@@ -5,8 +5,9 @@ them), the saturated, textured frames of tests/python/test_jpeg_resize.py at qua
 bit rate of a real camera more than the synth frames' smooth shading) — it times, on one thread, per frame to 128x128:
 
 - entropy (Huffman) decoding only: the floor under any decode;
-- the default path: full decode (zune-jpeg) + the RGB area resampler;
-- the experimental DCT-domain path (`MOMO_JPEG_DCT=1`);
+- the full decode (zune-jpeg) + the RGB area resampler (the default before issue 24, forced by
+  `MOMO_JPEG_FULL=1`);
+- the default planes path (src/imaging/jpeg_planes.rs: planes shrunk before colour conversion);
 - OpenCV: `cv2.resize(cv2.imdecode(...), INTER_AREA)`, what a Python converter runs.
 
     python benches/jpeg_decode.py [--work /tmp/jpeg-bench] [--repeats 30]
@@ -86,7 +87,7 @@ def main():
     args.work.mkdir(parents=True, exist_ok=True)
     cv2.setNumThreads(1)
     subprocess.run(["cargo", "build", "--release", "--bench", "jpeg_decode", "-q"], cwd=ROOT, check=True)
-    print("| frames | entropy only ms | full decode + resample ms | DCT path ms | OpenCV ms | full / floor | DCT / floor |")
+    print("| frames | entropy only ms | full decode + resample ms | planes path ms | OpenCV ms | full / floor | planes / floor |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for name, frames in [("synth camera frames", synth_frames(args.work, args.frames)),
                          ("saturated test scenes, q50 4:2:0", saturated_frames(args.frames // 4)),
@@ -102,8 +103,8 @@ def main():
                             *paths], cwd=ROOT, check=True, capture_output=True, text=True)
         j = json.loads(r.stdout.strip().splitlines()[-1])
         cv = opencv_ms(frames, args.repeats)
-        print(f"| {name} ({j['frames']}) | {j['entropy_ms']:.3f} | {j['full_ms']:.3f} | {j['dct_ms']:.3f} | "
-              f"{cv:.3f} | {j['full_ms'] / j['entropy_ms']:.2f}x | {j['dct_ms'] / j['entropy_ms']:.2f}x |")
+        print(f"| {name} ({j['frames']}) | {j['entropy_ms']:.3f} | {j['full_ms']:.3f} | {j['planes_ms']:.3f} | "
+              f"{cv:.3f} | {j['full_ms'] / j['entropy_ms']:.2f}x | {j['planes_ms'] / j['entropy_ms']:.2f}x |")
 
 
 if __name__ == "__main__":

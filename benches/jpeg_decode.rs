@@ -1,7 +1,8 @@
 //! JPEG shrink timing harness for `benches/jpeg_decode.py`: per frame, one thread, the three
 //! ways to a `DST` frame — entropy decoding only (the floor under any decode), the default full
-//! decode + RGB area resampler (`FrameResampler::jpeg_full`) and the experimental DCT-domain
-//! path (`FrameResampler::jpeg_dct`, `MOMO_JPEG_DCT=1`) — and prints the fastest passes as JSON.
+//! decode + RGB area resampler (`FrameResampler::jpeg_full`, what `MOMO_JPEG_FULL=1` forces)
+//! and the default planes path (`FrameResampler::jpeg_planes`) — and prints the fastest passes
+//! as JSON.
 //!
 //! `cargo bench --bench jpeg_decode -- HxW REPEATS FRAME.jpg...`
 
@@ -41,12 +42,12 @@ fn main() {
         .collect();
     let mut rs = FrameResampler::new(dst, false);
     let mut out = Vec::new();
-    let mut dct_frames = 0;
+    let mut planes_frames = 0;
     for fr in &frames {
         out.clear();
-        dct_frames += usize::from(rs.jpeg_dct(fr, &mut out).expect("decode").is_some());
+        planes_frames += usize::from(rs.jpeg_planes(fr, &mut out).expect("decode").is_some());
     }
-    // `JPEG_BENCH_ONLY=floor|full|dct` times one path alone (for profiling it).
+    // `JPEG_BENCH_ONLY=floor|full|planes` times one path alone (for profiling it).
     let only = std::env::var("JPEG_BENCH_ONLY").ok();
     let run = |name: &str| only.as_deref().is_none_or(|o| o == name);
     let reps = |name: &str| if run(name) { repeats } else { 1 };
@@ -57,15 +58,15 @@ fn main() {
         out.clear();
         rs.jpeg_full(fr, &mut out).expect("decode");
     });
-    let dct = per_frame(&frames, reps("dct"), |fr| {
+    let planes = per_frame(&frames, reps("planes"), |fr| {
         out.clear();
-        rs.jpeg_dct(fr, &mut out).expect("decode");
+        rs.jpeg_planes(fr, &mut out).expect("decode");
     });
     println!(
-        "{{\"frames\": {}, \"dct_frames\": {dct_frames}, \"entropy_ms\": {:.4}, \"full_ms\": {:.4}, \"dct_ms\": {:.4}}}",
+        "{{\"frames\": {}, \"planes_frames\": {planes_frames}, \"entropy_ms\": {:.4}, \"full_ms\": {:.4}, \"planes_ms\": {:.4}}}",
         frames.len(),
         floor * 1e3,
         full * 1e3,
-        dct * 1e3
+        planes * 1e3
     );
 }

@@ -107,12 +107,13 @@ impl FrameResampler {
     /// Decode a JPEG (see [`decode_jpeg`]), resample it and append it to `out`; returns the
     /// source size.
     ///
-    /// With `MOMO_JPEG_DCT=1` in the environment (experimental, off by default), frames at
-    /// least 1.5× larger than the output on both axes are area-averaged in the DCT domain
-    /// instead (see `jpeg_planes`): within ±2 of OpenCV, faster on smooth frames but slower
-    /// on textured ones, so the default stays the full decode.
+    /// Frames at least 1.5× larger than the output on both axes (baseline, grayscale or
+    /// YCbCr with sampling factors ≤ 2) are decoded to their component planes and shrunk
+    /// before colour conversion (see `jpeg_planes`): within ±2 of OpenCV's
+    /// `cv2.resize(cv2.imdecode(…), INTER_AREA)`. Others, or every frame with
+    /// `MOMO_JPEG_FULL=1` in the environment, are decoded in full and resampled as RGB.
     pub fn jpeg(&mut self, buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize), Invalid> {
-        if dct_domain()
+        if !full_decode_forced()
             && let Some(src) = self.planes.decode(buf, self.swap_rb, out)?
         {
             return Ok(src);
@@ -120,9 +121,9 @@ impl FrameResampler {
         self.decode_with(|b| decode_jpeg_into(buf, b), out)
     }
 
-    /// The experimental DCT-domain path alone (what `MOMO_JPEG_DCT=1` turns on), for
-    /// benchmarks: `Ok(None)` where it does not apply (see [`FrameResampler::jpeg`]).
-    pub fn jpeg_dct(
+    /// The planes path alone, for benchmarks: `Ok(None)` where it does not apply (see
+    /// [`FrameResampler::jpeg`]).
+    pub fn jpeg_planes(
         &mut self,
         buf: &[u8],
         out: &mut Vec<u8>,
@@ -130,7 +131,8 @@ impl FrameResampler {
         self.planes.decode(buf, self.swap_rb, out)
     }
 
-    /// The full decode and RGB resampler alone (the default path), for benchmarks.
+    /// The full decode and RGB resampler alone (what `MOMO_JPEG_FULL=1` forces), for
+    /// benchmarks.
     pub fn jpeg_full(&mut self, buf: &[u8], out: &mut Vec<u8>) -> Result<(usize, usize), Invalid> {
         self.decode_with(|b| decode_jpeg_into(buf, b), out)
     }
@@ -142,10 +144,10 @@ pub fn jpeg_entropy_only(buf: &[u8]) -> Result<bool, Invalid> {
     jpeg_planes::entropy_only(buf)
 }
 
-/// Whether `MOMO_JPEG_DCT=1` asks for the DCT-domain JPEG path (read once).
-fn dct_domain() -> bool {
+/// Whether `MOMO_JPEG_FULL=1` asks for every JPEG frame to be decoded in full (read once).
+fn full_decode_forced() -> bool {
     static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *ON.get_or_init(|| std::env::var_os("MOMO_JPEG_DCT").is_some_and(|v| v == "1"))
+    *ON.get_or_init(|| std::env::var_os("MOMO_JPEG_FULL").is_some_and(|v| v == "1"))
 }
 
 thread_local! {

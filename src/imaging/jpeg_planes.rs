@@ -1,24 +1,26 @@
-//! The experimental JPEG shrink (`MOMO_JPEG_DCT=1`, off by default): every coefficient block
-//! is area-averaged into the output grid in the DCT domain, per component on its own sampling
-//! grid (chroma is never upsampled), and only the output pixels are colour-converted.
+//! The JPEG shrink: a frame decoded to its component planes at their own sampling (chroma is
+//! never upsampled), each plane area-averaged to the output grid, and only the output pixels
+//! colour-converted.
 //!
 //! Why: shrinking a 480×640 frame to 128×128 throws away 18 of every 19 pixels, yet a full
-//! decode runs the IDCT, upsamples chroma and colour-converts all of them. Area averaging is
-//! linear, and so is the IDCT: output pixel `(r, c)` of a component is
-//! `128 + Σ_blocks a_rᵀ · F · a_c`, where `F` is a block's dequantized coefficients and `a_r`
-//! (`a_c`) is the IDCT basis weighted by how much of output row `r` (column `c`) each of the
-//! block's 8 rows (columns) covers, exactly the coverage `cv2.resize(…, INTER_AREA)` uses, with
-//! the decoder's ¾/¼ chroma upsampling folded in. A block's mean goes through one separable
-//! pass over the grid of means (most blocks are DC-only); its AC terms are a few products. What
-//! is left is the entropy decoding, which no scale can shrink. Colour conversion is linear too,
-//! so it commutes with the averaging; the clamps to 0..=255 do not: blocks whose samples may
-//! leave the range are rebuilt and clamped, and MCUs whose colours may leave it have
-//! `clamp(rgb) − rgb` added back per pixel. Hence an accuracy contract (every channel within ±2
-//! of OpenCV's `cv2.resize(cv2.imdecode(…), INTER_AREA)`, `tests/python/test_jpeg_resize.py`)
-//! instead of bit-equality with a full decode. It is faster than the full decode on smooth
-//! frames (most blocks DC-only, like the synth cameras') and slower on textured ones, where a
-//! coefficient block's f32 products cost more than zune-jpeg's integer SIMD IDCT, upsampling
-//! and conversion of it (BENCHMARKS.md), which is why it is not the default.
+//! decode upsamples chroma and colour-converts all of them, and the RGB resampler then reads
+//! three bytes of each. Here the entropy decoder hands each dequantized block to a sink that
+//! runs the decoder's own integer IDCT (or, for the DC-only blocks most frames are made of,
+//! fills the block), so the planes hold exactly the samples a full decode would; area averaging
+//! (the coverage `cv2.resize(…, INTER_AREA)` uses) is linear, and so are the decoder's ¾/¼
+//! "fancy" chroma upsampling and the colour conversion, so the upsampling folds into the
+//! chroma planes' weights and the conversion commutes with the averaging. The one thing that
+//! does not commute is the conversion's clamp to 0..=255: MCUs whose colours may leave the
+//! range (bounded from their blocks' sample ranges, then from their exact samples) have
+//! `clamp(rgb) − rgb` computed per pixel, as a decoder would clamp it, and added back. Hence
+//! an accuracy contract (every channel within ±2 of OpenCV's
+//! `cv2.resize(cv2.imdecode(…), INTER_AREA)`, `tests/python/test_jpeg_resize.py`) instead of
+//! bit-equality with a full decode. The planes are averaged in fixed point down the rows (a
+//! pair of rows per `pmaddwd`) and in f32 across, eight output rows at a time; every sum runs
+//! in one fixed order, so the AVX2 and portable builds give the same bytes.
+//!
+//! This is the camera path's default ([`super::FrameResampler::jpeg`]); frames it does not
+//! take (see [`JpegPlanes::decode`]) are decoded in full.
 
 use crate::error::Invalid;
 use zune_core::bytestream::ZCursor;
@@ -26,31 +28,31 @@ use zune_core::options::DecoderOptions;
 use zune_jpeg::JpegDecoder;
 use zune_jpeg::blocks::{BlockLayout, BlockSink, Idct};
 
+/// One in the fixed-point weights of the pass down a plane (2¹⁴: a sample times a weight
+/// fits `i16` lanes, their sums `i32`).
+const FIXED_ONE: i32 = 1 << 14;
+
 /// Most outputs one block row (column) may touch on this path.
 const MAX_SPAN: usize = 12;
 
-/// A block's 8×8 samples, level shift removed.
-type Samples = [[f32; 8]; 8];
-
-/// No coefficients kept for this block (it is DC-only).
-const DC_ONLY: u32 = u32::MAX;
-
-/// Reusable per-thread state: the output-size accumulators and block grids of the last frame,
-/// and the axis weights (kept while the frame layout stays the same).
+/// Reusable per-thread state: the planes and output accumulators of the last frame, and the
+/// axis weights (kept while the frame layout stays the same).
 pub(super) struct JpegPlanes {
     dst: (usize, usize),
     layout: Option<BlockLayout>,
     components: Vec<Component>,
     /// False when the layout cannot take this path (see [`MAX_SPAN`]).
     usable: bool,
-    /// Coefficients of the blocks that are not DC-only (for the gamut correction), 64 each.
-    arena: Vec<i32>,
+    /// The decoder's IDCT.
+    idct: Idct,
     /// Per RGB channel, `dst`-size sums of `clamp(rgb) − rgb` over pixels the colour
     /// conversion takes out of 0..=255 (see [`JpegPlanes::correct_gamut`]).
     correction: [Vec<f32>; 3],
     corrected: bool,
-    /// Scratch: one block row of the DC grid resampled along the columns.
+    /// Scratch of the resampling: eight output rows of a plane averaged down its rows, as
+    /// fixed-point sums per row and then transposed.
     row_tmp: Vec<f32>,
+    lines: [Vec<i32>; 8],
     /// Scratch of the gamut check, kept from MCU to MCU.
     scratch: GamutScratch,
 }
@@ -62,109 +64,75 @@ type Taps2 = [(usize, f32); 2];
 /// [`JpegPlanes::correct_gamut`]).
 #[derive(Default)]
 struct GamutScratch {
-    /// Blocks rebuilt this frame, shared by the neighbouring MCUs that need them.
-    cache: SampleCache,
+    /// Per chroma component and block: the range of its samples and of its neighbours' that
+    /// the upsampling blends in.
+    near: [Vec<[u8; 2]>; 2],
     /// Per MCU of a row: the lower and upper bounds on its Y, Cb and Cr.
     bounds: Vec<([f32; 3], [f32; 3])>,
-    /// Per chroma component: its samples over the MCU with a margin.
+    /// Per chroma component: its samples over the MCU with a margin, level shift removed.
     patches: [Vec<f32>; 2],
     /// Per chroma component: its upsampling taps per luma row and column of the MCU.
     taps: [(Vec<Taps2>, Vec<Taps2>); 2],
     /// Per chroma component: upsampled to the MCU's luma grid.
     up: [Vec<f32>; 2],
-    blend: Vec<f32>,
 }
 
-/// Rebuilt samples of the blocks one frame's gamut check has needed.
-#[derive(Default)]
-struct SampleCache {
-    /// Per component, per block: its index in `blocks`, or [`DC_ONLY`] while not rebuilt.
-    at: [Vec<u32>; 3],
-    blocks: Vec<Samples>,
-}
-
-impl SampleCache {
-    /// Forget the last frame's blocks (sized for this frame's components).
-    fn reset(&mut self, components: &[Component]) {
-        for (at, c) in self.at.iter_mut().zip(components) {
-            at.clear();
-            at.resize(c.dc.len(), DC_ONLY);
-        }
-        self.blocks.clear();
-    }
-
-    /// Where the samples of block `b` of component `k` (`c`) are in `blocks`, rebuilding them
-    /// on first use.
-    fn get(&mut self, k: usize, c: &Component, arena: &[i32], b: usize) -> usize {
-        let at = &mut self.at[k][b];
-        if *at == DC_ONLY {
-            *at = self.blocks.len() as u32;
-            match c.at[b] {
-                DC_ONLY => self.blocks.push([[c.dc[b]; 8]; 8]),
-                a => {
-                    let a = a as usize;
-                    self.blocks.push([[0.0; 8]; 8]);
-                    let p = self.blocks.last_mut().expect("just pushed");
-                    samples(arena[a..a + 64].try_into().expect("64 coefficients"), p);
-                }
-            }
-        }
-        *at as usize
-    }
-}
-
-/// One component: its accumulated output, its block grid for this frame and how blocks map
-/// onto the output grid.
+/// One component: its plane for this frame, its output, and how its samples map onto the
+/// output grid.
 struct Component {
-    rows: AxisBasis,
-    cols: AxisBasis,
-    /// `dst.0 × dst.1` sums of `a_rᵀ F a_c` (the level shift is added at conversion).
+    rows: Axis,
+    cols: Axis,
+    /// The samples, the coded grid (padding blocks included), `stride` wide.
+    plane: Vec<u8>,
+    stride: usize,
+    /// `dst.0 × dst.1` averages, level shift removed.
     acc: Vec<f32>,
-    /// Per block (row-major, `block_cols` wide): the block's mean, level shift removed; its
-    /// share of every output goes in after decoding, one separable pass for all blocks.
-    dc: Vec<f32>,
-    /// Per block: bounds on its samples (0..=255), for the gamut check.
-    range: Vec<(f32, f32)>,
-    /// Per block: where its coefficients are in the arena, or [`DC_ONLY`].
-    at: Vec<u32>,
+    /// Per block (row-major, `block_cols` wide): its smallest and largest sample.
+    range: Vec<[u8; 2]>,
     block_cols: usize,
     h_samp: usize,
     v_samp: usize,
-    /// Coded samples `(rows, cols)`, as the decoder counts them.
+    /// Samples `(rows, cols)` holding image data, as the decoder counts them.
     coded: (usize, usize),
-    /// Blocks delivered this frame (a frame is complete when every block of `dc` came).
+    /// Blocks delivered this frame (a frame is complete when every block came).
     got: usize,
 }
 
-/// For each block index along one axis, the outputs it overlaps and for each the sample
-/// weights `w[x]` of the block's 8 samples and the weighted basis
-/// `a[u] = Σ_x w[x] · C(u)/2 · cos((2x + 1)uπ/16)`.
-struct AxisBasis {
+/// One axis of a component: per output, the weights of the samples it averages; and per
+/// block, the outputs it overlaps with its 8 samples' weights (for the gamut correction).
+struct Axis {
+    /// Per output: its first sample, where its weights start in [`Axis::new`]'s list, and
+    /// how many it has.
+    taps: Vec<(usize, usize, usize)>,
+    /// The same padded to `pad` taps per output (zero weights past an output's own) and
+    /// scaled by 2⁻¹⁴, for the pass across the other axis's fixed-point sums: per output its
+    /// first sample, and `pad` weights each.
+    pad: usize,
+    first: Vec<usize>,
+    padded: Vec<f32>,
+    /// The weights in fixed point for the pass down the plane: per output `(start, len)`
+    /// into `pairs`, each the weights of two consecutive samples in units of 2⁻¹⁴ (every
+    /// output's add up to exactly 2¹⁴; the second of a last pair is 0 for an odd count).
+    fixed: Vec<(usize, usize)>,
+    pairs: Vec<[i16; 2]>,
     /// Per block: `(start, len)` into `entries`.
     spans: Vec<(usize, usize)>,
     entries: Vec<Tap>,
-    /// The same, transposed for the block means: per output `(start, len)` into `terms`,
-    /// each term a block and its share of the output.
-    into: Vec<(u32, u32)>,
-    terms: Vec<(u32, f32)>,
 }
 
-/// One output a block overlaps: its index, the weighted basis and the sample weights.
+/// One output a block overlaps: its index and the weights of the block's 8 samples.
 struct Tap {
     out: usize,
-    basis: [f32; 8],
     weights: [f32; 8],
-    /// `Σ weights`: the share of the output the block's samples carry.
-    share: f32,
 }
 
-impl AxisBasis {
+impl Axis {
     /// The weights of one axis of a component sampled `factor` times more coarsely than the
-    /// frame's `len` pixels (`samples` of them coded, in `blocks` blocks) onto `dst ≤ len`
-    /// outputs: each output averages the pixels it covers (as `INTER_AREA`), and the pixels
-    /// of a 2× subsampled axis take their chroma from the decoder's "fancy" upsampling
-    /// (¾ of the nearer sample, ¼ of the next; the edge pixels their own sample), which is
-    /// linear too and so folds into the same weights. Other factors replicate samples.
+    /// frame's `len` pixels (`samples` of them holding image data, in `blocks` blocks) onto
+    /// `dst ≤ len` outputs: each output averages the pixels it covers (as `INTER_AREA`), and
+    /// the pixels of a 2× subsampled axis take their chroma from the decoder's fancy
+    /// upsampling (¾ of the nearer sample, ¼ of the next; the edge pixels their own sample),
+    /// which is linear too and so folds into the same weights. Other factors replicate.
     fn new(len: usize, factor: usize, samples: usize, blocks: usize, dst: usize) -> Self {
         let scale = len as f64 / dst as f64;
         let last = samples.saturating_sub(1);
@@ -184,71 +152,93 @@ impl AxisBasis {
                 None => [(i, 1.0), (0, 0.0)],
             }
         };
-        let basis = |x: usize, u: usize| {
-            let cu = if u == 0 {
-                std::f64::consts::FRAC_1_SQRT_2
-            } else {
-                1.0
-            };
-            cu / 2.0 * ((2 * x + 1) as f64 * u as f64 * std::f64::consts::PI / 16.0).cos()
-        };
+        let mut taps = Vec::with_capacity(dst);
+        let mut weights = Vec::new();
+        let (mut fixed, mut pairs) = (Vec::with_capacity(dst), Vec::new());
         // Per block, per output it touches: the 8 sample weights.
         let mut per_block: Vec<Vec<(usize, [f64; 8])>> = vec![Vec::new(); blocks];
         for o in 0..dst {
             let (lo, hi) = (o as f64 * scale, (o + 1) as f64 * scale);
+            let mut w: Vec<(usize, f64)> = Vec::new();
             for x in (lo.floor() as usize)..(hi.ceil() as usize).min(len) {
                 let cover = (hi.min((x + 1) as f64) - lo.max(x as f64)).max(0.0) / scale;
                 for (i, t) in upsample(x) {
                     if t == 0.0 || cover == 0.0 || i / 8 >= blocks {
                         continue;
                     }
-                    let list = &mut per_block[i / 8];
-                    let at = match list.iter().position(|e| e.0 == o) {
-                        Some(at) => at,
-                        None => {
-                            list.push((o, [0.0; 8]));
-                            list.len() - 1
-                        }
-                    };
-                    list[at].1[i % 8] += cover * t;
+                    match w.iter_mut().find(|e| e.0 == i) {
+                        Some(e) => e.1 += cover * t,
+                        None => w.push((i, cover * t)),
+                    }
                 }
             }
+            let first = w.iter().map(|e| e.0).min().unwrap_or(0);
+            let n = w.iter().map(|e| e.0 + 1 - first).max().unwrap_or(0);
+            let mut dense = vec![0.0f64; n];
+            for &(i, t) in &w {
+                dense[i - first] += t;
+                let list = &mut per_block[i / 8];
+                let at = match list.iter().position(|e| e.0 == o) {
+                    Some(at) => at,
+                    None => {
+                        list.push((o, [0.0; 8]));
+                        list.len() - 1
+                    }
+                };
+                list[at].1[i % 8] += t;
+            }
+            taps.push((first, weights.len(), n));
+            weights.extend(dense.iter().map(|&t| t as f32));
+            // Round the running sum, not each weight: every weight stays ≥ 0 and they add
+            // up to exactly 2¹⁴.
+            let total: f64 = dense.iter().sum();
+            let (mut run, mut prev) = (0.0, 0i32);
+            let q: Vec<i16> = dense
+                .iter()
+                .enumerate()
+                .map(|(k, &t)| {
+                    run += t;
+                    let at = if k + 1 == n {
+                        FIXED_ONE
+                    } else {
+                        ((run / total * f64::from(FIXED_ONE)).round() as i32).min(FIXED_ONE)
+                    };
+                    let w = at - prev;
+                    prev = at;
+                    w as i16
+                })
+                .collect();
+            fixed.push((pairs.len(), n.div_ceil(2)));
+            pairs.extend(q.chunks(2).map(|p| [p[0], p.get(1).copied().unwrap_or(0)]));
         }
         let mut spans = Vec::with_capacity(blocks);
         let mut entries = Vec::new();
         for list in per_block {
             spans.push((entries.len(), list.len()));
-            entries.extend(list.into_iter().map(|(out, w)| {
-                let mut a = [0.0f64; 8];
-                for (u, au) in a.iter_mut().enumerate() {
-                    *au = (0..8).map(|x| w[x] * basis(x, u)).sum();
-                }
-                Tap {
-                    out,
-                    basis: a.map(|v| v as f32),
-                    weights: w.map(|v| v as f32),
-                    share: w.iter().sum::<f64>() as f32,
-                }
+            entries.extend(list.into_iter().map(|(out, w)| Tap {
+                out,
+                weights: w.map(|v| v as f32),
             }));
         }
-        let mut into = Vec::with_capacity(dst);
-        let mut terms = Vec::new();
-        for o in 0..dst {
-            let start = terms.len() as u32;
-            for (b, &(at, len)) in spans.iter().enumerate() {
-                for t in &entries[at..at + len] {
-                    if t.out == o {
-                        terms.push((b as u32, t.share));
-                    }
-                }
+        let pad = taps.iter().map(|t| t.2).max().unwrap_or(1).max(1);
+        let mut padded = vec![0.0; dst * pad];
+        for (o, &(_, at, n)) in taps.iter().enumerate() {
+            for (p, &w) in padded[o * pad..o * pad + n]
+                .iter_mut()
+                .zip(&weights[at..at + n])
+            {
+                *p = w / FIXED_ONE as f32;
             }
-            into.push((start, terms.len() as u32 - start));
         }
-        AxisBasis {
+        Axis {
+            first: taps.iter().map(|t| t.0).collect(),
+            taps,
+            pad,
+            padded,
+            fixed,
+            pairs,
             spans,
             entries,
-            into,
-            terms,
         }
     }
 
@@ -260,6 +250,11 @@ impl AxisBasis {
     fn widest(&self) -> usize {
         self.spans.iter().map(|s| s.1).max().unwrap_or(0)
     }
+
+    /// One past the last sample any output reads.
+    fn extent(&self) -> usize {
+        self.taps.iter().map(|&(f, _, n)| f + n).max().unwrap_or(0)
+    }
 }
 
 impl JpegPlanes {
@@ -269,10 +264,11 @@ impl JpegPlanes {
             layout: None,
             components: Vec::new(),
             usable: false,
-            arena: Vec::new(),
+            idct: Idct::new(&DecoderOptions::default()),
             correction: Default::default(),
             corrected: false,
             row_tmp: Vec::new(),
+            lines: Default::default(),
             scratch: GamutScratch::default(),
         }
     }
@@ -301,14 +297,14 @@ impl JpegPlanes {
         let decoded = dec
             .decode_blocks(self)
             .map_err(|e| format!("JPEG decode failed: {e:?}"))?;
-        if !decoded || !self.usable || self.components.iter().any(|c| c.got != c.dc.len()) {
+        if !decoded || !self.usable || self.components.iter().any(|c| c.got != c.range.len()) {
             return Ok(None);
         }
         self.finish(swap_rb, out);
         Ok(Some(src))
     }
 
-    /// Everything after entropy decoding: the block means into the output grid, the gamut
+    /// Everything after entropy decoding: the planes averaged into the output grid, the gamut
     /// correction, the conversion. Built for AVX2 too, used when the CPU has it: that doubles
     /// the SIMD width of its f32 loops and, without FMA, gives the same IEEE results.
     fn finish(&mut self, swap_rb: bool, out: &mut Vec<u8>) {
@@ -333,7 +329,7 @@ impl JpegPlanes {
     fn finish_generic(&mut self, swap_rb: bool, out: &mut Vec<u8>) {
         let dw = self.dst.1;
         for c in &mut self.components {
-            c.add_means(&mut self.row_tmp, dw);
+            c.resample(&mut self.row_tmp, &mut self.lines, dw);
         }
         if self.components.len() == 3 {
             self.correct_gamut();
@@ -360,7 +356,7 @@ pub(super) fn entropy_only(buf: &[u8]) -> Result<bool, Invalid> {
     struct Drop;
     impl BlockSink for Drop {
         fn begin(&mut self, _: &BlockLayout) {}
-        fn block(&mut self, _: usize, _: usize, _: usize, _: &[i32; 64], _: usize) {}
+        fn block(&mut self, _: usize, _: usize, _: usize, _: &mut [i32; 64], _: usize) {}
     }
     let mut dec = JpegDecoder::new_with_options(ZCursor::new(buf), DecoderOptions::default());
     dec.decode_blocks(&mut Drop)
@@ -368,32 +364,206 @@ pub(super) fn entropy_only(buf: &[u8]) -> Result<bool, Invalid> {
 }
 
 impl Component {
-    /// `acc += R · DC · Cᵀ`: every block's mean weighted by the share of each output its
-    /// samples cover, separably (along the columns into one row of `tmp`, then down).
+    /// `acc = R · plane · Cᵀ − 128`, separably, eight output rows at a time: down the plane
+    /// for each (SIMD along the rows), the eight results transposed into `tmp` so that each
+    /// plane column's eight values are adjacent, then each output column's taps across them
+    /// (SIMD over the eight output rows). Every output is a sum in tap order of separate
+    /// multiplies and adds, so the AVX2 build and the portable one give the same bits.
+    fn resample(&mut self, tmp: &mut Vec<f32>, lines: &mut [Vec<i32>; 8], dw: usize) {
+        let (rows, cols) = (&self.rows, &self.cols);
+        let dh = rows.taps.len();
+        // Plane columns read, in whole lanes of 8 (the plane's stride is whole blocks).
+        let width = cols.extent().div_ceil(8) * 8;
+        assert!(width <= self.stride, "plane columns past the stride");
+        tmp.clear();
+        tmp.resize((width + cols.pad) * 8, 0.0);
+        for r0 in (0..dh).step_by(8) {
+            let n = (dh - r0).min(8);
+            // The eight rows' taps (the last row repeated past the end).
+            let taps: [Down<'_>; 8] = std::array::from_fn(|j| {
+                let r = r0 + j.min(n - 1);
+                let (first, _, len) = rows.taps[r];
+                let (at, np) = rows.fixed[r];
+                Down {
+                    first,
+                    len,
+                    pairs: &rows.pairs[at..at + np],
+                }
+            });
+            #[cfg(target_arch = "x86_64")]
+            if use_avx2() {
+                // SAFETY: the CPU has AVX2; `down_avx2` checks its own bounds.
+                unsafe { down_avx2(&self.plane, self.stride, &taps, width, tmp, lines) };
+            } else {
+                down(&self.plane, self.stride, &taps, width, tmp);
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            down(&self.plane, self.stride, &taps, width, tmp);
+            let out = &mut self.acc[r0 * dw..(r0 + n) * dw];
+            #[cfg(target_arch = "x86_64")]
+            if use_avx2() {
+                // SAFETY: the CPU has AVX2.
+                unsafe { across_avx2(tmp, cols, out, dw) };
+            } else {
+                across(tmp, cols, out, dw);
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            across(tmp, cols, out, dw);
+        }
+    }
+}
+
+/// `out[j][c] = Σ_k w_ck · tmp[(first_c + k)·8 + j] − 128`: each output column's taps across
+/// the eight transposed output rows of [`down`] (SIMD over the rows), for the `out.len() / dw`
+/// rows there are.
+#[inline(always)]
+fn across(tmp: &[f32], cols: &Axis, out: &mut [f32], dw: usize) {
+    let pad = cols.pad;
+    for (c, (&first, w)) in cols
+        .first
+        .iter()
+        .zip(cols.padded.chunks_exact(pad))
+        .enumerate()
+    {
+        let t = &tmp[first * 8..(first + pad) * 8];
+        let mut o = [0f32; 8];
+        for (tk, &wk) in t.chunks_exact(8).zip(w) {
+            for j in 0..8 {
+                o[j] += wk * tk[j];
+            }
+        }
+        for (row, &v) in out.chunks_exact_mut(dw).zip(&o) {
+            row[c] = v - 128.0;
+        }
+    }
+}
+
+/// [`across`] built for AVX2 (the same operations, eight lanes wide).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn across_avx2(tmp: &[f32], cols: &Axis, out: &mut [f32], dw: usize) {
+    across(tmp, cols, out, dw)
+}
+
+/// One output row's taps down a plane: its first sample row, how many rows, and their
+/// fixed-point weights in pairs.
+struct Down<'a> {
+    first: usize,
+    len: usize,
+    pairs: &'a [[i16; 2]],
+}
+
+impl Down<'_> {
+    /// The rows of pair `p` (the same row twice for the zero-weight end of an odd count).
     #[inline(always)]
-    fn add_means(&mut self, tmp: &mut Vec<f32>, dw: usize) {
-        let bc = self.block_cols;
-        for (by, means) in self.dc.chunks_exact(bc).enumerate() {
-            let rows = self.rows.of(by);
-            if rows.is_empty() {
-                continue;
-            }
-            tmp.clear();
-            // Per output column, the sum over the blocks that cover it (in registers, rather
-            // than block by block into memory).
-            tmp.extend(self.cols.into.iter().map(|&(start, len)| {
-                let mut t = 0.0;
-                for &(bx, share) in &self.cols.terms[start as usize..(start + len) as usize] {
-                    t += means[bx as usize] * share;
+    fn rows(&self, p: usize) -> (usize, usize) {
+        let a = self.first + 2 * p;
+        (a, if 2 * p + 1 < self.len { a + 1 } else { a })
+    }
+}
+
+/// `tmp[x·8 + j] = Σ_k w_jk · plane[first_j + k][x]` (fixed point, exact in `i32`, stored
+/// as `f32`) for the eight output rows `taps` and the plane columns `x < width` (a multiple
+/// of 8).
+fn down(plane: &[u8], stride: usize, taps: &[Down<'_>; 8], width: usize, tmp: &mut [f32]) {
+    for xb in (0..width).step_by(8) {
+        for (j, d) in taps.iter().enumerate() {
+            let mut v = [0i32; 8];
+            for (p, &[wa, wb]) in d.pairs.iter().enumerate() {
+                let (ra, rb) = d.rows(p);
+                let (a, b) = (
+                    &plane[ra * stride + xb..][..8],
+                    &plane[rb * stride + xb..][..8],
+                );
+                for i in 0..8 {
+                    v[i] += i32::from(wa) * i32::from(a[i]) + i32::from(wb) * i32::from(b[i]);
                 }
-                t
-            }));
-            for tr in rows {
-                let row = &mut self.acc[tr.out * dw..(tr.out + 1) * dw];
-                for (a, &t) in row.iter_mut().zip(tmp.iter()) {
-                    *a += tr.share * t;
+            }
+            for (i, &vi) in v.iter().enumerate() {
+                tmp[(xb + i) * 8 + j] = vi as f32;
+            }
+        }
+    }
+}
+
+/// [`down`] in AVX2: each output row's sums along the whole row (a pair of plane rows per
+/// `pmaddwd`, long loops without branches), then the eight rows transposed 8 × 8.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn down_avx2(
+    plane: &[u8],
+    stride: usize,
+    taps: &[Down<'_>; 8],
+    width: usize,
+    tmp: &mut [f32],
+    lines: &mut [Vec<i32>; 8],
+) {
+    use std::arch::x86_64::*;
+    assert!(tmp.len() >= width * 8 && width.is_multiple_of(8) && width <= stride);
+    let base = plane.as_ptr();
+    for (line, d) in lines.iter_mut().zip(taps) {
+        assert!(
+            (d.first + d.len) * stride <= plane.len(),
+            "taps past the plane"
+        );
+        line.clear();
+        line.resize(width, 0);
+        let out = line.as_mut_ptr();
+        for (p, &[wa, wb]) in d.pairs.iter().enumerate() {
+            let (ra, rb) = d.rows(p);
+            let w = _mm256_set1_epi32((i32::from(wb) << 16) | i32::from(wa as u16));
+            for xb in (0..width).step_by(8) {
+                // SAFETY: rows ra, rb < first + len ≤ the plane's rows, xb + 8 ≤ width ≤
+                // stride, and the line holds `width` sums (asserted and sized above).
+                unsafe {
+                    let a = _mm_loadl_epi64(base.add(ra * stride + xb) as *const __m128i);
+                    let b = _mm_loadl_epi64(base.add(rb * stride + xb) as *const __m128i);
+                    // [a0, b0, a1, b1, …] as i16 against [wa, wb, wa, wb, …].
+                    let ab = _mm256_cvtepu8_epi16(_mm_unpacklo_epi8(a, b));
+                    let o = out.add(xb) as *mut __m256i;
+                    let sum = _mm256_add_epi32(_mm256_loadu_si256(o), _mm256_madd_epi16(ab, w));
+                    _mm256_storeu_si256(o, sum);
                 }
             }
+        }
+    }
+    for xb in (0..width).step_by(8) {
+        // SAFETY: each line holds `width` sums and xb + 8 ≤ width.
+        let v: [__m256; 8] = std::array::from_fn(|j| unsafe {
+            _mm256_cvtepi32_ps(_mm256_loadu_si256(
+                lines[j].as_ptr().add(xb) as *const __m256i
+            ))
+        });
+        // Transpose: row j lane i → tmp[(xb + i)·8 + j].
+        let t0 = _mm256_unpacklo_ps(v[0], v[1]);
+        let t1 = _mm256_unpackhi_ps(v[0], v[1]);
+        let t2 = _mm256_unpacklo_ps(v[2], v[3]);
+        let t3 = _mm256_unpackhi_ps(v[2], v[3]);
+        let t4 = _mm256_unpacklo_ps(v[4], v[5]);
+        let t5 = _mm256_unpackhi_ps(v[4], v[5]);
+        let t6 = _mm256_unpacklo_ps(v[6], v[7]);
+        let t7 = _mm256_unpackhi_ps(v[6], v[7]);
+        let u0 = _mm256_shuffle_ps(t0, t2, 0b01_00_01_00);
+        let u1 = _mm256_shuffle_ps(t0, t2, 0b11_10_11_10);
+        let u2 = _mm256_shuffle_ps(t1, t3, 0b01_00_01_00);
+        let u3 = _mm256_shuffle_ps(t1, t3, 0b11_10_11_10);
+        let u4 = _mm256_shuffle_ps(t4, t6, 0b01_00_01_00);
+        let u5 = _mm256_shuffle_ps(t4, t6, 0b11_10_11_10);
+        let u6 = _mm256_shuffle_ps(t5, t7, 0b01_00_01_00);
+        let u7 = _mm256_shuffle_ps(t5, t7, 0b11_10_11_10);
+        let out = [
+            _mm256_permute2f128_ps(u0, u4, 0x20),
+            _mm256_permute2f128_ps(u1, u5, 0x20),
+            _mm256_permute2f128_ps(u2, u6, 0x20),
+            _mm256_permute2f128_ps(u3, u7, 0x20),
+            _mm256_permute2f128_ps(u0, u4, 0x31),
+            _mm256_permute2f128_ps(u1, u5, 0x31),
+            _mm256_permute2f128_ps(u2, u6, 0x31),
+            _mm256_permute2f128_ps(u3, u7, 0x31),
+        ];
+        for (i, r) in out.into_iter().enumerate() {
+            // SAFETY: (xb + i)·8 + 8 ≤ width·8 ≤ tmp.len() (asserted).
+            unsafe { _mm256_storeu_ps(tmp.as_mut_ptr().add((xb + i) * 8), r) };
         }
     }
 }
@@ -406,18 +576,18 @@ impl BlockSink for JpegPlanes {
                 .components
                 .iter()
                 .map(|c| {
-                    // Coded samples per axis (as the decoder counts them) and subsampling.
+                    // Image samples per axis (as the decoder counts them) and subsampling.
                     let (fx, fy) = (layout.h_max / c.h_samp, layout.v_max / c.v_samp);
                     let sw = (layout.width * c.h_samp).div_ceil(layout.h_max);
                     let sh = (layout.height * c.v_samp).div_ceil(layout.v_max);
                     let n = c.block_cols * c.block_rows;
                     Component {
-                        rows: AxisBasis::new(layout.height, fy, sh, c.block_rows, dst.0),
-                        cols: AxisBasis::new(layout.width, fx, sw, c.block_cols, dst.1),
+                        rows: Axis::new(layout.height, fy, sh, c.block_rows, dst.0),
+                        cols: Axis::new(layout.width, fx, sw, c.block_cols, dst.1),
+                        plane: vec![0; n * 64],
+                        stride: c.block_cols * 8,
                         acc: vec![0.0; dst.0 * dst.1],
-                        dc: vec![0.0; n],
-                        range: vec![(0.0, 0.0); n],
-                        at: vec![DC_ONLY; n],
+                        range: vec![[0, 0]; n],
                         block_cols: c.block_cols,
                         h_samp: c.h_samp,
                         v_samp: c.v_samp,
@@ -436,122 +606,96 @@ impl BlockSink for JpegPlanes {
             self.layout = Some(layout.clone());
         }
         for c in &mut self.components {
-            c.acc.fill(0.0);
             c.got = 0;
         }
-        self.arena.clear();
         if self.corrected {
             self.correction.iter_mut().for_each(|c| c.fill(0.0));
             self.corrected = false;
         }
     }
 
-    fn block(&mut self, component: usize, bx: usize, by: usize, coeffs: &[i32; 64], len: usize) {
+    fn block(
+        &mut self,
+        component: usize,
+        bx: usize,
+        by: usize,
+        coeffs: &mut [i32; 64],
+        len: usize,
+    ) {
         let Some(c) = self.components.get_mut(component) else {
             return;
         };
         let i = by * c.block_cols + bx;
-        if bx >= c.block_cols || i >= c.dc.len() {
+        if bx >= c.block_cols || i >= c.range.len() {
             return; // outside the declared grid: never counted, so the frame is decoded in full
         }
         c.got += 1;
+        let at = by * 8 * c.stride + bx * 8;
+        let stride = c.stride;
+        let dst = &mut c.plane[at..at + 7 * stride + 8];
         if len <= 1 {
             // DC only (most blocks): flat at the decoder's own rounding of DC/8 + 128.
-            let v = ((coeffs[0] + 4 + 1024) >> 3).clamp(0, 255) as f32;
-            c.dc[i] = v - 128.0;
-            c.range[i] = (v, v);
-            c.at[i] = DC_ONLY;
+            let v = ((coeffs[0] + 4 + 1024) >> 3).clamp(0, 255) as u8;
+            for row in dst.chunks_mut(stride) {
+                row[..8].copy_from_slice(&[v; 8]);
+            }
+            c.range[i] = [v, v];
             return;
         }
-        c.at[i] = self.arena.len() as u32;
-        self.arena.extend_from_slice(coeffs);
-        c.coded_block(
-            CodedBlock {
-                i,
-                bx,
-                by,
-                coeffs,
-                len,
-            },
-            self.dst.1,
-        );
+        // The decoder's own IDCT (SIMD, rounded and clamped: the samples a full decode
+        // gives), on the decoder's buffer as its own IDCT would run.
+        let mut samples = [0i16; 64];
+        self.idct.run(coeffs, len, &mut samples);
+        c.range[i] = store_block(&samples, dst, stride);
     }
 }
 
-/// A block with AC coefficients as the sink gets it: its index in the component's grid, its
-/// column and row, its coefficients and its last zig-zag index.
-struct CodedBlock<'a> {
-    i: usize,
-    bx: usize,
-    by: usize,
-    coeffs: &'a [i32; 64],
-    len: usize,
-}
-
-impl Component {
-    /// A block with AC coefficients (kept out of line so that the DC-only path stays small;
-    /// built for AVX2 too, as [`JpegPlanes::finish`] is).
-    #[inline(never)]
-    fn coded_block(&mut self, b: CodedBlock<'_>, dw: usize) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if use_avx2() {
-                // SAFETY: the CPU supports AVX2, checked just above.
-                unsafe { self.coded_block_avx2(b, dw) };
-                return;
-            }
-        }
-        self.coded_block_generic(b, dw)
-    }
-
+/// A block's samples (each within 0..=255) packed into the plane at `dst`, `stride` wide;
+/// returns their smallest and largest.
+#[inline(always)]
+fn store_block(samples: &[i16; 64], dst: &mut [u8], stride: usize) -> [u8; 2] {
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn coded_block_avx2(&mut self, b: CodedBlock<'_>, dw: usize) {
-        self.coded_block_generic(b, dw)
-    }
-
-    #[inline(always)]
-    fn coded_block_generic(&mut self, b: CodedBlock<'_>, dw: usize) {
-        let CodedBlock {
-            i,
-            bx,
-            by,
-            coeffs,
-            len,
-        } = b;
-        let c = self;
-        // The reconstruction stays within 128 + DC/8 ± Σ|AC|/4 (every product of two basis
-        // functions is at most ¼): inside 0..=255 the decoder's clamp cannot bite and the
-        // linear form is exact, the mean (DC/8) going in with the DC grid; otherwise rebuild
-        // the block's samples, clamp them, and weigh those. Only the top-left 4×4 can be
-        // non-zero when the last coded zig-zag index is < 10.
-        let n = if len <= 10 { 4 } else { 8 };
-        // (Outside the top-left n × n every coefficient is zero, so all 64 can be summed.)
-        let ac: i32 = coeffs.iter().map(|x| x.abs()).sum::<i32>() - coeffs[0].abs();
-        let mean = coeffs[0] as f32 / 8.0;
-        let spread = ac as f32 / 4.0;
-        let (rows, cols) = (c.rows.of(by), c.cols.of(bx));
-        if 128.0 + mean - spread < 0.0 || 128.0 + mean + spread > 255.0 {
-            c.dc[i] = 0.0;
-            if !rows.is_empty() && !cols.is_empty() {
-                let mut p = [[0.0; 8]; 8];
-                samples(coeffs, &mut p);
-                weigh(&p, rows, cols, &mut c.acc, dw);
+    {
+        use std::arch::x86_64::*;
+        assert!(dst.len() >= 7 * stride + 8, "a block's rows in the plane");
+        // SAFETY: SSE2 is part of x86-64; the loads read the 64 samples, the stores the 8 rows
+        // of 8 bytes asserted above.
+        unsafe {
+            let p = samples.as_ptr() as *const __m128i;
+            let (mut lo, mut hi) = (_mm_set1_epi16(255), _mm_setzero_si128());
+            for y in (0..8).step_by(2) {
+                let (a, b) = (_mm_loadu_si128(p.add(y)), _mm_loadu_si128(p.add(y + 1)));
+                lo = _mm_min_epi16(lo, _mm_min_epi16(a, b));
+                hi = _mm_max_epi16(hi, _mm_max_epi16(a, b));
+                let bytes = _mm_packus_epi16(a, b);
+                _mm_storel_epi64(dst.as_mut_ptr().add(y * stride) as *mut __m128i, bytes);
+                _mm_storel_epi64(
+                    dst.as_mut_ptr().add((y + 1) * stride) as *mut __m128i,
+                    _mm_unpackhi_epi64(bytes, bytes),
+                );
             }
-        } else {
-            c.dc[i] = mean;
-            if !rows.is_empty() && !cols.is_empty() {
-                if n == 4 {
-                    accumulate::<4>(coeffs, rows, cols, &mut c.acc, dw);
-                } else {
-                    accumulate::<8>(coeffs, rows, cols, &mut c.acc, dw);
-                }
+            // The smallest (largest) of eight lanes into the low one: halves, quarters, pairs.
+            let lo = _mm_min_epi16(lo, _mm_shuffle_epi32(lo, 0b01_00_11_10));
+            let lo = _mm_min_epi16(lo, _mm_shuffle_epi32(lo, 0b10_11_00_01));
+            let lo = _mm_min_epi16(lo, _mm_srli_epi32(lo, 16));
+            let hi = _mm_max_epi16(hi, _mm_shuffle_epi32(hi, 0b01_00_11_10));
+            let hi = _mm_max_epi16(hi, _mm_shuffle_epi32(hi, 0b10_11_00_01));
+            let hi = _mm_max_epi16(hi, _mm_srli_epi32(hi, 16));
+            let (lo, hi) = (_mm_cvtsi128_si32(lo) as u8, _mm_cvtsi128_si32(hi) as u8);
+            [lo, hi]
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let (mut lo, mut hi) = (255u8, 0u8);
+        for (y, src) in samples.chunks_exact(8).enumerate() {
+            for (o, &v) in dst[y * stride..y * stride + 8].iter_mut().zip(src) {
+                *o = v as u8;
+                lo = lo.min(*o);
+                hi = hi.max(*o);
             }
         }
-        c.range[i] = (
-            (128.0 + mean - spread).max(0.0),
-            (128.0 + mean + spread).min(255.0),
-        );
+        [lo, hi]
     }
 }
 
@@ -559,15 +703,15 @@ impl JpegPlanes {
     /// Colour conversion commutes with the averaging except where it leaves 0..=255 and a
     /// full decode clamps each pixel (saturated colours, chroma ringing). For each MCU whose
     /// R, G or B may leave 0..=255 by more than a level, bounded from its blocks' sample
-    /// ranges, rebuild its pixels as a decoder does (chroma by the same fancy upsampling,
-    /// from the neighbouring MCUs too) and add what the clamp changes, `clamp(rgb) − rgb`,
-    /// to the correction the conversion adds back.
+    /// ranges (the chroma neighbours' too, which the upsampling blends in), then from its
+    /// exact samples, rebuild its pixels as a decoder does (chroma by the same fancy
+    /// upsampling) and add what the clamp changes, `clamp(rgb) − rgb`, to the correction the
+    /// conversion adds back.
     #[inline(always)]
     fn correct_gamut(&mut self) {
         let JpegPlanes {
             layout,
             components,
-            arena,
             correction,
             corrected,
             scratch: sc,
@@ -579,28 +723,46 @@ impl JpegPlanes {
         let luma = &components[0];
         let (h0, v0) = (luma.h_samp, luma.v_samp);
         let mcu_cols = luma.block_cols / h0;
-        let mcu_rows = luma.dc.len() / luma.block_cols / v0;
+        let mcu_rows = luma.range.len() / luma.block_cols / v0;
         let dw = dst.1;
         let (mh, mw) = (8 * v0, 8 * h0);
         let GamutScratch {
-            cache,
+            near,
             bounds,
             patches,
             taps,
             up,
-            blend,
         } = sc;
-        cache.reset(components);
+        // Each chroma block's range widened by its neighbours along an upsampled axis.
+        for (k, c) in components[1..].iter().enumerate() {
+            let (dx, dy) = (h_max / c.h_samp == 2, v_max / c.v_samp == 2);
+            dilate(&c.range, c.block_cols, (dx, dy), &mut near[k]);
+        }
+        // The chroma taps per luma row and column of an MCU, as patch indices: the same for
+        // every MCU (the patch starts one sample before the MCU's own).
+        for (k, c) in components[1..].iter().enumerate() {
+            let (ty, tx) = &mut taps[k];
+            ty.clear();
+            ty.extend(
+                (0..mh).map(|y| fancy(y, v_max / c.v_samp).map(|(i, w)| (i.wrapping_add(1), w))),
+            );
+            tx.clear();
+            tx.extend(
+                (0..mw).map(|x| fancy(x, h_max / c.h_samp).map(|(i, w)| (i.wrapping_add(1), w))),
+            );
+        }
         for my in 0..mcu_rows {
             // The bounds on Y, Cb and Cr of each MCU of the row, from its blocks' ranges.
             bounds.clear();
             bounds.resize(mcu_cols, ([f32::MAX; 3], [f32::MIN; 3]));
             for (k, c) in components.iter().enumerate() {
+                let ranges = if k == 0 { &c.range } else { &near[k - 1] };
                 for j in 0..c.v_samp {
                     let start = (my * c.v_samp + j) * c.block_cols;
-                    let row = c.range.get(start..).unwrap_or_default();
+                    let row = ranges.get(start..).unwrap_or_default();
                     for ((lo, hi), blocks) in bounds.iter_mut().zip(row.chunks(c.h_samp)) {
-                        for &(l, h) in blocks {
+                        for &[l, h] in blocks {
+                            let (l, h) = (f32::from(l), f32::from(h));
                             lo[k] = if l < lo[k] { l } else { lo[k] };
                             hi[k] = if h > hi[k] { h } else { hi[k] };
                         }
@@ -612,85 +774,51 @@ impl JpegPlanes {
                 if !may_leave_gamut(lo, hi) {
                     continue;
                 }
-                // The MCU's luma blocks, and each chroma component's samples over the MCU with
-                // one sample of margin (the image's edge samples repeated past it, as a
-                // decoder does).
-                let mut ys = [0usize; 4];
-                for (n, y) in ys.iter_mut().enumerate().take(v0 * h0) {
-                    let b = (my * v0 + n / h0) * luma.block_cols + mx * h0 + n % h0;
-                    *y = cache.get(0, luma, arena, b);
-                }
+                // Each chroma component's samples over the MCU with one sample of margin (the
+                // image's edge samples repeated past it, as a decoder does).
                 for (k, c) in components[1..].iter().enumerate() {
                     let (h, v) = (c.h_samp, c.v_samp);
                     let (rows_k, cols_k) = c.coded;
                     let (y0, x0) = (my * v * 8, mx * h * 8);
                     let (ph, pw) = (v * 8 + 2, h * 8 + 2);
-                    // The component's sample column of each patch column.
-                    let mut xs = [0usize; 18];
-                    for (px, x) in xs.iter_mut().enumerate().take(pw) {
-                        *x = (x0 + px).saturating_sub(1).min(cols_k.max(1) - 1);
-                    }
-                    let (first, last) = (xs[0] / 8, xs[pw - 1] / 8);
                     let patch = &mut patches[k];
                     patch.clear();
                     patch.resize(ph * pw, 0.0);
-                    // Away from the left and right edges a patch row is the last sample of
-                    // one block, `h` whole block rows and the first sample of the next.
+                    // Away from the left and right edges a patch row is a slice of a plane row.
                     let inner = x0 >= 1 && x0 + 8 * h < cols_k;
                     for (py, row) in patch.chunks_exact_mut(pw).enumerate() {
                         let cy = (y0 + py).saturating_sub(1).min(rows_k.max(1) - 1);
-                        // The (at most four) blocks this patch row crosses.
-                        let mut at = [0usize; 4];
-                        for (a, bc) in at.iter_mut().zip(first..=last) {
-                            *a = cache.get(k + 1, c, arena, cy / 8 * c.block_cols + bc);
-                        }
-                        let line = |b: usize| &cache.blocks[at[b]][cy % 8];
+                        let line = &c.plane[cy * c.stride..(cy + 1) * c.stride];
                         if inner {
-                            row[0] = line(0)[7];
-                            for (j, seg) in row[1..=8 * h].chunks_exact_mut(8).enumerate() {
-                                seg.copy_from_slice(line(j + 1));
+                            for (o, &s) in row.iter_mut().zip(&line[x0 - 1..x0 - 1 + pw]) {
+                                *o = f32::from(s) - 128.0;
                             }
-                            row[pw - 1] = line(h + 1)[0];
                         } else {
-                            for (o, &x) in row.iter_mut().zip(&xs) {
-                                *o = line(x / 8 - first)[x % 8];
+                            for (px, o) in row.iter_mut().enumerate() {
+                                let x = (x0 + px).saturating_sub(1).min(cols_k.max(1) - 1);
+                                *o = f32::from(line[x]) - 128.0;
                             }
                         }
                     }
                     // Exact ranges: upsampling only blends samples of the patch.
                     (lo[k + 1], hi[k + 1]) = extent(patch);
                 }
-                (lo[0], hi[0]) = ys[..v0 * h0]
-                    .iter()
-                    .map(|&y| extent(cache.blocks[y].as_flattened()))
-                    .fold((f32::MAX, f32::MIN), |(l, h), (a, b)| {
-                        (if a < l { a } else { l }, if b > h { b } else { h })
-                    });
                 if !may_leave_gamut(lo, hi) {
                     continue;
                 }
                 // The chroma upsampled to the MCU's luma grid, separably: patch rows blended
                 // per luma row, then per luma column, with the decoder's taps.
                 for (k, c) in components[1..].iter().enumerate() {
-                    let (h, v) = (c.h_samp, c.v_samp);
-                    let (y0, x0) = (my * v * 8, mx * h * 8);
+                    let h = c.h_samp;
                     let pw = h * 8 + 2;
-                    let (ty, tx) = &mut taps[k];
-                    ty.clear();
-                    ty.extend((0..mh).map(|y| {
-                        fancy(my * mh + y, v_max / v)
-                            .map(|(c, w)| (c.wrapping_add(1).wrapping_sub(y0), w))
-                    }));
-                    tx.clear();
-                    tx.extend((0..mw).map(|x| {
-                        fancy(mx * mw + x, h_max / h)
-                            .map(|(c, w)| (c.wrapping_add(1).wrapping_sub(x0), w))
-                    }));
+                    let (ty, tx) = &taps[k];
                     let (patch, u) = (&patches[k], &mut up[k]);
                     u.clear();
                     u.resize(mh * mw, 0.0);
-                    blend.clear();
-                    blend.resize(pw, 0.0);
+                    // One blended patch row (at most 2 · 8 + 2 samples), on the stack: the
+                    // loops below then see no aliasing and no bounds to check.
+                    let mut blend = [0f32; 18];
+                    let blend = &mut blend[..pw];
                     for (&[(ra, wa), (rb, wb)], urow) in ty.iter().zip(u.chunks_exact_mut(mw)) {
                         let (a, b) = (
                             &patch[ra * pw..(ra + 1) * pw],
@@ -703,9 +831,9 @@ impl JpegPlanes {
                             // The taps of a 2× axis, unrolled: pixel 2j is ¾ of sample j and ¼
                             // of sample j − 1, pixel 2j + 1 ¾ of j and ¼ of j + 1 (patch
                             // indices one higher).
-                            for (j, o) in urow.chunks_exact_mut(2).enumerate() {
-                                o[0] = 0.75 * blend[j + 1] + 0.25 * blend[j];
-                                o[1] = 0.75 * blend[j + 1] + 0.25 * blend[j + 2];
+                            for (o, s) in urow.chunks_exact_mut(2).zip(blend.windows(3)) {
+                                o[0] = 0.75 * s[1] + 0.25 * s[0];
+                                o[1] = 0.75 * s[1] + 0.25 * s[2];
                             }
                         } else {
                             for (o, &[(ca, va), (cb, vb)]) in urow.iter_mut().zip(tx.iter()) {
@@ -715,12 +843,15 @@ impl JpegPlanes {
                     }
                 }
                 // Per luma block: what the clamp changes, weighed into the outputs.
-                for (n, &yb) in ys.iter().enumerate().take(v0 * h0) {
+                for n in 0..v0 * h0 {
                     let (j, i) = (n / h0, n % h0);
+                    let (by, bx) = (my * v0 + j, mx * h0 + i);
                     let mut corr = [[[0f32; 8]; 8]; 3];
                     // Per lane, how far the clamp moved any channel (lanes keep this SIMD).
                     let mut moved = [0f32; 8];
-                    for (y, yrow) in cache.blocks[yb].iter().enumerate() {
+                    for y in 0..8 {
+                        let p = (by * 8 + y) * luma.stride + bx * 8;
+                        let yrow: [u8; 8] = luma.plane[p..p + 8].try_into().expect("8 samples");
                         let at = (j * 8 + y) * mw + i * 8;
                         let eight = |p: &[f32]| -> [f32; 8] {
                             p[at..at + 8].try_into().expect("8 samples")
@@ -729,7 +860,7 @@ impl JpegPlanes {
                         // Channel by channel, lane by lane (SIMD).
                         let mut rgb = [[0f32; 8]; 3];
                         for x in 0..8 {
-                            let (yv, cb, cr) = (yrow[x] + 128.0, cbs[x], crs[x]);
+                            let (yv, cb, cr) = (f32::from(yrow[x]), cbs[x], crs[x]);
                             rgb[0][x] = yv + 1.402 * cr;
                             rgb[1][x] = yv - 0.344_136 * cb - 0.714_136 * cr;
                             rgb[2][x] = yv + 1.772 * cb;
@@ -745,7 +876,6 @@ impl JpegPlanes {
                     if moved == [0.0; 8] {
                         continue;
                     }
-                    let (by, bx) = (my * v0 + j, mx * h0 + i);
                     let (rows, cols) = (luma.rows.of(by), luma.cols.of(bx));
                     for (c, p) in corr.iter().enumerate() {
                         if correction[c].len() != dst.0 * dw {
@@ -755,6 +885,40 @@ impl JpegPlanes {
                     }
                     *corrected = true;
                 }
+            }
+        }
+    }
+}
+
+/// `out[b]`: the range of block `b` of a grid `block_cols` wide and of its neighbours one
+/// block away along the axes `(x, y)` that are set (clipped at the grid's edges).
+fn dilate(range: &[[u8; 2]], block_cols: usize, (x, y): (bool, bool), out: &mut Vec<[u8; 2]>) {
+    let merge = |a: [u8; 2], b: [u8; 2]| [a[0].min(b[0]), a[1].max(b[1])];
+    out.clear();
+    out.extend_from_slice(range);
+    if block_cols == 0 {
+        return;
+    }
+    if y {
+        let rows: Vec<&[[u8; 2]]> = range.chunks(block_cols).collect();
+        for (by, row) in out.chunks_mut(block_cols).enumerate() {
+            for near in [by.checked_sub(1), Some(by + 1)].into_iter().flatten() {
+                if let Some(n) = rows.get(near) {
+                    for (o, &r) in row.iter_mut().zip(*n) {
+                        *o = merge(*o, r);
+                    }
+                }
+            }
+        }
+    }
+    if x {
+        for row in out.chunks_mut(block_cols) {
+            let mut prev = row[0];
+            for i in 0..row.len() {
+                let cur = row[i];
+                let next = row.get(i + 1).copied().unwrap_or(cur);
+                row[i] = merge(merge(prev, cur), next);
+                prev = cur;
             }
         }
     }
@@ -815,22 +979,6 @@ fn fancy(l: usize, f: usize) -> Taps2 {
     }
 }
 
-/// A block's 8×8 samples as a full decode gives them (rounded and clamped to 0..=255), level
-/// shift removed (as the accumulators hold it), into `p`.
-fn samples(coeffs: &[i32; 64], p: &mut Samples) {
-    // The decoder's own IDCT (SIMD, and the same integers a full decode gives).
-    static IDCT: std::sync::OnceLock<Idct> = std::sync::OnceLock::new();
-    let idct = IDCT.get_or_init(|| Idct::new(&DecoderOptions::default()));
-    let mut scratch = *coeffs;
-    let mut out = [0i16; 64];
-    idct.run(&mut scratch, &mut out);
-    for (row, src) in p.iter_mut().zip(out.chunks_exact(8)) {
-        for (o, &v) in row.iter_mut().zip(src) {
-            *o = (v - 128) as f32;
-        }
-    }
-}
-
 /// `acc[r][c] += Σ_y Σ_x w_r[y] · w_c[x] · p[y][x]`: 8×8 values weighted into the outputs,
 /// separably (each row against the column weights, then those down the row weights).
 #[inline(always)]
@@ -864,47 +1012,6 @@ fn weigh(p: &[[f32; 8]; 8], rows: &[Tap], cols: &[Tap], acc: &mut [f32], dw: usi
 fn clamp_u8(v: f32) -> f32 {
     let v = if v > 0.0 { v } else { 0.0 };
     if v < 255.0 { v } else { 255.0 }
-}
-
-/// `acc[r][c] += a_rᵀ · F · a_c` for the block's outputs, with `F` zero outside its top-left
-/// `N × N` and its DC term left out. Plain f32 multiplies and adds in a fixed order (Rust never fuses them), so every
-/// x86-64 CPU gives the same sums.
-#[inline(always)]
-fn accumulate<const N: usize>(
-    coeffs: &[i32; 64],
-    rows: &[Tap],
-    cols: &[Tap],
-    acc: &mut [f32],
-    dw: usize,
-) {
-    // ft[u][v] = F[v][u], so that g_j = Σ_u ft[u] · a_cj[u] runs over v in SIMD lanes.
-    let mut ft = [[0f32; N]; N];
-    for v in 0..N {
-        for u in 0..N {
-            ft[u][v] = coeffs[v * 8 + u] as f32;
-        }
-    }
-    ft[0][0] = 0.0; // the mean goes in with the DC grid (`Component::add_means`)
-    // g[j][v] = Σ_u F[v][u] · a_cj[u]: the coefficient rows against each output column.
-    let mut g = [[0f32; N]; MAX_SPAN];
-    for (gj, tc) in g.iter_mut().zip(cols) {
-        for (u, fu) in ft.iter().enumerate() {
-            let a = tc.basis[u];
-            for v in 0..N {
-                gj[v] += fu[v] * a;
-            }
-        }
-    }
-    for tr in rows {
-        let row = &mut acc[tr.out * dw..];
-        for (gj, tc) in g.iter().zip(cols) {
-            let mut s = 0.0;
-            for v in 0..N {
-                s += tr.basis[v] * gj[v];
-            }
-            row[tc.out] += s;
-        }
-    }
 }
 
 /// JFIF YCbCr → RGB (ITU-R BT.601 full range) at the output size, plus the clamp's
@@ -1020,9 +1127,9 @@ mod tests {
     }
 
     /// A frame shrunk on this path equals the full decode shrunk with exact (f64) area
-    /// weights to within rounding, on a grayscale frame where the IDCT's clamp never bites.
+    /// weights to within rounding, on a grayscale frame.
     #[test]
-    fn dct_domain_area_equals_the_area_mean_of_the_full_decode() {
+    fn planes_area_equals_the_area_mean_of_the_full_decode() {
         let (h, w) = (67usize, 93usize);
         let mut rng = crate::rng::Rng::new(5);
         let img: Vec<u8> = (0..h * w)
@@ -1068,9 +1175,9 @@ mod tests {
         }
     }
 
-    /// The AVX2 builds (coefficient blocks, then everything after entropy decoding) give the
-    /// same bytes as the baseline builds, on a saturated colour frame (4:2:0, quality 50) that
-    /// exercises the clamped blocks and the gamut correction.
+    /// The AVX2 build of everything after entropy decoding gives the same bytes as the
+    /// baseline build, on a saturated colour frame (4:2:0, quality 50) that exercises the
+    /// gamut correction.
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn avx2_build_gives_the_baseline_bytes() {
@@ -1107,12 +1214,6 @@ mod tests {
                 planes.corrected,
                 "the frame should need the gamut correction"
             );
-            let clamped = planes.components.iter().any(|c| {
-                c.at.iter()
-                    .zip(&c.dc)
-                    .any(|(&at, &m)| at != DC_ONLY && m == 0.0)
-            });
-            assert!(clamped, "the frame should have blocks the IDCT clamps");
             BASELINE.set(false);
             out
         };

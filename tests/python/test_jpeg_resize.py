@@ -1,12 +1,13 @@
 """The camera path's accuracy contract: a JPEG frame shrunk by `--image-size` is within ±2 of
 OpenCV's `cv2.resize(cv2.imdecode(frame), INTER_AREA)` in every channel of every pixel, whatever
-the size (odd sizes too) and chroma subsampling (4:4:4, 4:2:2, 4:2:0, grayscale), on the
-experimental DCT-domain path (`MOMO_JPEG_DCT=1`, src/imaging/jpeg_planes.rs: blocks
-area-averaged in the DCT domain, colour converted at the output size, with the clamp's effect on
-out-of-gamut pixels added back), which is why this is a contract, not bit-equality. The default
-full decode (zune-jpeg, then the RGB resampler) is held to the ±3 it measures (±2 on grayscale).
-Frames are encoded by OpenCV (the recorders' encoder) and stored the way the ALOHA recorders
-store them, with h5py."""
+the size (odd sizes too) and chroma subsampling (4:4:4, 4:2:2, 4:2:0, grayscale), on the default
+planes path (src/imaging/jpeg_planes.rs: component planes rebuilt by the decoder's IDCT at their
+own sampling, area-averaged with the decoder's chroma upsampling folded into the weights, colour
+converted at the output size, with the clamp's effect on out-of-gamut pixels added back), which
+is why this is a contract, not bit-equality. The full decode (zune-jpeg, then the RGB resampler;
+`MOMO_JPEG_FULL=1`, and the path of frames too close to the output size) is held to the ±3 it
+measures (±2 on grayscale). Frames are encoded by OpenCV (the recorders' encoder) and stored the
+way the ALOHA recorders store them, with h5py."""
 
 import h5py
 import numpy as np
@@ -93,13 +94,13 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("path", ["full", "dct"])
+@pytest.mark.parametrize("path", ["full", "planes"])
 @pytest.mark.parametrize("sampling", ["420", "422", "444", "gray"])
 @pytest.mark.parametrize("src,dst", CASES, ids=lambda v: f"{v[0]}x{v[1]}")
 def test_shrunk_jpeg_frames_are_within_2_of_opencv(tmp_path, bin_path, monkeypatch, sampling, src, dst,
                                                    path):
-    if path == "dct":
-        monkeypatch.setenv("MOMO_JPEG_DCT", "1")
+    if path == "full":
+        monkeypatch.setenv("MOMO_JPEG_FULL", "1")
     frames = [scene(*src, seed) for seed in range(3)]
     jpegs = [encode(f, sampling, q) for f, q in zip(frames, [50, 75, 95])]
     rec = tmp_path / "rec"
@@ -111,9 +112,9 @@ def test_shrunk_jpeg_frames_are_within_2_of_opencv(tmp_path, bin_path, monkeypat
     ref = opencv_reference(jpegs, dst)
     assert got.shape == ref.shape == (3, *dst, 3)
     diff = np.abs(got - ref)
-    # The DCT path's contract is ±2. The full decode (zune-jpeg, then the RGB resampler) is
+    # The planes path's contract is ±2. The full decode (zune-jpeg, then the RGB resampler) is
     # held to what it measures on these frames: ±3 (its upsampling rounds unlike libjpeg's).
-    bound = 2 if path == "dct" and 2 * src[0] >= 3 * dst[0] and 2 * src[1] >= 3 * dst[1] else 3
+    bound = 2 if path == "planes" and 2 * src[0] >= 3 * dst[0] and 2 * src[1] >= 3 * dst[1] else 3
     if sampling == "gray":
         bound = 2
     assert diff.max() <= bound, (diff.max(), diff.mean(), np.unravel_index(diff.argmax(), diff.shape))
