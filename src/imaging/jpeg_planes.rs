@@ -82,9 +82,10 @@ struct GamutScratch {
 struct Component {
     rows: Axis,
     cols: Axis,
-    /// The samples, the coded grid (padding blocks included), `stride` wide.
+    /// The samples of the coded grid (padding blocks included), block by block (row-major
+    /// within a block, blocks row-major): a block's 64 samples are one cache line, written
+    /// at once; see [`row_at`].
     plane: Vec<u8>,
-    stride: usize,
     /// `dst.0 × dst.1` averages, level shift removed.
     acc: Vec<f32>,
     /// Per block (row-major, `block_cols` wide): its smallest and largest sample.
@@ -372,9 +373,9 @@ impl Component {
     fn resample(&mut self, tmp: &mut Vec<f32>, lines: &mut [Vec<i32>; 8], dw: usize) {
         let (rows, cols) = (&self.rows, &self.cols);
         let dh = rows.taps.len();
-        // Plane columns read, in whole lanes of 8 (the plane's stride is whole blocks).
+        // Plane columns read, in whole lanes of 8 (the grid is whole blocks).
         let width = cols.extent().div_ceil(8) * 8;
-        assert!(width <= self.stride, "plane columns past the stride");
+        assert!(width <= self.block_cols * 8, "plane columns past the grid");
         tmp.clear();
         tmp.resize((width + cols.pad) * 8, 0.0);
         for r0 in (0..dh).step_by(8) {
@@ -393,12 +394,12 @@ impl Component {
             #[cfg(target_arch = "x86_64")]
             if use_avx2() {
                 // SAFETY: the CPU has AVX2; `down_avx2` checks its own bounds.
-                unsafe { down_avx2(&self.plane, self.stride, &taps, width, tmp, lines) };
+                unsafe { down_avx2(&self.plane, self.block_cols, &taps, width, tmp, lines) };
             } else {
-                down(&self.plane, self.stride, &taps, width, tmp);
+                down(&self.plane, self.block_cols, &taps, width, tmp);
             }
             #[cfg(not(target_arch = "x86_64"))]
-            down(&self.plane, self.stride, &taps, width, tmp);
+            down(&self.plane, self.block_cols, &taps, width, tmp);
             let out = &mut self.acc[r0 * dw..(r0 + n) * dw];
             #[cfg(target_arch = "x86_64")]
             if use_avx2() {
@@ -445,6 +446,13 @@ unsafe fn across_avx2(tmp: &[f32], cols: &Axis, out: &mut [f32], dw: usize) {
     across(tmp, cols, out, dw)
 }
 
+/// Where sample row `y` of a block-by-block plane `block_cols` blocks wide starts: the
+/// row's 8 samples in its first block (those of block column `b` are `64 · b` further on).
+#[inline(always)]
+fn row_at(y: usize, block_cols: usize) -> usize {
+    (y / 8) * block_cols * 64 + (y % 8) * 8
+}
+
 /// One output row's taps down a plane: its first sample row, how many rows, and their
 /// fixed-point weights in pairs.
 struct Down<'a> {
@@ -465,15 +473,15 @@ impl Down<'_> {
 /// `tmp[x·8 + j] = Σ_k w_jk · plane[first_j + k][x]` (fixed point, exact in `i32`, stored
 /// as `f32`) for the eight output rows `taps` and the plane columns `x < width` (a multiple
 /// of 8).
-fn down(plane: &[u8], stride: usize, taps: &[Down<'_>; 8], width: usize, tmp: &mut [f32]) {
+fn down(plane: &[u8], block_cols: usize, taps: &[Down<'_>; 8], width: usize, tmp: &mut [f32]) {
     for xb in (0..width).step_by(8) {
         for (j, d) in taps.iter().enumerate() {
             let mut v = [0i32; 8];
             for (p, &[wa, wb]) in d.pairs.iter().enumerate() {
                 let (ra, rb) = d.rows(p);
                 let (a, b) = (
-                    &plane[ra * stride + xb..][..8],
-                    &plane[rb * stride + xb..][..8],
+                    &plane[row_at(ra, block_cols) + xb * 8..][..8],
+                    &plane[row_at(rb, block_cols) + xb * 8..][..8],
                 );
                 for i in 0..8 {
                     v[i] += i32::from(wa) * i32::from(a[i]) + i32::from(wb) * i32::from(b[i]);
@@ -492,18 +500,18 @@ fn down(plane: &[u8], stride: usize, taps: &[Down<'_>; 8], width: usize, tmp: &m
 #[target_feature(enable = "avx2")]
 unsafe fn down_avx2(
     plane: &[u8],
-    stride: usize,
+    block_cols: usize,
     taps: &[Down<'_>; 8],
     width: usize,
     tmp: &mut [f32],
     lines: &mut [Vec<i32>; 8],
 ) {
     use std::arch::x86_64::*;
-    assert!(tmp.len() >= width * 8 && width.is_multiple_of(8) && width <= stride);
+    assert!(tmp.len() >= width * 8 && width.is_multiple_of(8) && width <= block_cols * 8);
     let base = plane.as_ptr();
     for (line, d) in lines.iter_mut().zip(taps) {
         assert!(
-            (d.first + d.len) * stride <= plane.len(),
+            (d.first + d.len).div_ceil(8) * block_cols * 64 <= plane.len(),
             "taps past the plane"
         );
         line.clear();
@@ -511,13 +519,15 @@ unsafe fn down_avx2(
         let out = line.as_mut_ptr();
         for (p, &[wa, wb]) in d.pairs.iter().enumerate() {
             let (ra, rb) = d.rows(p);
+            let (ra, rb) = (row_at(ra, block_cols), row_at(rb, block_cols));
             let w = _mm256_set1_epi32((i32::from(wb) << 16) | i32::from(wa as u16));
             for xb in (0..width).step_by(8) {
-                // SAFETY: rows ra, rb < first + len ≤ the plane's rows, xb + 8 ≤ width ≤
-                // stride, and the line holds `width` sums (asserted and sized above).
+                // SAFETY: the rows are within the plane's block rows, xb + 8 ≤ width ≤ the
+                // grid's columns (each 8 a block, 64 bytes on), and the line holds `width`
+                // sums (asserted and sized above).
                 unsafe {
-                    let a = _mm_loadl_epi64(base.add(ra * stride + xb) as *const __m128i);
-                    let b = _mm_loadl_epi64(base.add(rb * stride + xb) as *const __m128i);
+                    let a = _mm_loadl_epi64(base.add(ra + xb * 8) as *const __m128i);
+                    let b = _mm_loadl_epi64(base.add(rb + xb * 8) as *const __m128i);
                     // [a0, b0, a1, b1, …] as i16 against [wa, wb, wa, wb, …].
                     let ab = _mm256_cvtepu8_epi16(_mm_unpacklo_epi8(a, b));
                     let o = out.add(xb) as *mut __m256i;
@@ -585,7 +595,6 @@ impl BlockSink for JpegPlanes {
                         rows: Axis::new(layout.height, fy, sh, c.block_rows, dst.0),
                         cols: Axis::new(layout.width, fx, sw, c.block_cols, dst.1),
                         plane: vec![0; n * 64],
-                        stride: c.block_cols * 8,
                         acc: vec![0.0; dst.0 * dst.1],
                         range: vec![[0, 0]; n],
                         block_cols: c.block_cols,
@@ -630,15 +639,12 @@ impl BlockSink for JpegPlanes {
             return; // outside the declared grid: never counted, so the frame is decoded in full
         }
         c.got += 1;
-        let at = by * 8 * c.stride + bx * 8;
-        let stride = c.stride;
-        let dst = &mut c.plane[at..at + 7 * stride + 8];
+        let stride = 8;
+        let dst = &mut c.plane[i * 64..i * 64 + 64];
         if len <= 1 {
             // DC only (most blocks): flat at the decoder's own rounding of DC/8 + 128.
             let v = ((coeffs[0] + 4 + 1024) >> 3).clamp(0, 255) as u8;
-            for row in dst.chunks_mut(stride) {
-                row[..8].copy_from_slice(&[v; 8]);
-            }
+            dst.fill(v);
             c.range[i] = [v, v];
             return;
         }
@@ -650,8 +656,8 @@ impl BlockSink for JpegPlanes {
     }
 }
 
-/// A block's samples (each within 0..=255) packed into the plane at `dst`, `stride` wide;
-/// returns their smallest and largest.
+/// A block's samples (each within 0..=255) packed into `dst` (rows `stride` apart; 8 for
+/// the block-by-block planes); returns their smallest and largest.
 #[inline(always)]
 fn store_block(samples: &[i16; 64], dst: &mut [u8], stride: usize) -> [u8; 2] {
     #[cfg(target_arch = "x86_64")]
@@ -784,20 +790,12 @@ impl JpegPlanes {
                     let patch = &mut patches[k];
                     patch.clear();
                     patch.resize(ph * pw, 0.0);
-                    // Away from the left and right edges a patch row is a slice of a plane row.
-                    let inner = x0 >= 1 && x0 + 8 * h < cols_k;
                     for (py, row) in patch.chunks_exact_mut(pw).enumerate() {
                         let cy = (y0 + py).saturating_sub(1).min(rows_k.max(1) - 1);
-                        let line = &c.plane[cy * c.stride..(cy + 1) * c.stride];
-                        if inner {
-                            for (o, &s) in row.iter_mut().zip(&line[x0 - 1..x0 - 1 + pw]) {
-                                *o = f32::from(s) - 128.0;
-                            }
-                        } else {
-                            for (px, o) in row.iter_mut().enumerate() {
-                                let x = (x0 + px).saturating_sub(1).min(cols_k.max(1) - 1);
-                                *o = f32::from(line[x]) - 128.0;
-                            }
+                        let line = row_at(cy, c.block_cols);
+                        for (px, o) in row.iter_mut().enumerate() {
+                            let x = (x0 + px).saturating_sub(1).min(cols_k.max(1) - 1);
+                            *o = f32::from(c.plane[line + (x / 8) * 64 + x % 8]) - 128.0;
                         }
                     }
                     // Exact ranges: upsampling only blends samples of the patch.
@@ -850,7 +848,7 @@ impl JpegPlanes {
                     // Per lane, how far the clamp moved any channel (lanes keep this SIMD).
                     let mut moved = [0f32; 8];
                     for y in 0..8 {
-                        let p = (by * 8 + y) * luma.stride + bx * 8;
+                        let p = (by * luma.block_cols + bx) * 64 + y * 8;
                         let yrow: [u8; 8] = luma.plane[p..p + 8].try_into().expect("8 samples");
                         let at = (j * 8 + y) * mw + i * 8;
                         let eight = |p: &[f32]| -> [f32; 8] {
