@@ -102,9 +102,8 @@ struct Component {
 /// One axis of a component: per output, the weights of the samples it averages; and per
 /// block, the outputs it overlaps with its 8 samples' weights (for the gamut correction).
 struct Axis {
-    /// Per output: its first sample, where its weights start in [`Axis::new`]'s list, and
-    /// how many it has.
-    taps: Vec<(usize, usize, usize)>,
+    /// Per output: its first sample and how many it weighs.
+    taps: Vec<(usize, usize)>,
     /// The same padded to `pad` taps per output (zero weights past an output's own) and
     /// scaled by 2⁻¹⁴, for the pass across the other axis's fixed-point sums: per output its
     /// first sample, and `pad` weights each.
@@ -188,7 +187,7 @@ impl Axis {
                 };
                 list[at].1[i % 8] += t;
             }
-            taps.push((first, weights.len(), n));
+            taps.push((first, n));
             weights.extend(dense.iter().map(|&t| t as f32));
             // Round the running sum, not each weight: every weight stays ≥ 0 and they add
             // up to exactly 2¹⁴.
@@ -221,15 +220,17 @@ impl Axis {
                 weights: w.map(|v| v as f32),
             }));
         }
-        let pad = taps.iter().map(|t| t.2).max().unwrap_or(1).max(1);
+        let pad = taps.iter().map(|t| t.1).max().unwrap_or(1).max(1);
         let mut padded = vec![0.0; dst * pad];
-        for (o, &(_, at, n)) in taps.iter().enumerate() {
+        let mut at = 0;
+        for (o, &(_, n)) in taps.iter().enumerate() {
             for (p, &w) in padded[o * pad..o * pad + n]
                 .iter_mut()
                 .zip(&weights[at..at + n])
             {
                 *p = w / FIXED_ONE as f32;
             }
+            at += n;
         }
         Axis {
             first: taps.iter().map(|t| t.0).collect(),
@@ -254,7 +255,7 @@ impl Axis {
 
     /// One past the last sample any output reads.
     fn extent(&self) -> usize {
-        self.taps.iter().map(|&(f, _, n)| f + n).max().unwrap_or(0)
+        self.taps.iter().map(|&(f, n)| f + n).max().unwrap_or(0)
     }
 }
 
@@ -383,7 +384,7 @@ impl Component {
             // The eight rows' taps (the last row repeated past the end).
             let taps: [Down<'_>; 8] = std::array::from_fn(|j| {
                 let r = r0 + j.min(n - 1);
-                let (first, _, len) = rows.taps[r];
+                let (first, len) = rows.taps[r];
                 let (at, np) = rows.fixed[r];
                 Down {
                     first,
@@ -639,8 +640,9 @@ impl BlockSink for JpegPlanes {
             return; // outside the declared grid: never counted, so the frame is decoded in full
         }
         c.got += 1;
-        let stride = 8;
-        let dst = &mut c.plane[i * 64..i * 64 + 64];
+        let dst: &mut [u8; 64] = (&mut c.plane[i * 64..i * 64 + 64])
+            .try_into()
+            .expect("64 samples");
         if len <= 1 {
             // DC only (most blocks): flat at the decoder's own rounding of DC/8 + 128.
             let v = ((coeffs[0] + 4 + 1024) >> 3).clamp(0, 255) as u8;
@@ -652,33 +654,32 @@ impl BlockSink for JpegPlanes {
         // gives), on the decoder's buffer as its own IDCT would run.
         let mut samples = [0i16; 64];
         self.idct.run(coeffs, len, &mut samples);
-        c.range[i] = store_block(&samples, dst, stride);
+        c.range[i] = store_block(&samples, dst);
     }
 }
 
-/// A block's samples (each within 0..=255) packed into `dst` (rows `stride` apart; 8 for
-/// the block-by-block planes); returns their smallest and largest.
+/// A block's samples (each within 0..=255) packed into its 64 bytes of a plane; returns their
+/// smallest and largest.
 #[inline(always)]
-fn store_block(samples: &[i16; 64], dst: &mut [u8], stride: usize) -> [u8; 2] {
+fn store_block(samples: &[i16; 64], dst: &mut [u8; 64]) -> [u8; 2] {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::*;
-        assert!(dst.len() >= 7 * stride + 8, "a block's rows in the plane");
-        // SAFETY: SSE2 is part of x86-64; the loads read the 64 samples, the stores the 8 rows
-        // of 8 bytes asserted above.
+        // SAFETY: SSE2 is part of x86-64; the loads read the 64 samples, the stores write the
+        // 64 bytes.
         unsafe {
             let p = samples.as_ptr() as *const __m128i;
+            let q = dst.as_mut_ptr() as *mut __m128i;
             let (mut lo, mut hi) = (_mm_set1_epi16(255), _mm_setzero_si128());
-            for y in (0..8).step_by(2) {
-                let (a, b) = (_mm_loadu_si128(p.add(y)), _mm_loadu_si128(p.add(y + 1)));
+            for k in 0..4 {
+                // Two rows of samples, 16 bytes.
+                let (a, b) = (
+                    _mm_loadu_si128(p.add(2 * k)),
+                    _mm_loadu_si128(p.add(2 * k + 1)),
+                );
                 lo = _mm_min_epi16(lo, _mm_min_epi16(a, b));
                 hi = _mm_max_epi16(hi, _mm_max_epi16(a, b));
-                let bytes = _mm_packus_epi16(a, b);
-                _mm_storel_epi64(dst.as_mut_ptr().add(y * stride) as *mut __m128i, bytes);
-                _mm_storel_epi64(
-                    dst.as_mut_ptr().add((y + 1) * stride) as *mut __m128i,
-                    _mm_unpackhi_epi64(bytes, bytes),
-                );
+                _mm_storeu_si128(q.add(k), _mm_packus_epi16(a, b));
             }
             // The smallest (largest) of eight lanes into the low one: halves, quarters, pairs.
             let lo = _mm_min_epi16(lo, _mm_shuffle_epi32(lo, 0b01_00_11_10));
@@ -694,12 +695,10 @@ fn store_block(samples: &[i16; 64], dst: &mut [u8], stride: usize) -> [u8; 2] {
     #[cfg(not(target_arch = "x86_64"))]
     {
         let (mut lo, mut hi) = (255u8, 0u8);
-        for (y, src) in samples.chunks_exact(8).enumerate() {
-            for (o, &v) in dst[y * stride..y * stride + 8].iter_mut().zip(src) {
-                *o = v as u8;
-                lo = lo.min(*o);
-                hi = hi.max(*o);
-            }
+        for (o, &v) in dst.iter_mut().zip(samples) {
+            *o = v as u8;
+            lo = lo.min(*o);
+            hi = hi.max(*o);
         }
         [lo, hi]
     }
