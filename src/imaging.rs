@@ -271,27 +271,32 @@ impl AxisWeights {
                     w.push(f);
                 }
             }
-            // Round the running sum, not each weight: every weight stays ≥ 0 and they add up
-            // to exactly WEIGHT_ONE whatever the tap count (rounding each one and putting the
-            // remainder on one tap goes negative past ~36 taps, where 1/scale rounds up).
-            let total: f64 = w.iter().sum();
-            let mut q: Vec<u16> = Vec::with_capacity(w.len());
-            let (mut run, mut prev) = (0.0, 0u32);
-            for (i, v) in w.iter().enumerate() {
-                run += v;
-                let at = if i + 1 == w.len() {
-                    WEIGHT_ONE
-                } else {
-                    ((run / total * WEIGHT_ONE as f64).round() as u32).min(WEIGHT_ONE)
-                };
-                q.push((at - prev) as u16);
-                prev = at;
-            }
+            let q: Vec<u16> = fixed_point(&w, WEIGHT_ONE).map(|v| v as u16).collect();
             taps.push((first, q.len(), weights.len()));
             weights.extend(q);
         }
         AxisWeights { taps, weights }
     }
+}
+
+/// `weights` in fixed point, `one` standing for their sum: the running sum is rounded, not
+/// each weight, so every weight stays ≥ 0 and they add up to exactly `one` whatever the tap
+/// count (rounding each one and putting the remainder on one tap goes negative past ~36 taps,
+/// where 1/scale rounds up). Shared by the RGB resampler and `jpeg_planes`.
+fn fixed_point(weights: &[f64], one: u32) -> impl Iterator<Item = u32> + '_ {
+    let total: f64 = weights.iter().sum();
+    let (mut run, mut prev) = (0.0, 0u32);
+    weights.iter().enumerate().map(move |(i, v)| {
+        run += v;
+        let at = if i + 1 == weights.len() {
+            one
+        } else {
+            ((run / total * f64::from(one)).round() as u32).min(one)
+        };
+        let w = at - prev;
+        prev = at;
+        w
+    })
 }
 
 /// Horizontal weights padded to one tap count per output, so the inner loop has a fixed trip

@@ -104,11 +104,9 @@ struct Component {
 struct Axis {
     /// Per output: its first sample and how many it weighs.
     taps: Vec<(usize, usize)>,
-    /// The same padded to `pad` taps per output (zero weights past an output's own) and
-    /// scaled by 2⁻¹⁴, for the pass across the other axis's fixed-point sums: per output its
-    /// first sample, and `pad` weights each.
+    /// The weights padded to `pad` per output (zeros past an output's own) and scaled by
+    /// 2⁻¹⁴, for the pass across the other axis's fixed-point sums.
     pad: usize,
-    first: Vec<usize>,
     padded: Vec<f32>,
     /// The weights in fixed point for the pass down the plane: per output `(start, len)`
     /// into `pairs`, each the weights of two consecutive samples in units of 2⁻¹⁴ (every
@@ -189,24 +187,8 @@ impl Axis {
             }
             taps.push((first, n));
             weights.extend(dense.iter().map(|&t| t as f32));
-            // Round the running sum, not each weight: every weight stays ≥ 0 and they add
-            // up to exactly 2¹⁴.
-            let total: f64 = dense.iter().sum();
-            let (mut run, mut prev) = (0.0, 0i32);
-            let q: Vec<i16> = dense
-                .iter()
-                .enumerate()
-                .map(|(k, &t)| {
-                    run += t;
-                    let at = if k + 1 == n {
-                        FIXED_ONE
-                    } else {
-                        ((run / total * f64::from(FIXED_ONE)).round() as i32).min(FIXED_ONE)
-                    };
-                    let w = at - prev;
-                    prev = at;
-                    w as i16
-                })
+            let q: Vec<i16> = super::fixed_point(&dense, FIXED_ONE as u32)
+                .map(|v| v as i16)
                 .collect();
             fixed.push((pairs.len(), n.div_ceil(2)));
             pairs.extend(q.chunks(2).map(|p| [p[0], p.get(1).copied().unwrap_or(0)]));
@@ -233,7 +215,6 @@ impl Axis {
             at += n;
         }
         Axis {
-            first: taps.iter().map(|t| t.0).collect(),
             taps,
             pad,
             padded,
@@ -421,8 +402,8 @@ impl Component {
 #[inline(always)]
 fn across(tmp: &[f32], cols: &Axis, out: &mut [f32], dw: usize) {
     let pad = cols.pad;
-    for (c, (&first, w)) in cols
-        .first
+    for (c, (&(first, _), w)) in cols
+        .taps
         .iter()
         .zip(cols.padded.chunks_exact(pad))
         .enumerate()
