@@ -203,6 +203,23 @@ fn unsupported(e: &std::io::Error) -> bool {
     matches!(e.raw_os_error(), Some(libc::EINVAL) | Some(libc::ENOSYS))
 }
 
+/// Ask the kernel to start writing `file`'s dirty pages to disk now, without waiting for them.
+/// A writer that ends with an fsync calls this as it goes, so the disk works while the CPU does,
+/// and the final fsync waits only for the tail (a 1.8 GB Robomimic file left all dirty took
+/// 2 s to sync at close here). A hint: failure is ignored, elsewhere than Linux it does nothing.
+pub fn start_writeback(file: &File) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::fd::AsRawFd;
+        // SAFETY: sync_file_range on a file descriptor we own; no memory is passed. Offset 0,
+        // length 0 is the whole file; WRITE only starts write-out and does not wait for it.
+        let _ =
+            unsafe { libc::sync_file_range(file.as_raw_fd(), 0, 0, libc::SYNC_FILE_RANGE_WRITE) };
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = file;
+}
+
 /// Whether another open file holds the lock on the staging directory `path` (its builder is
 /// alive).
 pub fn is_locked(path: &Path) -> bool {

@@ -33,6 +33,9 @@ pub struct RobomimicWriter {
     /// Bytes and demos staged since the last commit.
     staged_bytes: usize,
     staged_demos: usize,
+    /// The file opened once more, to start each commit's write-out early (the file is synced
+    /// when it closes, and that sync should not wait for all of it).
+    writeback: Option<std::fs::File>,
 }
 
 /// Commit once this much array data is staged. Every commit re-reads and rewrites `/data`'s
@@ -69,6 +72,7 @@ impl RobomimicWriter {
             .create_group("data")
             .map_err(|e| err(path, "/data", e))?;
         file.commit().map_err(|e| err(path, "/data", e))?;
+        let writeback = std::fs::File::open(path).ok();
         Ok(RobomimicWriter {
             path: path.to_path_buf(),
             file,
@@ -77,6 +81,7 @@ impl RobomimicWriter {
             demos: 0,
             staged_bytes: 0,
             staged_demos: 0,
+            writeback,
         })
     }
 
@@ -175,6 +180,9 @@ impl RobomimicWriter {
         self.staged_demos += 1;
         if self.staged_bytes >= COMMIT_BYTES || self.staged_demos >= COMMIT_DEMOS {
             self.file.commit().map_err(|e| err(p, &key, e))?;
+            if let Some(f) = &self.writeback {
+                crate::fsutil::start_writeback(f);
+            }
             self.staged_bytes = 0;
             self.staged_demos = 0;
         }
