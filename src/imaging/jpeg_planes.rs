@@ -66,15 +66,39 @@ type Taps2 = [(usize, f32); 2];
 struct GamutScratch {
     /// Per chroma component and block: the range of its samples and of its neighbours' that
     /// the upsampling blends in.
-    near: [Vec<[u8; 2]>; 2],
-    /// Per MCU of a row: the lower and upper bounds on its Y, Cb and Cr.
-    bounds: Vec<([f32; 3], [f32; 3])>,
+    near: [Ranges; 2],
+    /// Per MCU of a row, per component (Y, Cb, Cr): the range of its blocks' samples.
+    row: RowRanges,
+    /// Per MCU of a row: whether those ranges may leave the gamut.
+    flags: Vec<bool>,
     /// Per chroma component: its samples over the MCU with a margin, level shift removed.
     patches: [Vec<f32>; 2],
     /// Per chroma component: its upsampling taps per luma row and column of the MCU.
     taps: [(Vec<Taps2>, Vec<Taps2>); 2],
     /// Per chroma component: upsampled to the MCU's luma grid.
     up: [Vec<f32>; 2],
+}
+
+/// Smallest and largest samples of each of a grid's blocks, as two rows (for SIMD loops).
+#[derive(Default)]
+struct Ranges {
+    lo: Vec<u8>,
+    hi: Vec<u8>,
+}
+
+impl Ranges {
+    #[inline(always)]
+    fn set(&mut self, i: usize, [lo, hi]: [u8; 2]) {
+        self.lo[i] = lo;
+        self.hi[i] = hi;
+    }
+}
+
+/// Per component, per MCU of a row: the lowest and highest sample of its blocks.
+#[derive(Default)]
+struct RowRanges {
+    lo: [Vec<u8>; 3],
+    hi: [Vec<u8>; 3],
 }
 
 /// One component: its plane for this frame, its output, and how its samples map onto the
@@ -89,7 +113,7 @@ struct Component {
     /// `dst.0 × dst.1` averages, level shift removed.
     acc: Vec<f32>,
     /// Per block (row-major, `block_cols` wide): its smallest and largest sample.
-    range: Vec<[u8; 2]>,
+    range: Ranges,
     block_cols: usize,
     h_samp: usize,
     v_samp: usize,
@@ -280,7 +304,7 @@ impl JpegPlanes {
         let decoded = dec
             .decode_blocks(self)
             .map_err(|e| format!("JPEG decode failed: {e:?}"))?;
-        if !decoded || !self.usable || self.components.iter().any(|c| c.got != c.range.len()) {
+        if !decoded || !self.usable || self.components.iter().any(|c| c.got != c.range.lo.len()) {
             return Ok(None);
         }
         self.finish(swap_rb, out);
@@ -578,7 +602,10 @@ impl BlockSink for JpegPlanes {
                         cols: Axis::new(layout.width, fx, sw, c.block_cols, dst.1),
                         plane: vec![0; n * 64],
                         acc: vec![0.0; dst.0 * dst.1],
-                        range: vec![[0, 0]; n],
+                        range: Ranges {
+                            lo: vec![0; n],
+                            hi: vec![0; n],
+                        },
                         block_cols: c.block_cols,
                         h_samp: c.h_samp,
                         v_samp: c.v_samp,
@@ -617,7 +644,7 @@ impl BlockSink for JpegPlanes {
             return;
         };
         let i = by * c.block_cols + bx;
-        if bx >= c.block_cols || i >= c.range.len() {
+        if bx >= c.block_cols || i >= c.range.lo.len() {
             return; // outside the declared grid: never counted, so the frame is decoded in full
         }
         c.got += 1;
@@ -628,14 +655,14 @@ impl BlockSink for JpegPlanes {
             // DC only (most blocks): flat at the decoder's own rounding of DC/8 + 128.
             let v = ((coeffs[0] + 4 + 1024) >> 3).clamp(0, 255) as u8;
             dst.fill(v);
-            c.range[i] = [v, v];
+            c.range.set(i, [v, v]);
             return;
         }
         // The decoder's own IDCT (SIMD, rounded and clamped: the samples a full decode
         // gives), on the decoder's buffer as its own IDCT would run.
         let mut samples = [0i16; 64];
         self.idct.run(coeffs, len, &mut samples);
-        c.range[i] = store_block(&samples, dst);
+        c.range.set(i, store_block(&samples, dst));
     }
 }
 
@@ -709,12 +736,13 @@ impl JpegPlanes {
         let luma = &components[0];
         let (h0, v0) = (luma.h_samp, luma.v_samp);
         let mcu_cols = luma.block_cols / h0;
-        let mcu_rows = luma.range.len() / luma.block_cols / v0;
+        let mcu_rows = luma.range.lo.len() / luma.block_cols / v0;
         let dw = dst.1;
         let (mh, mw) = (8 * v0, 8 * h0);
         let GamutScratch {
             near,
-            bounds,
+            row,
+            flags,
             patches,
             taps,
             up,
@@ -722,7 +750,20 @@ impl JpegPlanes {
         // Each chroma block's range widened by its neighbours along an upsampled axis.
         for (k, c) in components[1..].iter().enumerate() {
             let (dx, dy) = (h_max / c.h_samp == 2, v_max / c.v_samp == 2);
-            dilate(&c.range, c.block_cols, (dx, dy), &mut near[k]);
+            dilate(
+                &c.range.lo,
+                c.block_cols,
+                (dx, dy),
+                &mut near[k].lo,
+                u8::min,
+            );
+            dilate(
+                &c.range.hi,
+                c.block_cols,
+                (dx, dy),
+                &mut near[k].hi,
+                u8::max,
+            );
         }
         // The chroma taps per luma row and column of an MCU, as patch indices: the same for
         // every MCU (the patch starts one sample before the MCU's own).
@@ -738,28 +779,38 @@ impl JpegPlanes {
             );
         }
         for my in 0..mcu_rows {
-            // The bounds on Y, Cb and Cr of each MCU of the row, from its blocks' ranges.
-            bounds.clear();
-            bounds.resize(mcu_cols, ([f32::MAX; 3], [f32::MIN; 3]));
-            for (k, c) in components.iter().enumerate() {
-                let ranges = if k == 0 { &c.range } else { &near[k - 1] };
-                for j in 0..c.v_samp {
-                    let start = (my * c.v_samp + j) * c.block_cols;
-                    let row = ranges.get(start..).unwrap_or_default();
-                    for ((lo, hi), blocks) in bounds.iter_mut().zip(row.chunks(c.h_samp)) {
-                        for &[l, h] in blocks {
-                            let (l, h) = (f32::from(l), f32::from(h));
-                            lo[k] = if l < lo[k] { l } else { lo[k] };
-                            hi[k] = if h > hi[k] { h } else { hi[k] };
-                        }
-                    }
+            // The bounds on Y, Cb and Cr of each MCU of the row, from its blocks' ranges: per
+            // component a row of lows and one of highs (loops the compiler makes SIMD).
+            let mut whole = true;
+            for (k, c) in components.iter().take(3).enumerate() {
+                let r = if k == 0 { &c.range } else { &near[k - 1] };
+                let (at, samp) = (
+                    (my * c.v_samp * c.block_cols, c.block_cols),
+                    (c.v_samp, c.h_samp),
+                );
+                whole &= fold_mcus(&r.lo, at, samp, mcu_cols, &mut row.lo[k], u8::min);
+                whole &= fold_mcus(&r.hi, at, samp, mcu_cols, &mut row.hi[k], u8::max);
+            }
+            flags.clear();
+            flags.resize(mcu_cols, false);
+            if whole {
+                let n = mcu_cols;
+                let [ylo, blo, rlo] = row.lo.each_ref().map(|v| &v[..n]);
+                let [yhi, bhi, rhi] = row.hi.each_ref().map(|v| &v[..n]);
+                for (mx, f) in flags[..n].iter_mut().enumerate() {
+                    let f32s = |a: &[u8], b: &[u8], c: &[u8]| {
+                        [f32::from(a[mx]), f32::from(b[mx]), f32::from(c[mx])]
+                    };
+                    *f = may_leave_gamut(f32s(ylo, blo, rlo), f32s(yhi, bhi, rhi));
                 }
             }
             for mx in 0..mcu_cols {
-                let (mut lo, mut hi) = bounds[mx];
-                if !may_leave_gamut(lo, hi) {
+                if !flags[mx] {
                     continue;
                 }
+                let get = |v: &[Vec<u8>; 3], k: usize| f32::from(v[k][mx]);
+                let mut lo = [0, 1, 2].map(|k| get(&row.lo, k));
+                let mut hi = [0, 1, 2].map(|k| get(&row.hi, k));
                 // Each chroma component's samples over the MCU with one sample of margin (the
                 // image's edge samples repeated past it, as a decoder does).
                 for (k, c) in components[1..].iter().enumerate() {
@@ -770,12 +821,29 @@ impl JpegPlanes {
                     let patch = &mut patches[k];
                     patch.clear();
                     patch.resize(ph * pw, 0.0);
+                    // Away from the image's left and right edges a patch row is a sample of
+                    // the block to the left, each block's row of 8, one of the block to the
+                    // right.
+                    let inner = x0 >= 1 && x0 + pw - 1 <= cols_k;
                     for (py, row) in patch.chunks_exact_mut(pw).enumerate() {
                         let cy = (y0 + py).saturating_sub(1).min(rows_k.max(1) - 1);
                         let line = row_at(cy, c.block_cols);
-                        for (px, o) in row.iter_mut().enumerate() {
-                            let x = (x0 + px).saturating_sub(1).min(cols_k.max(1) - 1);
-                            *o = f32::from(c.plane[line + (x / 8) * 64 + x % 8]) - 128.0;
+                        let at = |x: usize| f32::from(c.plane[line + (x / 8) * 64 + x % 8]) - 128.0;
+                        if inner {
+                            let (first, mid) = row.split_first_mut().expect("a margin");
+                            let (last, mid) = mid.split_last_mut().expect("a margin");
+                            *first = at(x0 - 1);
+                            *last = at(x0 + pw - 2);
+                            for (b, o) in mid.chunks_exact_mut(8).enumerate() {
+                                let s = &c.plane[line + (x0 / 8 + b) * 64..][..8];
+                                for (o, &v) in o.iter_mut().zip(s) {
+                                    *o = f32::from(v) - 128.0;
+                                }
+                            }
+                        } else {
+                            for (px, o) in row.iter_mut().enumerate() {
+                                *o = at((x0 + px).saturating_sub(1).min(cols_k.max(1) - 1));
+                            }
                         }
                     }
                     // Exact ranges: upsampling only blends samples of the patch.
@@ -868,22 +936,29 @@ impl JpegPlanes {
     }
 }
 
-/// `out[b]`: the range of block `b` of a grid `block_cols` wide and of its neighbours one
-/// block away along the axes `(x, y)` that are set (clipped at the grid's edges).
-fn dilate(range: &[[u8; 2]], block_cols: usize, (x, y): (bool, bool), out: &mut Vec<[u8; 2]>) {
-    let merge = |a: [u8; 2], b: [u8; 2]| [a[0].min(b[0]), a[1].max(b[1])];
+/// `out[b] = pick` of `v[b]` and of its neighbours one block away along the axes `(x, y)`
+/// that are set (clipped at the grid's edges), for a grid `block_cols` wide.
+fn dilate(
+    v: &[u8],
+    block_cols: usize,
+    (x, y): (bool, bool),
+    out: &mut Vec<u8>,
+    pick: impl Fn(u8, u8) -> u8 + Copy,
+) {
     out.clear();
-    out.extend_from_slice(range);
+    out.extend_from_slice(v);
     if block_cols == 0 {
         return;
     }
     if y {
-        let rows: Vec<&[[u8; 2]]> = range.chunks(block_cols).collect();
-        for (by, row) in out.chunks_mut(block_cols).enumerate() {
-            for near in [by.checked_sub(1), Some(by + 1)].into_iter().flatten() {
-                if let Some(n) = rows.get(near) {
-                    for (o, &r) in row.iter_mut().zip(*n) {
-                        *o = merge(*o, r);
+        let rows = v.len() / block_cols;
+        for by in 0..rows {
+            let row = &mut out[by * block_cols..(by + 1) * block_cols];
+            for near in [by.wrapping_sub(1), by + 1] {
+                if near < rows {
+                    let n = &v[near * block_cols..(near + 1) * block_cols];
+                    for (o, &r) in row.iter_mut().zip(n) {
+                        *o = pick(*o, r);
                     }
                 }
             }
@@ -895,11 +970,52 @@ fn dilate(range: &[[u8; 2]], block_cols: usize, (x, y): (bool, bool), out: &mut 
             for i in 0..row.len() {
                 let cur = row[i];
                 let next = row.get(i + 1).copied().unwrap_or(cur);
-                row[i] = merge(merge(prev, cur), next);
+                row[i] = pick(pick(prev, cur), next);
                 prev = cur;
             }
         }
     }
+}
+
+/// `out[m] = pick` of the `v × h` blocks of MCU `m` of the `mcus` in the MCU row that starts
+/// at block `at.0` of a grid `at.1` blocks wide (`false` when the grid ends before it).
+#[inline(always)]
+fn fold_mcus(
+    src: &[u8],
+    (start, block_cols): (usize, usize),
+    (v, h): (usize, usize),
+    mcus: usize,
+    out: &mut Vec<u8>,
+    pick: impl Fn(u8, u8) -> u8 + Copy,
+) -> bool {
+    out.clear();
+    out.resize(mcus, 0);
+    if block_cols < mcus * h || src.len() < start + v * block_cols {
+        return false;
+    }
+    for j in 0..v {
+        let row = &src[start + j * block_cols..][..mcus * h];
+        match (h, j) {
+            (1, 0) => out.copy_from_slice(row),
+            (1, _) => {
+                for (o, &b) in out.iter_mut().zip(row) {
+                    *o = pick(*o, b);
+                }
+            }
+            (2, 0) => {
+                for (o, b) in out.iter_mut().zip(row.chunks_exact(2)) {
+                    *o = pick(b[0], b[1]);
+                }
+            }
+            (2, _) => {
+                for (o, b) in out.iter_mut().zip(row.chunks_exact(2)) {
+                    *o = pick(*o, pick(b[0], b[1]));
+                }
+            }
+            _ => return false,
+        }
+    }
+    true
 }
 
 /// The smallest and largest of level-shifted samples, as sample values (level shift undone).
@@ -1013,30 +1129,33 @@ fn convert(
         [y, cb, cr, ..] => {
             let n = y.acc.len();
             out.resize(base + n * 3, 0);
-            let (r_at, b_at) = if swap_rb { (2, 0) } else { (0, 2) };
-            let (ys, cbs, crs) = (&y.acc[..n], &cb.acc[..n], &cr.acc[..n]);
+            let ycc = [&y.acc[..n], &cb.acc[..n], &cr.acc[..n]];
             let dst = &mut out[base..base + n * 3];
-            match correction {
-                Some([c0, c1, c2]) => {
-                    let d = [&c0[..n], &c1[..n], &c2[..n]];
-                    ycbcr_to_rgb::<true>([ys, cbs, crs], d, [r_at, b_at], dst);
+            // Each case its own build, so the byte order is known where pixels are stored.
+            match (correction, swap_rb) {
+                (Some([c0, c1, c2]), false) => {
+                    ycbcr_to_rgb::<true, false>(ycc, [&c0[..n], &c1[..n], &c2[..n]], dst)
                 }
-                None => ycbcr_to_rgb::<false>([ys, cbs, crs], [&[]; 3], [r_at, b_at], dst),
+                (Some([c0, c1, c2]), true) => {
+                    ycbcr_to_rgb::<true, true>(ycc, [&c0[..n], &c1[..n], &c2[..n]], dst)
+                }
+                (None, false) => ycbcr_to_rgb::<false, false>(ycc, [&[]; 3], dst),
+                (None, true) => ycbcr_to_rgb::<false, true>(ycc, [&[]; 3], dst),
             }
         }
         _ => {}
     }
 }
 
-/// Interleaved RGB of the `ycc` planes (level shift removed from Y), plus the clamp's
-/// correction `d` per channel when `CORRECT`; R goes to byte `rb.0` of a pixel, B to `rb.1`.
+/// Interleaved RGB (BGR when `SWAP`) of the `ycc` planes (level shift removed from Y), plus
+/// the clamp's correction `d` per channel when `CORRECT`.
 #[inline(always)]
-fn ycbcr_to_rgb<const CORRECT: bool>(
+fn ycbcr_to_rgb<const CORRECT: bool, const SWAP: bool>(
     ycc: [&[f32]; 3],
     d: [&[f32]; 3],
-    rb: [usize; 2],
     dst: &mut [u8],
 ) {
+    let (r_at, b_at) = if SWAP { (2, 0) } else { (0, 2) };
     // 16 pixels at a time: planar (SIMD), then interleaved. The last chunk, if short, is
     // padded from the planes' start (its extra lanes are computed and dropped).
     const L: usize = 16;
@@ -1080,9 +1199,9 @@ fn ycbcr_to_rgb<const CORRECT: bool>(
         // A short last chunk's pixels are the last lanes.
         let skip = k * L - i0;
         for (l, p) in px.chunks_exact_mut(3).enumerate() {
-            p[rb[0]] = rgb[0][skip + l];
+            p[r_at] = rgb[0][skip + l];
             p[1] = rgb[1][skip + l];
-            p[rb[1]] = rgb[2][skip + l];
+            p[b_at] = rgb[2][skip + l];
         }
     }
 }
