@@ -232,7 +232,7 @@ pub fn run(opts: &MergeOptions) -> Result<MergeSummary> {
                 (Some(r), Some(row)) => Some(r.next_episode(row)?),
                 _ => None,
             };
-            w.write(entry, ep.as_ref(), prepared)?;
+            w.write(entry, ep, prepared)?;
         }
         if let Some(r) = rows.as_mut()
             && r.has_more()?

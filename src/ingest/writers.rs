@@ -134,15 +134,16 @@ impl Writers {
             segment: a.segment.map(|(s, e)| [s, e]),
             recording: ep.recording.clone(),
         };
-        self.write(entry, Some(&ep), prepared)
+        self.write(entry, Some(ep), prepared)
     }
 
     /// Write one episode given as its momo.json entry, its Robomimic episode (when that
-    /// format is written) and its LeRobot columns (when that one is).
+    /// format is written; its frames are handed to the file, not copied) and its LeRobot
+    /// columns (when that one is).
     pub fn write(
         &mut self,
         entry: EpisodeEntry,
-        ep: Option<&Episode>,
+        ep: Option<Episode>,
         prepared: Option<PreparedEpisode>,
     ) -> Result<()> {
         debug_assert_eq!(entry.index, self.first + self.entries.len());

@@ -85,10 +85,26 @@ impl RobomimicWriter {
         })
     }
 
-    /// Append `ep` as `data/demo_<index>`.
-    pub fn write_demo(&mut self, index: usize, ep: &Episode) -> Result<()> {
+    /// Append `ep` as `data/demo_<index>`. Its camera frames move into the file's staged
+    /// datasets rather than being copied (an episode's are ~90 MB at 128×128).
+    pub fn write_demo(&mut self, index: usize, mut ep: Episode) -> Result<()> {
         let key = format!("data/demo_{index}");
         let n = ep.len();
+        // The frames first, out of the episode: (dataset name, shape, bytes).
+        let images: Vec<(String, [u64; 4], Vec<u8>)> = ep
+            .cameras
+            .iter_mut()
+            .map(|c| {
+                let shape = [n as u64, c.height as u64, c.width as u64, 3];
+                (
+                    format!("{}_image", c.name),
+                    shape,
+                    std::mem::take(&mut c.frames),
+                )
+            })
+            .collect();
+        let image_bytes: usize = images.iter().map(|(_, _, f)| f.len()).sum();
+        let ep = &ep;
         let a = &ep.annotation;
         let next_obs = self.opts.next_obs;
         let p = &self.path;
@@ -105,16 +121,17 @@ impl RobomimicWriter {
             *last = 1;
         }
         // next_obs is obs one frame later, the last frame repeated.
-        let next_frames: Vec<Vec<u8>> = if next_obs {
-            ep.cameras
+        let next_images: Vec<(String, [u64; 4], Vec<u8>)> = if next_obs {
+            images
                 .iter()
-                .map(|cam| {
-                    let fb = cam.frame_bytes();
-                    let mut v = cam.frames[fb.min(cam.frames.len())..].to_vec();
+                .map(|(name, shape, f)| {
+                    let fb = (shape[1] * shape[2] * 3) as usize;
+                    let mut v = Vec::with_capacity(f.len());
+                    v.extend_from_slice(&f[fb.min(f.len())..]);
                     if n > 0 {
-                        v.extend_from_slice(cam.frame(n - 1));
+                        v.extend_from_slice(&f[(n - 1) * fb..n * fb]);
                     }
-                    v
+                    (name.clone(), *shape, v)
                 })
                 .collect()
         } else {
@@ -124,6 +141,15 @@ impl RobomimicWriter {
             obs.iter().map(|(_, m)| shifted(m)).collect()
         } else {
             vec![]
+        };
+        // Contiguous: written whole, read back in any hyperslab by h5py.
+        let image = |o: &mut hdf5_pure::StagedGroup<'_>,
+                     (name, shape, frames): (String, [u64; 4], Vec<u8>)| {
+            o.create_dataset(&name, |b| {
+                let len = frames.len() as u64;
+                b.with_raw_data(hdf5_pure::make_u8_type(), frames, len)
+                    .with_shape(&shape);
+            });
         };
         self.file
             .root()
@@ -143,38 +169,22 @@ impl RobomimicWriter {
                 g.create_dataset("dones", |b| {
                     b.with_i64_data(&dones);
                 });
-                let image = |b: &mut hdf5_pure::DatasetBuilder,
-                             cam: &crate::episode::Camera,
-                             frames: &[u8]| {
-                    let (h, w) = (cam.height as u64, cam.width as u64);
-                    // Contiguous: written whole, read back in any hyperslab by h5py.
-                    b.with_u8_data(frames).with_shape(&[n as u64, h, w, 3]);
-                };
                 g.create_group_with("obs", |o| {
                     for (name, m) in &obs {
                         o.create_dataset(name, |b| matrix_ds(b, m));
                     }
-                    for cam in &ep.cameras {
-                        o.create_dataset(&format!("{}_image", cam.name), |b| {
-                            image(b, cam, &cam.frames)
-                        });
-                    }
+                    images.into_iter().for_each(|i| image(o, i));
                 });
                 if next_obs {
                     g.create_group_with("next_obs", |o| {
                         for ((name, _), m) in obs.iter().zip(&next_mats) {
                             o.create_dataset(name, |b| matrix_ds(b, m));
                         }
-                        for (cam, frames) in ep.cameras.iter().zip(&next_frames) {
-                            o.create_dataset(&format!("{}_image", cam.name), |b| {
-                                image(b, cam, frames)
-                            });
-                        }
+                        next_images.into_iter().for_each(|i| image(o, i));
                     });
                 }
             })
             .map_err(|e| err(p, &key, e))?;
-        let image_bytes: usize = ep.cameras.iter().map(|c| c.frames.len()).sum();
         let low_dim = (2 + obs.len()) * n * ep.qpos.cols * 4;
         self.staged_bytes += (image_bytes + low_dim) * if next_obs { 2 } else { 1 };
         self.staged_demos += 1;
