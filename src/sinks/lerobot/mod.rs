@@ -686,24 +686,30 @@ impl LeRobotWriter {
 
         // Dataset statistics: aggregate the per-episode ones, feature by feature, in
         // info.json order (as LeRobot lists them).
-        let mut stats_json: Vec<(String, Doc)> = Vec::new();
-        for k in &feature_keys(&self.layout) {
-            let parts: Vec<FeatureStats> = self
-                .rows
-                .iter()
-                .filter_map(|r| r.stats.iter().find(|(n, _)| n == k).map(|(_, s)| s.clone()))
-                .collect();
-            if let Some(mut agg) = stats::aggregate(&parts) {
+        // Features in parallel (each exact quantile scans its column of every data file), in
+        // order all the same.
+        let (files, rows) = (self.data_files(), &self.rows);
+        let stats_json: Vec<(String, Doc)> = feature_keys(&self.layout)
+            .par_iter()
+            .map(|k| {
+                let parts: Vec<FeatureStats> = rows
+                    .iter()
+                    .filter_map(|r| r.stats.iter().find(|(n, _)| n == k).map(|(_, s)| s.clone()))
+                    .collect();
+                let Some(mut agg) = stats::aggregate(&parts) else {
+                    return Ok(None);
+                };
                 if !agg.image && agg.count > 0 {
-                    agg.quantiles = self.exact_quantiles(k, agg.mean.len(), agg.count)?;
+                    agg.quantiles = exact_quantiles(&files, k, agg.mean.len(), agg.count)?;
                 }
                 let entries = agg.entries(is_int(k));
-                stats_json.push((
-                    k.clone(),
-                    Doc::obj(entries.into_iter().map(|(n, v)| (n, v.into())).collect()),
-                ));
-            }
-        }
+                let doc = Doc::obj(entries.into_iter().map(|(n, v)| (n, v.into())).collect());
+                Ok(Some((k.clone(), doc)))
+            })
+            .collect::<Result<Vec<_>>>()?
+            .into_iter()
+            .flatten()
+            .collect();
         let p = self.root.join(files::STATS);
         std::fs::write(&p, Doc::Obj(stats_json).render(Some(4))).at(&p)?;
 
@@ -757,84 +763,6 @@ impl LeRobotWriter {
             }
         }
         files
-    }
-
-    /// Feed every value of column `name` of the data files to `sink` as `(dim, key)`.
-    fn scan_column(&self, name: &str, sink: &mut dyn FnMut(usize, u64)) -> Result<()> {
-        use super::quantiles::{key_f32, key_f64};
-        use parquet::arrow::ProjectionMask;
-        use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-        for path in self.data_files() {
-            let f = File::open(&path).at(&path)?;
-            let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| read_err(&path, e))?;
-            let at = b.schema().index_of(name).map_err(|e| read_err(&path, e))?;
-            let mask = ProjectionMask::roots(b.parquet_schema(), [at]);
-            let reader = b
-                .with_projection(mask)
-                .with_batch_size(8192)
-                .build()
-                .map_err(|e| read_err(&path, e))?;
-            for batch in reader {
-                let batch = batch.map_err(|e| read_err(&path, e))?;
-                let col = batch.column(0);
-                if let Some(l) = col.as_any().downcast_ref::<FixedSizeListArray>() {
-                    let w = l.value_length() as usize;
-                    let v = l
-                        .values()
-                        .as_any()
-                        .downcast_ref::<Float32Array>()
-                        .ok_or_else(|| Error::input(&path, name, "not a float32 list"))?;
-                    let base = l.offset() * w;
-                    for (i, x) in v.values()[base..base + l.len() * w].iter().enumerate() {
-                        sink(i % w, key_f32(*x));
-                    }
-                } else if let Some(v) = col.as_any().downcast_ref::<Float32Array>() {
-                    v.values().iter().for_each(|x| sink(0, key_f32(*x)));
-                } else if let Some(v) = col.as_any().downcast_ref::<Int64Array>() {
-                    v.values().iter().for_each(|x| sink(0, key_f64(*x as f64)));
-                } else {
-                    return Err(Error::input(&path, name, "unexpected column type"));
-                }
-            }
-        }
-        Ok(())
-    }
-
-    /// The exact numpy-linear quantiles of `feature` over every frame of the dataset, read back
-    /// from the data files (a few passes over one column; memory independent of the frames).
-    fn exact_quantiles(&self, feature: &str, dims: usize, n: u64) -> Result<Vec<Vec<f64>>> {
-        use super::quantiles::{linear_ranks, select_keys, value_f32, value_f64};
-        let float32 = !is_int(feature);
-        let ranks: Vec<u64> = stats::QUANTILES
-            .iter()
-            .flat_map(|(q, _)| {
-                let (lo, hi, _) = linear_ranks(*q, n);
-                [lo, hi]
-            })
-            .collect();
-        let keys = select_keys(dims, &ranks, if float32 { 32 } else { 64 }, |sink| {
-            self.scan_column(feature, sink)
-        })?;
-        let value = |k: u64| {
-            if float32 {
-                value_f32(k) as f64
-            } else {
-                value_f64(k)
-            }
-        };
-        Ok(stats::QUANTILES
-            .iter()
-            .enumerate()
-            .map(|(i, (q, _))| {
-                let (_, _, w) = linear_ranks(*q, n);
-                (0..dims)
-                    .map(|d| {
-                        let (lo, hi) = (value(keys[d][2 * i]), value(keys[d][2 * i + 1]));
-                        lo + (hi - lo) * w
-                    })
-                    .collect()
-            })
-            .collect())
     }
 
     fn write_tasks(&self, path: &Path) -> Result<()> {
@@ -1032,4 +960,82 @@ impl LeRobotWriter {
 
 fn read_err(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::input(path, "parquet", format!("reading failed: {e}"))
+}
+
+/// Feed every value of column `name` of the data `files` to `sink` as `(dim, key)`.
+fn scan_column(files: &[PathBuf], name: &str, sink: &mut dyn FnMut(usize, u64)) -> Result<()> {
+    use super::quantiles::{key_f32, key_f64};
+    use parquet::arrow::ProjectionMask;
+    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+    for path in files.iter().map(PathBuf::as_path) {
+        let f = File::open(path).at(path)?;
+        let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| read_err(path, e))?;
+        let at = b.schema().index_of(name).map_err(|e| read_err(path, e))?;
+        let mask = ProjectionMask::roots(b.parquet_schema(), [at]);
+        let reader = b
+            .with_projection(mask)
+            .with_batch_size(8192)
+            .build()
+            .map_err(|e| read_err(path, e))?;
+        for batch in reader {
+            let batch = batch.map_err(|e| read_err(path, e))?;
+            let col = batch.column(0);
+            if let Some(l) = col.as_any().downcast_ref::<FixedSizeListArray>() {
+                let w = l.value_length() as usize;
+                let v = l
+                    .values()
+                    .as_any()
+                    .downcast_ref::<Float32Array>()
+                    .ok_or_else(|| Error::input(path, name, "not a float32 list"))?;
+                let base = l.offset() * w;
+                for (i, x) in v.values()[base..base + l.len() * w].iter().enumerate() {
+                    sink(i % w, key_f32(*x));
+                }
+            } else if let Some(v) = col.as_any().downcast_ref::<Float32Array>() {
+                v.values().iter().for_each(|x| sink(0, key_f32(*x)));
+            } else if let Some(v) = col.as_any().downcast_ref::<Int64Array>() {
+                v.values().iter().for_each(|x| sink(0, key_f64(*x as f64)));
+            } else {
+                return Err(Error::input(path, name, "unexpected column type"));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The exact numpy-linear quantiles of `feature` over every frame of the dataset, read back
+/// from the data files (a few passes over one column; memory independent of the frames).
+fn exact_quantiles(files: &[PathBuf], feature: &str, dims: usize, n: u64) -> Result<Vec<Vec<f64>>> {
+    use super::quantiles::{linear_ranks, select_keys, value_f32, value_f64};
+    let float32 = !is_int(feature);
+    let ranks: Vec<u64> = stats::QUANTILES
+        .iter()
+        .flat_map(|(q, _)| {
+            let (lo, hi, _) = linear_ranks(*q, n);
+            [lo, hi]
+        })
+        .collect();
+    let keys = select_keys(dims, &ranks, if float32 { 32 } else { 64 }, |sink| {
+        scan_column(files, feature, sink)
+    })?;
+    let value = |k: u64| {
+        if float32 {
+            value_f32(k) as f64
+        } else {
+            value_f64(k)
+        }
+    };
+    Ok(stats::QUANTILES
+        .iter()
+        .enumerate()
+        .map(|(i, (q, _))| {
+            let (_, _, w) = linear_ranks(*q, n);
+            (0..dims)
+                .map(|d| {
+                    let (lo, hi) = (value(keys[d][2 * i]), value(keys[d][2 * i + 1]));
+                    lo + (hi - lo) * w
+                })
+                .collect()
+        })
+        .collect())
 }
