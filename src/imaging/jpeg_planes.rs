@@ -520,7 +520,9 @@ unsafe fn down_avx2(
             (d.first + d.len).div_ceil(8) * block_cols * 64 <= plane.len(),
             "taps past the plane"
         );
-        line.clear();
+        // Every output row has a pair at least, and the first one stores its products (the
+        // line's old sums are never read), so the line is not cleared first.
+        assert!(!d.pairs.is_empty(), "an output row without taps");
         line.resize(width, 0);
         let out = line.as_mut_ptr();
         for (p, &[wa, wb]) in d.pairs.iter().enumerate() {
@@ -537,7 +539,12 @@ unsafe fn down_avx2(
                     // [a0, b0, a1, b1, …] as i16 against [wa, wb, wa, wb, …].
                     let ab = _mm256_cvtepu8_epi16(_mm_unpacklo_epi8(a, b));
                     let o = out.add(xb) as *mut __m256i;
-                    let sum = _mm256_add_epi32(_mm256_loadu_si256(o), _mm256_madd_epi16(ab, w));
+                    let products = _mm256_madd_epi16(ab, w);
+                    let sum = if p == 0 {
+                        products
+                    } else {
+                        _mm256_add_epi32(_mm256_loadu_si256(o), products)
+                    };
                     _mm256_storeu_si256(o, sum);
                 }
             }
