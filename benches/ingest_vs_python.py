@@ -13,31 +13,32 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-import psutil
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = ROOT / "target" / "release" / "momo-data"
 
 
 def measure(cmd, env=None):
-    t0 = time.perf_counter()
-    p = psutil.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                     env=None if env is None else {**os.environ, **env})
-    peak = 0
-    while p.poll() is None:
-        try:
-            procs = [p] + p.children(recursive=True)
-            peak = max(peak, sum(x.memory_info().rss for x in procs))
-        except psutil.Error:
-            pass
-        time.sleep(0.02)
-    wall = time.perf_counter() - t0
-    if p.returncode != 0:
-        sys.exit(f"{cmd} failed: {p.stderr.read().decode()}")
-    return wall, peak / 2**20
+    """Wall time and peak RSS (MiB) of `cmd`, a single process. The peak is the kernel's own
+    (`wait4`'s `ru_maxrss`), not sampled: polling psutil every 20 ms, as this did until issue 24's
+    session 14, cost the measured run ~1 s of CPU in 12 s on this 2-core machine (the poller
+    scans every process each time), which a tool using both cores pays and a one-core one does
+    not, and still missed peaks between samples."""
+    with tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err,
+                             env=None if env is None else {**os.environ, **env})
+        _, status, usage = os.wait4(p.pid, 0)
+        wall = time.perf_counter() - t0
+        p.returncode = os.waitstatus_to_exitcode(status)
+        if p.returncode != 0:
+            err.seek(0)
+            sys.exit(f"{cmd} failed: {err.read().decode()}")
+    return wall, usage.ru_maxrss / 1024
 
 
 def recordings(work, n):
