@@ -87,10 +87,22 @@ struct Ranges {
 }
 
 impl Ranges {
+    /// How many blocks.
+    fn blocks(&self) -> usize {
+        self.lo.len()
+    }
+
     #[inline(always)]
     fn set(&mut self, i: usize, [lo, hi]: [u8; 2]) {
         self.lo[i] = lo;
         self.hi[i] = hi;
+    }
+
+    /// Each block's range widened by its neighbours along the axes `(x, y)` that are set, into
+    /// `out` (see [`dilate`]).
+    fn dilate_into(&self, block_cols: usize, axes: (bool, bool), out: &mut Ranges) {
+        dilate(&self.lo, block_cols, axes, &mut out.lo, u8::min);
+        dilate(&self.hi, block_cols, axes, &mut out.hi, u8::max);
     }
 }
 
@@ -304,7 +316,7 @@ impl JpegPlanes {
         let decoded = dec
             .decode_blocks(self)
             .map_err(|e| format!("JPEG decode failed: {e:?}"))?;
-        if !decoded || !self.usable || self.components.iter().any(|c| c.got != c.range.lo.len()) {
+        if !decoded || !self.usable || self.components.iter().any(|c| c.got != c.range.blocks()) {
             return Ok(None);
         }
         self.finish(swap_rb, out);
@@ -651,7 +663,7 @@ impl BlockSink for JpegPlanes {
             return;
         };
         let i = by * c.block_cols + bx;
-        if bx >= c.block_cols || i >= c.range.lo.len() {
+        if bx >= c.block_cols || i >= c.range.blocks() {
             return; // outside the declared grid: never counted, so the frame is decoded in full
         }
         c.got += 1;
@@ -743,7 +755,7 @@ impl JpegPlanes {
         let luma = &components[0];
         let (h0, v0) = (luma.h_samp, luma.v_samp);
         let mcu_cols = luma.block_cols / h0;
-        let mcu_rows = luma.range.lo.len() / luma.block_cols / v0;
+        let mcu_rows = luma.range.blocks() / luma.block_cols / v0;
         let dw = dst.1;
         let (mh, mw) = (8 * v0, 8 * h0);
         let GamutScratch {
@@ -757,20 +769,7 @@ impl JpegPlanes {
         // Each chroma block's range widened by its neighbours along an upsampled axis.
         for (k, c) in components[1..].iter().enumerate() {
             let (dx, dy) = (h_max / c.h_samp == 2, v_max / c.v_samp == 2);
-            dilate(
-                &c.range.lo,
-                c.block_cols,
-                (dx, dy),
-                &mut near[k].lo,
-                u8::min,
-            );
-            dilate(
-                &c.range.hi,
-                c.block_cols,
-                (dx, dy),
-                &mut near[k].hi,
-                u8::max,
-            );
+            c.range.dilate_into(c.block_cols, (dx, dy), &mut near[k]);
         }
         // The chroma taps per luma row and column of an MCU, as patch indices: the same for
         // every MCU (the patch starts one sample before the MCU's own).
