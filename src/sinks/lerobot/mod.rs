@@ -706,6 +706,9 @@ impl LeRobotWriter {
                 let doc = Doc::obj(entries.into_iter().map(|(n, v)| (n, v.into())).collect());
                 Ok(Some((k.clone(), doc)))
             })
+            // Results in feature order first, so the error reported is the first feature's.
+            .collect::<Vec<Result<_>>>()
+            .into_iter()
             .collect::<Result<Vec<_>>>()?
             .into_iter()
             .flatten()
