@@ -295,3 +295,50 @@ pub fn write_links(
     }
     b.write(path).map_err(|e| err(path, "file", e))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Frames past a megabyte leave the writer through the fork's direct appends
+    /// (`vendor/hdf5-pure/src/direct.rs`): whole pages past the page cache, the partial pages
+    /// at either end through it. Datasets at unaligned offsets, one short of a megabyte (all
+    /// buffered), some spanning several of its 8 MiB pieces, each ending mid-page, must read
+    /// back byte for byte, after the writer closes and while it is open.
+    #[test]
+    fn large_frames_read_back_byte_for_byte() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("frames.hdf5");
+        let access = FileAccessProperties::new().with_sync_policy(SyncPolicy::OnClose);
+        let file = File::create_with_options(&path, FileCreateProperties::new(), access).unwrap();
+        let sizes = [
+            (1 << 20) - 1,
+            20 * (1 << 20) + 12_345,
+            3 * (1 << 20) + 1,
+            9_000_017,
+        ];
+        // A different byte at every offset, so a piece written one page off shows.
+        let bytes = |k: usize, n: usize| -> Vec<u8> {
+            (0..n)
+                .map(|i| (i.wrapping_mul(2_654_435_761).wrapping_add(k) >> 7) as u8)
+                .collect()
+        };
+        for (k, &n) in sizes.iter().enumerate() {
+            file.root()
+                .create_dataset(&format!("d{k}"), |b| {
+                    b.with_raw_data(hdf5_pure::make_u8_type(), bytes(k, n), n as u64)
+                        .with_shape(&[n as u64]);
+                })
+                .unwrap();
+            file.commit().unwrap();
+            let read = file.dataset(&format!("/d{k}")).unwrap().read_u8().unwrap();
+            assert!(read == bytes(k, n), "d{k} read back while open");
+        }
+        file.close().unwrap();
+        let file = File::open(&path).unwrap();
+        for (k, &n) in sizes.iter().enumerate() {
+            let read = file.dataset(&format!("/d{k}")).unwrap().read_u8().unwrap();
+            assert!(read == bytes(k, n), "d{k} read back after close");
+        }
+    }
+}
