@@ -1166,6 +1166,9 @@ fn ycbcr_to_rgb<const CORRECT: bool, const SWAP: bool>(
     // padded from the planes' start (its extra lanes are computed and dropped).
     const L: usize = 16;
     let n = ycc[0].len();
+    // Whole chunks are interleaved with byte shuffles where the CPU has them (the same bytes).
+    #[cfg(target_arch = "x86_64")]
+    let shuffle = use_avx2();
     for (k, px) in dst.chunks_mut(3 * L).enumerate() {
         let i0 = (k * L).min(n.saturating_sub(L));
         let lane = |p: &[f32]| -> [f32; L] {
@@ -1204,10 +1207,52 @@ fn ycbcr_to_rgb<const CORRECT: bool, const SWAP: bool>(
         }
         // A short last chunk's pixels are the last lanes.
         let skip = k * L - i0;
+        #[cfg(target_arch = "x86_64")]
+        if let (true, Ok(px)) = (shuffle, <&mut [u8; 3 * L]>::try_from(&mut *px)) {
+            let [r, g, b] = rgb;
+            let planes = if SWAP { [b, g, r] } else { [r, g, b] };
+            // SAFETY: the CPU has AVX2 (so SSSE3), checked above.
+            unsafe { interleave_ssse3(&planes, px) };
+            continue;
+        }
         for (l, p) in px.chunks_exact_mut(3).enumerate() {
             p[r_at] = rgb[0][skip + l];
             p[1] = rgb[1][skip + l];
             p[b_at] = rgb[2][skip + l];
+        }
+    }
+}
+
+/// The byte shuffles that interleave three planes of 16 bytes into 48: for output vector `v`
+/// and plane `p`, lane `i` takes plane byte `k / 3` where byte `k = 16·v + i` belongs to plane
+/// `p` (`k % 3 == p`), and is zeroed (0x80) where it does not.
+#[cfg(target_arch = "x86_64")]
+const INTERLEAVE: [[[u8; 16]; 3]; 3] = {
+    let mut m = [[[0x80u8; 16]; 3]; 3];
+    let mut k = 0;
+    while k < 48 {
+        m[k / 16][k % 3][k % 16] = (k / 3) as u8;
+        k += 1;
+    }
+    m
+};
+
+/// `out[3·l + p] = planes[p][l]` for 16 pixels: three shuffles and two ors per 16 bytes
+/// out, where a compiler left to itself inserts many of the 48 bytes one by one.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "ssse3")]
+unsafe fn interleave_ssse3(planes: &[[u8; 16]; 3], out: &mut [u8; 48]) {
+    use std::arch::x86_64::*;
+    // SAFETY: 16-byte unaligned loads of the planes and masks, stores within `out`'s 48.
+    unsafe {
+        let p = planes.map(|v| _mm_loadu_si128(v.as_ptr() as *const __m128i));
+        for (v, masks) in INTERLEAVE.iter().enumerate() {
+            let m = masks.map(|m| _mm_loadu_si128(m.as_ptr() as *const __m128i));
+            let o = _mm_or_si128(
+                _mm_or_si128(_mm_shuffle_epi8(p[0], m[0]), _mm_shuffle_epi8(p[1], m[1])),
+                _mm_shuffle_epi8(p[2], m[2]),
+            );
+            _mm_storeu_si128(out.as_mut_ptr().add(16 * v) as *mut __m128i, o);
         }
     }
 }
@@ -1308,11 +1353,11 @@ mod tests {
         enc.set_sampling_factor(jpeg_encoder::SamplingFactor::R_4_2_0);
         enc.encode(&img, w as u16, h as u16, jpeg_encoder::ColorType::Rgb)
             .unwrap();
-        let run = |baseline: bool| {
+        let run = |baseline: bool, swap: bool| {
             BASELINE.set(baseline);
             let mut planes = JpegPlanes::new((37, 51));
             let mut out = Vec::new();
-            assert_eq!(planes.decode(&jpg, false, &mut out).unwrap(), Some((h, w)));
+            assert_eq!(planes.decode(&jpg, swap, &mut out).unwrap(), Some((h, w)));
             assert!(
                 planes.corrected,
                 "the frame should need the gamut correction"
@@ -1320,6 +1365,8 @@ mod tests {
             BASELINE.set(false);
             out
         };
-        assert_eq!(run(false), run(true));
+        for swap in [false, true] {
+            assert_eq!(run(false, swap), run(true, swap), "swap_rb {swap}");
+        }
     }
 }
