@@ -1,8 +1,12 @@
 """Benchmark: `momo-data ingest` against the Python converter a user would write instead, on the
-same synthetic input, side by side in one run. Reports wall time and peak RSS (whole process
-tree, sampled every 20 ms).
+same synthetic input, side by side in one run. Reports wall time and peak RSS (the kernel's
+`ru_maxrss` of the process, from `wait4`).
 
-    python benches/ingest_vs_python.py [--work bench-work] [--episodes 20] [--flat 10,40]
+    python benches/ingest_vs_python.py [--work bench-work] [--episodes 20] [--flat 10,40] [--repeat 1]
+
+With `--repeat N` the three runs (momo-data, Python, momo-data with the full JPEG decode) go round
+N times, interleaved, so that a slow spell of a shared machine falls on both sides; each round is
+a row and the speed-ups are given per round and as the median.
 
 Input: JPEG-compressed 7-dof ALOHA episodes, 900 frames, two 480x640 cameras (momo-data synth);
 output: Robomimic with 128x128 images + LeRobot.
@@ -11,6 +15,7 @@ output: Robomimic with 128x128 images + LeRobot.
 import argparse
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -57,25 +62,30 @@ def main():
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--flat", default="10,40", help="episode counts for the memory-flatness check")
     ap.add_argument("--jobs", type=int, default=os.cpu_count())
+    ap.add_argument("--repeat", type=int, default=1, help="rounds of the three runs, interleaved")
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
     rows = []
     n = args.episodes
     rec = recordings(args.work, n)
-    out = args.work / "out_momo"
-    shutil.rmtree(out, ignore_errors=True)
-    mt, mm = measure([BIN, "ingest", rec, "--out", out, "--image-size", "128x128", "--jobs", str(args.jobs)])
-    pout = args.work / "out_python"
-    shutil.rmtree(pout, ignore_errors=True)
-    pt, pm = measure([sys.executable, ROOT / "benches" / "python_converter.py", rec, pout, "--image-size", "128x128"])
-    # The full JPEG decode the planes path replaced (issue 24), same input, same run.
-    dout = args.work / "out_momo_full"
-    shutil.rmtree(dout, ignore_errors=True)
-    dt, dm = measure([BIN, "ingest", rec, "--out", dout, "--image-size", "128x128", "--jobs", str(args.jobs)],
-                     env={"MOMO_JPEG_FULL": "1"})
-    rows.append((f"{n} episodes: momo-data ingest --jobs {args.jobs}", mt, mm))
-    rows.append((f"{n} episodes: momo-data ingest --jobs {args.jobs}, MOMO_JPEG_FULL=1", dt, dm))
-    rows.append((f"{n} episodes: Python h5py+OpenCV+pyarrow converter", pt, pm))
+    ingest = [BIN, "ingest", rec, "--image-size", "128x128", "--jobs", str(args.jobs), "--out"]
+    ratios = []
+    for r in range(args.repeat):
+        round_ = f" (round {r + 1})" if args.repeat > 1 else ""
+        out = args.work / "out_momo"
+        shutil.rmtree(out, ignore_errors=True)
+        mt, mm = measure(ingest + [out])
+        pout = args.work / "out_python"
+        shutil.rmtree(pout, ignore_errors=True)
+        pt, pm = measure([sys.executable, ROOT / "benches" / "python_converter.py", rec, pout, "--image-size", "128x128"])
+        # The full JPEG decode the planes path replaced (issue 24), same input, same run.
+        dout = args.work / "out_momo_full"
+        shutil.rmtree(dout, ignore_errors=True)
+        dt, dm = measure(ingest + [dout], env={"MOMO_JPEG_FULL": "1"})
+        rows.append((f"{n} episodes: momo-data ingest --jobs {args.jobs}{round_}", mt, mm))
+        rows.append((f"{n} episodes: momo-data ingest --jobs {args.jobs}, MOMO_JPEG_FULL=1{round_}", dt, dm))
+        rows.append((f"{n} episodes: Python h5py+OpenCV+pyarrow converter{round_}", pt, pm))
+        ratios.append((pt / mt, pt / dt))
     for k in [int(x) for x in args.flat.split(",") if x]:
         r = recordings(args.work, k)
         o = args.work / f"out_flat{k}"
@@ -86,7 +96,14 @@ def main():
     print("|---|---:|---:|")
     for name, t, m in rows:
         print(f"| {name} | {t:.1f} | {m:.0f} |")
-    print(f"\nspeed-up vs Python: {pt / mt:.2f}x (MOMO_JPEG_FULL=1: {pt / dt:.2f}x); decoded 480x640x3 episode = {900 * 2 * 480 * 640 * 3 / 2**20:.0f} MiB")
+    print()
+    for r, (planes, full) in enumerate(ratios):
+        round_ = f" round {r + 1}" if len(ratios) > 1 else ""
+        print(f"speed-up vs Python{round_}: {planes:.2f}x (MOMO_JPEG_FULL=1: {full:.2f}x)")
+    if len(ratios) > 1:
+        med = statistics.median(p for p, _ in ratios), statistics.median(f for _, f in ratios)
+        print(f"median speed-up vs Python: {med[0]:.2f}x (MOMO_JPEG_FULL=1: {med[1]:.2f}x)")
+    print(f"decoded 480x640x3 episode = {900 * 2 * 480 * 640 * 3 / 2**20:.0f} MiB")
 
 
 if __name__ == "__main__":
