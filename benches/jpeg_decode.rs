@@ -10,19 +10,33 @@ use std::time::Instant;
 
 use momo_data::imaging::{self, FrameResampler};
 
-/// Seconds per frame of `f` over all frames: the fastest of `repeats` passes (the machine's
-/// noise only ever adds time, and a pass is a few milliseconds).
-fn per_frame(frames: &[Vec<u8>], repeats: usize, mut f: impl FnMut(&[u8])) -> f64 {
-    let passes: Vec<f64> = (0..repeats)
-        .map(|_| {
-            let t = Instant::now();
-            for fr in frames {
-                f(fr);
+/// Seconds per frame of one pass of `f` over all frames.
+fn pass(frames: &[Vec<u8>], f: &mut dyn FnMut(&[u8])) -> f64 {
+    let t = Instant::now();
+    for fr in frames {
+        f(fr);
+    }
+    t.elapsed().as_secs_f64() / frames.len() as f64
+}
+
+/// Seconds per frame of each of `paths`: the fastest of `repeats` passes (the machine's noise
+/// only ever adds time, and a pass is a few milliseconds). The paths take turns pass by pass,
+/// so that a slow spell of a shared machine, which can last minutes, falls on all of them and
+/// not on whichever ran then.
+fn per_frame(
+    frames: &[Vec<u8>],
+    repeats: [usize; 3],
+    mut paths: [&mut dyn FnMut(&[u8]); 3],
+) -> [f64; 3] {
+    let mut best = [f64::INFINITY; 3];
+    for r in 0..repeats.into_iter().max().unwrap_or(0) {
+        for ((b, f), &n) in best.iter_mut().zip(paths.iter_mut()).zip(&repeats) {
+            if r < n {
+                *b = b.min(pass(frames, *f));
             }
-            t.elapsed().as_secs_f64() / frames.len() as f64
-        })
-        .collect();
-    passes.into_iter().fold(f64::INFINITY, f64::min)
+        }
+    }
+    best
 }
 
 fn main() {
@@ -51,17 +65,25 @@ fn main() {
     let only = std::env::var("JPEG_BENCH_ONLY").ok();
     let run = |name: &str| only.as_deref().is_none_or(|o| o == name);
     let reps = |name: &str| if run(name) { repeats } else { 1 };
-    let floor = per_frame(&frames, reps("floor"), |fr| {
-        imaging::jpeg_entropy_only(fr).expect("decode");
-    });
-    let full = per_frame(&frames, reps("full"), |fr| {
-        out.clear();
-        rs.jpeg_full(fr, &mut out).expect("decode");
-    });
-    let planes = per_frame(&frames, reps("planes"), |fr| {
-        out.clear();
-        rs.jpeg_planes(fr, &mut out).expect("decode");
-    });
+    let mut out_full = Vec::new();
+    let mut rs_full = FrameResampler::new(dst, false);
+    let [floor, full, planes] = per_frame(
+        &frames,
+        [reps("floor"), reps("full"), reps("planes")],
+        [
+            &mut |fr| {
+                imaging::jpeg_entropy_only(fr).expect("decode");
+            },
+            &mut |fr| {
+                out_full.clear();
+                rs_full.jpeg_full(fr, &mut out_full).expect("decode");
+            },
+            &mut |fr| {
+                out.clear();
+                rs.jpeg_planes(fr, &mut out).expect("decode");
+            },
+        ],
+    );
     println!(
         "{{\"frames\": {}, \"planes_frames\": {planes_frames}, \"entropy_ms\": {:.4}, \"full_ms\": {:.4}, \"planes_ms\": {:.4}}}",
         frames.len(),
