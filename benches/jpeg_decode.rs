@@ -10,6 +10,9 @@ use std::time::Instant;
 
 use momo_data::imaging::{self, FrameResampler};
 
+/// One way to a frame, called on each JPEG in turn.
+type Path<'a> = &'a mut dyn FnMut(&[u8]);
+
 /// Seconds per frame of one pass of `f` over all frames.
 fn pass(frames: &[Vec<u8>], f: &mut dyn FnMut(&[u8])) -> f64 {
     let t = Instant::now();
@@ -23,11 +26,7 @@ fn pass(frames: &[Vec<u8>], f: &mut dyn FnMut(&[u8])) -> f64 {
 /// only ever adds time, and a pass is a few milliseconds). The paths take turns pass by pass,
 /// so that a slow spell of a shared machine, which can last minutes, falls on all of them and
 /// not on whichever ran then.
-fn per_frame(
-    frames: &[Vec<u8>],
-    repeats: [usize; 3],
-    mut paths: [&mut dyn FnMut(&[u8]); 3],
-) -> [f64; 3] {
+fn per_frame(frames: &[Vec<u8>], repeats: [usize; 3], mut paths: [Path<'_>; 3]) -> [f64; 3] {
     let mut best = [f64::INFINITY; 3];
     for r in 0..repeats.into_iter().max().unwrap_or(0) {
         for ((b, f), &n) in best.iter_mut().zip(paths.iter_mut()).zip(&repeats) {
