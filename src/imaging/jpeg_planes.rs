@@ -126,6 +126,10 @@ struct Component {
     acc: Vec<f32>,
     /// Per block (row-major, `block_cols` wide): its smallest and largest sample.
     range: Ranges,
+    /// The blocks with detail (not all one sample), in decoding order.
+    varied: Vec<u32>,
+    /// Scratch: one sample per block, its smallest, as a plane (see [`Component::resample`]).
+    base: Vec<u8>,
     block_cols: usize,
     h_samp: usize,
     v_samp: usize,
@@ -135,23 +139,72 @@ struct Component {
     got: usize,
 }
 
-/// One axis of a component: per output, the weights of the samples it averages; and per
-/// block, the outputs it overlaps with its 8 samples' weights (for the gamut correction).
+/// One axis of a component: per output, the weights of the samples it averages, and of the
+/// blocks (each block's samples' weights summed, for the blocks' flat base, see
+/// [`Component::resample`]); and per block, the outputs it overlaps with its 8 samples'
+/// weights (for the gamut correction and the blocks' detail).
 struct Axis {
-    /// Per output: its first sample and how many it weighs.
+    samples: Weights,
+    blocks: Weights,
+    /// Per block: `(start, len)` into `entries`.
+    spans: Vec<(usize, usize)>,
+    entries: Vec<Tap>,
+}
+
+/// Per output of one axis, the weights of the inputs (samples, or whole blocks) it averages,
+/// as the two passes of [`shrink`] read them.
+struct Weights {
+    /// Per output: its first input and how many it weighs.
     taps: Vec<(usize, usize)>,
     /// The weights padded to `pad` per output (zeros past an output's own) and scaled by
     /// 2⁻¹⁴, for the pass across the other axis's fixed-point sums.
     pad: usize,
     padded: Vec<f32>,
     /// The weights in fixed point for the pass down the plane: per output `(start, len)`
-    /// into `pairs`, each the weights of two consecutive samples in units of 2⁻¹⁴ (every
+    /// into `pairs`, each the weights of two consecutive inputs in units of 2⁻¹⁴ (every
     /// output's add up to exactly 2¹⁴; the second of a last pair is 0 for an odd count).
     fixed: Vec<(usize, usize)>,
     pairs: Vec<[i16; 2]>,
-    /// Per block: `(start, len)` into `entries`.
-    spans: Vec<(usize, usize)>,
-    entries: Vec<Tap>,
+    /// One past the last input any output's padded weights reach.
+    reach: usize,
+}
+
+impl Weights {
+    /// From each output's first input and dense weights (adding up to one).
+    fn new(outputs: &[(usize, Vec<f64>)]) -> Self {
+        let taps: Vec<(usize, usize)> = outputs.iter().map(|(f, w)| (*f, w.len())).collect();
+        let pad = taps.iter().map(|t| t.1).max().unwrap_or(1).max(1);
+        let mut padded = vec![0.0; outputs.len() * pad];
+        let (mut fixed, mut pairs) = (Vec::with_capacity(outputs.len()), Vec::new());
+        for ((_, dense), out) in outputs.iter().zip(padded.chunks_exact_mut(pad)) {
+            for (p, &w) in out.iter_mut().zip(dense) {
+                *p = w as f32 / FIXED_ONE as f32;
+            }
+            let q: Vec<i16> = super::fixed_point(dense, FIXED_ONE as u32)
+                .map(|v| v as i16)
+                .collect();
+            fixed.push((pairs.len(), dense.len().div_ceil(2)));
+            pairs.extend(q.chunks(2).map(|p| [p[0], p.get(1).copied().unwrap_or(0)]));
+        }
+        let reach = taps
+            .iter()
+            .map(|&(first, _)| first + pad)
+            .max()
+            .unwrap_or(0);
+        Weights {
+            taps,
+            pad,
+            padded,
+            fixed,
+            pairs,
+            reach,
+        }
+    }
+
+    /// One past the last input any output reads.
+    fn extent(&self) -> usize {
+        self.taps.iter().map(|&(f, n)| f + n).max().unwrap_or(0)
+    }
 }
 
 /// One output a block overlaps: its index and the weights of the block's 8 samples.
@@ -186,9 +239,7 @@ impl Axis {
                 None => [(i, 1.0), (0, 0.0)],
             }
         };
-        let mut taps = Vec::with_capacity(dst);
-        let mut weights = Vec::new();
-        let (mut fixed, mut pairs) = (Vec::with_capacity(dst), Vec::new());
+        let (mut samples, mut block_sums) = (Vec::with_capacity(dst), Vec::with_capacity(dst));
         // Per block, per output it touches: the 8 sample weights.
         let mut per_block: Vec<Vec<(usize, [f64; 8])>> = vec![Vec::new(); blocks];
         for o in 0..dst {
@@ -209,8 +260,17 @@ impl Axis {
             let first = w.iter().map(|e| e.0).min().unwrap_or(0);
             let n = w.iter().map(|e| e.0 + 1 - first).max().unwrap_or(0);
             let mut dense = vec![0.0f64; n];
+            let mut sums = vec![
+                0.0f64;
+                if n == 0 {
+                    0
+                } else {
+                    (first + n - 1) / 8 + 1 - first / 8
+                }
+            ];
             for &(i, t) in &w {
                 dense[i - first] += t;
+                sums[i / 8 - first / 8] += t;
                 let list = &mut per_block[i / 8];
                 let at = match list.iter().position(|e| e.0 == o) {
                     Some(at) => at,
@@ -221,13 +281,8 @@ impl Axis {
                 };
                 list[at].1[i % 8] += t;
             }
-            taps.push((first, n));
-            weights.extend(dense.iter().map(|&t| t as f32));
-            let q: Vec<i16> = super::fixed_point(&dense, FIXED_ONE as u32)
-                .map(|v| v as i16)
-                .collect();
-            fixed.push((pairs.len(), n.div_ceil(2)));
-            pairs.extend(q.chunks(2).map(|p| [p[0], p.get(1).copied().unwrap_or(0)]));
+            samples.push((first, dense));
+            block_sums.push((first / 8, sums));
         }
         let mut spans = Vec::with_capacity(blocks);
         let mut entries = Vec::new();
@@ -238,24 +293,9 @@ impl Axis {
                 weights: w.map(|v| v as f32),
             }));
         }
-        let pad = taps.iter().map(|t| t.1).max().unwrap_or(1).max(1);
-        let mut padded = vec![0.0; dst * pad];
-        let mut at = 0;
-        for (o, &(_, n)) in taps.iter().enumerate() {
-            for (p, &w) in padded[o * pad..o * pad + n]
-                .iter_mut()
-                .zip(&weights[at..at + n])
-            {
-                *p = w / FIXED_ONE as f32;
-            }
-            at += n;
-        }
         Axis {
-            taps,
-            pad,
-            padded,
-            fixed,
-            pairs,
+            samples: Weights::new(&samples),
+            blocks: Weights::new(&block_sums),
             spans,
             entries,
         }
@@ -268,11 +308,6 @@ impl Axis {
 
     fn widest(&self) -> usize {
         self.spans.iter().map(|s| s.1).max().unwrap_or(0)
-    }
-
-    /// One past the last sample any output reads.
-    fn extent(&self) -> usize {
-        self.taps.iter().map(|&(f, n)| f + n).max().unwrap_or(0)
     }
 }
 
@@ -383,52 +418,206 @@ pub(super) fn entropy_only(buf: &[u8]) -> Result<bool, Invalid> {
 }
 
 impl Component {
-    /// `acc = R · plane · Cᵀ − 128`, separably, eight output rows at a time: down the plane
-    /// for each (SIMD along the rows), the eight results transposed into `tmp` so that each
-    /// plane column's eight values are adjacent, then each output column's taps across them
-    /// (SIMD over the eight output rows). Every output is a sum in tap order of separate
-    /// multiplies and adds, so the AVX2 build and the portable one give the same bits.
+    /// `acc = R · plane · Cᵀ − 128`. Where few blocks have detail (smooth frames are mostly
+    /// flat, DC-only blocks), the plane is split into each block's flat base (its smallest
+    /// sample) and the detail above it: the base is a grid of one sample per block, shrunk
+    /// with the blocks' summed weights ([`Axis::blocks`], 1/64 of the work), and the detail
+    /// of the blocks that have any is weighed into the outputs block by block ([`detail`]).
+    /// Otherwise the whole plane is shrunk ([`shrink`]). Both are linear, so they agree to
+    /// f32 rounding; which one runs depends on the frame alone.
     fn resample(&mut self, tmp: &mut Vec<f32>, lines: &mut [Vec<i32>; 8], dw: usize) {
-        let (rows, cols) = (&self.rows, &self.cols);
-        let dh = rows.taps.len();
-        // Plane columns read, in whole lanes of 8 (the grid is whole blocks).
-        let width = cols.extent().div_ceil(8) * 8;
-        assert!(width <= self.block_cols * 8, "plane columns past the grid");
-        tmp.clear();
-        tmp.resize((width + cols.pad) * 8, 0.0);
-        for r0 in (0..dh).step_by(8) {
-            let n = (dh - r0).min(8);
-            // The eight rows' taps (the last row repeated past the end).
-            let taps: [Down<'_>; 8] = std::array::from_fn(|j| {
-                let r = r0 + j.min(n - 1);
-                let (first, len) = rows.taps[r];
-                let (at, np) = rows.fixed[r];
-                Down {
-                    first,
-                    len,
-                    pairs: &rows.pairs[at..at + np],
-                }
-            });
-            #[cfg(target_arch = "x86_64")]
-            if use_avx2() {
-                // SAFETY: the CPU has AVX2; `down_avx2` checks its own bounds.
-                unsafe { down_avx2(&self.plane, self.block_cols, &taps, width, tmp, lines) };
-            } else {
-                down(&self.plane, self.block_cols, &taps, width, tmp);
+        let blocks = self.range.blocks();
+        #[cfg(test)]
+        let dense = tests::DENSE.get();
+        #[cfg(not(test))]
+        let dense = false;
+        if dense || self.varied.len() * SPARSE_RATIO > blocks {
+            shrink(
+                &self.plane,
+                self.block_cols,
+                (&self.rows.samples, &self.cols.samples),
+                tmp,
+                lines,
+                &mut self.acc,
+                dw,
+            );
+            return;
+        }
+        // The base grid, one sample per block, laid out as a plane is (block by block).
+        let base_cols = self.block_cols.div_ceil(8);
+        let base_rows = (blocks / self.block_cols.max(1)).div_ceil(8);
+        self.base.clear();
+        self.base.resize(base_rows * base_cols * 64, 0);
+        for (by, lo) in self.range.lo.chunks_exact(self.block_cols).enumerate() {
+            let line = row_at(by, base_cols);
+            for (b, lo) in lo.chunks(8).enumerate() {
+                self.base[line + b * 64..][..lo.len()].copy_from_slice(lo);
             }
-            #[cfg(not(target_arch = "x86_64"))]
-            down(&self.plane, self.block_cols, &taps, width, tmp);
-            let out = &mut self.acc[r0 * dw..(r0 + n) * dw];
-            #[cfg(target_arch = "x86_64")]
-            if use_avx2() {
-                // SAFETY: the CPU has AVX2.
-                unsafe { across_avx2(tmp, cols, out, dw) };
-            } else {
-                across(tmp, cols, out, dw);
+        }
+        shrink(
+            &self.base,
+            base_cols,
+            (&self.rows.blocks, &self.cols.blocks),
+            tmp,
+            lines,
+            &mut self.acc,
+            dw,
+        );
+        #[cfg(target_arch = "x86_64")]
+        if use_avx2() {
+            // SAFETY: the CPU has AVX2.
+            unsafe { detail_avx2(self, dw) };
+            return;
+        }
+        detail(self, dw);
+    }
+}
+
+/// How much cheaper a block's share of [`shrink`]ing the whole plane is than weighing one
+/// block's detail ([`detail`]), rounded up (measured on synth and textured frames): a frame
+/// takes the base and detail path when at most one block in `SPARSE_RATIO` has detail.
+const SPARSE_RATIO: usize = 5;
+
+/// Each block with detail (samples above its smallest) weighs that detail into the outputs,
+/// in the order the blocks were decoded.
+#[inline(always)]
+fn detail(c: &mut Component, dw: usize) {
+    for &i in &c.varied {
+        let i = i as usize;
+        let (by, bx) = (i / c.block_cols, i % c.block_cols);
+        let block: &[u8; 64] = c.plane[i * 64..i * 64 + 64].try_into().expect("64 samples");
+        weigh_detail(
+            block,
+            c.range.lo[i],
+            c.rows.of(by),
+            c.cols.of(bx),
+            &mut c.acc,
+            dw,
+        );
+    }
+}
+
+/// [`detail`] in AVX2: [`weigh_detail`]'s operations in the same order, eight lanes wide (a
+/// compiler left to itself converts the samples two at a time).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn detail_avx2(c: &mut Component, dw: usize) {
+    use std::arch::x86_64::*;
+    let acc = &mut c.acc;
+    for &i in &c.varied {
+        let i = i as usize;
+        let (by, bx) = (i / c.block_cols, i % c.block_cols);
+        let block = &c.plane[i * 64..i * 64 + 64];
+        let base = _mm256_set1_ps(f32::from(c.range.lo[i]));
+        let p: [__m256; 8] = std::array::from_fn(|y| {
+            // SAFETY: row y's 8 samples are within the block's 64.
+            let v = unsafe { _mm_loadl_epi64(block.as_ptr().add(y * 8) as *const __m128i) };
+            _mm256_sub_ps(_mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(v)), base)
+        });
+        let cols = c.cols.of(bx);
+        for tr in c.rows.of(by) {
+            let mut u = _mm256_setzero_ps();
+            for (py, &w) in p.iter().zip(&tr.weights) {
+                u = _mm256_add_ps(u, _mm256_mul_ps(_mm256_set1_ps(w), *py));
             }
-            #[cfg(not(target_arch = "x86_64"))]
+            let row = &mut acc[tr.out * dw..];
+            for tc in cols {
+                // SAFETY: the tap's 8 weights.
+                let m = _mm256_mul_ps(u, unsafe { _mm256_loadu_ps(tc.weights.as_ptr()) });
+                let h = _mm_add_ps(_mm256_castps256_ps128(m), _mm256_extractf128_ps(m, 1));
+                let q = _mm_add_ps(h, _mm_movehl_ps(h, h));
+                let s = _mm_add_ss(q, _mm_shuffle_ps(q, q, 0b01));
+                row[tc.out] += _mm_cvtss_f32(s);
+            }
+        }
+    }
+}
+
+/// `acc[r][c] += Σ_y Σ_x w_r[y] · w_c[x] · (block[y][x] − base)`: down each row tap first
+/// (eight lanes across the block), then across each column tap as a sum in a fixed tree (the
+/// same in every build).
+#[inline(always)]
+fn weigh_detail(
+    block: &[u8; 64],
+    base: u8,
+    rows: &[Tap],
+    cols: &[Tap],
+    acc: &mut [f32],
+    dw: usize,
+) {
+    let base = f32::from(base);
+    let p: [[f32; 8]; 8] =
+        std::array::from_fn(|y| std::array::from_fn(|x| f32::from(block[y * 8 + x]) - base));
+    for tr in rows {
+        let mut u = [0f32; 8];
+        for (py, &w) in p.iter().zip(&tr.weights) {
+            for x in 0..8 {
+                u[x] += w * py[x];
+            }
+        }
+        let row = &mut acc[tr.out * dw..];
+        for tc in cols {
+            let m: [f32; 8] = std::array::from_fn(|x| u[x] * tc.weights[x]);
+            let h: [f32; 4] = std::array::from_fn(|x| m[x] + m[x + 4]);
+            let q = [h[0] + h[2], h[1] + h[3]];
+            row[tc.out] += q[0] + q[1];
+        }
+    }
+}
+
+/// `acc = R · plane · Cᵀ − 128` for the `(R, C)` weights of a plane `block_cols` blocks wide,
+/// separably, eight output rows at a time: down the plane for each (SIMD along the rows), the
+/// eight results transposed into `tmp` so that each plane column's eight values are adjacent,
+/// then each output column's taps across them (SIMD over the eight output rows). Every output
+/// is a sum in tap order of separate multiplies and adds, so the AVX2 build and the portable
+/// one give the same bits.
+fn shrink(
+    plane: &[u8],
+    block_cols: usize,
+    (rows, cols): (&Weights, &Weights),
+    tmp: &mut Vec<f32>,
+    lines: &mut [Vec<i32>; 8],
+    acc: &mut [f32],
+    dw: usize,
+) {
+    let dh = rows.taps.len();
+    // Plane columns read, in whole lanes of 8 (the grid is whole blocks).
+    let width = cols.extent().div_ceil(8) * 8;
+    assert!(width <= block_cols * 8, "plane columns past the grid");
+    tmp.clear();
+    tmp.resize((width + cols.pad) * 8, 0.0);
+    for r0 in (0..dh).step_by(8) {
+        let n = (dh - r0).min(8);
+        // The eight rows' taps (the last row repeated past the end).
+        let taps: [Down<'_>; 8] = std::array::from_fn(|j| {
+            let r = r0 + j.min(n - 1);
+            let (first, len) = rows.taps[r];
+            let (at, np) = rows.fixed[r];
+            Down {
+                first,
+                len,
+                pairs: &rows.pairs[at..at + np],
+            }
+        });
+        #[cfg(target_arch = "x86_64")]
+        if use_avx2() {
+            // SAFETY: the CPU has AVX2; `down_avx2` checks its own bounds.
+            unsafe { down_avx2(plane, block_cols, &taps, width, tmp, lines) };
+        } else {
+            down(plane, block_cols, &taps, width, tmp);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        down(plane, block_cols, &taps, width, tmp);
+        let out = &mut acc[r0 * dw..(r0 + n) * dw];
+        #[cfg(target_arch = "x86_64")]
+        if use_avx2() {
+            // SAFETY: the CPU has AVX2.
+            unsafe { across_avx2(tmp, cols, out, dw) };
+        } else {
             across(tmp, cols, out, dw);
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        across(tmp, cols, out, dw);
     }
 }
 
@@ -436,13 +625,20 @@ impl Component {
 /// the eight transposed output rows of [`down`] (SIMD over the rows), for the `out.len() / dw`
 /// rows there are.
 #[inline(always)]
-fn across(tmp: &[f32], cols: &Axis, out: &mut [f32], dw: usize) {
+fn across(tmp: &[f32], cols: &Weights, out: &mut [f32], dw: usize) {
+    across_from(tmp, cols, out, dw, 0)
+}
+
+/// [`across`] for the output columns from `from` on.
+#[inline(always)]
+fn across_from(tmp: &[f32], cols: &Weights, out: &mut [f32], dw: usize, from: usize) {
     let pad = cols.pad;
     for (c, (&(first, _), w)) in cols
         .taps
         .iter()
         .zip(cols.padded.chunks_exact(pad))
         .enumerate()
+        .skip(from)
     {
         let t = &tmp[first * 8..(first + pad) * 8];
         let mut o = [0f32; 8];
@@ -457,11 +653,41 @@ fn across(tmp: &[f32], cols: &Axis, out: &mut [f32], dw: usize) {
     }
 }
 
-/// [`across`] built for AVX2 (the same operations, eight lanes wide).
+/// [`across`] in AVX2: the same sums, eight output columns at a time transposed in registers
+/// to whole rows (a compiler left to itself stores each output on its own).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn across_avx2(tmp: &[f32], cols: &Axis, out: &mut [f32], dw: usize) {
-    across(tmp, cols, out, dw)
+unsafe fn across_avx2(tmp: &[f32], cols: &Weights, out: &mut [f32], dw: usize) {
+    use std::arch::x86_64::*;
+    let pad = cols.pad;
+    let rows = out.len() / dw;
+    assert!(rows <= 8 && cols.taps.len() == dw && cols.padded.len() == dw * pad);
+    assert!(cols.reach * 8 <= tmp.len(), "taps past the rows");
+    let whole = dw / 8 * 8;
+    let level = _mm256_set1_ps(128.0);
+    for c0 in (0..whole).step_by(8) {
+        let o: [__m256; 8] = std::array::from_fn(|k| {
+            let c = c0 + k;
+            let first = cols.taps[c].0;
+            let w = &cols.padded[c * pad..(c + 1) * pad];
+            let mut acc = _mm256_setzero_ps();
+            for (kk, &wk) in w.iter().enumerate() {
+                // SAFETY: (first + pad)·8 ≤ reach·8 ≤ tmp.len() (asserted above).
+                let t = unsafe { _mm256_loadu_ps(tmp.as_ptr().add((first + kk) * 8)) };
+                acc = _mm256_add_ps(acc, _mm256_mul_ps(_mm256_set1_ps(wk), t));
+            }
+            _mm256_sub_ps(acc, level)
+        });
+        // SAFETY: the CPU has AVX2 (this function's own feature).
+        let r = unsafe { transpose8(o) };
+        for (j, r) in r.iter().take(rows).enumerate() {
+            // SAFETY: row j < rows holds dw ≥ c0 + 8 outputs.
+            unsafe { _mm256_storeu_ps(out.as_mut_ptr().add(j * dw + c0), *r) };
+        }
+    }
+    if whole < dw {
+        across_from(tmp, cols, out, dw, whole);
+    }
 }
 
 /// Where sample row `y` of a block-by-block plane `block_cols` blocks wide starts: the
@@ -570,37 +796,47 @@ unsafe fn down_avx2(
             ))
         });
         // Transpose: row j lane i → tmp[(xb + i)·8 + j].
-        let t0 = _mm256_unpacklo_ps(v[0], v[1]);
-        let t1 = _mm256_unpackhi_ps(v[0], v[1]);
-        let t2 = _mm256_unpacklo_ps(v[2], v[3]);
-        let t3 = _mm256_unpackhi_ps(v[2], v[3]);
-        let t4 = _mm256_unpacklo_ps(v[4], v[5]);
-        let t5 = _mm256_unpackhi_ps(v[4], v[5]);
-        let t6 = _mm256_unpacklo_ps(v[6], v[7]);
-        let t7 = _mm256_unpackhi_ps(v[6], v[7]);
-        let u0 = _mm256_shuffle_ps(t0, t2, 0b01_00_01_00);
-        let u1 = _mm256_shuffle_ps(t0, t2, 0b11_10_11_10);
-        let u2 = _mm256_shuffle_ps(t1, t3, 0b01_00_01_00);
-        let u3 = _mm256_shuffle_ps(t1, t3, 0b11_10_11_10);
-        let u4 = _mm256_shuffle_ps(t4, t6, 0b01_00_01_00);
-        let u5 = _mm256_shuffle_ps(t4, t6, 0b11_10_11_10);
-        let u6 = _mm256_shuffle_ps(t5, t7, 0b01_00_01_00);
-        let u7 = _mm256_shuffle_ps(t5, t7, 0b11_10_11_10);
-        let out = [
-            _mm256_permute2f128_ps(u0, u4, 0x20),
-            _mm256_permute2f128_ps(u1, u5, 0x20),
-            _mm256_permute2f128_ps(u2, u6, 0x20),
-            _mm256_permute2f128_ps(u3, u7, 0x20),
-            _mm256_permute2f128_ps(u0, u4, 0x31),
-            _mm256_permute2f128_ps(u1, u5, 0x31),
-            _mm256_permute2f128_ps(u2, u6, 0x31),
-            _mm256_permute2f128_ps(u3, u7, 0x31),
-        ];
+        // SAFETY: the CPU has AVX2 (this function's own feature).
+        let out = unsafe { transpose8(v) };
         for (i, r) in out.into_iter().enumerate() {
             // SAFETY: (xb + i)·8 + 8 ≤ width·8 ≤ tmp.len() (asserted).
             unsafe { _mm256_storeu_ps(tmp.as_mut_ptr().add((xb + i) * 8), r) };
         }
     }
+}
+
+/// The 8 × 8 transpose of eight vectors: lane `j` of vector `i` out is lane `i` of vector `j` in.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn transpose8(v: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_64::__m256; 8] {
+    use std::arch::x86_64::*;
+    let t0 = _mm256_unpacklo_ps(v[0], v[1]);
+    let t1 = _mm256_unpackhi_ps(v[0], v[1]);
+    let t2 = _mm256_unpacklo_ps(v[2], v[3]);
+    let t3 = _mm256_unpackhi_ps(v[2], v[3]);
+    let t4 = _mm256_unpacklo_ps(v[4], v[5]);
+    let t5 = _mm256_unpackhi_ps(v[4], v[5]);
+    let t6 = _mm256_unpacklo_ps(v[6], v[7]);
+    let t7 = _mm256_unpackhi_ps(v[6], v[7]);
+    let u0 = _mm256_shuffle_ps(t0, t2, 0b01_00_01_00);
+    let u1 = _mm256_shuffle_ps(t0, t2, 0b11_10_11_10);
+    let u2 = _mm256_shuffle_ps(t1, t3, 0b01_00_01_00);
+    let u3 = _mm256_shuffle_ps(t1, t3, 0b11_10_11_10);
+    let u4 = _mm256_shuffle_ps(t4, t6, 0b01_00_01_00);
+    let u5 = _mm256_shuffle_ps(t4, t6, 0b11_10_11_10);
+    let u6 = _mm256_shuffle_ps(t5, t7, 0b01_00_01_00);
+    let u7 = _mm256_shuffle_ps(t5, t7, 0b11_10_11_10);
+    [
+        _mm256_permute2f128_ps(u0, u4, 0x20),
+        _mm256_permute2f128_ps(u1, u5, 0x20),
+        _mm256_permute2f128_ps(u2, u6, 0x20),
+        _mm256_permute2f128_ps(u3, u7, 0x20),
+        _mm256_permute2f128_ps(u0, u4, 0x31),
+        _mm256_permute2f128_ps(u1, u5, 0x31),
+        _mm256_permute2f128_ps(u2, u6, 0x31),
+        _mm256_permute2f128_ps(u3, u7, 0x31),
+    ]
 }
 
 impl BlockSink for JpegPlanes {
@@ -625,6 +861,8 @@ impl BlockSink for JpegPlanes {
                             lo: vec![0; n],
                             hi: vec![0; n],
                         },
+                        varied: Vec::new(),
+                        base: Vec::new(),
                         block_cols: c.block_cols,
                         h_samp: c.h_samp,
                         v_samp: c.v_samp,
@@ -644,6 +882,7 @@ impl BlockSink for JpegPlanes {
         }
         for c in &mut self.components {
             c.got = 0;
+            c.varied.clear();
         }
         if self.corrected {
             self.correction.iter_mut().for_each(|c| c.fill(0.0));
@@ -681,7 +920,11 @@ impl BlockSink for JpegPlanes {
         // gives), on the decoder's buffer as its own IDCT would run.
         let mut samples = [0i16; 64];
         self.idct.run(coeffs, len, &mut samples);
-        c.range.set(i, store_block(&samples, dst));
+        let [lo, hi] = store_block(&samples, dst);
+        c.range.set(i, [lo, hi]);
+        if lo != hi {
+            c.varied.push(i as u32);
+        }
     }
 }
 
@@ -869,6 +1112,12 @@ impl JpegPlanes {
                     u.resize(mh * mw, 0.0);
                     // One blended patch row (at most 2 · 8 + 2 samples), on the stack: the
                     // loops below then see no aliasing and no bounds to check.
+                    #[cfg(target_arch = "x86_64")]
+                    if h == 1 && h_max == 2 && mw == 16 && use_avx2() {
+                        // SAFETY: the CPU has AVX2; patch rows of 10 samples, u rows of 16.
+                        unsafe { upsample_2x_avx2(patch, ty, u) };
+                        continue;
+                    }
                     let mut blend = [0f32; 18];
                     let blend = &mut blend[..pw];
                     for (&[(ra, wa), (rb, wb)], urow) in ty.iter().zip(u.chunks_exact_mut(mw)) {
@@ -942,6 +1191,42 @@ impl JpegPlanes {
     }
 }
 
+/// The gamut check's chroma upsampling of one MCU for the common case (chroma 2× subsampled
+/// across, one block wide: patch rows of 10 samples, 16 luma columns) in AVX2: per luma row,
+/// the patch rows blended with the row's taps (three overlapping windows of 8), then pixels
+/// 2j and 2j + 1 from windows j + 1 and j, j + 2, interleaved. The same operations on the
+/// same values as the portable loop, so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn upsample_2x_avx2(patch: &[f32], ty: &[Taps2], u: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let (three, quarter) = (_mm256_set1_ps(0.75), _mm256_set1_ps(0.25));
+    for (&[(ra, wa), (rb, wb)], urow) in ty.iter().zip(u.chunks_exact_mut(16)) {
+        let (a, b) = (&patch[ra * 10..ra * 10 + 10], &patch[rb * 10..rb * 10 + 10]);
+        let (wa, wb) = (_mm256_set1_ps(wa), _mm256_set1_ps(wb));
+        // SAFETY: windows k..k + 8 for k ≤ 2 are within the 10 samples of each row.
+        let blend = |k: usize| unsafe {
+            _mm256_add_ps(
+                _mm256_mul_ps(wa, _mm256_loadu_ps(a.as_ptr().add(k))),
+                _mm256_mul_ps(wb, _mm256_loadu_ps(b.as_ptr().add(k))),
+            )
+        };
+        let (s0, s1, s2) = (blend(0), blend(1), blend(2));
+        let near = _mm256_mul_ps(three, s1);
+        let even = _mm256_add_ps(near, _mm256_mul_ps(quarter, s0));
+        let odd = _mm256_add_ps(near, _mm256_mul_ps(quarter, s2));
+        let (lo, hi) = (_mm256_unpacklo_ps(even, odd), _mm256_unpackhi_ps(even, odd));
+        // SAFETY: the row's 16 outputs.
+        unsafe {
+            _mm256_storeu_ps(urow.as_mut_ptr(), _mm256_permute2f128_ps(lo, hi, 0x20));
+            _mm256_storeu_ps(
+                urow.as_mut_ptr().add(8),
+                _mm256_permute2f128_ps(lo, hi, 0x31),
+            );
+        }
+    }
+}
+
 /// `out[b] = pick` of `v[b]` and of its neighbours one block away along the axes `(x, y)`
 /// that are set (clipped at the grid's edges), for a grid `block_cols` wide.
 fn dilate(
@@ -971,13 +1256,24 @@ fn dilate(
         }
     }
     if x {
+        let mut copy = Vec::with_capacity(block_cols);
         for row in out.chunks_mut(block_cols) {
-            let mut prev = row[0];
-            for i in 0..row.len() {
-                let cur = row[i];
-                let next = row.get(i + 1).copied().unwrap_or(cur);
-                row[i] = pick(pick(prev, cur), next);
-                prev = cur;
+            copy.clear();
+            copy.extend_from_slice(row);
+            let n = row.len();
+            if n >= 2 {
+                row[0] = pick(copy[0], copy[1]);
+                row[n - 1] = pick(copy[n - 2], copy[n - 1]);
+            }
+            // Interior blocks from three shifted views of the copy (a loop the compiler
+            // makes SIMD).
+            for (((o, &l), &c), &r) in row[1..n.saturating_sub(1)]
+                .iter_mut()
+                .zip(&copy[..])
+                .zip(&copy[1..])
+                .zip(copy.get(2..).unwrap_or(&[]))
+            {
+                *o = pick(pick(l, c), r);
             }
         }
     }
@@ -1272,6 +1568,75 @@ mod tests {
     thread_local! {
         /// Set: this thread runs the baseline builds even on an AVX2 CPU.
         pub(super) static BASELINE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+        /// Set: this thread shrinks every plane whole, whatever its blocks' detail.
+        pub(super) static DENSE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    }
+
+    /// A mostly flat 4:2:0 colour frame (each 16 × 16 MCU one muted colour) with a noisy
+    /// disc: most of its blocks are DC-only, so it takes the base and detail path.
+    fn flat_frame_with_detail(h: usize, w: usize, seed: u64) -> Vec<u8> {
+        let mut rng = crate::rng::Rng::new(seed);
+        let mcu: Vec<[u8; 3]> = (0..h.div_ceil(16) * w.div_ceil(16))
+            .map(|_| [0; 3].map(|_| 60 + (rng.next_u64() % 120) as u8))
+            .collect();
+        let mut img = vec![0u8; h * w * 3];
+        for (i, px) in img.chunks_exact_mut(3).enumerate() {
+            let (y, x) = (i / w, i % w);
+            let flat = mcu[(y / 16) * w.div_ceil(16) + x / 16];
+            let (dy, dx) = (y as i64 - h as i64 / 3, x as i64 - w as i64 / 2);
+            let disc = dy * dy + dx * dx < (h as i64 / 6).pow(2);
+            for (p, v) in px.iter_mut().zip(flat) {
+                *p = if disc {
+                    (i64::from(v) + (rng.next_u64() % 61) as i64 - 30).clamp(0, 255) as u8
+                } else {
+                    v
+                };
+            }
+        }
+        let mut jpg = Vec::new();
+        let mut enc = jpeg_encoder::Encoder::new(&mut jpg, 90);
+        enc.set_sampling_factor(jpeg_encoder::SamplingFactor::R_4_2_0);
+        enc.encode(&img, w as u16, h as u16, jpeg_encoder::ColorType::Rgb)
+            .unwrap();
+        jpg
+    }
+
+    /// The base and detail path agrees with shrinking each plane whole to f32 rounding, at
+    /// several output sizes (odd ones too), and the frame does take it.
+    #[test]
+    fn base_and_detail_agree_with_the_whole_plane() {
+        let (h, w) = (120usize, 200usize);
+        let jpg = flat_frame_with_detail(h, w, 11);
+        for dst in [(40, 64), (23, 37), (60, 81), (9, 13)] {
+            let run = |dense: bool| {
+                DENSE.set(dense);
+                let mut planes = JpegPlanes::new(dst);
+                let mut out = Vec::new();
+                assert_eq!(planes.decode(&jpg, false, &mut out).unwrap(), Some((h, w)));
+                DENSE.set(false);
+                (planes, out)
+            };
+            let (sparse, a) = run(false);
+            for c in &sparse.components {
+                assert!(
+                    !c.varied.is_empty() && c.varied.len() * SPARSE_RATIO <= c.range.blocks(),
+                    "{dst:?}: {} of {} blocks with detail",
+                    c.varied.len(),
+                    c.range.blocks()
+                );
+            }
+            let (dense, b) = run(true);
+            for (k, (s, d)) in sparse.components.iter().zip(&dense.components).enumerate() {
+                for (i, (x, y)) in s.acc.iter().zip(&d.acc).enumerate() {
+                    assert!(
+                        (x - y).abs() < 2e-3,
+                        "{dst:?} component {k} output {i}: {x} vs {y}"
+                    );
+                }
+            }
+            let worst = a.iter().zip(&b).map(|(x, y)| x.abs_diff(*y)).max();
+            assert!(worst <= Some(1), "{dst:?}: bytes differ by {worst:?}");
+        }
     }
 
     /// A frame shrunk on this path equals the full decode shrunk with exact (f64) area
@@ -1368,5 +1733,21 @@ mod tests {
         for swap in [false, true] {
             assert_eq!(run(false, swap), run(true, swap), "swap_rb {swap}");
         }
+        // And the base and detail path, on a mostly flat frame.
+        let flat = flat_frame_with_detail(120, 200, 4);
+        let run = |baseline: bool| {
+            BASELINE.set(baseline);
+            let mut planes = JpegPlanes::new((37, 51));
+            let mut out = Vec::new();
+            assert_eq!(
+                planes.decode(&flat, false, &mut out).unwrap(),
+                Some((120, 200))
+            );
+            BASELINE.set(false);
+            // The averages bit for bit, not only the bytes they round to.
+            let bits = |c: &Component| c.acc.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            (out, planes.components.iter().map(bits).collect::<Vec<_>>())
+        };
+        assert!(run(false) == run(true), "the base and detail path");
     }
 }

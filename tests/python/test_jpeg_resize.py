@@ -44,6 +44,21 @@ def scene(h, w, seed):
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
+def flat_scene(h, w, seed):
+    """A mostly flat frame (HWC uint8): each 16 x 16 tile one muted colour, so that most blocks
+    are DC-only and the planes path weighs only the few blocks with detail on top of a grid of
+    flat ones, plus two saturated anti-aliased discs (the gamut correction on that path)."""
+    rng = np.random.default_rng(seed)
+    tiles = rng.uniform(50, 200, ((h + 15) // 16, (w + 15) // 16, 3))
+    img = np.repeat(np.repeat(tiles, 16, 0), 16, 1)[:h, :w].copy()
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float64)
+    for col in ([255, 20, 0], [0, 30, 255]):
+        cy, cx, r = rng.uniform(0, h), rng.uniform(0, w), rng.uniform(0.05, 0.12) * max(h, w)
+        a = np.clip(r - np.hypot(yy - cy, xx - cx), 0, 1)[..., None]
+        img = img * (1 - a) + np.asarray(col, float) * a
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
 def encode(frame, sampling, quality):
     import cv2
     params = [cv2.IMWRITE_JPEG_QUALITY, quality]
@@ -118,4 +133,28 @@ def test_shrunk_jpeg_frames_are_within_2_of_opencv(tmp_path, bin_path, monkeypat
     if sampling == "gray":
         bound = 2
     assert diff.max() <= bound, (diff.max(), diff.mean(), np.unravel_index(diff.argmax(), diff.shape))
+    assert diff.mean() < 0.5, diff.mean()
+
+
+PLANES_CASES = [(src, dst) for src, dst in CASES if 2 * src[0] >= 3 * dst[0] and 2 * src[1] >= 3 * dst[1]]
+
+
+@pytest.mark.parametrize("sampling", ["420", "422", "444", "gray"])
+@pytest.mark.parametrize("src,dst", PLANES_CASES, ids=lambda v: f"{v[0]}x{v[1]}")
+def test_mostly_flat_frames_are_within_2_of_opencv(tmp_path, bin_path, sampling, src, dst):
+    """The planes path's other way through: frames whose blocks are mostly flat are shrunk as a
+    grid of one sample per block plus the detail of the rest. Same contract. (Frames barely
+    larger than the output are decoded in full: the test above holds that path.)"""
+    frames = [flat_scene(*src, seed) for seed in range(3)]
+    jpegs = [encode(f, sampling, q) for f, q in zip(frames, [50, 75, 95])]
+    rec = tmp_path / "rec"
+    write_jpeg_episode(rec / "pick" / "mode_a" / "episode_0.hdf5", jpegs)
+    out = tmp_path / "ds"
+    momo("ingest", rec, "--out", out, "--image-size", f"{dst[0]}x{dst[1]}", "--formats", "robomimic")
+    with h5py.File(out / "robomimic.hdf5", "r") as f:
+        got = f["data/demo_0/obs/cam_high_image"][:].astype(int)
+    ref = opencv_reference(jpegs, dst)
+    assert got.shape == ref.shape == (3, *dst, 3)
+    diff = np.abs(got - ref)
+    assert diff.max() <= 2, (diff.max(), diff.mean(), np.unravel_index(diff.argmax(), diff.shape))
     assert diff.mean() < 0.5, diff.mean()
