@@ -17,7 +17,9 @@
 //! `cv2.resize(cv2.imdecode(…), INTER_AREA)`, `tests/python/test_jpeg_resize.py`) instead of
 //! bit-equality with a full decode. The planes are averaged in fixed point down the rows (a
 //! pair of rows per `pmaddwd`) and in f32 across, eight output rows at a time; every sum runs
-//! in one fixed order, so the AVX2 and portable builds give the same bytes.
+//! in one fixed order, so the AVX2 and portable builds give the same bytes. A plane whose blocks
+//! are mostly flat (smooth frames are mostly DC-only blocks) is shrunk instead as a grid of one
+//! sample per block plus the detail of the few blocks that have any.
 //!
 //! This is the camera path's default ([`super::FrameResampler::jpeg`]); frames it does not
 //! take (see [`JpegPlanes::decode`]) are decoded in full.
@@ -474,8 +476,10 @@ impl Component {
 }
 
 /// How much cheaper a block's share of [`shrink`]ing the whole plane is than weighing one
-/// block's detail ([`detail`]), rounded up (measured on synth and textured frames): a frame
-/// takes the base and detail path when at most one block in `SPARSE_RATIO` has detail.
+/// block's detail ([`detail`]): a plane takes the base and detail path when at most one block
+/// in `SPARSE_RATIO` has detail. Measured: on the saturated test scenes of
+/// `tests/python/test_jpeg_resize.py` (a fifth of the luma blocks with detail) both cost the
+/// same; the synth camera frames (3–4 %) save a sixth of their time.
 const SPARSE_RATIO: usize = 5;
 
 /// Each block with detail (samples above its smallest) weighs that detail into the outputs,

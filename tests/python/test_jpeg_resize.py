@@ -109,14 +109,9 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("path", ["full", "planes"])
-@pytest.mark.parametrize("sampling", ["420", "422", "444", "gray"])
-@pytest.mark.parametrize("src,dst", CASES, ids=lambda v: f"{v[0]}x{v[1]}")
-def test_shrunk_jpeg_frames_are_within_2_of_opencv(tmp_path, bin_path, monkeypatch, sampling, src, dst,
-                                                   path):
-    if path == "full":
-        monkeypatch.setenv("MOMO_JPEG_FULL", "1")
-    frames = [scene(*src, seed) for seed in range(3)]
+def shrink_against_opencv(tmp_path, frames, sampling, dst):
+    """`frames` encoded at qualities 50, 75 and 95, ingested to `dst` by momo-data: the
+    per-channel differences from OpenCV's shrink of the same JPEGs."""
     jpegs = [encode(f, sampling, q) for f, q in zip(frames, [50, 75, 95])]
     rec = tmp_path / "rec"
     write_jpeg_episode(rec / "pick" / "mode_a" / "episode_0.hdf5", jpegs)
@@ -125,15 +120,29 @@ def test_shrunk_jpeg_frames_are_within_2_of_opencv(tmp_path, bin_path, monkeypat
     with h5py.File(out / "robomimic.hdf5", "r") as f:
         got = f["data/demo_0/obs/cam_high_image"][:].astype(int)
     ref = opencv_reference(jpegs, dst)
-    assert got.shape == ref.shape == (3, *dst, 3)
-    diff = np.abs(got - ref)
+    assert got.shape == ref.shape == (len(frames), *dst, 3)
+    return np.abs(got - ref)
+
+
+def within(diff, bound):
+    assert diff.max() <= bound, (diff.max(), diff.mean(), np.unravel_index(diff.argmax(), diff.shape))
+    assert diff.mean() < 0.5, diff.mean()
+
+
+@pytest.mark.parametrize("path", ["full", "planes"])
+@pytest.mark.parametrize("sampling", ["420", "422", "444", "gray"])
+@pytest.mark.parametrize("src,dst", CASES, ids=lambda v: f"{v[0]}x{v[1]}")
+def test_shrunk_jpeg_frames_are_within_2_of_opencv(tmp_path, bin_path, monkeypatch, sampling, src, dst,
+                                                   path):
+    if path == "full":
+        monkeypatch.setenv("MOMO_JPEG_FULL", "1")
+    diff = shrink_against_opencv(tmp_path, [scene(*src, seed) for seed in range(3)], sampling, dst)
     # The planes path's contract is ±2. The full decode (zune-jpeg, then the RGB resampler) is
     # held to what it measures on these frames: ±3 (its upsampling rounds unlike libjpeg's).
     bound = 2 if path == "planes" and 2 * src[0] >= 3 * dst[0] and 2 * src[1] >= 3 * dst[1] else 3
     if sampling == "gray":
         bound = 2
-    assert diff.max() <= bound, (diff.max(), diff.mean(), np.unravel_index(diff.argmax(), diff.shape))
-    assert diff.mean() < 0.5, diff.mean()
+    within(diff, bound)
 
 
 PLANES_CASES = [(src, dst) for src, dst in CASES if 2 * src[0] >= 3 * dst[0] and 2 * src[1] >= 3 * dst[1]]
@@ -145,16 +154,4 @@ def test_mostly_flat_frames_are_within_2_of_opencv(tmp_path, bin_path, sampling,
     """The planes path's other way through: frames whose blocks are mostly flat are shrunk as a
     grid of one sample per block plus the detail of the rest. Same contract. (Frames barely
     larger than the output are decoded in full: the test above holds that path.)"""
-    frames = [flat_scene(*src, seed) for seed in range(3)]
-    jpegs = [encode(f, sampling, q) for f, q in zip(frames, [50, 75, 95])]
-    rec = tmp_path / "rec"
-    write_jpeg_episode(rec / "pick" / "mode_a" / "episode_0.hdf5", jpegs)
-    out = tmp_path / "ds"
-    momo("ingest", rec, "--out", out, "--image-size", f"{dst[0]}x{dst[1]}", "--formats", "robomimic")
-    with h5py.File(out / "robomimic.hdf5", "r") as f:
-        got = f["data/demo_0/obs/cam_high_image"][:].astype(int)
-    ref = opencv_reference(jpegs, dst)
-    assert got.shape == ref.shape == (3, *dst, 3)
-    diff = np.abs(got - ref)
-    assert diff.max() <= 2, (diff.max(), diff.mean(), np.unravel_index(diff.argmax(), diff.shape))
-    assert diff.mean() < 0.5, diff.mean()
+    within(shrink_against_opencv(tmp_path, [flat_scene(*src, seed) for seed in range(3)], sampling, dst), 2)
