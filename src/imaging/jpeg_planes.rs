@@ -1271,13 +1271,15 @@ fn dilate(
             }
             // Interior blocks from three shifted views of the copy (a loop the compiler
             // makes SIMD).
-            for (((o, &l), &c), &r) in row[1..n.saturating_sub(1)]
-                .iter_mut()
-                .zip(&copy[..])
-                .zip(&copy[1..])
-                .zip(copy.get(2..).unwrap_or(&[]))
-            {
-                *o = pick(pick(l, c), r);
+            if n >= 3 {
+                for (((o, &l), &c), &r) in row[1..n - 1]
+                    .iter_mut()
+                    .zip(&copy[..])
+                    .zip(&copy[1..])
+                    .zip(&copy[2..])
+                {
+                    *o = pick(pick(l, c), r);
+                }
             }
         }
     }
@@ -1603,6 +1605,34 @@ mod tests {
         enc.encode(&img, w as u16, h as u16, jpeg_encoder::ColorType::Rgb)
             .unwrap();
         jpg
+    }
+
+    /// The dilation equals the plain definition (each block and its neighbours, clipped at
+    /// the grid's edges) on grids one block wide and up.
+    #[test]
+    fn dilation_takes_each_blocks_neighbours() {
+        let mut rng = crate::rng::Rng::new(3);
+        for cols in 1..6 {
+            for rows in 1..4 {
+                let v: Vec<u8> = (0..cols * rows).map(|_| rng.next_u64() as u8).collect();
+                for axes in [(true, false), (false, true), (true, true)] {
+                    let mut out = Vec::new();
+                    dilate(&v, cols, axes, &mut out, u8::min);
+                    for (i, &got) in out.iter().enumerate() {
+                        let (y, x) = ((i / cols) as i64, (i % cols) as i64);
+                        let (dy, dx) = (i64::from(axes.1), i64::from(axes.0));
+                        let want = (y - dy..=y + dy)
+                            .flat_map(|ny| (x - dx..=x + dx).map(move |nx| (ny, nx)))
+                            .filter(|&(ny, nx)| {
+                                (0..rows as i64).contains(&ny) && (0..cols as i64).contains(&nx)
+                            })
+                            .map(|(ny, nx)| v[ny as usize * cols + nx as usize])
+                            .min();
+                        assert_eq!(Some(got), want, "{rows}x{cols} {axes:?} at {i}");
+                    }
+                }
+            }
+        }
     }
 
     /// The base and detail path agrees with shrinking each plane whole to f32 rounding, at
