@@ -450,7 +450,12 @@ impl Component {
         let base_rows = (blocks / self.block_cols.max(1)).div_ceil(8);
         self.base.clear();
         self.base.resize(base_rows * base_cols * 64, 0);
-        for (by, lo) in self.range.lo.chunks_exact(self.block_cols).enumerate() {
+        for (by, lo) in self
+            .range
+            .lo
+            .chunks_exact(self.block_cols.max(1))
+            .enumerate()
+        {
             let line = row_at(by, base_cols);
             for (b, lo) in lo.chunks(8).enumerate() {
                 self.base[line + b * 64..][..lo.len()].copy_from_slice(lo);
@@ -664,7 +669,7 @@ fn across_from(tmp: &[f32], cols: &Weights, out: &mut [f32], dw: usize, from: us
 unsafe fn across_avx2(tmp: &[f32], cols: &Weights, out: &mut [f32], dw: usize) {
     use std::arch::x86_64::*;
     let pad = cols.pad;
-    let rows = out.len() / dw;
+    let rows = out.len().checked_div(dw).unwrap_or(0);
     assert!(rows <= 8 && cols.taps.len() == dw && cols.padded.len() == dw * pad);
     assert!(cols.reach * 8 <= tmp.len(), "taps past the rows");
     let whole = dw / 8 * 8;
