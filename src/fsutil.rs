@@ -203,21 +203,51 @@ fn unsupported(e: &std::io::Error) -> bool {
     matches!(e.raw_os_error(), Some(libc::EINVAL) | Some(libc::ENOSYS))
 }
 
-/// Ask the kernel to start writing `file`'s dirty pages to disk now, without waiting for them.
-/// A writer that ends with an fsync calls this as it goes, so the disk works while the CPU does,
-/// and the final fsync waits only for the tail (a 1.8 GB Robomimic file left all dirty took
-/// 2 s to sync at close here). A hint: failure is ignored, elsewhere than Linux it does nothing.
-pub fn start_writeback(file: &File) {
-    #[cfg(target_os = "linux")]
-    {
-        use std::os::fd::AsRawFd;
-        // SAFETY: sync_file_range on a file descriptor we own; no memory is passed. Offset 0,
-        // length 0 is the whole file; WRITE only starts write-out and does not wait for it.
-        let _ =
-            unsafe { libc::sync_file_range(file.as_raw_fd(), 0, 0, libc::SYNC_FILE_RANGE_WRITE) };
+/// Syncs one file to disk on a thread of its own whenever asked ([`BackgroundSync::request`]),
+/// so that the writer's own fsync at the end finds little left to flush: the disk works while
+/// the CPU does. A 1.7 GB Robomimic file's closing fsync took 0.4–0.6 s with the writes only
+/// started early (`sync_file_range`), on both cores' critical path at the end of an ingest, and
+/// 0.1 s with a sync after each commit (a 1.8 GB file left all dirty took 2 s). Requests made
+/// while a sync is running or pending fold into the next one. A hint: the writer's own fsync is
+/// what reports failures. Dropping it waits for the running sync.
+pub struct BackgroundSync {
+    tx: Option<std::sync::mpsc::SyncSender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl BackgroundSync {
+    /// Start the syncing thread for `file` (any handle of the file, read-only will do).
+    pub fn new(file: File) -> BackgroundSync {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<()>(1);
+        let thread = std::thread::Builder::new()
+            .name("sync".into())
+            .spawn(move || {
+                while rx.recv().is_ok() {
+                    let _ = file.sync_data();
+                }
+            })
+            .ok();
+        BackgroundSync {
+            tx: thread.is_some().then_some(tx),
+            thread,
+        }
     }
-    #[cfg(not(target_os = "linux"))]
-    let _ = file;
+
+    /// Ask for a sync of everything written so far, without waiting for it.
+    pub fn request(&self) {
+        if let Some(tx) = &self.tx {
+            let _ = tx.try_send(());
+        }
+    }
+}
+
+impl Drop for BackgroundSync {
+    fn drop(&mut self) {
+        self.tx = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }
 
 /// Whether another open file holds the lock on the staging directory `path` (its builder is
@@ -494,6 +524,22 @@ mod tests {
             .collect();
         v.sort();
         v
+    }
+
+    #[test]
+    fn background_syncs_fold_and_end_with_their_owner() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("f");
+        let mut f = File::create(&path).unwrap();
+        let sync = BackgroundSync::new(File::open(&path).unwrap());
+        // Requests never wait for a sync: one runs, one is pending, the rest fold into it.
+        for i in 0..10_000u32 {
+            std::io::Write::write_all(&mut f, &i.to_le_bytes()).unwrap();
+            sync.request();
+        }
+        drop(sync);
+        drop(f);
+        assert_eq!(std::fs::metadata(&path).unwrap().len(), 40_000);
     }
 
     #[test]

@@ -33,9 +33,9 @@ pub struct RobomimicWriter {
     /// Bytes and demos staged since the last commit.
     staged_bytes: usize,
     staged_demos: usize,
-    /// The file opened once more, to start each commit's write-out early (the file is synced
-    /// when it closes, and that sync should not wait for all of it).
-    writeback: Option<std::fs::File>,
+    /// The file opened once more and synced in the background after each commit (the file is
+    /// synced when it closes, and that sync should not wait for all of it).
+    background_sync: Option<crate::fsutil::BackgroundSync>,
 }
 
 /// Commit once this much array data is staged. Every commit re-reads and rewrites `/data`'s
@@ -72,7 +72,9 @@ impl RobomimicWriter {
             .create_group("data")
             .map_err(|e| err(path, "/data", e))?;
         file.commit().map_err(|e| err(path, "/data", e))?;
-        let writeback = std::fs::File::open(path).ok();
+        let background_sync = std::fs::File::open(path)
+            .ok()
+            .map(crate::fsutil::BackgroundSync::new);
         Ok(RobomimicWriter {
             path: path.to_path_buf(),
             file,
@@ -81,7 +83,7 @@ impl RobomimicWriter {
             demos: 0,
             staged_bytes: 0,
             staged_demos: 0,
-            writeback,
+            background_sync,
         })
     }
 
@@ -190,8 +192,8 @@ impl RobomimicWriter {
         self.staged_demos += 1;
         if self.staged_bytes >= COMMIT_BYTES || self.staged_demos >= COMMIT_DEMOS {
             self.file.commit().map_err(|e| err(p, &key, e))?;
-            if let Some(f) = &self.writeback {
-                crate::fsutil::start_writeback(f);
+            if let Some(f) = &self.background_sync {
+                f.request();
             }
             self.staged_bytes = 0;
             self.staged_demos = 0;
