@@ -148,11 +148,26 @@ impl Writers {
     ) -> Result<()> {
         debug_assert_eq!(entry.index, self.first + self.entries.len());
         crate::interrupt::check()?;
-        if let (Some(w), Some(ep)) = (self.rm.as_mut(), ep) {
-            w.write_demo(entry.index, ep)?;
-        }
-        if let (Some(w), Some(p)) = (self.lr.as_mut(), prepared) {
-            w.write_episode(p)?;
+        let rm = self.rm.as_mut().zip(ep);
+        let lr = self.lr.as_mut().zip(prepared);
+        match (rm, lr) {
+            // Two files with nothing in common: written at once, so the writer's turn per
+            // episode is the longer of the two, not their sum (the Robomimic append mostly
+            // waits for the disk, the LeRobot one assembles a row group). The Robomimic
+            // error is reported first, as when they were written one after the other.
+            (Some((rw, ep)), Some((lw, p))) => {
+                let index = entry.index;
+                let (r, l) = std::thread::scope(|s| {
+                    let r = s.spawn(move || rw.write_demo(index, ep));
+                    let l = lw.write_episode(p);
+                    (r.join(), l)
+                });
+                r.unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+                l?;
+            }
+            (Some((rw, ep)), None) => rw.write_demo(entry.index, ep)?,
+            (None, Some((lw, p))) => lw.write_episode(p)?,
+            (None, None) => {}
         }
         self.entries.push(entry);
         self.progress.inc(1);
