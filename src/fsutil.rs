@@ -537,6 +537,7 @@ mod tests {
             std::io::Write::write_all(&mut f, &i.to_le_bytes()).unwrap();
             sync.request();
         }
+        // Dropping it ends its thread: the sender must go before the join, or this never returns.
         drop(sync);
         drop(f);
         assert_eq!(std::fs::metadata(&path).unwrap().len(), 40_000);
