@@ -39,7 +39,7 @@ pub fn all() -> Vec<(&'static str, serde_json::Value)> {
         "rollouts.table.json",
         table(
             "ROLLOUTS/rollouts.parquet (momo-data rollout; report --rollouts)",
-            "One row per rollout episode: completion = key poses reached in order / key poses of the task, success = all reached, clamps = joint commands clamped to the position or velocity limits, policy_latency_ms null unless --record-latency; query_frames and, when the policy returned them, its codes per query.",
+            "One row per rollout episode: completion = key poses reached in order / key poses of the task, success = the task done (every key pose in order, and for a task that grasps the object taken and held or set down within 0.10 m of its place; the episode ends there), success_frame = the frame it was done at, clamps = joint commands clamped to the position or velocity limits, policy_latency_ms null unless --record-latency; query_frames and, when the policy returned them, its codes per query.",
             &crate::sim::rollouts::schema(),
         ),
     ));

@@ -32,6 +32,9 @@ use policy::{Chunk, Expert, Observation, Policy, ResetInfo};
 use rollouts::RolloutRow;
 use world::World;
 
+/// The default horizon (s): longer than synth's slowest demonstration (Mode A, 20.4 s).
+pub const HORIZON_S: f64 = 21.0;
+
 /// Which policy drives the rollouts.
 #[derive(Debug, Clone)]
 pub enum PolicyChoice {
@@ -42,7 +45,10 @@ pub enum PolicyChoice {
 }
 
 /// The bundled policies: a name that stands for a spec shipped with momo-data.
-pub const BUNDLED: [(&str, &str); 1] = [("momo", "momo/policy.toml")];
+pub const BUNDLED: [(&str, &str); 2] = [
+    ("momo", "momo/policy.toml"),
+    ("lerobot", "lerobot/policy.toml"),
+];
 
 impl PolicyChoice {
     /// `expert`, a bundled policy's name (`momo`), or a policy spec file (*.toml).
@@ -60,7 +66,7 @@ impl PolicyChoice {
             return Ok(PolicyChoice::External(p));
         }
         Err(Error::Usage(format!(
-            "{s:?}: expected the built-in `expert`, the bundled `momo` or a policy spec file (*.toml)"
+            "{s:?}: expected the built-in `expert`, a bundled policy (`momo`, `lerobot`) or a policy spec file (*.toml)"
         )))
     }
 }
@@ -69,11 +75,13 @@ impl PolicyChoice {
 /// `--help` text).
 #[derive(Debug, Clone, clap::Args)]
 pub struct RolloutOptions {
-    /// `expert` (built in: synth's demonstrator), `momo` (the MoMo model; needs --model RUN) or a
-    /// policy spec file (*.toml) speaking policy protocol v1.
-    #[arg(long, value_name = "expert|momo|SPEC.toml", default_value = "expert", value_parser = PolicyChoice::parse)]
+    /// `expert` (built in: synth's demonstrator), `momo` (the MoMo model; needs --model RUN),
+    /// `lerobot` (any policy lerobot-train saved; needs --model PRETRAINED_DIR) or a policy
+    /// spec file (*.toml) speaking policy protocol v1.
+    #[arg(long, value_name = "expert|momo|lerobot|SPEC.toml", default_value = "expert", value_parser = PolicyChoice::parse)]
     pub policy: PolicyChoice,
-    /// The training run a learned policy loads (sent to it in `reset` as `model`, absolute).
+    /// The training run a learned policy loads, or for `lerobot` the pretrained directory
+    /// (sent to it in `reset` as `model`, absolute).
     #[arg(long, value_name = "RUN")]
     pub model: Option<PathBuf>,
     /// Override a policy parameter, KEY=VALUE (TOML value; sent in `reset` as `params`).
@@ -99,7 +107,9 @@ pub struct RolloutOptions {
     /// Random seed (scenes, noise); the same seed gives byte-identical files.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Episode duration in seconds (default: the demonstration's for the scene, 16–20 s).
+    /// Episode horizon in seconds, the same at every s; an episode ends at success or here
+    /// (default: 21 s, longer than the slowest demonstration). When given, the expert's
+    /// demonstrations are also retimed to it.
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
     /// Comma-separated camera names, rendered for the policy and the recording.
@@ -157,6 +167,9 @@ pub struct Cell {
 struct Planned {
     rel: String,
     index: usize,
+    /// The episode's index in its (task, s) cell: episode i of a task has one scene and one
+    /// start pose at every s.
+    in_cell: usize,
     task: String,
     task_index: usize,
     s: f64,
@@ -201,6 +214,7 @@ fn plan(o: &RolloutOptions) -> Result<Vec<Planned>> {
                 out.push(Planned {
                     rel: format!("{task}/{dir}/episode_{i}.hdf5"),
                     index: out.len(),
+                    in_cell: i,
                     task: task.clone(),
                     task_index: ti,
                     s,
@@ -371,10 +385,11 @@ impl Ctx<'_> {
         root: &std::path::Path,
     ) -> Result<RolloutRow> {
         let o = self.o;
-        let (scene, demo, _) = synth::demonstration(o.seed, &p.label, &p.task, p.s, o.duration);
-        let n = demo.leader.len();
+        let (scene, demo, _) =
+            synth::demonstration(o.seed, &p.label, &p.task, p.in_cell, p.s, o.duration);
+        let n = (o.duration.unwrap_or(HORIZON_S) * FPS).round().max(2.0) as usize;
         let mut noise = Rng::derive(o.seed, &format!("rollout/{}", p.label));
-        let mut world = World::new(&p.task, scene, demo.leader[0]);
+        let mut world = World::new(&p.task, scene);
         let shape = self.images().map(|(h, w)| [h, w, 3]);
         let info = ResetInfo {
             kind: "reset",
@@ -412,15 +427,18 @@ impl Ctx<'_> {
                 .iter()
                 .enumerate()
                 .map(|(ci, cam)| {
+                    // seeded as synth seeds a recording's cameras, so the policy sees what
+                    // the demonstrations of the scene show
                     let view = View::for_camera(cam, false);
-                    let seed = o.seed ^ 0x5157 ^ ((ci as u64 + 1) << 32);
+                    let seed = o.seed ^ ((ci as u64 + 1) << 32);
                     (cam.clone(), Renderer::new(view, h, w, &p.task, seed))
                 })
                 .collect(),
             None => vec![],
         };
         let mut ens = Ensembler::new(ACT_M, o.ensemble);
-        let (mut leader, mut follower, mut held, mut states) = (
+        let (mut leader, mut follower, mut pose, mut held, mut states) = (
+            Vec::with_capacity(n),
             Vec::with_capacity(n),
             Vec::with_capacity(n),
             Vec::with_capacity(n),
@@ -431,6 +449,7 @@ impl Ctx<'_> {
         let mut latents: Option<Vec<(Vec<f64>, Vec<f64>)>> = Some(Vec::new());
         let mut latency = 0.0;
         let mut prev: Option<[f64; 7]> = None;
+        let mut success_frame = None;
         for f in 0..n {
             if f % 64 == 0 {
                 crate::interrupt::check()?;
@@ -449,12 +468,8 @@ impl Ctx<'_> {
             if f % o.query_every == 0 {
                 let images: Vec<(String, Vec<u8>)> = renderers
                     .iter_mut()
-                    .map(|(cam, r)| {
-                        let mut buf = Vec::with_capacity(r.height * r.width * 3);
-                        r.render(&state, &mut buf);
-                        (cam.clone(), buf)
-                    })
-                    .collect();
+                    .map(|(cam, r)| Ok((cam.clone(), camera_frame(r, &state, o.compress)?)))
+                    .collect::<Result<_>>()?;
                 let obs = Observation {
                     frame: f,
                     qpos: q,
@@ -487,9 +502,15 @@ impl Ctx<'_> {
             let applied = world.step(&cmd);
             leader.push(applied);
             follower.push(q);
+            pose.push(truth);
             held.push(is_held);
             states.push(state);
+            if world.success() {
+                success_frame = Some(f);
+                break;
+            }
         }
+        let n = leader.len();
         let (mut velocity, mut effort) = motion::dynamics(&follower, &held);
         for f in 0..n {
             for j in 0..7 {
@@ -501,6 +522,7 @@ impl Ctx<'_> {
         let arm = ArmMotion {
             leader,
             follower,
+            pose,
             velocity,
             effort,
             held,
@@ -517,7 +539,8 @@ impl Ctx<'_> {
             } else {
                 reached as f64 / keys as f64
             },
-            success: reached == keys,
+            success: success_frame.is_some(),
+            success_frame,
             key_poses: keys,
             clamps,
             queries,
@@ -528,6 +551,25 @@ impl Ctx<'_> {
             latents: latents.filter(|l| !l.is_empty()),
         })
     }
+}
+
+/// What a camera shows the policy: the render, through the JPEG round trip the recordings
+/// (and so the training frames) go through when they are stored compressed — synth's encoder,
+/// then the decode the ALOHA reader of `ingest` makes (channels as the array was recorded).
+fn camera_frame(r: &mut Renderer, state: &FrameState, compress: Compress) -> Result<Vec<u8>> {
+    let mut buf = Vec::with_capacity(r.height * r.width * 3);
+    r.render(state, &mut buf);
+    Ok(match compress {
+        Compress::None => buf,
+        Compress::Jpeg => {
+            let (h, w) = (r.height, r.width);
+            let jpeg = imaging::encode_jpeg(&buf, h, w, imaging::ALOHA_JPEG_QUALITY);
+            let mut out = Vec::with_capacity(h * w * 3);
+            imaging::with_resampler((h, w), true, |rs| rs.jpeg(&jpeg, &mut out).map(|_| ()))
+                .map_err(|e| Error::input("", "camera frame", e))?;
+            out
+        }
+    })
 }
 
 /// The episode as an ALOHA file in synth's layout.

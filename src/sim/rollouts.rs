@@ -30,7 +30,11 @@ pub struct RolloutRow {
     pub frames: usize,
     /// Key poses reached in order / key poses of the task.
     pub completion: f64,
+    /// The task done: every key pose in order and the object taken / set down as the task
+    /// asks (the episode ends there).
     pub success: bool,
+    /// The frame at which it succeeded.
+    pub success_frame: Option<usize>,
     pub key_poses: usize,
     /// Joint commands clamped to the position or velocity limits.
     pub clamps: u64,
@@ -130,6 +134,7 @@ pub fn schema() -> SchemaRef {
         Field::new("frames", DataType::Int64, false),
         Field::new("completion", DataType::Float64, false),
         Field::new("success", DataType::Boolean, false),
+        Field::new("success_frame", DataType::Int64, true),
         Field::new("key_poses", DataType::Int64, false),
         Field::new("clamps", DataType::Int64, false),
         Field::new("queries", DataType::Int64, false),
@@ -192,6 +197,11 @@ pub fn write(path: &Path, rows: &[RolloutRow], latency: bool) -> Result<()> {
         )),
         Arc::new(BooleanArray::from(
             rows.iter().map(|r| r.success).collect::<Vec<_>>(),
+        )),
+        Arc::new(Int64Array::from(
+            rows.iter()
+                .map(|r| r.success_frame.map(|f| f as i64))
+                .collect::<Vec<_>>(),
         )),
         Arc::new(Int64Array::from_iter_values(
             rows.iter().map(|r| r.key_poses as i64),

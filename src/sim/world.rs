@@ -1,7 +1,9 @@
 //! The kinematic world of one rollout: synth's scene, the follower tracking the commanded
 //! action through synth's leader → follower model, joint and velocity limits on the command
-//! (each clamp counted), the object grasped, carried and released by a geometric rule, and
-//! task completion from the follower's passage through the task's key poses.
+//! (each clamp counted), the object grasped, carried and released by a geometric rule, task
+//! completion from the follower's passage through the task's key poses, and success: every
+//! key pose in order and, for a task that grasps, the object taken and (where the task sets
+//! it down) released within [`PLACE_TOLERANCE`] of the task's place.
 
 use crate::features::kinematics::{VX300S_LIMITS, VX300S_VEL_LIMIT};
 use crate::synth::motion::{self, FPS, Scene};
@@ -15,6 +17,8 @@ pub const RELEASE_OPEN: f64 = 0.6;
 pub const GRASP_RADIUS: f64 = 0.10;
 /// A key pose is reached when waist, shoulder and elbow are all within this (rad).
 pub const KEY_TOLERANCE: f64 = 0.1;
+/// A released object counts as set down in its place within this distance on the table (m).
+pub const PLACE_TOLERANCE: f64 = 0.10;
 
 /// The state of one simulated episode.
 pub struct World {
@@ -25,28 +29,26 @@ pub struct World {
     keys: Vec<[f64; 3]>,
     reached: usize,
     clamps: u64,
+    /// What the task does with the object (see [`motion::object_goal`]).
+    goal: motion::ObjectGoal,
+    /// The object has been taken at least once.
+    taken: bool,
 }
 
 impl World {
-    /// A world for `task` in `scene`, the follower at `start`. The object rests where the
-    /// task's grasp waypoint (at mid pitch) puts the gripper, or at synth's resting place for
-    /// tasks that do not grasp.
-    pub fn new(task: &str, scene: Scene, start: [f64; 7]) -> World {
-        let object = match motion::grasp_pose(task, scene, 0.5) {
-            Some(p) => {
-                let tip = render::ee_pose(&p).pos;
-                [tip[0], tip[1], tip[2].max(0.02)]
-            }
-            None => crate::synth::object_start(scene),
-        };
+    /// A world for `task` in `scene`: the follower at synth's start pose (the same at every
+    /// s), the object where synth's demonstrations of the scene have it.
+    pub fn new(task: &str, scene: Scene) -> World {
         World {
-            follower: start,
+            follower: motion::start_pose(),
             prev_cmd: None,
-            object,
+            object: crate::synth::object_start(task, scene),
             held: false,
             keys: motion::key_poses(task, scene),
             reached: 0,
             clamps: 0,
+            goal: motion::object_goal(task, scene),
+            taken: false,
         }
     }
 
@@ -99,6 +101,7 @@ impl World {
         let g = self.follower[6];
         if !self.held && g < GRASP_CLOSED && dist(tip, self.object) < GRASP_RADIUS {
             self.held = true;
+            self.taken = true;
         } else if self.held && g > RELEASE_OPEN {
             self.held = false;
             self.object[2] = 0.02;
@@ -118,8 +121,94 @@ impl World {
     pub fn outcome(&self) -> (usize, usize, u64) {
         (self.reached, self.keys.len(), self.clamps)
     }
+
+    /// The task is done: every key pose reached in order, and the object taken and then held
+    /// or set down in its place, as the task asks.
+    pub fn success(&self) -> bool {
+        if self.reached < self.keys.len() {
+            return false;
+        }
+        match self.goal {
+            motion::ObjectGoal::None => true,
+            motion::ObjectGoal::Carry => self.taken && self.held,
+            motion::ObjectGoal::Place(xy) => {
+                self.taken
+                    && !self.held
+                    && ((self.object[0] - xy[0]).powi(2) + (self.object[1] - xy[1]).powi(2)).sqrt()
+                        < PLACE_TOLERANCE
+            }
+        }
+    }
+
+    /// Where the object is now.
+    pub fn object(&self) -> [f64; 3] {
+        self.object
+    }
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    const TASKS: [&str; 6] = ["pick", "pour", "look", "avoid", "highfive", "push"];
+
+    fn scene() -> Scene {
+        Scene {
+            object_yaw: 0.1,
+            reach: 0.03,
+        }
+    }
+
+    /// Drive a world with `cmds`; the frame of success, if any.
+    fn drive(task: &str, cmds: &[[f64; 7]]) -> (Option<usize>, World) {
+        let mut w = World::new(task, scene());
+        for (f, c) in cmds.iter().enumerate() {
+            w.step(c);
+            if w.success() {
+                return (Some(f), w);
+            }
+        }
+        (None, w)
+    }
+
+    #[test]
+    fn the_demonstration_succeeds_in_both_modes_and_holding_still_never_does() {
+        for task in TASKS {
+            for alpha in [0.0, 1.0] {
+                let m = motion::generate(task, alpha, scene(), &mut Rng::new(1));
+                let (done, w) = drive(task, &m.leader);
+                assert!(done.is_some(), "{task} alpha {alpha}: {:?}", w.outcome());
+                let still = vec![motion::start_pose(); m.leader.len()];
+                assert_eq!(drive(task, &still).0, None, "{task}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_task_that_grasps_needs_the_object_taken_and_set_down_in_its_place() {
+        // pick with the gripper never reopened: every key pose, but the object stays held
+        let mut m = motion::generate("pick", 1.0, scene(), &mut Rng::new(2));
+        let grasped = m.held.iter().position(|h| *h).expect("pick grasps");
+        for c in &mut m.leader[grasped..] {
+            c[6] = c[6].min(0.12);
+        }
+        let (done, w) = drive("pick", &m.leader);
+        assert_eq!(done, None);
+        assert_eq!(w.outcome().0, w.outcome().1, "every key pose was reached");
+        // the same path with the gripper never closed: the object is never taken
+        let mut m = motion::generate("pick", 1.0, scene(), &mut Rng::new(2));
+        for c in &mut m.leader {
+            c[6] = 1.0;
+        }
+        assert_eq!(drive("pick", &m.leader).0, None);
+        // avoid carries the object to the end: taken and held
+        let m = motion::generate("avoid", 0.0, scene(), &mut Rng::new(3));
+        let (done, w) = drive("avoid", &m.leader);
+        assert!(done.is_some() && w.held());
+    }
 }

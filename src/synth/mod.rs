@@ -153,6 +153,8 @@ struct Plan {
     task: String,
     mode: Option<Mode>,
     s: f64,
+    /// The episode's index in its cell: episode i of a task has one scene in every mode.
+    index: usize,
     seed_label: String,
 }
 
@@ -214,6 +216,7 @@ fn plan(opts: &SynthOptions) -> Result<Vec<Plan>> {
                     task: task.clone(),
                     mode,
                     s,
+                    index: i,
                     seed_label: seed_label(task, &dir, i),
                 });
             }
@@ -309,28 +312,48 @@ pub fn draw_scene(rng: &mut Rng) -> Scene {
     }
 }
 
-/// Where a scene's object rests on the table before anything moves it.
-pub fn object_start(scene: Scene) -> [f64; 3] {
-    let r = 0.40 + 0.5 * scene.reach;
-    [r * scene.object_yaw.cos(), r * scene.object_yaw.sin(), 0.02]
+/// Where a scene's object rests on the table before anything moves it: for a task that grasps,
+/// under the gripper's tip at its grasp waypoint (at the pitch halfway between the modes, so
+/// the place does not depend on the mode), else synth's resting place in front of the arm.
+pub fn object_start(task: &str, scene: Scene) -> [f64; 3] {
+    match motion::grasp_pose(task, scene, 0.5) {
+        Some(p) => {
+            let tip = render::ee_pose(&p).pos;
+            [tip[0], tip[1], tip[2].max(0.02)]
+        }
+        None => {
+            let r = 0.40 + 0.5 * scene.reach;
+            [r * scene.object_yaw.cos(), r * scene.object_yaw.sin(), 0.02]
+        }
+    }
 }
 
-/// The seed label of episode `i` of a task–mode cell (`dir` as in the output layout).
+/// The seed label of episode `i` of a task–mode cell (`dir` as in the output layout): it
+/// seeds the episode's motion (timing jitter, hand drift, sensor noise).
 pub fn seed_label(task: &str, dir: &str, i: usize) -> String {
     format!("{task}/{dir}/{i}")
 }
 
-/// The demonstrator's motion for one episode: its scene and the arm motion, drawn from the
-/// episode's generator exactly as `synth` draws them (also the rollout simulation's expert).
+/// The scene of episode `i` of a task, drawn from its own generator: the same in every mode
+/// and at every s (so neither the scene nor the start pose tells the mode; the rollout's
+/// episode i of a task meets it at every s too).
+pub fn scene_of(seed: u64, task: &str, i: usize) -> Scene {
+    draw_scene(&mut Rng::derive(seed, &format!("scene/{task}/{i}")))
+}
+
+/// The demonstrator's motion for one episode — episode `i` of `task` at s, its generator
+/// seeded by `label` — and its scene, exactly as `synth` draws them (also the rollout
+/// simulation's expert). `duration` retimes it to that many seconds.
 pub fn demonstration(
     seed: u64,
     label: &str,
     task: &str,
+    i: usize,
     s: f64,
     duration: Option<f64>,
 ) -> (Scene, ArmMotion, Rng) {
+    let scene = scene_of(seed, task, i);
     let mut rng = Rng::derive(seed, label);
-    let scene = draw_scene(&mut rng);
     let mut arm = motion::generate(task, alpha_of(s), scene, &mut rng);
     if let Some(d) = duration {
         arm = retime(&arm, (d * FPS).round().max(2.0) as usize);
@@ -339,23 +362,34 @@ pub fn demonstration(
 }
 
 fn generate(opts: &SynthOptions, p: &Plan) -> Generated {
-    let (scene, arm, mut rng) =
-        demonstration(opts.seed, &p.seed_label, &p.task, p.s, opts.duration);
+    let (scene, arm, mut rng) = demonstration(
+        opts.seed,
+        &p.seed_label,
+        &p.task,
+        p.index,
+        p.s,
+        opts.duration,
+    );
     let n = arm.leader.len();
     let arms: Vec<ArmMotion> = if opts.dof == 14 {
         vec![arm, motion::resting(n, &mut rng)]
     } else {
         vec![arm]
     };
-    // Object position: on the table until grasped, then carried, then left where released.
-    let mut object = object_start(scene);
+    // Object position: on the table until grasped, then carried, then set down on the table
+    // where released (as the simulation's world moves it).
+    let mut object = object_start(&p.task, scene);
+    let mut was_held = false;
     let states: Vec<FrameState> = (0..n)
         .map(|f| {
-            let ee = render::ee_pose(&arms[0].follower[f]);
+            let ee = render::ee_pose(&arms[0].pose[f]);
             let held = arms[0].held[f];
             if held {
                 object = carried(ee.pos);
+            } else if was_held {
+                object[2] = 0.02;
             }
+            was_held = held;
             FrameState { ee, object, held }
         })
         .collect();
@@ -523,6 +557,7 @@ pub fn retime(m: &ArmMotion, n: usize) -> ArmMotion {
     ArmMotion {
         leader: (0..n).map(|f| at(&m.leader, f)).collect(),
         follower: (0..n).map(|f| at(&m.follower, f)).collect(),
+        pose: (0..n).map(|f| at(&m.pose, f)).collect(),
         velocity: (0..n)
             .map(|f| at(&m.velocity, f).map(|v| v * ratio))
             .collect(),

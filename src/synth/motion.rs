@@ -28,7 +28,9 @@ struct Wp {
     rotate: f64,
     /// Leader gripper command, normalized (0 closed, 1 open).
     grip: f64,
-    /// Approach pitch in Mode B at this waypoint (Mode A holds `PITCH_A`).
+    /// Approach pitch in Mode A (`PITCH_A`, the level gripper, except at the start pose) and
+    /// in Mode B at this waypoint.
+    pitch_a: f64,
     pitch_b: f64,
     /// Pause after reaching the waypoint, seconds, in Mode A and in Mode B.
     dwell_a: f64,
@@ -47,6 +49,7 @@ fn wp(waist: f64, shoulder: f64, elbow: f64, grip: f64, pitch_b: f64) -> Wp {
         roll: 0.0,
         rotate: 0.0,
         grip,
+        pitch_a: PITCH_A,
         pitch_b,
         dwell_a: 0.3,
         dwell_b: 0.05,
@@ -159,12 +162,26 @@ pub struct ArmMotion {
     pub leader: Vec<[f64; 7]>,
     /// Follower (measured) arm joints + normalized gripper position, per frame.
     pub follower: Vec<[f64; 7]>,
+    /// The follower's true joints, before the sensor noise: what the cameras see.
+    pub pose: Vec<[f64; 7]>,
     /// Follower velocities (rad/s; gripper normalized per s).
     pub velocity: Vec<[f64; 7]>,
     /// Follower efforts (N·m-like units; gripper load).
     pub effort: Vec<[f64; 7]>,
     /// Whether the object is held at each frame.
     pub held: Vec<bool>,
+}
+
+/// The pitch of ALOHA's start pose (wrist_angle = pitch − shoulder − elbow = −0.3).
+const PITCH_START: f64 = START_ARM[4] + START_ARM[1] + START_ARM[2];
+
+/// The start (and end) pose of every demonstration, the same in every mode: ALOHA's
+/// `START_ARM_POSE` with the gripper at 0.1. A mode-dependent start would tell the mode
+/// before anything moves.
+pub fn start_pose() -> [f64; 7] {
+    let mut q = [0.1; 7];
+    q[..6].copy_from_slice(&START_ARM);
+    q
 }
 
 /// Generate the arm motion for `task` with A-ness `alpha` (1 = Mode A, 0 = Mode B).
@@ -177,7 +194,8 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
         roll: 0.0,
         rotate: 0.0,
         grip: 0.1,
-        pitch_b: -0.1,
+        pitch_a: PITCH_START,
+        pitch_b: PITCH_START,
         dwell_a: 0.6,
         dwell_b: 0.3,
         grasp: None,
@@ -197,6 +215,7 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
     let (mut leader, held) = leader_path(&wps, &segs, alpha, n);
     limit(&mut leader);
     let (mut follower, mut velocity, mut effort) = follow(&leader, &held);
+    let pose = follower.clone();
 
     // Hand noise (a slow drift: white noise through two first-order low-passes, ~2 mrad,
     // so it is not what the acceleration metric measures — white hand noise of 1.5 mrad a
@@ -217,6 +236,7 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
     ArmMotion {
         leader,
         follower,
+        pose,
         velocity,
         effort,
         held,
@@ -225,7 +245,7 @@ pub fn generate(task: &str, alpha: f64, scene: Scene, rng: &mut Rng) -> ArmMotio
 
 /// Pose of a waypoint as 6 arm joints + gripper; wrist_angle realizes the pitch.
 fn pose(w: &Wp, alpha: f64) -> [f64; 7] {
-    let pitch = alpha * PITCH_A + (1.0 - alpha) * w.pitch_b;
+    let pitch = alpha * w.pitch_a + (1.0 - alpha) * w.pitch_b;
     let wrist = pitch - w.shoulder - w.elbow;
     [
         w.waist, w.shoulder, w.elbow, w.roll, wrist, w.rotate, w.grip,
@@ -380,14 +400,16 @@ pub fn track(cur: &mut [f64; 7], cmd: &[f64; 7], held: bool) {
 }
 
 /// The follower: [`track`] frame by frame from the leader's first pose; its velocities and
-/// efforts ([`dynamics`]).
+/// efforts ([`dynamics`]). Frame f holds the follower as it was measured *before* command f
+/// went out (a robot's observation precedes the action it leads to; the simulation's policy
+/// sees the same).
 fn follow(leader: &[[f64; 7]], held: &[bool]) -> (Samples, Samples, Samples) {
     let n = leader.len();
     let mut follower = Vec::with_capacity(n);
     let mut cur = leader[0];
     for f in 0..n {
-        track(&mut cur, &leader[f], held[f]);
         follower.push(cur);
+        track(&mut cur, &leader[f], held[f]);
     }
     let (velocity, effort) = dynamics(&follower, held);
     (follower, velocity, effort)
@@ -447,6 +469,36 @@ pub fn grasp_pose(task: &str, scene: Scene, alpha: f64) -> Option<[f64; 7]> {
         .map(|w| pose(w, alpha))
 }
 
+/// What a task does with the object, for the simulation's success.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ObjectGoal {
+    /// The task does not grasp.
+    None,
+    /// Taken and held to the end.
+    Carry,
+    /// Taken and set down with the gripper's tip over this (x, y) of the table.
+    Place([f64; 2]),
+}
+
+/// The task's object goal in a scene: where its last release waypoint (at the pitch halfway
+/// between the modes, as the object's resting place) puts the gripper's tip.
+pub fn object_goal(task: &str, scene: Scene) -> ObjectGoal {
+    let wps = task_waypoints(task, scene);
+    match wps.iter().rev().find_map(|w| w.grasp) {
+        None => ObjectGoal::None,
+        Some(true) => ObjectGoal::Carry,
+        Some(false) => {
+            let w = wps
+                .iter()
+                .rev()
+                .find(|w| w.grasp == Some(false))
+                .expect("found above");
+            let tip = crate::synth::render::ee_pose(&pose(w, 0.5)).pos;
+            ObjectGoal::Place([tip[0], tip[1]])
+        }
+    }
+}
+
 /// A resting second arm (bimanual files): the start pose with a slight sway.
 pub fn resting(n: usize, rng: &mut Rng) -> ArmMotion {
     let phase = rng.range(0.0, std::f64::consts::TAU);
@@ -461,6 +513,7 @@ pub fn resting(n: usize, rng: &mut Rng) -> ArmMotion {
         leader.push(q);
     }
     let mut follower = leader.clone();
+    let pose = follower.clone();
     for f in 0..n {
         for j in 0..7 {
             leader[f][j] += 0.0008 * rng.normal();
@@ -485,6 +538,7 @@ pub fn resting(n: usize, rng: &mut Rng) -> ArmMotion {
     ArmMotion {
         leader,
         follower,
+        pose,
         velocity,
         effort,
         held: vec![false; n],
@@ -508,6 +562,29 @@ mod tests {
             sum += s2.sqrt();
         }
         (max_v, sum / (m.leader.len() - 1) as f64)
+    }
+
+    #[test]
+    fn every_mode_starts_and_ends_at_the_start_pose() {
+        let sc = Scene {
+            object_yaw: -0.1,
+            reach: 0.05,
+        };
+        for task in ["pick", "pour", "look", "avoid", "highfive", "push"] {
+            for alpha in [0.0, 0.5, 1.0] {
+                let m = generate(task, alpha, sc, &mut Rng::new(5));
+                // the end still carries Mode B's decaying bounce-back
+                let end = *m.leader.last().unwrap();
+                for (q, tol) in [(m.leader[0], 0.01), (m.follower[0], 0.01), (end, 0.05)] {
+                    for j in 0..7 {
+                        assert!(
+                            (q[j] - start_pose()[j]).abs() < tol,
+                            "{task} {alpha} joint {j}: {q:?}"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -171,6 +171,69 @@ def test_a_policy_that_misbehaves_is_an_error_naming_episode_and_frame(tmp_path,
     assert not any(x.name.startswith(".r.") for x in tmp_path.iterdir())
 
 
+FIRST_OBSERVATION_POLICY = '''
+if msg["frame"] == 0:
+    name = reset["episode"].replace("/", "_")
+    open(name + ".bin", "wb").write(payload)
+    open(name + ".json", "w").write(json.dumps({"reset": reset, "observe": msg}))
+answer({"type": "chunk", "actions": [msg["qpos"]] * 10})
+'''
+
+
+def test_the_first_observation_is_the_demonstrations_first_frame_at_every_s(tmp_path):
+    """Observation parity: for the same scene and s, the rollout's frame-0 observation is what
+    training sees at frame 0 of synth's demonstration — qpos within the sensor noise (taken
+    before the first command, as the recording's qpos is), every camera image equal after the
+    same JPEG round trip and ingest; and episode i of a task starts from one pose and one scene
+    at every s, so the start tells nothing of the mode."""
+    spec = policy(tmp_path, FIRST_OBSERVATION_POLICY)
+    cams, size, seed = "cam_high,cam_left_wrist", "24x32", "5"
+    momo("rollout", "--policy", spec, "--tasks", "pick,look", "--mode-scaler", "0.1,0.9", "--episodes", "2",
+         "--image-size", size, "--cameras", cams, "--duration", "1", "--seed", seed, "--out", tmp_path / "r")
+    momo("synth", "--out", tmp_path / "rec", "--tasks", "pick,look", "--mode-scaler", "0.1,0.9", "--episodes", "2",
+         "--image-size", size, "--cameras", cams, "--seed", seed)
+    momo("ingest", tmp_path / "rec", "--annotations", tmp_path / "rec" / "annotations.csv", "--out", tmp_path / "ds",
+         "--formats", "robomimic")
+    m = json.loads((tmp_path / "ds" / "momo.json").read_text())
+    demo_of = {e["source"]: e["demo_key"] for e in m["episodes"]}
+    firsts = {}
+    with h5py.File(tmp_path / "ds" / "robomimic.hdf5", "r") as f:
+        for task in ("pick", "look"):
+            for s in ("0.10", "0.90"):
+                for i in range(2):
+                    ep = f"{task}/s_{s}/episode_{i}.hdf5"
+                    name = ep.replace("/", "_")
+                    seen = json.loads((tmp_path / f"{name}.json").read_text())
+                    payload = (tmp_path / f"{name}.bin").read_bytes()
+                    obs = f["data"][demo_of[ep]]["obs"]
+                    assert seen["observe"]["frame"] == 0
+                    qpos = np.array(seen["observe"]["qpos"])
+                    assert np.abs(qpos - obs["qpos"][0]).max() < 0.005, (ep, qpos, obs["qpos"][0])
+                    images = {}
+                    for im in seen["observe"]["images"]:
+                        got = np.frombuffer(payload, np.uint8, im["bytes"], im["offset"]).reshape(im["shape"])
+                        want = obs[im["camera"] + "_image"][0]
+                        # the same render, encoder and decoder: only the arm's outline may move by
+                        # the sensor noise synth's frame was drawn with (a pixel's antialiasing,
+                        # spread over its JPEG block)
+                        diff = np.abs(got.astype(int) - want.astype(int))
+                        assert diff.mean() < 0.5 and (diff > 8).mean() < 0.02, \
+                            (ep, im["camera"], diff.mean(), (diff > 8).mean())
+                        images[im["camera"]] = got
+                    firsts[(task, s, i)] = (qpos, images)
+    for task in ("pick", "look"):
+        for i in range(2):
+            (qa, ia), (qb, ib) = firsts[(task, "0.10", i)], firsts[(task, "0.90", i)]
+            assert np.abs(qa - qb).max() <= 0.01
+            assert all(np.abs(ia[c].astype(int) - ib[c].astype(int)).mean() < 0.5 for c in ia)
+        # another episode index is another scene
+        assert any(np.abs(firsts[(task, "0.10", 0)][1][c].astype(int) - firsts[(task, "0.10", 1)][1][c].astype(int)).max() > 0
+                   for c in ("cam_high", "cam_left_wrist"))
+    with h5py.File(tmp_path / "r" / "pick/s_0.90/episode_0.hdf5", "r") as f:
+        # the recording's qpos[0] is the observation the first command answered
+        assert np.abs(f["observations/qpos"][0] - firsts[("pick", "0.90", 0)][0]).max() < 1e-6
+
+
 def test_a_policy_sees_the_cameras_and_the_reset(tmp_path):
     spec = policy(tmp_path, '''
 if n == 1:
@@ -218,7 +281,7 @@ def test_bad_options(tmp_path):
 
 def test_the_expert_pipeline_runs_and_then_skips(tmp_path):
     """pipelines/expert.toml end to end (synth → ingest → rollout → ingest → report), then a
-    second run with every stage up to date; pipelines/momo.toml at least checks."""
+    second run with every stage up to date; pipelines/momo.toml and pipelines/act.toml at least check."""
     p = momo("run", ROOT / "pipelines" / "expert.toml", "--workdir", tmp_path, "--json")
     fates = {s["name"]: s["status"] for s in json.loads(p.stdout)["stages"]}
     assert fates == dict.fromkeys(["recordings", "dataset", "rollouts", "rollout_dataset", "report"], "ran"), fates
@@ -227,3 +290,4 @@ def test_the_expert_pipeline_runs_and_then_skips(tmp_path):
     p = momo("run", ROOT / "pipelines" / "expert.toml", "--workdir", tmp_path, "--json")
     assert {s["status"] for s in json.loads(p.stdout)["stages"]} == {"skipped"}, p.stdout
     momo("run", ROOT / "pipelines" / "momo.toml", "--check")
+    momo("run", ROOT / "pipelines" / "act.toml", "--check")
