@@ -90,6 +90,23 @@ def cut_chunks(actions, chunk, stride, pad):
     return starts, out
 
 
+def idle_tail(chunks, tol):
+    """Rows in an episode's idle tail: its last chunks (by start frame), up to the first that
+    moves, in which no joint leaves the chunk's first action by more than `tol`. Those chunks
+    say "stay" from the pose the episode started in, so a policy trained on them is told both
+    to go and to stay by one observation."""
+    a = chunks.actions
+    still = np.abs(a - a[:, :1]).max(axis=(1, 2)) <= tol
+    out = np.zeros(len(a), dtype=bool)
+    for e in np.unique(chunks.episode):
+        rows = np.flatnonzero(chunks.episode == e)
+        for r in rows[np.argsort(-chunks.start[rows], kind="stable")]:
+            if not still[r]:
+                break
+            out[r] = True
+    return out
+
+
 def dct_of(actions, C, norm):
     """Eq. (1) on N × T × J actions in float64 (as features computes it) → N × C × J float32."""
     from .model import dct_matrix, delta_dct

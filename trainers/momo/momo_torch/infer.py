@@ -23,12 +23,10 @@ def act_batch(pol, stage1, images, qpos, task, s, device):
     """Stage 2 inference on a batch: argmax codes → summed code embeddings per stack → fuse →
     decode → + offset (§III-E). Returns (raw actions B × T × J, codes_sp, codes_te)."""
     cfg = pol.cfg
-    logits, off = pol(None if images is None else images.to(device), qpos.to(device), task.to(device), s.to(device))
+    logits, off, base = pol(None if images is None else images.to(device), qpos.to(device), task.to(device),
+                            s.to(device), stage1)
     csp, cte = Policy.argmax_codes(logits, len(cfg.sp_levels))
-    B = qpos.shape[0]
-    zs = stage1.rvq_sp.lookup(csp.reshape(B * cfg.K, -1)).view(B, cfg.K, cfg.D)
-    zt = stage1.rvq_te.lookup(cte.reshape(B * cfg.K, -1)).view(B, cfg.K, cfg.D)
-    a = stage1.denorm_a(stage1.decode_latents(zs, zt) + off.float())
+    a = stage1.denorm_a(base + off)
     return a.cpu(), csp.cpu(), cte.cpu()
 
 
@@ -73,10 +71,9 @@ class Momo:
         cs, ct = np.asarray(codes_sp), np.asarray(codes_te)
         one = cs.ndim == 2
         cs, ct = (cs[None], ct[None]) if one else (cs, ct)
-        n, K = cs.shape[0], self.cfg.K
-        zs = self.stage1.rvq_sp.lookup(torch.as_tensor(cs, dtype=torch.long, device=self.device).reshape(n * K, -1))
-        zt = self.stage1.rvq_te.lookup(torch.as_tensor(ct, dtype=torch.long, device=self.device).reshape(n * K, -1))
-        zs, zt = zs.view(n, K, -1).cpu().numpy(), zt.view(n, K, -1).cpu().numpy()
+        zs, zt = self.stage1.latents_of(torch.as_tensor(cs, dtype=torch.long, device=self.device),
+                                        torch.as_tensor(ct, dtype=torch.long, device=self.device))
+        zs, zt = zs.cpu().numpy(), zt.cpu().numpy()
         return (zs[0], zt[0]) if one else (zs, zt)
 
     def task_index(self, task):

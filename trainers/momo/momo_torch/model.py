@@ -48,6 +48,8 @@ class MomoConfig:
     dead_threshold: float = 2.0      # EMA count below which a code is replaced
     kmeans_iters: int = 10
     commit_beta: float = 0.25
+    a_std_floor: float = 0.05        # rad: the smallest per-joint scale of the normalisation (a
+                                     # joint that never moves is not scaled up into noise)
     # eq. (4) weights
     w_vel: float = 1.0               # the joint-delta part of L_recon (see Stage1.losses)
     w_dct: float = 1.0
@@ -72,6 +74,14 @@ class MomoConfig:
     s2_steps: int = 2000
     s2_lr: float = 1e-4
     dropout: float = 0.1
+    w_ce: float = 1.0                # eq. (5) weights (the paper: equal)
+    w_offset: float = 1.0
+    offset_target: str = "predicted"  # what the offset corrects: the decode of the predicted
+                                     # codes (as VQ-BeT trains its offset) or of the true codes
+    idle_tail: float = 0.02          # rad: Stage 2 leaves out an episode's idle tail (its last
+                                     # chunks, in which no joint moves by more than this)
+    anchor: bool = True              # the decoded chunk starts at the observed qpos (its motion
+                                     # relative to its first frame, placed where the arm is)
 
     def check(self):
         need = max(self.sp_levels + self.te_levels)
@@ -85,6 +95,8 @@ class MomoConfig:
             raise ValueError(f"dct_norm {self.dct_norm!r}: expected paper or ortho")
         if self.C > self.T - 1:
             raise ValueError(f"C = {self.C} DCT coefficients from T − 1 = {self.T - 1} deltas")
+        if self.offset_target not in ("predicted", "true"):
+            raise ValueError(f"offset_target {self.offset_target!r}: expected predicted or true")
         return self
 
     @classmethod
@@ -104,9 +116,11 @@ PRESETS = {
     "paper": dict(),
     # A CPU default the pipelines use: same structure, narrower, smaller codebooks (B·K = 640
     # vectors a step keeps ~10 per code at 64 codes, above the dead-code threshold).
+    # Stage 2 gets 3 000 steps at lr 1e-3 with the offset weighted 10× (500 steps at 3e-4 with
+    # equal weights left the decoded chunks nearly still: BENCHMARKS.md, issue 35).
     "cpu": dict(D=64, te_hidden=256, sp_levels=[16, 64, 64, 64], te_levels=[64, 64, 64, 64],
                 dead_threshold=1.0, steps=1000, d_model=128, layers=2, heads=4, backbone="small",
-                s2_steps=500, s2_lr=3e-4, lr=1e-3),
+                s2_steps=3000, s2_lr=1e-3, lr=1e-3, w_offset=10.0),
 }
 
 
@@ -415,13 +429,15 @@ class Stage1(nn.Module):
     def set_stats(self, actions, dct):
         a = actions.reshape(-1, actions.shape[-1]).double()
         self.a_mean.copy_(a.mean(0))
-        self.a_std.copy_(a.std(0).clamp_min(1e-3))
+        self.a_std.copy_(a.std(0).clamp_min(self.cfg.a_std_floor))
         # DCT: centred per coefficient, scaled per joint (one scale for all of a joint's
         # coefficients), so the large low-frequency terms that carry the speed outweigh the
-        # high-frequency noise in the DCT and swap-mode losses
+        # high-frequency noise in the DCT and swap-mode losses; a joint whose deltas are a
+        # twentieth of the busiest joint's or less is not scaled up further (its DCT is noise)
         d = dct.double()
         self.d_mean.copy_(d.mean(0))
-        self.d_std.copy_((d - d.mean(0)).pow(2).mean((0, 1)).sqrt().clamp_min(1e-4).expand(self.cfg.C, -1))
+        rms = (d - d.mean(0)).pow(2).mean((0, 1)).sqrt()
+        self.d_std.copy_(rms.clamp_min(max(float(rms.max()) / 20, 1e-4)).expand(self.cfg.C, -1))
 
     def norm_a(self, a):
         return (a - self.a_mean) / self.a_std
@@ -447,12 +463,21 @@ class Stage1(nn.Module):
         """Eq. (3) then ψ: z_q = LayerNorm(GELU(W_f [z_sp^q ; z_te^q])), â = ψ(z_q) (normalised)."""
         return self.dec(self.fuse(torch.cat([zq_sp, zq_te], -1)))
 
-    def decode_codes(self, codes_sp, codes_te):
-        """Codes N × K × L_sp and N × K × L_te → raw actions N × T × J."""
+    def latents_of(self, codes_sp, codes_te):
+        """Codes N × K × L_sp and N × K × L_te → the quantized latents z_sp^q, z_te^q (N × K × D
+        each): the sum of each stack's code embeddings at every position."""
         N, K, D = codes_sp.shape[0], self.cfg.K, self.cfg.D
         zs = self.rvq_sp.lookup(codes_sp.reshape(N * K, -1)).view(N, K, D)
         zt = self.rvq_te.lookup(codes_te.reshape(N * K, -1)).view(N, K, D)
-        return self.denorm_a(self.decode_latents(zs, zt))
+        return zs, zt
+
+    def decode_codes_normalised(self, codes_sp, codes_te):
+        """Codes → the decoded chunk N × T × J in normalised action units."""
+        return self.decode_latents(*self.latents_of(codes_sp, codes_te))
+
+    def decode_codes(self, codes_sp, codes_te):
+        """Codes N × K × L_sp and N × K × L_te → raw actions N × T × J."""
+        return self.denorm_a(self.decode_codes_normalised(codes_sp, codes_te))
 
     def losses(self, actions, dct, modes, pairs=None, progress=0.0):
         """Eq. (4): L = L_recon + λ_DCT L_DCT + λ_swap-task L_swap-task + λ_swap-mode L_swap-mode
@@ -545,7 +570,10 @@ class Policy(nn.Module):
     """Stage 2 (§III-D, Fig. 3b): a transformer encoder over one token per camera feature-map
     cell, the proprioception at the chunk's start, a task embedding, an embedding of s, and K
     query tokens; at each query position one classification head per level of both stacks and
-    an offset head (T/K frames × J of the continuous correction)."""
+    an offset head: one J-vector of the continuous correction per position, upsampled to T
+    frames as ψ upsamples the latent (linear interpolation), so the correction is as smooth
+    as the decoder's output (a head of T/K independent frames per position added white
+    noise frame to frame)."""
 
     def __init__(self, cfg):
         super().__init__()
@@ -558,7 +586,7 @@ class Policy(nn.Module):
             self.cam_emb = nn.Embedding(len(cfg.cameras), d)
         self.proprio = nn.Linear(cfg.J, d)
         self.task_emb = nn.Embedding(max(len(cfg.tasks), 1), d)
-        self.s_emb = nn.Sequential(nn.Linear(16, d), nn.GELU(), nn.Linear(d, d))
+        self.s_emb = nn.Sequential(nn.Linear(5, d), nn.GELU(), nn.Linear(d, d))
         self.queries = nn.Parameter(torch.randn(cfg.K, d) * 0.02)
         self.type_emb = nn.Embedding(5, d)   # camera, proprio, task, s, query
         layer = nn.TransformerEncoderLayer(d, cfg.heads, 4 * d, cfg.dropout, batch_first=True,
@@ -568,20 +596,31 @@ class Policy(nn.Module):
         self.heads_sp = nn.ModuleList([nn.Linear(d, n) for n in cfg.sp_levels])
         self.heads_te = nn.ModuleList([nn.Linear(d, n) for n in cfg.te_levels])
         self.frames = _stride(cfg)
-        self.offset = nn.Linear(d, self.frames * cfg.J)
+        # the offset at position k reads the position's hidden state and what the predicted
+        # codes decode to there (their latents and the decoded chunk's mean over the
+        # position's frames): it corrects a known base, as VQ-BeT's offset head is indexed by
+        # the predicted code, instead of guessing which base the argmax will pick
+        self.offset = nn.Sequential(nn.Linear(d + 2 * cfg.D + cfg.J, d), nn.GELU(), nn.Linear(d, cfg.J))
         self.register_buffer("q_mean", torch.zeros(cfg.J))
         self.register_buffer("q_std", torch.ones(cfg.J))
 
     @staticmethod
     def s_features(s):
-        """Fourier features of the continuous scaler s ∈ [0, 1] (B → B × 16)."""
-        f = torch.arange(8, device=s.device, dtype=torch.float32)
-        x = s.float()[:, None] * math.pi * (2.0 ** f)[None, :] / 4
-        return torch.cat([torch.sin(x), torch.cos(x)], 1)
+        """Low-frequency features of the continuous scaler s ∈ [0, 1] (B → B × 5): s itself and
+        sin, cos of π s / 2 and π s — each monotonic or one bump over [0, 1], so values of s
+        between the two that training sees (0.1, 0.9) land between their embeddings (features
+        up to 32π made every s its own, unrelated point)."""
+        x = s.float()[:, None]
+        h = math.pi * torch.cat([x / 2, x], 1)
+        return torch.cat([x, torch.sin(h), torch.cos(h)], 1)
 
-    def forward(self, images, qpos, task, s):
-        """images: B × cams × 3 × H × W uint8 (or None), qpos B × J, task B (int), s B.
-        Returns logits per level ([B × K × n] for sp, then te) and offsets B × T × J (normalised)."""
+    def forward(self, images, qpos, task, s, stage1, codes=None):
+        """images: B × cams × 3 × H × W uint8 (or None), qpos B × J, task B (int), s B; stage1 the
+        frozen tokenizer (not a submodule) that decodes the codes the offset corrects: `codes`
+        (codes_sp, codes_te) when given, else the predicted ones (argmax of every head); with
+        `anchor`, the decoded chunk is moved to start at qpos.
+        Returns logits per level ([B × K × n] for sp, then te), the offset B × T × J and the
+        decoded base B × T × J (both normalised; the chunk is base + offset)."""
         cfg = self.cfg
         B = qpos.shape[0]
         toks = []
@@ -597,17 +636,39 @@ class Policy(nn.Module):
         toks.append((self.s_emb(self.s_features(s)) + self.type_emb.weight[3])[:, None])
         toks.append((self.queries + self.type_emb.weight[4])[None].expand(B, -1, -1))
         h = self.norm(self.encoder(torch.cat(toks, 1)))[:, -cfg.K:]   # B × K × d
-        logits = [hd(h) for hd in self.heads_sp] + [hd(h) for hd in self.heads_te]
-        off = self.offset(h).view(B, cfg.K * self.frames, cfg.J)[:, :cfg.T]
-        return logits, off
+        logits = [hd(h).float() for hd in self.heads_sp] + [hd(h).float() for hd in self.heads_te]
+        with torch.no_grad():
+            if codes is None:
+                codes = self.argmax_codes(logits, len(cfg.sp_levels))
+            zs, zt = stage1.latents_of(*codes)
+            base = stage1.decode_latents(zs, zt).float()
+            if cfg.anchor:
+                # the codes' motion, from where the arm is: a chunk whose first frame is off the
+                # observed pose is a jump the arm cannot make (and, predicted from slightly wrong
+                # codes, a jump toward the chunk's average pose)
+                base = base - base[:, :1] + stage1.norm_a(qpos.float())[:, None]
+        return logits, self.offset_of(h.float(), zs.float(), zt.float(), base), base
+
+    def offset_of(self, h, zq_sp, zq_te, base):
+        """The continuous correction B × T × J (normalised units) of the chunk `base` (B × T × J,
+        normalised) that codes with latents zq_sp, zq_te (B × K × D) decode to: one J-vector per
+        position, upsampled to T frames as ψ upsamples the latent (linear interpolation)."""
+        cfg, B = self.cfg, h.shape[0]
+        pad = self.frames * cfg.K - cfg.T
+        b = torch.cat([base, base[:, -1:].expand(-1, pad, -1)], 1) if pad else base
+        b = b.reshape(B, cfg.K, self.frames, cfg.J).mean(2)
+        o = self.offset(torch.cat([h, zq_sp, zq_te, b], -1))
+        return F.interpolate(o.transpose(1, 2), scale_factor=self.frames, mode="linear",
+                             align_corners=False)[:, :, :cfg.T].transpose(1, 2)
 
     def loss(self, logits, offset, codes_sp, codes_te, offset_target):
-        """Eq. (5): mean CE over the K·(L_sp + L_te) heads + L1 offset, equal weights."""
+        """Eq. (5): mean CE over the K·(L_sp + L_te) heads + L1 offset, weighted w_ce and
+        w_offset (the paper: equal)."""
         targets = [codes_sp[:, :, l] for l in range(codes_sp.shape[2])] + \
                   [codes_te[:, :, l] for l in range(codes_te.shape[2])]
         ce = torch.stack([F.cross_entropy(lg.flatten(0, 1), tg.flatten()) for lg, tg in zip(logits, targets)]).mean()
         l1 = (offset - offset_target).abs().mean()
-        return ce + l1, dict(ce=ce, offset=l1)
+        return self.cfg.w_ce * ce + self.cfg.w_offset * l1, dict(ce=ce, offset=l1)
 
     @staticmethod
     def argmax_codes(logits, n_sp):

@@ -104,7 +104,7 @@ def train_stage1(cfg, chunks, pairs, rng, device, progress, log_every):
         opt.step()
         model.update()              # the deferred EMA step, after the optimizer's
         if (step + 1) % log_every == 0 or step + 1 == cfg.steps:
-            progress(step + 1, {"stage1/loss": float(loss), **{f"stage1/{k}": float(v) for k, v in terms.items()}})
+            progress(step + 1, {"stage1/loss": float(loss.detach()), **{f"stage1/{k}": float(v.detach()) for k, v in terms.items()}})
     model.eval()
     return model
 
@@ -206,20 +206,21 @@ def _better(a, b):
 def train_stage2(cfg, stage1, chunks, dataset, rng, device, progress, log_every, offset_step):
     torch.manual_seed(int(rng.integers(2 ** 31)))
     pol = Policy(cfg).to(device)
-    train_rows = np.flatnonzero(~chunks.valid)
+    idle = D.idle_tail(chunks, cfg.idle_tail)
+    train_rows = np.flatnonzero(~chunks.valid & ~idle)
+    log(f"stage 2: {len(train_rows)} start frames ({int((idle & ~chunks.valid).sum())} in idle tails left out)")
     items = D.StartFrames(dataset["robomimic"], D.demo_keys(dataset["momo_json"]), chunks, train_rows, cfg.cameras)
     # proprioception statistics over the chunks' start frames (their first action frame
     # is the commanded pose at that frame; qpos is read per item)
     qs = torch.stack([items[i][1] for i in range(0, len(items), max(1, len(items) // 512))])
     pol.q_mean.copy_(qs.mean(0))
-    pol.q_std.copy_(qs.std(0).clamp_min(1e-3))
+    pol.q_std.copy_(qs.std(0).clamp_min(cfg.a_std_floor))
     net = wrap(pol, device)
     opt = torch.optim.AdamW(pol.parameters(), lr=cfg.s2_lr, weight_decay=cfg.weight_decay)
     g = torch.Generator().manual_seed(int(rng.integers(2 ** 31)) + RANK)
     sampler = torch.utils.data.RandomSampler(items, replacement=True, num_samples=cfg.s2_steps * cfg.s2_batch, generator=g)
     loader = torch.utils.data.DataLoader(items, batch_size=cfg.s2_batch, sampler=sampler, num_workers=0)
     A, Dc = torch.from_numpy(chunks.actions), torch.from_numpy(chunks.dct)
-    n_sp = len(cfg.sp_levels)
     amp = device.type == "cuda"
     for step, (imgs, qpos, task, s, rows) in enumerate(loader):
         a, d = A[rows].to(device), Dc[rows].to(device)
@@ -227,20 +228,25 @@ def train_stage2(cfg, stage1, chunks, dataset, rng, device, progress, log_every,
             q = stage1.quantize(a, d)
             B = a.shape[0]
             csp, cte = q["sp"]["codes"].view(B, cfg.K, -1), q["te"]["codes"].view(B, cfg.K, -1)
-            target = stage1.norm_a(a) - stage1.decode_latents(q["zq_sp"], q["zq_te"])
         for grp in opt.param_groups:
             grp["lr"] = lr_at(step, cfg.s2_steps, cfg.s2_lr)
         pol.train()
         with torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=amp):
-            logits, off = net(imgs.to(device) if cfg.cameras else None, qpos.to(device), task.to(device), s.to(device))
-            loss, terms = pol.loss([lg.float() for lg in logits], off.float(), csp, cte, target)
+            # o* of eq. (5): what the offset must add to the decoded codes to give the chunk.
+            # Against the predicted codes (VQ-BeT's offset), it corrects what the heads get
+            # wrong as well as the quantisation error; at 30-50 % code accuracy a correction of
+            # the true codes' decode left the decoded chunk nearly still.
+            logits, off, base = net(imgs.to(device) if cfg.cameras else None, qpos.to(device), task.to(device),
+                                    s.to(device), stage1, None if cfg.offset_target == "predicted" else (csp, cte))
+            target = stage1.norm_a(a) - base
+            loss, terms = pol.loss(logits, off, csp, cte, target)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(pol.parameters(), 1.0)
         opt.step()
         if (step + 1) % log_every == 0 or step + 1 == cfg.s2_steps:
-            progress(offset_step + step + 1, {"stage2/loss": float(loss), "stage2/ce": float(terms["ce"]),
-                                              "stage2/offset": float(terms["offset"])})
+            progress(offset_step + step + 1, {"stage2/loss": float(loss.detach()), "stage2/ce": float(terms["ce"].detach()),
+                                              "stage2/offset": float(terms["offset"].detach())})
     pol.eval()
     return pol, items
 

@@ -205,12 +205,19 @@ def test_removing_a_term_changes_what_the_encoders_learn():
 def test_stage2_loss_is_mean_ce_over_every_head_plus_l1_offset():
     cfg = small_cfg(cameras=["cam"], image_hw=[16, 16], backbone="small", d_model=16, heads=2, layers=1)
     torch.manual_seed(0)
-    pol = Policy(cfg)
+    pol, s1 = Policy(cfg), Stage1(cfg).eval()
     B = 3
     imgs = torch.randint(0, 255, (B, 1, 3, 16, 16), dtype=torch.uint8)
-    logits, off = pol(imgs, torch.randn(B, 3), torch.tensor([0, 1, 0]), torch.tensor([0.1, 0.5, 0.9]))
+    qpos = torch.randn(B, 3)
+    logits, off, base = pol(imgs, qpos, torch.tensor([0, 1, 0]), torch.tensor([0.1, 0.5, 0.9]), s1)
     assert len(logits) == 4 and [lg.shape[-1] for lg in logits] == [4, 6, 5, 5]
-    assert all(lg.shape[:2] == (B, cfg.K) for lg in logits) and off.shape == (B, cfg.T, cfg.J)
+    assert all(lg.shape[:2] == (B, cfg.K) for lg in logits) and off.shape == base.shape == (B, cfg.T, cfg.J)
+
+    def anchored(d):
+        return d - d[:, :1] + s1.norm_a(qpos)[:, None]
+    # the base is what the predicted codes decode to, moved to start at the observed qpos
+    assert torch.allclose(base, anchored(s1.decode_codes_normalised(*Policy.argmax_codes(logits, 2))), atol=1e-5)
+    assert torch.allclose(base[:, 0], s1.norm_a(qpos), atol=1e-5)
     csp = torch.stack([torch.randint(0, n, (B, cfg.K)) for n in cfg.sp_levels], -1)
     cte = torch.stack([torch.randint(0, n, (B, cfg.K)) for n in cfg.te_levels], -1)
     target = torch.randn(B, cfg.T, cfg.J)
@@ -220,10 +227,67 @@ def test_stage2_loss_is_mean_ce_over_every_head_plus_l1_offset():
                   for lg, y in zip(logits, tg)])
     assert float(t["ce"].detach()) == pytest.approx(ce, rel=1e-5)
     assert float(loss.detach()) == pytest.approx(ce + (off - target).abs().mean().item(), rel=1e-5)
+    # given codes, the base is theirs
+    _, _, given = pol(imgs, qpos, torch.tensor([0, 1, 0]), torch.tensor([0.1, 0.5, 0.9]), s1, (csp, cte))
+    assert torch.allclose(given, anchored(s1.decode_codes_normalised(csp, cte)), atol=1e-5)
     # s changes the prediction
-    l2, _ = pol.eval()(imgs, torch.zeros(B, 3), torch.tensor([0, 0, 0]), torch.tensor([0.9, 0.9, 0.9]))
-    l1, _ = pol(imgs, torch.zeros(B, 3), torch.tensor([0, 0, 0]), torch.tensor([0.1, 0.1, 0.1]))
+    l2, _, _ = pol.eval()(imgs, torch.zeros(B, 3), torch.tensor([0, 0, 0]), torch.tensor([0.9, 0.9, 0.9]), s1)
+    l1, _, _ = pol(imgs, torch.zeros(B, 3), torch.tensor([0, 0, 0]), torch.tensor([0.1, 0.1, 0.1]), s1)
     assert not torch.allclose(l1[0], l2[0])
+
+
+def test_the_offset_is_as_smooth_as_the_decoder_upsamples():
+    """One J-vector per position, linearly interpolated: within a position's frames the
+    correction changes at a constant rate (second differences zero), so it adds no
+    frame-to-frame noise — a head of T/K independent frames per position did."""
+    cfg = small_cfg(d_model=16, heads=2, layers=1, T=40, K=8)
+    torch.manual_seed(1)
+    pol, s1 = Policy(cfg), Stage1(cfg).eval()
+    _, off, _ = pol(None, torch.randn(4, 3), torch.tensor([0, 1, 0, 1]), torch.rand(4), s1)
+    acc = (off[:, 2:] - 2 * off[:, 1:-1] + off[:, :-2]).abs()
+    # away from the knots (every 5 frames, offset by half a position) the second difference is 0
+    kinks = acc.amax((0, 2)) > 1e-5
+    assert kinks.sum() <= cfg.K + 1, kinks
+
+
+def test_stage2_overfits_one_batch():
+    """Eq. (5) is driven down on one batch: the heads learn its codes (CE near 0) and the offset
+    learns the correction its decoded codes need (the chunk base + offset much nearer the target
+    than the base alone)."""
+    # 5 frames a position, as the CPU preset (T = 100, K = 20): the offset's resolution
+    kw = dict(cameras=["cam"], image_hw=[16, 16], backbone="small", d_model=32, heads=2, layers=1, dropout=0.0,
+              T=40, K=8)
+    m, a, d, modes = model_and_batch(**kw)
+    opt = torch.optim.Adam(m.parameters(), lr=3e-3)
+    for _ in range(150):                      # a Stage 1 that reconstructs the batch roughly
+        loss, _ = m(a, d, modes, None, 0.0)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        m.update()
+    m.eval()
+    with torch.no_grad():
+        q = m.quantize(a, d)
+    B, cfg = a.shape[0], m.cfg
+    csp, cte = q["sp"]["codes"].view(B, cfg.K, -1), q["te"]["codes"].view(B, cfg.K, -1)
+    torch.manual_seed(0)
+    pol = Policy(cfg)
+    imgs = torch.randint(0, 255, (B, 1, 3, 16, 16), dtype=torch.uint8, generator=torch.Generator().manual_seed(3))
+    qpos, task, s = a[:, 0], torch.arange(B) % 2, torch.where(torch.arange(B) % 2 == 0, 0.1, 0.9)
+    opt = torch.optim.Adam(pol.parameters(), lr=3e-3)
+    for _ in range(300):
+        logits, off, base = pol(imgs, qpos, task, s, m)
+        loss, t = pol.loss(logits, off, csp, cte, m.norm_a(a) - base)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    pol.eval()
+    with torch.no_grad():
+        logits, off, base = pol(imgs, qpos, task, s, m)
+        _, t = pol.loss(logits, off, csp, cte, m.norm_a(a) - base)
+        assert float(t["ce"]) < 0.05, t
+        base_err = (m.norm_a(a) - base).abs().mean()
+        assert float(t["offset"]) < 0.5 * float(base_err), (t, base_err)
 
 
 def test_dct_equals_the_features_stage(small):
