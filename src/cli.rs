@@ -98,6 +98,7 @@ Examples:
   momo-data train dataset --trainer momo --encode rollouts_ds --out run   # the MoMo model (PyTorch)
   momo-data train dataset --trainer momo --set nproc=2 --set steps=2000 --out run   # torchrun, 2 processes
   momo-data train dataset --trainer trainers/momo/momo-paper.toml --out run         # the paper's sizes
+  momo-data train dataset --trainer lerobot-act --set steps=2000 --out act_run      # lerobot-train's ACT
 
 Protocol: RUN/manifest.json lists the dataset, features and pairs paths, parameters, seed and
 output directory; the trainer finds it through $MOMO_MANIFEST and prints JSON lines on stdout:
@@ -113,6 +114,8 @@ writes a malformed artifact leaves RUN/status.json marked failed; exit 1.")]
 Examples:
   momo-data rollout --policy expert --episodes 20 --no-images --out rollouts     # the upper bound
   momo-data rollout --policy momo --model run --image-size 32x32 --cameras cam_high --out rollouts
+  momo-data rollout --policy lerobot --model outputs/train/act/checkpoints/last/pretrained_model \\
+      --cameras cam_high --image-size 64x64 --query-every 10 --out act_rollouts   # lerobot-train's ACT
   momo-data rollout --policy my_policy.toml --tasks pick,push --mode-scaler 0.1,0.9 --query-every 10 --out r
   momo-data ingest rollouts --annotations rollouts/annotations.csv --out rollouts_ds
   momo-data report rollouts_ds --train dataset --rollouts rollouts/rollouts.parquet --out report

@@ -36,7 +36,10 @@ pub enum TrainerChoice {
 }
 
 /// The bundled trainers: a name that stands for a spec file shipped with momo-data.
-pub const BUNDLED: [(&str, &str); 1] = [("momo", "momo/momo.toml")];
+pub const BUNDLED: [(&str, &str); 2] = [
+    ("momo", "momo/momo.toml"),
+    ("lerobot-act", "lerobot/act.toml"),
+];
 
 /// Where the bundled trainers live: `$MOMO_TRAINERS` when set, else the `trainers/` directory
 /// of the source tree the binary was built from.
@@ -61,7 +64,7 @@ impl TrainerChoice {
             return Ok(TrainerChoice::External(p));
         }
         Err(Error::Usage(format!(
-            "{s:?}: expected the built-in `rvq`, the bundled `momo` or a trainer spec file (*.toml)"
+            "{s:?}: expected the built-in `rvq`, a bundled trainer (`momo`, `lerobot-act`) or a trainer spec file (*.toml)"
         )))
     }
 }
@@ -72,9 +75,10 @@ impl TrainerChoice {
 pub struct TrainOptions {
     /// The training dataset (after `features`; `pair-swaps` optional).
     pub dataset: PathBuf,
-    /// `rvq` (built in, no Python), `momo` (the MoMo model in PyTorch, trainers/momo) or a
-    /// trainer spec file (*.toml).
-    #[arg(long, value_name = "rvq|momo|SPEC.toml", default_value = "rvq", value_parser = TrainerChoice::parse)]
+    /// `rvq` (built in, no Python), `momo` (the MoMo model in PyTorch, trainers/momo),
+    /// `lerobot-act` (LeRobot's ACT through lerobot-train, trainers/lerobot) or a trainer spec
+    /// file (*.toml).
+    #[arg(long, value_name = "rvq|momo|lerobot-act|SPEC.toml", default_value = "rvq", value_parser = TrainerChoice::parse)]
     pub trainer: TrainerChoice,
     /// The run directory (must not exist unless --force).
     #[arg(long, value_name = "RUN")]

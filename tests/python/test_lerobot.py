@@ -15,11 +15,12 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import momo
+from conftest import BIN, momo
 
 HERE = Path(__file__).resolve().parent
 PY = os.environ.get("MOMO_LEROBOT_PYTHON")
@@ -199,3 +200,84 @@ def test_video_dataset_loads_trains_and_has_lerobots_layout(vds, tmp_path):
     d = lerobot("delete", root, tmp_path / "deleted")
     assert d["episodes"] == 6 and len(d["camera_stats"]) == 2
     assert lerobot("load", tmp_path / "deleted")["len"] == d["frames"]  # ds[0] decodes a frame
+
+
+def rollout_env():
+    lerobot_python_or_skip()
+    return dict(os.environ, MOMO_LEROBOT_PYTHON=PY, HF_HUB_OFFLINE="1", HF_DATASETS_OFFLINE="1")
+
+
+def momo_env(*args, env):
+    p = subprocess.run([str(BIN), *map(str, args)], capture_output=True, text=True, env=env)
+    return p
+
+
+@pytest.fixture(scope="module")
+def act_run(tmp_path_factory):
+    """A tiny ACT trained by the real lerobot-train through `train --trainer lerobot-act`."""
+    env = rollout_env()
+    d = tmp_path_factory.mktemp("act")
+    momo("synth", "--out", d / "rec", "--tasks", "pick,look", "--episodes", "1", "--image-size", "32x32",
+         "--cameras", "cam_high", "--duration", "3")
+    momo("ingest", d / "rec", "--annotations", d / "rec" / "annotations.csv", "--out", d / "ds",
+         "--formats", "robomimic,lerobot")
+    momo("features", d / "ds")
+    p = momo_env("train", d / "ds", "--trainer", "lerobot-act", "--out", d / "run", "--json",
+                 "--set", "steps=3", "--set", "batch_size=4", "--set", "log_freq=1",
+                 "--set", "policy.dim_model=32", "--set", "policy.dim_feedforward=64",
+                 "--set", "policy.chunk_size=20", "--set", "policy.n_action_steps=20", env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return d, env
+
+
+def test_act_trained_by_lerobot_train_rolls_out_in_the_simulation(act_run, tmp_path):
+    """`rollout --policy lerobot --model RUN`: LeRobot's factory and processors load the
+    checkpoint lerobot-train saved, and its predict_action_chunk answers every query (20-row
+    chunks, no codes); LeRobot's prints while loading do not reach the protocol's stdout."""
+    d, env = act_run
+    st = json.loads((d / "run" / "status.json").read_text())
+    assert st["state"] == "succeeded" and {a["kind"] for a in st["artifacts"]} == {"checkpoint", "metrics"}
+    assert (d / "run" / "checkpoint" / "config.json").is_file()
+    p = momo_env("rollout", "--policy", "lerobot", "--model", d / "run", "--tasks", "pick,look",
+                 "--mode-scaler", "0.1,0.9", "--episodes", "1", "--cameras", "cam_high", "--image-size", "32x32",
+                 "--duration", "1", "--query-every", "10", "--out", tmp_path / "r", "--json", env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    rows = pq.read_table(tmp_path / "r" / "rollouts.parquet").to_pylist()
+    assert len(rows) == 4
+    for r in rows:
+        assert r["query_frames"] == list(range(0, 50, 10)) and r["codes_sp"] is None
+    with h5py.File(tmp_path / "r" / "pick/s_0.10/episode_0.hdf5", "r") as f:
+        a = f["action"][:]
+    assert a.shape == (50, 7) and np.isfinite(a).all() and np.abs(a - a[0]).max() > 0
+    # a deterministic policy: the same rollout again gives the same bytes
+    p = momo_env("rollout", "--policy", "lerobot", "--model", d / "run" / "checkpoint", "--tasks", "pick,look",
+                 "--mode-scaler", "0.1,0.9", "--episodes", "1", "--cameras", "cam_high", "--image-size", "32x32",
+                 "--duration", "1", "--query-every", "10", "--out", tmp_path / "r2", env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert (tmp_path / "r" / "rollouts.parquet").read_bytes() == (tmp_path / "r2" / "rollouts.parquet").read_bytes()
+
+
+def test_a_policy_the_simulation_cannot_serve_is_refused_naming_the_feature(act_run, tmp_path):
+    d, env = act_run
+    base = ["rollout", "--policy", "lerobot", "--tasks", "pick", "--mode-scaler", "0.5", "--episodes", "1",
+            "--duration", "1", "--out", tmp_path / "r"]
+    bad_type = tmp_path / "bad_type"
+    shutil.copytree(d / "run" / "checkpoint", bad_type)
+    cfg = json.loads((bad_type / "config.json").read_text())
+    cfg["type"] = "no_such_policy"
+    (bad_type / "config.json").write_text(json.dumps(cfg))
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    cases = [
+        (["--model", empty, "--cameras", "cam_high", "--image-size", "32x32"], f"{empty}/config.json: missing"),
+        (["--model", bad_type, "--cameras", "cam_high", "--image-size", "32x32"], "type 'no_such_policy'"),
+        (["--model", d / "run", "--cameras", "cam_left_wrist", "--image-size", "32x32"],
+         "input feature observation.images.cam_high has no camera 'cam_high'"),
+        (["--model", d / "run", "--cameras", "cam_high", "--image-size", "24x32"],
+         "input feature observation.images.cam_high has shape [3, 32, 32], the rollout's images [3, 24, 32]"),
+    ]
+    for extra, want in cases:
+        p = momo_env(*base, *extra, env=env)
+        assert p.returncode == 1 and want in p.stderr, (extra, p.stderr[-2000:])
+        assert "episode pick/s_0.50/episode_0.hdf5" in p.stderr
+        assert not (tmp_path / "r").exists() and not any(x.name.startswith(".r.") for x in tmp_path.iterdir())
