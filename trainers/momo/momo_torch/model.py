@@ -41,6 +41,9 @@ class MomoConfig:
     D: int = 256                     # latent width
     enc_blocks: int = 2              # residual conv blocks before and after the K-downsampling
     te_hidden: int = 512             # temporal MLP hidden width
+    smooth_decoder: bool = False     # ψ's residual blocks all at K resolution, then the linear
+                                     # upsampling and the output conv (better reconstruction, but
+                                     # fewer rollout successes in one run: BENCHMARKS.md, issue 35)
     sp_levels: list = field(default_factory=lambda: [64, 512, 512, 512])
     te_levels: list = field(default_factory=lambda: [256, 256, 256, 256])
     ema_decay: float = 0.99
@@ -362,14 +365,18 @@ class Decoder(nn.Module):
     def __init__(self, cfg):
         super().__init__()
         d, s = cfg.D, _stride(cfg)
-        self.T = cfg.T
+        self.T, self.smooth = cfg.T, cfg.smooth_decoder
         self.pre = nn.Sequential(*[ResBlock(d) for _ in range(cfg.enc_blocks)])
         self.up = nn.Upsample(scale_factor=s, mode="linear", align_corners=False)
         self.post = nn.Sequential(*[ResBlock(d) for _ in range(cfg.enc_blocks)])
         self.out = nn.Conv1d(d, cfg.J, 3, padding=1)
 
     def forward(self, z):                       # B × K × D → B × T × J
-        x = self.out(self.post(self.up(self.pre(z.transpose(1, 2)))))
+        x = self.pre(z.transpose(1, 2))
+        # smooth: every nonlinearity at K resolution, so between two positions the output is a
+        # fixed linear filter of an interpolation (residual blocks after the upsampling decoded
+        # their own codes with 5× the demonstrations' frame-to-frame jitter)
+        x = self.out(self.up(self.post(x)) if self.smooth else self.post(self.up(x)))
         return x[:, :, :self.T].transpose(1, 2)
 
 

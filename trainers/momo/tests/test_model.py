@@ -328,3 +328,21 @@ def test_the_reconstruction_sees_frame_to_frame_jitter():
     _, t0 = m(a, d, modes, None, 0.0)
     assert float(t1["recon"].detach()) > float(t0["recon"].detach()) > 0
     m.cfg.w_vel = 1.0
+
+
+def test_the_smooth_decoder_is_a_fixed_filter_of_an_interpolation():
+    """With smooth_decoder, every nonlinearity of ψ runs at K resolution: between
+    two knots of the linear upsampling the output is linear in time (second differences zero
+    away from the knots); with the residual blocks after the upsampling (the default layout)
+    nearly every frame bends."""
+    torch.manual_seed(0)
+    z = torch.randn(3, 8, 8)
+    bends = {}
+    for smooth in (True, False):
+        cfg = small_cfg(T=40, K=8, smooth_decoder=smooth)
+        dec = M.Decoder(cfg).eval()
+        with torch.no_grad():
+            x = dec(z)
+        acc = (x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]).abs().amax((0, 2))
+        bends[smooth] = float((acc > 1e-5).float().mean())
+    assert bends[True] <= 0.65 and bends[False] > 0.9, bends
