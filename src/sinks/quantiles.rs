@@ -110,6 +110,18 @@ pub fn select_keys(
     Ok(out)
 }
 
+/// numpy's `_lerp` between the two ranks' values with the upper one's weight `w`: from the
+/// lower value below w = 0.5, from the upper one at and above it (the two forms round
+/// differently, by an ulp, and the quantiles must be numpy's to the bit).
+pub fn lerp(lo: f64, hi: f64, w: f64) -> f64 {
+    let d = hi - lo;
+    if w >= 0.5 {
+        hi - d * (1.0 - w)
+    } else {
+        lo + d * w
+    }
+}
+
 /// The ranks numpy's linear quantile at `q` interpolates between, for `n ≥ 1` values, and the
 /// weight of the upper one.
 pub fn linear_ranks(q: f64, n: u64) -> (u64, u64, f64) {
@@ -124,7 +136,13 @@ mod tests {
 
     fn numpy_linear(sorted: &[f64], q: f64) -> f64 {
         let (lo, hi, w) = linear_ranks(q, sorted.len() as u64);
-        sorted[lo as usize] + (sorted[hi as usize] - sorted[lo as usize]) * w
+        let (a, b) = (sorted[lo as usize], sorted[hi as usize]);
+        // numpy's _lerp, written out: a + (b − a)·w below 0.5, b − (b − a)·(1 − w) from it
+        if w >= 0.5 {
+            b - (b - a) * (1.0 - w)
+        } else {
+            a + (b - a) * w
+        }
     }
 
     #[test]
@@ -199,7 +217,7 @@ mod tests {
                     };
                     let (lo, hi) = (v(keys[d][2 * i]), v(keys[d][2 * i + 1]));
                     let (_, _, w) = linear_ranks(q, n as u64);
-                    assert_eq!(lo + (hi - lo) * w, numpy_linear(&col, q), "dim {d} q {q}");
+                    assert_eq!(lerp(lo, hi, w), numpy_linear(&col, q), "dim {d} q {q}");
                 }
             }
         }

@@ -1009,7 +1009,7 @@ fn scan_column(files: &[PathBuf], name: &str, sink: &mut dyn FnMut(usize, u64)) 
 /// The exact numpy-linear quantiles of `feature` over every frame of the dataset, read back
 /// from the data files (a few passes over one column; memory independent of the frames).
 fn exact_quantiles(files: &[PathBuf], feature: &str, dims: usize, n: u64) -> Result<Vec<Vec<f64>>> {
-    use super::quantiles::{linear_ranks, select_keys, value_f32, value_f64};
+    use super::quantiles::{lerp, linear_ranks, select_keys, value_f32, value_f64};
     let float32 = !is_int(feature);
     let ranks: Vec<u64> = stats::QUANTILES
         .iter()
@@ -1036,7 +1036,7 @@ fn exact_quantiles(files: &[PathBuf], feature: &str, dims: usize, n: u64) -> Res
             (0..dims)
                 .map(|d| {
                     let (lo, hi) = (value(keys[d][2 * i]), value(keys[d][2 * i + 1]));
-                    lo + (hi - lo) * w
+                    lerp(lo, hi, w)
                 })
                 .collect()
         })

@@ -58,6 +58,89 @@ pub(super) fn mcap_err(path: &Path, e: impl std::fmt::Display) -> Error {
     )
 }
 
+/// The most a chunk may declare it decompresses to: 4 GiB, and at most 1 000× its compressed
+/// bytes beyond 64 MiB. The mcap reader allocates what a chunk declares before decompressing
+/// it, so a corrupt size field would otherwise abort the process.
+const MAX_CHUNK_BYTES: u64 = 4 << 30;
+const MAX_CHUNK_RATIO: u64 = 1000;
+
+/// Refuse a chunk whose declared uncompressed size no honest recording needs.
+fn check_chunk_size(path: &Path, offset: u64, declared: u64, compressed: u64) -> Result<()> {
+    if declared > MAX_CHUNK_BYTES
+        || (declared > 64 << 20 && declared / compressed.max(1) > MAX_CHUNK_RATIO)
+    {
+        return Err(Error::input(
+            path,
+            format!("chunk at byte {offset}"),
+            format!(
+                "declares {declared} uncompressed bytes from {compressed} compressed: corrupt (refused before allocating it)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Decompress one indexed chunk into at most the size it declares and compare its CRC.
+fn check_chunk_crc(path: &Path, buf: &[u8], c: &mcap::records::ChunkIndex) -> Result<()> {
+    use std::io::Read;
+    let bad = |why: String| {
+        Error::input(
+            path,
+            format!("chunk at byte {}", c.chunk_start_offset),
+            format!("{why}: corrupt"),
+        )
+    };
+    let start = c.chunk_start_offset as usize;
+    let end = start.saturating_add(c.chunk_length as usize);
+    let Some(rec) = buf.get(start.saturating_add(9)..end) else {
+        return Err(bad("past the end of the file".into()));
+    };
+    let (header, data) = match mcap::read::parse_record(mcap::records::op::CHUNK, rec) {
+        Ok(mcap::records::Record::Chunk { header, data }) => (header, data),
+        _ => return Err(bad("not a chunk record".into())),
+    };
+    let n = header.uncompressed_size as usize;
+    let out = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(&data, n).map_err(|e| bad(format!("zstd: {e}")))?,
+        "lz4" => {
+            let mut out = Vec::with_capacity(n);
+            lz4::Decoder::new(&data[..])
+                .and_then(|d| d.take(n as u64 + 1).read_to_end(&mut out))
+                .map_err(|e| bad(format!("lz4: {e}")))?;
+            out
+        }
+        // another compression: the mcap crate refuses it with its own message
+        _ => return Ok(()),
+    };
+    if out.len() != n {
+        return Err(bad(format!(
+            "{} bytes decompressed, {n} declared",
+            out.len()
+        )));
+    }
+    if header.uncompressed_crc != 0 && crc32fast::hash(&out) != header.uncompressed_crc {
+        return Err(bad("CRC mismatch".into()));
+    }
+    Ok(())
+}
+
+/// Check every chunk record's declared size (the records are walked without decompressing
+/// any); records past a break are left to the reading pass, which reports where it breaks.
+pub(super) fn check_chunks(path: &Path, buf: &[u8]) -> Result<()> {
+    let Ok(reader) = mcap::read::LinearReader::new(buf) else {
+        return Ok(());
+    };
+    for rec in reader {
+        let Ok(rec) = rec else { break };
+        if let mcap::records::Record::Chunk { header, data } = rec {
+            let offset = data.as_ptr() as u64 - buf.as_ptr() as u64;
+            check_chunk_size(path, offset, header.uncompressed_size, data.len() as u64)?;
+        }
+    }
+    Ok(())
+}
+
 /// Read a whole file and check it is MCAP.
 pub fn load(path: &Path) -> Result<Vec<u8>> {
     let buf = std::fs::read(path)
@@ -196,10 +279,36 @@ pub fn extract(path: &Path, buf: &[u8], opts: &McapOptions) -> Result<Extracted>
     // With a summary, chunks decompress and decode in parallel (results kept in file order);
     // without one (a file cut short), one sequential pass that reports where it breaks.
     let summary = mcap::Summary::read(buf).ok().flatten();
+    check_chunks(path, buf)?;
     match summary.filter(|s| !s.chunk_indexes.is_empty()) {
         Some(summary) => {
             let mut chunks = summary.chunk_indexes.clone();
             chunks.sort_by_key(|c| c.chunk_start_offset);
+            for c in &chunks {
+                check_chunk_size(
+                    path,
+                    c.chunk_start_offset,
+                    c.uncompressed_size,
+                    c.compressed_size,
+                )?;
+                // the record itself is what the reader decompresses by: opcode, record
+                // length, two times, then its own uncompressed size
+                let at = |i: u64| {
+                    let i = usize::try_from(c.chunk_start_offset.checked_add(i)?).ok()?;
+                    Some(u64::from_le_bytes(
+                        buf.get(i..i.checked_add(8)?)?.try_into().ok()?,
+                    ))
+                };
+                if let (Some(len), Some(declared)) = (at(1), at(25)) {
+                    check_chunk_size(path, c.chunk_start_offset, declared, len)?;
+                }
+            }
+            // the mcap crate reads a chunk's records by the lengths they declare, unbounded,
+            // and checks its CRC only at the end: a corrupt chunk is found first, with its
+            // output bounded by the size it declares
+            chunks
+                .par_iter()
+                .try_for_each(|c| check_chunk_crc(path, buf, c))?;
             let decoded: Vec<Result<Vec<Decoded>>> = chunks
                 .par_iter()
                 .map(|c| {

@@ -44,6 +44,7 @@ pub fn info(path: &Path) -> Result<McapInfo> {
     // per topic: schema name, message encoding, log times
     let mut per: BTreeMap<String, (String, String, Vec<i64>)> = BTreeMap::new();
     let (mut first, mut last, mut total) = (u64::MAX, 0u64, 0u64);
+    super::container::check_chunks(path, &buf)?;
     for m in mcap::MessageStream::new(&buf).map_err(|e| mcap_err(path, e))? {
         let m = m.map_err(|e| mcap_err(path, e))?;
         let e = per.entry(m.channel.topic.clone()).or_insert_with(|| {
