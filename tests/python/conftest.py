@@ -14,9 +14,9 @@ ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("MOMO_BIN", ROOT / "target" / "release" / "momo-data"))
 
 
-def momo(*args, check=True):
-    """Run momo-data; returns CompletedProcess (text)."""
-    p = subprocess.run([str(BIN), *map(str, args)], capture_output=True, text=True)
+def momo(*args, check=True, env=None):
+    """Run momo-data (in `env` when given); returns CompletedProcess (text)."""
+    p = subprocess.run([str(BIN), *map(str, args)], capture_output=True, text=True, env=env)
     if check and p.returncode != 0:
         raise AssertionError(f"momo-data {args} exited {p.returncode}:\n{p.stderr}")
     return p

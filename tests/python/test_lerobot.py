@@ -20,7 +20,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import BIN, momo
+from conftest import momo
 
 HERE = Path(__file__).resolve().parent
 PY = os.environ.get("MOMO_LEROBOT_PYTHON")
@@ -207,11 +207,6 @@ def rollout_env():
     return dict(os.environ, MOMO_LEROBOT_PYTHON=PY, HF_HUB_OFFLINE="1", HF_DATASETS_OFFLINE="1")
 
 
-def momo_env(*args, env):
-    p = subprocess.run([str(BIN), *map(str, args)], capture_output=True, text=True, env=env)
-    return p
-
-
 @pytest.fixture(scope="module")
 def act_run(tmp_path_factory):
     """A tiny ACT trained by the real lerobot-train through `train --trainer lerobot-act`."""
@@ -222,10 +217,10 @@ def act_run(tmp_path_factory):
     momo("ingest", d / "rec", "--annotations", d / "rec" / "annotations.csv", "--out", d / "ds",
          "--formats", "robomimic,lerobot")
     momo("features", d / "ds")
-    p = momo_env("train", d / "ds", "--trainer", "lerobot-act", "--out", d / "run", "--json",
+    p = momo("train", d / "ds", "--trainer", "lerobot-act", "--out", d / "run", "--json",
                  "--set", "steps=3", "--set", "batch_size=4", "--set", "log_freq=1",
                  "--set", "policy.dim_model=32", "--set", "policy.dim_feedforward=64",
-                 "--set", "policy.chunk_size=20", "--set", "policy.n_action_steps=20", env=env)
+                 "--set", "policy.chunk_size=20", "--set", "policy.n_action_steps=20", env=env, check=False)
     assert p.returncode == 0, p.stderr[-3000:]
     return d, env
 
@@ -238,9 +233,9 @@ def test_act_trained_by_lerobot_train_rolls_out_in_the_simulation(act_run, tmp_p
     st = json.loads((d / "run" / "status.json").read_text())
     assert st["state"] == "succeeded" and {a["kind"] for a in st["artifacts"]} == {"checkpoint", "metrics"}
     assert (d / "run" / "checkpoint" / "config.json").is_file()
-    p = momo_env("rollout", "--policy", "lerobot", "--model", d / "run", "--tasks", "pick,look",
+    p = momo("rollout", "--policy", "lerobot", "--model", d / "run", "--tasks", "pick,look",
                  "--mode-scaler", "0.1,0.9", "--episodes", "1", "--cameras", "cam_high", "--image-size", "32x32",
-                 "--duration", "1", "--query-every", "10", "--out", tmp_path / "r", "--json", env=env)
+                 "--duration", "1", "--query-every", "10", "--out", tmp_path / "r", "--json", env=env, check=False)
     assert p.returncode == 0, p.stderr[-3000:]
     rows = pq.read_table(tmp_path / "r" / "rollouts.parquet").to_pylist()
     assert len(rows) == 4
@@ -250,9 +245,9 @@ def test_act_trained_by_lerobot_train_rolls_out_in_the_simulation(act_run, tmp_p
         a = f["action"][:]
     assert a.shape == (50, 7) and np.isfinite(a).all() and np.abs(a - a[0]).max() > 0
     # a deterministic policy: the same rollout again gives the same bytes
-    p = momo_env("rollout", "--policy", "lerobot", "--model", d / "run" / "checkpoint", "--tasks", "pick,look",
+    p = momo("rollout", "--policy", "lerobot", "--model", d / "run" / "checkpoint", "--tasks", "pick,look",
                  "--mode-scaler", "0.1,0.9", "--episodes", "1", "--cameras", "cam_high", "--image-size", "32x32",
-                 "--duration", "1", "--query-every", "10", "--out", tmp_path / "r2", env=env)
+                 "--duration", "1", "--query-every", "10", "--out", tmp_path / "r2", env=env, check=False)
     assert p.returncode == 0, p.stderr[-3000:]
     assert (tmp_path / "r" / "rollouts.parquet").read_bytes() == (tmp_path / "r2" / "rollouts.parquet").read_bytes()
 
@@ -277,7 +272,7 @@ def test_a_policy_the_simulation_cannot_serve_is_refused_naming_the_feature(act_
          "input feature observation.images.cam_high has shape [3, 32, 32], the rollout's images [3, 24, 32]"),
     ]
     for extra, want in cases:
-        p = momo_env(*base, *extra, env=env)
+        p = momo(*base, *extra, env=env, check=False)
         assert p.returncode == 1 and want in p.stderr, (extra, p.stderr[-2000:])
         assert "episode pick/s_0.50/episode_0.hdf5" in p.stderr
         assert not (tmp_path / "r").exists() and not any(x.name.startswith(".r.") for x in tmp_path.iterdir())
