@@ -109,7 +109,7 @@ Artifacts are checked (latents: schemas/latents.table.json). A trainer that fail
 writes a malformed artifact leaves RUN/status.json marked failed; exit 1.")]
     Train(TrainArgs),
     /// Closed-loop rollouts in the kinematic simulation of synth's world: the expert or a
-    /// policy (protocol v1) at each s → ALOHA recordings + annotations.csv + rollouts.parquet.
+    /// policy (the policy protocol, v1 or batched v2) at each s → ALOHA recordings + annotations.csv + rollouts.parquet.
     #[command(after_help = "\
 Examples:
   momo-data rollout --policy expert --episodes 20 --no-images --out rollouts     # the upper bound
@@ -117,6 +117,7 @@ Examples:
   momo-data rollout --policy lerobot --model outputs/train/act/checkpoints/last/pretrained_model \\
       --cameras cam_high --image-size 64x64 --query-every 10 --out act_rollouts   # lerobot-train's ACT
   momo-data rollout --policy my_policy.toml --tasks pick,push --mode-scaler 0.1,0.9 --query-every 10 --out r
+  momo-data rollout --policy momo --model run --batch 60 --jobs 2 --out r   # 2 children, 60 episodes a query
   momo-data ingest rollouts --annotations rollouts/annotations.csv --out rollouts_ds
   momo-data report rollouts_ds --train dataset --rollouts rollouts/rollouts.parquet --out report
 
@@ -126,6 +127,10 @@ Policy protocol v1 (stdin / stdout of a long-lived child started from the spec's
   → {\"type\":\"observe\",\"frame\":0,\"qpos\":[...],\"qvel\":[...],\"images\":[...],\"payload_bytes\":N} + N raw bytes
   ← {\"type\":\"chunk\",\"actions\":[[...], ...],\"codes_sp\":[...],\"codes_te\":[...]}
   → {\"type\":\"close\"}
+Protocol v2 (a ready with \"protocol_version\":2): the batch's episodes are reset one by one,
+then stepped in lockstep, one query for all of them:
+  → {\"type\":\"observe_batch\",\"observations\":[{\"episode_index\":0,\"qpos\":[...],...},...],\"payload_bytes\":N}
+  ← {\"type\":\"chunk_batch\",\"chunks\":[{\"episode_index\":0,\"actions\":[[...],...]},...]}
 The chunks are temporally ensembled (ACT: w_i = exp(-0.01 i), i = 0 the oldest).")]
     Rollout(RolloutArgs),
     /// Run a staged pipeline (synth → ingest → features → pair-swaps → train → report),

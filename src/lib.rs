@@ -56,6 +56,7 @@
 
 pub mod analysis;
 pub(crate) mod annotations;
+pub(crate) mod child;
 #[doc(hidden)]
 pub mod cli;
 #[doc(hidden)]

@@ -1,12 +1,12 @@
-//! Policy protocol v1, momo-data's side: a spec file (`command`, `env`, `timeout_s`,
+//! The policy protocol, momo-data's side: a spec file (`command`, `env`, `timeout_s`,
 //! `params`, as a trainer spec) starts one long-lived child; each message to it is a JSON
-//! header line, followed for `observe` by `payload_bytes` of raw camera images; each answer is
-//! one JSON line. A child that dies, misses `timeout_s` for an answer, or answers with anything
-//! but a well-formed chunk is an error naming the episode and the frame.
+//! header line, followed for `observe` (v1) and `observe_batch` (v2) by `payload_bytes` of raw
+//! camera images; each answer is one JSON line of at most [`crate::child::MAX_LINE`] bytes.
+//! The version is chosen by the child's first `ready`. A child that dies, misses `timeout_s`
+//! for an answer, or answers with anything but well-formed chunks for the episodes asked is
+//! an error naming the episode and the frame.
 
-use std::collections::VecDeque;
-use std::io::{BufRead, BufReader, Write};
-use std::path::Path;
+use std::io::Write;
 use std::process::{Child, ChildStdin, Stdio};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
@@ -14,7 +14,8 @@ use std::time::{Duration, Instant};
 
 use serde_json::json;
 
-use super::policy::{Chunk, Observation, Policy, ResetInfo};
+use super::policy::{BatchObservation, Chunk, ImageRef, Observation, Policy, ResetInfo};
+use crate::child::{Line, MAX_LINE, StderrLog, Tail, kill_tree, read_lines, tee_stderr};
 use crate::error::Invalid;
 use crate::trainer::spec::Spec;
 
@@ -29,15 +30,22 @@ pub struct External {
     child: Arc<Mutex<Child>>,
     pid: u32,
     stdin: Option<ChildStdin>,
-    lines: mpsc::Receiver<Option<String>>,
-    tail: Arc<Mutex<VecDeque<String>>>,
+    lines: mpsc::Receiver<Line>,
+    tail: Tail,
     timeout: Duration,
+    /// The protocol version the first `ready` chose (0 before it).
+    version: u32,
     _guard: crate::interrupt::ChildGuard,
 }
 
 impl External {
-    /// Start the spec's command (in the spec's directory); its stderr goes to `stderr_log`.
-    pub fn start(spec: &Spec, stderr_log: &Path) -> Result<External, Invalid> {
+    /// Start the spec's command (in the spec's directory); its stderr goes to `log`, each
+    /// line after `prefix` (several children may share one log).
+    pub fn start(
+        spec: &Spec,
+        log: Arc<Mutex<StderrLog>>,
+        prefix: String,
+    ) -> Result<External, Invalid> {
         let mut child = crate::trainer::spec::supervised_command(spec)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
@@ -55,49 +63,8 @@ impl External {
         let stdin = child.stdin.take();
         let stdout = child.stdout.take().expect("piped");
         let stderr = child.stderr.take().expect("piped");
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            let mut r = BufReader::new(stdout);
-            let mut buf = Vec::new();
-            loop {
-                buf.clear();
-                match r.read_until(b'\n', &mut buf) {
-                    Ok(0) | Err(_) => {
-                        let _ = tx.send(None);
-                        break;
-                    }
-                    Ok(_) => {
-                        if tx
-                            .send(Some(String::from_utf8_lossy(&buf).into_owned()))
-                            .is_err()
-                        {
-                            break;
-                        }
-                    }
-                }
-            }
-        });
-        let tail = Arc::new(Mutex::new(VecDeque::new()));
-        let t2 = tail.clone();
-        let mut log = std::fs::File::create(stderr_log).ok();
-        std::thread::spawn(move || {
-            let mut r = BufReader::new(stderr);
-            let mut buf = Vec::new();
-            while let Ok(n) = r.read_until(b'\n', &mut buf) {
-                if n == 0 {
-                    break;
-                }
-                if let Some(f) = log.as_mut() {
-                    let _ = f.write_all(&buf);
-                }
-                let mut t = t2.lock().unwrap_or_else(|e| e.into_inner());
-                t.push_back(String::from_utf8_lossy(&buf).trim_end().to_string());
-                if t.len() > TAIL {
-                    t.pop_front();
-                }
-                buf.clear();
-            }
-        });
+        let (_, lines) = read_lines(stdout, MAX_LINE);
+        let (_, tail) = tee_stderr(stderr, log, prefix, TAIL);
         Ok(External {
             name: spec.name.clone(),
             child: Arc::new(Mutex::new(child)),
@@ -106,20 +73,13 @@ impl External {
             lines,
             tail,
             timeout: Duration::from_secs_f64(spec.timeout_s.unwrap_or(DEFAULT_TIMEOUT_S)),
+            version: 0,
             _guard: guard,
         })
     }
 
     fn stderr_tail(&self) -> String {
-        let t = self.tail.lock().unwrap_or_else(|e| e.into_inner());
-        if t.is_empty() {
-            String::new()
-        } else {
-            format!(
-                "\n--- policy stderr (last lines) ---\n{}",
-                t.iter().cloned().collect::<Vec<_>>().join("\n")
-            )
-        }
+        crate::child::tail_text(&self.tail, "policy")
     }
 
     fn fail(&mut self, what: String) -> Invalid {
@@ -168,7 +128,7 @@ impl External {
                 .lines
                 .recv_timeout(left.min(Duration::from_millis(100)))
             {
-                Ok(Some(line)) => {
+                Ok(Line::Text(line)) => {
                     let trimmed = line.trim();
                     if trimmed.is_empty() {
                         continue;
@@ -184,13 +144,24 @@ impl External {
                     };
                     if v.get("type").and_then(|t| t.as_str()) != Some(expect) {
                         let shown: String = trimmed.chars().take(120).collect();
+                        let chose = if self.version == 2 {
+                            " (its ready chose protocol version 2)"
+                        } else {
+                            ""
+                        };
                         return Err(self.fail(format!(
-                            "answered {shown:?}, expected a {{\"type\":\"{expect}\"}} message"
+                            "answered {shown:?}, expected a {{\"type\":\"{expect}\"}} message{chose}"
                         )));
                     }
                     return Ok(v);
                 }
-                Ok(None) | Err(mpsc::RecvTimeoutError::Disconnected) => {
+                Ok(Line::TooLong) => {
+                    return Err(self.fail(format!(
+                        "sent an answer line longer than {} MiB instead of {expect:?} (an answer is one JSON line)",
+                        MAX_LINE >> 20
+                    )));
+                }
+                Ok(Line::End) | Err(mpsc::RecvTimeoutError::Disconnected) => {
                     let code = self.wait_exit();
                     return Err(self.fail(format!("exited ({code}) instead of sending {expect:?}")));
                 }
@@ -218,7 +189,7 @@ impl External {
     /// Stop the child and its process group.
     pub fn stop(&mut self) {
         self.stdin = None;
-        crate::trainer::external::kill_tree(&self.child, Some(self.pid));
+        kill_tree(&self.child, Some(self.pid));
     }
 
     /// Ask the child to finish (`close`), then make sure it has.
@@ -252,21 +223,34 @@ impl Drop for External {
 impl Policy for External {
     fn reset(&mut self, info: &ResetInfo, _demo: &[[f64; 7]]) -> Result<(), Invalid> {
         self.send(&serde_json::to_value(info).expect("json"), &[])?;
-        self.answer("ready").map(|_| ())
+        let v = self.answer("ready")?;
+        let chose = match v.get("protocol_version") {
+            None | Some(serde_json::Value::Null) => 1,
+            Some(x) => match x.as_u64() {
+                Some(n @ (1 | 2)) => n as u32,
+                _ => {
+                    return Err(self.fail(format!(
+                        "chose protocol_version {x} in its ready; momo-data speaks 1 and 2"
+                    )));
+                }
+            },
+        };
+        if self.version == 0 {
+            self.version = chose;
+        } else if chose != self.version && v.get("protocol_version").is_some() {
+            return Err(self.fail(format!(
+                "chose protocol_version {chose} in a ready after choosing {} in its first",
+                self.version
+            )));
+        }
+        Ok(())
     }
 
     fn act(&mut self, obs: &Observation) -> Result<Chunk, Invalid> {
-        let mut images = Vec::new();
-        let mut offset = 0usize;
-        for (cam, img) in obs.images {
-            images.push(super::policy::ImageRef {
-                camera: cam.clone(),
-                shape: obs.image_shape.unwrap_or([0, 0, 3]),
-                offset,
-                bytes: img.len(),
-            });
-            offset += img.len();
+        if self.version == 2 {
+            return Ok(self.act_batch(std::slice::from_ref(obs))?.remove(0));
         }
+        let (images, offset) = image_refs(obs, 0);
         let header = serde_json::to_value(super::policy::ObserveMessage {
             kind: "observe",
             frame: obs.frame,
@@ -281,6 +265,100 @@ impl Policy for External {
         let v = self.answer("chunk")?;
         parse_chunk(&v).map_err(|e| self.fail(format!("sent a malformed chunk: {e}")))
     }
+
+    fn batched(&self) -> bool {
+        self.version == 2
+    }
+
+    fn act_batch(&mut self, obs: &[Observation]) -> Result<Vec<Chunk>, Invalid> {
+        if self.version != 2 {
+            return obs.iter().map(|o| self.act(o)).collect();
+        }
+        let mut observations = Vec::with_capacity(obs.len());
+        let mut offset = 0usize;
+        for o in obs {
+            let (images, end) = image_refs(o, offset);
+            offset = end;
+            observations.push(BatchObservation {
+                episode_index: o.episode_index,
+                frame: o.frame,
+                qpos: o.qpos,
+                qvel: o.qvel,
+                images,
+            });
+        }
+        let header = serde_json::to_value(super::policy::ObserveBatchMessage {
+            kind: "observe_batch",
+            frame: obs.first().map_or(0, |o| o.frame),
+            observations,
+            payload_bytes: offset,
+        })
+        .expect("json");
+        let pieces: Vec<&[u8]> = obs
+            .iter()
+            .flat_map(|o| o.images.iter().map(|(_, img)| img.as_slice()))
+            .collect();
+        self.send(&header, &pieces)?;
+        let v = self.answer("chunk_batch")?;
+        let want: Vec<usize> = obs.iter().map(|o| o.episode_index).collect();
+        parse_chunk_batch(&v, &want)
+            .map_err(|e| self.fail(format!("sent a malformed chunk_batch: {e}")))
+    }
+}
+
+/// The `images` of an observation whose payload starts at `offset`; and the offset after it.
+fn image_refs(obs: &Observation, mut offset: usize) -> (Vec<ImageRef>, usize) {
+    let mut images = Vec::with_capacity(obs.images.len());
+    for (cam, img) in obs.images {
+        images.push(ImageRef {
+            camera: cam.clone(),
+            shape: obs.image_shape.unwrap_or([0, 0, 3]),
+            offset,
+            bytes: img.len(),
+        });
+        offset += img.len();
+    }
+    (images, offset)
+}
+
+/// A `chunk_batch` answer to the observations of episodes `want`, in order: one chunk each,
+/// each naming its episode.
+pub fn parse_chunk_batch(v: &serde_json::Value, want: &[usize]) -> Result<Vec<Chunk>, Invalid> {
+    let chunks = v
+        .get("chunks")
+        .and_then(|a| a.as_array())
+        .ok_or("no \"chunks\" array")?;
+    if chunks.len() != want.len() {
+        return Err(format!(
+            "{} chunks for {} observations (episodes {})",
+            chunks.len(),
+            want.len(),
+            list(want)
+        )
+        .into());
+    }
+    let mut out = Vec::with_capacity(chunks.len());
+    for (i, (c, &ep)) in chunks.iter().zip(want).enumerate() {
+        match c.get("episode_index").and_then(|e| e.as_u64()) {
+            Some(e) if e as usize == ep => {}
+            Some(e) => {
+                return Err(format!(
+                    "chunks[{i}] answers episode_index {e}, but observation {i} is episode {ep} (chunks go in the order of the observations: {})",
+                    list(want)
+                )
+                .into());
+            }
+            None => return Err(format!("chunks[{i}] has no integer \"episode_index\"").into()),
+        }
+        out.push(parse_chunk(c).map_err(|e| format!("chunks[{i}] (episode {ep}): {e}"))?);
+    }
+    Ok(out)
+}
+
+fn list(eps: &[usize]) -> String {
+    let shown: Vec<String> = eps.iter().take(8).map(|e| e.to_string()).collect();
+    let more = if eps.len() > 8 { ", …" } else { "" };
+    format!("{}{more}", shown.join(", "))
 }
 
 /// A `chunk` answer: `actions` (rows of numbers), optional `codes_sp` / `codes_te` (integers).

@@ -1,8 +1,9 @@
 //! `momo-data rollout`: closed-loop rollouts in a kinematic simulation of synth's world. Each
 //! episode draws synth's scene for its task, s and index; a policy — the built-in expert
-//! (synth's demonstrator) or an external program speaking policy protocol v1 — is queried
-//! every `--query-every` frames; ACT's temporal ensembling turns the overlapping chunks into
-//! one command per frame; the follower tracks it (`world.rs`). The output is what rollouts of
+//! (synth's demonstrator) or an external program speaking the policy protocol — is queried
+//! every `--query-every` frames (a v2 policy once for a whole batch of episodes stepped in
+//! lockstep; `--jobs` policy children take the batches); ACT's temporal ensembling turns the
+//! overlapping chunks into one command per frame; the follower tracks it (`world.rs`). The output is what rollouts of
 //! a real robot would give: ALOHA episode files and `annotations.csv` in synth's layout (so
 //! `ingest` and `report` need nothing new), plus `rollouts.parquet` (completion, clamps,
 //! predicted codes). Committed with the one commit protocol.
@@ -77,7 +78,7 @@ impl PolicyChoice {
 pub struct RolloutOptions {
     /// `expert` (built in: synth's demonstrator), `momo` (the MoMo model; needs --model RUN),
     /// `lerobot` (any policy lerobot-train saved; needs --model PRETRAINED_DIR) or a policy
-    /// spec file (*.toml) speaking policy protocol v1.
+    /// spec file (*.toml) speaking the policy protocol (v1, or batched v2).
     #[arg(long, value_name = "expert|momo|lerobot|SPEC.toml", default_value = "expert", value_parser = PolicyChoice::parse)]
     pub policy: PolicyChoice,
     /// The training run a learned policy loads, or for `lerobot` the pretrained directory
@@ -127,6 +128,10 @@ pub struct RolloutOptions {
     /// Query the policy every N frames (1 = every frame, as the paper).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub query_every: usize,
+    /// Episodes stepped in lockstep and queried together, for a policy that speaks protocol
+    /// v2 (default: one (task, s) cell, --episodes). v1 policies take one episode at a time.
+    #[arg(long, value_name = "B")]
+    pub batch: Option<usize>,
     /// Average at most the M newest chunks covering a frame (0 = all, ACT's choice).
     #[arg(long, value_name = "M", default_value_t = 0)]
     pub ensemble: usize,
@@ -193,9 +198,9 @@ fn plan(o: &RolloutOptions) -> Result<Vec<Planned>> {
             "--mode-scaler must be in [0, 1], not {s}"
         )));
     }
-    if o.episodes == 0 || o.query_every == 0 {
+    if o.episodes == 0 || o.query_every == 0 || o.batch == Some(0) {
         return Err(Error::Usage(
-            "--episodes and --query-every must be at least 1".into(),
+            "--episodes, --query-every and --batch must be at least 1".into(),
         ));
     }
     if let Some(d) = o.duration
@@ -266,28 +271,80 @@ pub fn run(o: &RolloutOptions) -> Result<RolloutSummary> {
             .par_iter()
             .map(|p| {
                 crate::interrupt::check()?;
-                let row = ctx
-                    .episode(p, &mut Expert::default(), &root)
+                let mut row = ctx
+                    .group(std::slice::from_ref(p), &mut Expert::default(), &root)
                     .map_err(|e| name_source(e, &o.out))?;
                 progress.inc(1);
-                Ok(row)
+                Ok(row.remove(0))
             })
             .collect::<Result<_>>()?,
         Some(sp) => {
-            let log = root.join("policy_stderr.log");
-            let mut child = external::External::start(sp, &log)
-                .map_err(|e| Error::input(&sp.path, "command", e))?;
-            let mut rows = Vec::with_capacity(plans.len());
-            for p in &plans {
-                crate::interrupt::check()?;
-                let row = ctx
-                    .episode(p, &mut child, &root)
-                    .map_err(|e| name_source(e, &sp.path))?;
-                rows.push(row);
-                progress.inc(1);
+            let batch = o.batch.unwrap_or(o.episodes).max(1);
+            let groups: Vec<&[Planned]> = plans.chunks(batch).collect();
+            let children = rayon::current_num_threads().clamp(1, groups.len().max(1));
+            let log = crate::child::StderrLog::create(&root.join("policy_stderr.log"));
+            let next = std::sync::atomic::AtomicUsize::new(0);
+            let done: std::sync::Mutex<Vec<Option<Vec<RolloutRow>>>> =
+                std::sync::Mutex::new(vec![None; groups.len()]);
+            // Each child takes the next group until none is left; rows land by group index,
+            // so the output does not depend on which child ran what.
+            let worker = |k: usize| -> Result<()> {
+                let prefix = if children > 1 {
+                    format!("[policy {k}] ")
+                } else {
+                    String::new()
+                };
+                let mut child = external::External::start(sp, log.clone(), prefix)
+                    .map_err(|e| Error::input(&sp.path, "command", e))?;
+                loop {
+                    let g = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    if g >= groups.len() {
+                        break;
+                    }
+                    crate::interrupt::check()?;
+                    let rows = ctx
+                        .group(groups[g], &mut child, &root)
+                        .map_err(|e| name_source(e, &sp.path))?;
+                    progress.inc(rows.len() as u64);
+                    done.lock().unwrap_or_else(|e| e.into_inner())[g] = Some(rows);
+                }
+                child.close();
+                Ok(())
+            };
+            let results: Vec<Result<()>> = std::thread::scope(|sc| {
+                let handles: Vec<_> = (0..children)
+                    .map(|k| {
+                        let worker = &worker;
+                        let next = &next;
+                        sc.spawn(move || {
+                            let r = worker(k);
+                            if r.is_err() {
+                                // the others stop at their next group
+                                next.store(usize::MAX / 2, std::sync::atomic::Ordering::SeqCst);
+                            }
+                            r
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| {
+                        h.join().unwrap_or_else(|_| {
+                            Err(Error::Usage("a rollout worker panicked".into()))
+                        })
+                    })
+                    .collect()
+            });
+            // The first failing group's error (by order of the plans), so the message does not
+            // depend on which child failed first.
+            if let Some(e) = pick_error(results) {
+                return Err(e);
             }
-            child.close();
-            rows
+            done.into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .into_iter()
+                .flat_map(|g| g.expect("every group ran"))
+                .collect()
         }
     };
     progress.finish_and_clear();
@@ -322,6 +379,15 @@ pub fn run(o: &RolloutOptions) -> Result<RolloutSummary> {
         episodes: rows,
         policy_latency_ms: latency,
     })
+}
+
+/// Of the workers' results, an error: an interrupt first (exit 130 wins), else the first.
+fn pick_error(results: Vec<Result<()>>) -> Option<Error> {
+    let mut errs: Vec<Error> = results.into_iter().filter_map(|r| r.err()).collect();
+    if let Some(i) = errs.iter().position(|e| matches!(e, Error::Interrupted)) {
+        return Some(errs.swap_remove(i));
+    }
+    errs.into_iter().next()
 }
 
 /// A policy's error (raised without a path) names the policy's spec, or the output for the
@@ -377,23 +443,146 @@ impl Ctx<'_> {
         (!self.o.no_images).then_some(self.o.image_size)
     }
 
-    /// Roll out one episode and write its recording; its row of `rollouts.parquet`.
-    fn episode(
+    /// Roll out one group of episodes with one policy and write their recordings; their rows
+    /// of `rollouts.parquet`, in order. A policy that batches steps the whole group in
+    /// lockstep (one query for every episode still running); any other runs it one episode
+    /// at a time. Either way each episode sees the same observations.
+    fn group(
         &self,
-        p: &Planned,
+        plans: &[Planned],
         policy: &mut dyn Policy,
         root: &std::path::Path,
-    ) -> Result<RolloutRow> {
-        let o = self.o;
+    ) -> Result<Vec<RolloutRow>> {
+        let mut rows = Vec::with_capacity(plans.len());
+        let mut i = 0;
+        while i < plans.len() {
+            let first = EpisodeRun::reset(self, &plans[i], policy)?;
+            let mut runs = vec![first];
+            if policy.batched() {
+                for p in &plans[i + 1..] {
+                    runs.push(EpisodeRun::reset(self, p, policy)?);
+                }
+            }
+            i += runs.len();
+            rows.extend(self.lockstep(runs, policy, root)?);
+        }
+        Ok(rows)
+    }
+
+    /// Step `runs` together to their ends: at each frame, observe every running episode, query
+    /// the policy once for those whose query is due, then step each world.
+    fn lockstep(
+        &self,
+        mut runs: Vec<EpisodeRun>,
+        policy: &mut dyn Policy,
+        root: &std::path::Path,
+    ) -> Result<Vec<RolloutRow>> {
+        let mut rows: Vec<Option<RolloutRow>> = (0..runs.len()).map(|_| None).collect();
+        let mut live: Vec<usize> = (0..runs.len()).collect();
+        let mut frame = 0usize;
+        while !live.is_empty() {
+            if frame.is_multiple_of(64) {
+                crate::interrupt::check()?;
+            }
+            let mut due = Vec::new();
+            for &i in &live {
+                if runs[i].observe(self)? {
+                    due.push(i);
+                }
+            }
+            if !due.is_empty() {
+                let obs: Vec<Observation> = due.iter().map(|&i| runs[i].observation()).collect();
+                let t0 = Instant::now();
+                let chunks = if obs.len() == 1 && !policy.batched() {
+                    policy.act(&obs[0]).map(|c| vec![c])
+                } else {
+                    policy.act_batch(&obs)
+                };
+                let ms = t0.elapsed().as_secs_f64() * 1e3 / obs.len() as f64;
+                drop(obs);
+                let chunks = chunks.map_err(|e| {
+                    if due.len() == 1 {
+                        runs[due[0]].at(frame, e)
+                    } else {
+                        let eps: Vec<&str> = due.iter().map(|&i| runs[i].p.rel.as_str()).collect();
+                        Error::input(
+                            "",
+                            format!("episodes {} (frame {frame})", eps.join(", ")),
+                            e,
+                        )
+                    }
+                })?;
+                for (&i, c) in due.iter().zip(chunks) {
+                    runs[i].take(c, ms, self.o.query_every)?;
+                }
+            }
+            let mut still = Vec::with_capacity(live.len());
+            for i in live {
+                if runs[i].step()? {
+                    still.push(i);
+                }
+            }
+            live = still;
+            for (i, run) in runs.iter_mut().enumerate() {
+                if rows[i].is_none() && run.done {
+                    rows[i] = Some(run.finish(self, root)?);
+                }
+            }
+            frame += 1;
+        }
+        Ok(rows
+            .into_iter()
+            .map(|r| r.expect("every run finished"))
+            .collect())
+    }
+}
+
+/// A frame's measurement: qpos with sensor noise, qvel, the true pose, the scene.
+type Measured = ([f64; 7], [f64; 7], [f64; 7], FrameState);
+
+/// One episode being rolled out: its world, cameras, ensembler, and what it has recorded.
+struct EpisodeRun<'p> {
+    p: &'p Planned,
+    /// Frames in the horizon.
+    n: usize,
+    f: usize,
+    noise: Rng,
+    world: World,
+    shape: Option<[usize; 3]>,
+    renderers: Vec<(String, Renderer)>,
+    ens: Ensembler,
+    leader: Vec<[f64; 7]>,
+    follower: Vec<[f64; 7]>,
+    pose: Vec<[f64; 7]>,
+    held: Vec<bool>,
+    states: Vec<FrameState>,
+    query_frames: Vec<i64>,
+    codes_sp: Vec<Vec<i64>>,
+    codes_te: Vec<Vec<i64>>,
+    has_codes: bool,
+    latents: Option<Vec<(Vec<f64>, Vec<f64>)>>,
+    latency: f64,
+    prev: Option<[f64; 7]>,
+    success_frame: Option<usize>,
+    /// This frame's measurement (between observe and step).
+    now: Option<Measured>,
+    images: Vec<(String, Vec<u8>)>,
+    done: bool,
+    finished: bool,
+}
+
+impl<'p> EpisodeRun<'p> {
+    /// Set the episode up and send the policy its `reset`.
+    fn reset(ctx: &Ctx, p: &'p Planned, policy: &mut dyn Policy) -> Result<EpisodeRun<'p>> {
+        let o = ctx.o;
         let (scene, demo, _) =
             synth::demonstration(o.seed, &p.label, &p.task, p.in_cell, p.s, o.duration);
         let n = (o.duration.unwrap_or(HORIZON_S) * FPS).round().max(2.0) as usize;
-        let mut noise = Rng::derive(o.seed, &format!("rollout/{}", p.label));
-        let mut world = World::new(&p.task, scene);
-        let shape = self.images().map(|(h, w)| [h, w, 3]);
+        let shape = ctx.images().map(|(h, w)| [h, w, 3]);
         let info = ResetInfo {
             kind: "reset",
             protocol_version: policy::POLICY_PROTOCOL_VERSION,
+            protocol_versions: policy::POLICY_PROTOCOL_VERSIONS.to_vec(),
             episode: p.rel.clone(),
             episode_index: p.index,
             task: p.task.clone(),
@@ -413,15 +602,10 @@ impl Ctx<'_> {
             image_shape: shape,
             frames: n,
             query_every: o.query_every,
-            model: self.model.clone(),
-            params: self.params.clone(),
+            model: ctx.model.clone(),
+            params: ctx.params.clone(),
         };
-        // Errors of the policy name the episode and frame; the caller names the spec.
-        let at = |frame: usize, e: Invalid| {
-            Error::input("", format!("episode {} (frame {frame})", p.rel), e)
-        };
-        policy.reset(&info, &demo.leader).map_err(|e| at(0, e))?;
-        let mut renderers: Vec<(String, Renderer)> = match self.images() {
+        let renderers: Vec<(String, Renderer)> = match ctx.images() {
             Some((h, w)) => o
                 .cameras
                 .iter()
@@ -436,99 +620,158 @@ impl Ctx<'_> {
                 .collect(),
             None => vec![],
         };
-        let mut ens = Ensembler::new(ACT_M, o.ensemble);
-        let (mut leader, mut follower, mut pose, mut held, mut states) = (
-            Vec::with_capacity(n),
-            Vec::with_capacity(n),
-            Vec::with_capacity(n),
-            Vec::with_capacity(n),
-            Vec::with_capacity(n),
-        );
-        let (mut query_frames, mut codes_sp, mut codes_te) = (Vec::new(), Vec::new(), Vec::new());
-        let mut has_codes = true;
-        let mut latents: Option<Vec<(Vec<f64>, Vec<f64>)>> = Some(Vec::new());
-        let mut latency = 0.0;
-        let mut prev: Option<[f64; 7]> = None;
-        let mut success_frame = None;
-        for f in 0..n {
-            if f % 64 == 0 {
-                crate::interrupt::check()?;
-            }
-            let truth = world.follower();
-            let mut q = truth;
-            for v in q.iter_mut() {
-                *v += 0.0008 * noise.normal();
-            }
-            let qvel = match prev {
-                Some(pq) => std::array::from_fn(|j| (q[j] - pq[j]) * FPS),
-                None => [0.0; 7],
-            };
-            prev = Some(q);
-            let state = world.frame_state();
-            if f % o.query_every == 0 {
-                let images: Vec<(String, Vec<u8>)> = renderers
-                    .iter_mut()
-                    .map(|(cam, r)| Ok((cam.clone(), camera_frame(r, &state, o.compress)?)))
-                    .collect::<Result<_>>()?;
-                let obs = Observation {
-                    frame: f,
-                    qpos: q,
-                    qvel,
-                    images: &images,
-                    image_shape: shape,
-                };
-                let t0 = Instant::now();
-                let chunk: Chunk = policy.act(&obs).map_err(|e| at(f, e))?;
-                latency += t0.elapsed().as_secs_f64() * 1e3;
-                policy::check_chunk(&chunk, 7, o.query_every).map_err(|e| at(f, e))?;
-                query_frames.push(f as i64);
-                match (&chunk.codes_sp, &chunk.codes_te) {
-                    (Some(a), Some(b)) if has_codes => {
-                        codes_sp.push(a.clone());
-                        codes_te.push(b.clone());
-                    }
-                    _ => has_codes = false,
-                }
-                match (&chunk.z_sp, &chunk.z_te, latents.as_mut()) {
-                    (Some(a), Some(b), Some(l)) => l.push((a.clone(), b.clone())),
-                    _ => latents = None,
-                }
-                ens.push(f, chunk.actions);
-            }
-            let cmd = ens
-                .action(f)
-                .ok_or_else(|| at(f, "no chunk covers this frame".into()))?;
-            let is_held = world.held();
-            let applied = world.step(&cmd);
-            leader.push(applied);
-            follower.push(q);
-            pose.push(truth);
-            held.push(is_held);
-            states.push(state);
-            if world.success() {
-                success_frame = Some(f);
-                break;
-            }
+        let run = EpisodeRun {
+            p,
+            n,
+            f: 0,
+            noise: Rng::derive(o.seed, &format!("rollout/{}", p.label)),
+            world: World::new(&p.task, scene),
+            shape,
+            renderers,
+            ens: Ensembler::new(ACT_M, o.ensemble),
+            leader: Vec::with_capacity(n),
+            follower: Vec::with_capacity(n),
+            pose: Vec::with_capacity(n),
+            held: Vec::with_capacity(n),
+            states: Vec::with_capacity(n),
+            query_frames: Vec::new(),
+            codes_sp: Vec::new(),
+            codes_te: Vec::new(),
+            has_codes: true,
+            latents: Some(Vec::new()),
+            latency: 0.0,
+            prev: None,
+            success_frame: None,
+            now: None,
+            images: Vec::new(),
+            done: false,
+            finished: false,
+        };
+        policy
+            .reset(&info, &demo.leader)
+            .map_err(|e| run.at(0, e))?;
+        Ok(run)
+    }
+
+    /// A policy's error (raised without a path) at a frame of this episode; the caller names
+    /// the spec.
+    fn at(&self, frame: usize, e: Invalid) -> Error {
+        Error::input("", format!("episode {} (frame {frame})", self.p.rel), e)
+    }
+
+    /// Measure this frame (the follower with sensor noise, before the command); render the
+    /// cameras when a query is due. Whether one is.
+    fn observe(&mut self, ctx: &Ctx) -> Result<bool> {
+        let truth = self.world.follower();
+        let mut q = truth;
+        for v in q.iter_mut() {
+            *v += 0.0008 * self.noise.normal();
         }
-        let n = leader.len();
-        let (mut velocity, mut effort) = motion::dynamics(&follower, &held);
+        let qvel = match self.prev {
+            Some(pq) => std::array::from_fn(|j| (q[j] - pq[j]) * FPS),
+            None => [0.0; 7],
+        };
+        self.prev = Some(q);
+        let state = self.world.frame_state();
+        let due = self.f.is_multiple_of(ctx.o.query_every);
+        if due {
+            self.images = self
+                .renderers
+                .iter_mut()
+                .map(|(cam, r)| Ok((cam.clone(), camera_frame(r, &state, ctx.o.compress)?)))
+                .collect::<Result<_>>()?;
+        }
+        self.now = Some((q, qvel, truth, state));
+        Ok(due)
+    }
+
+    /// What the policy sees at this frame (after [`EpisodeRun::observe`]).
+    fn observation(&self) -> Observation<'_> {
+        let (q, qvel, _, _) = self.now.as_ref().expect("observed");
+        Observation {
+            episode_index: self.p.index,
+            frame: self.f,
+            qpos: *q,
+            qvel: *qvel,
+            images: &self.images,
+            image_shape: self.shape,
+        }
+    }
+
+    /// Take the policy's chunk for this frame (`ms`: its share of the query's time).
+    fn take(&mut self, chunk: Chunk, ms: f64, query_every: usize) -> Result<()> {
+        let f = self.f;
+        policy::check_chunk(&chunk, 7, query_every).map_err(|e| self.at(f, e))?;
+        self.latency += ms;
+        self.query_frames.push(f as i64);
+        match (&chunk.codes_sp, &chunk.codes_te) {
+            (Some(a), Some(b)) if self.has_codes => {
+                self.codes_sp.push(a.clone());
+                self.codes_te.push(b.clone());
+            }
+            _ => self.has_codes = false,
+        }
+        match (&chunk.z_sp, &chunk.z_te, self.latents.as_mut()) {
+            (Some(a), Some(b), Some(l)) => l.push((a.clone(), b.clone())),
+            _ => self.latents = None,
+        }
+        self.ens.push(f, chunk.actions);
+        Ok(())
+    }
+
+    /// Command this frame's ensembled action and record the frame; whether the episode goes
+    /// on (false at success or at the horizon).
+    fn step(&mut self) -> Result<bool> {
+        let f = self.f;
+        let (q, _, truth, state) = self.now.take().expect("observed");
+        let cmd = self
+            .ens
+            .action(f)
+            .ok_or_else(|| self.at(f, "no chunk covers this frame".into()))?;
+        let is_held = self.world.held();
+        let applied = self.world.step(&cmd);
+        self.leader.push(applied);
+        self.follower.push(q);
+        self.pose.push(truth);
+        self.held.push(is_held);
+        self.states.push(state);
+        self.f += 1;
+        if self.world.success() {
+            self.success_frame = Some(f);
+        }
+        self.done = self.success_frame.is_some() || self.f >= self.n;
+        Ok(!self.done)
+    }
+
+    /// Write the episode's recording; its row of `rollouts.parquet`.
+    fn finish(&mut self, ctx: &Ctx, root: &std::path::Path) -> Result<RolloutRow> {
+        debug_assert!(self.done && !self.finished);
+        self.finished = true;
+        let o = ctx.o;
+        let p = self.p;
+        let n = self.leader.len();
+        let (mut velocity, mut effort) = motion::dynamics(&self.follower, &self.held);
         for f in 0..n {
             for j in 0..7 {
-                velocity[f][j] += 0.01 * noise.normal();
-                effort[f][j] += 0.03 * noise.normal();
+                velocity[f][j] += 0.01 * self.noise.normal();
+                effort[f][j] += 0.03 * self.noise.normal();
             }
         }
-        let queries = query_frames.len();
+        let queries = self.query_frames.len();
         let arm = ArmMotion {
-            leader,
-            follower,
-            pose,
+            leader: std::mem::take(&mut self.leader),
+            follower: std::mem::take(&mut self.follower),
+            pose: std::mem::take(&mut self.pose),
             velocity,
             effort,
-            held,
+            held: std::mem::take(&mut self.held),
         };
+        let states = std::mem::take(&mut self.states);
+        self.renderers.clear();
+        self.images.clear();
         write_recording(o, p, &arm, &states, root)?;
-        let (reached, keys, clamps) = world.outcome();
+        let (reached, keys, clamps) = self.world.outcome();
+        let has_codes = self.has_codes && queries > 0;
         Ok(RolloutRow {
             episode: p.rel.clone(),
             task: p.task.clone(),
@@ -539,16 +782,16 @@ impl Ctx<'_> {
             } else {
                 reached as f64 / keys as f64
             },
-            success: success_frame.is_some(),
-            success_frame,
+            success: self.success_frame.is_some(),
+            success_frame: self.success_frame,
             key_poses: keys,
             clamps,
             queries,
-            policy_latency_ms: latency / queries.max(1) as f64,
-            query_frames,
-            codes_sp: (has_codes && queries > 0).then_some(codes_sp),
-            codes_te: (has_codes && queries > 0).then_some(codes_te),
-            latents: latents.filter(|l| !l.is_empty()),
+            policy_latency_ms: self.latency / queries.max(1) as f64,
+            query_frames: std::mem::take(&mut self.query_frames),
+            codes_sp: has_codes.then(|| std::mem::take(&mut self.codes_sp)),
+            codes_te: has_codes.then(|| std::mem::take(&mut self.codes_te)),
+            latents: self.latents.take().filter(|l| !l.is_empty()),
         })
     }
 }
@@ -594,4 +837,122 @@ fn write_recording(
         states,
         &root.join(&p.rel),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Args {
+        #[command(flatten)]
+        o: RolloutOptions,
+    }
+
+    /// The expert as a batched policy: one plan per episode, served for a whole batch at once.
+    #[derive(Default)]
+    struct BatchedExpert {
+        plans: std::collections::HashMap<usize, Expert>,
+        batch_sizes: Vec<usize>,
+    }
+
+    impl Policy for BatchedExpert {
+        fn reset(&mut self, info: &ResetInfo, demo: &[[f64; 7]]) -> Result<(), Invalid> {
+            let mut e = Expert::default();
+            e.reset(info, demo)?;
+            self.plans.insert(info.episode_index, e);
+            Ok(())
+        }
+        fn act(&mut self, _obs: &Observation) -> Result<Chunk, Invalid> {
+            Err("a batched policy is asked with act_batch".into())
+        }
+        fn batched(&self) -> bool {
+            true
+        }
+        fn act_batch(&mut self, obs: &[Observation]) -> Result<Vec<Chunk>, Invalid> {
+            self.batch_sizes.push(obs.len());
+            obs.iter()
+                .map(|o| self.plans.get_mut(&o.episode_index).unwrap().act(o))
+                .collect()
+        }
+    }
+
+    fn files(d: &std::path::Path) -> Vec<(String, Vec<u8>)> {
+        let mut out = Vec::new();
+        for t in ["pick", "push"] {
+            for e in std::fs::read_dir(d.join(t).join("s_0.50")).unwrap() {
+                let p = e.unwrap().path();
+                out.push((p.display().to_string(), std::fs::read(&p).unwrap()));
+            }
+        }
+        out.sort();
+        out.into_iter()
+            .map(|(p, b)| (p.rsplit('/').take(3).collect(), b))
+            .collect()
+    }
+
+    #[test]
+    fn lockstep_batches_give_every_episode_what_it_gets_alone_and_drop_episodes_that_end() {
+        let dir = tempfile::tempdir().unwrap();
+        let o = Args::parse_from([
+            "x",
+            "--tasks",
+            "pick,push",
+            "--mode-scaler",
+            "0.5",
+            "--episodes",
+            "3",
+            "--no-images",
+            "--query-every",
+            "5",
+            "--out",
+            "unused",
+        ])
+        .o;
+        let ctx = Ctx {
+            o: &o,
+            model: None,
+            params: Default::default(),
+        };
+        let plans = plan(&o).unwrap();
+        let (alone, batched) = (dir.path().join("alone"), dir.path().join("batched"));
+        let mut rows_alone = Vec::new();
+        for p in &plans {
+            std::fs::create_dir_all(alone.join(&p.rel).parent().unwrap()).unwrap();
+            std::fs::create_dir_all(batched.join(&p.rel).parent().unwrap()).unwrap();
+            rows_alone.extend(
+                ctx.group(std::slice::from_ref(p), &mut Expert::default(), &alone)
+                    .unwrap(),
+            );
+        }
+        let mut policy = BatchedExpert::default();
+        // one batch of 4 straddling the two cells, then one of 2
+        let mut rows_batched = ctx.group(&plans[..4], &mut policy, &batched).unwrap();
+        rows_batched.extend(ctx.group(&plans[4..], &mut policy, &batched).unwrap());
+        let key = |r: &RolloutRow| {
+            (
+                r.episode.clone(),
+                r.frames,
+                r.success_frame,
+                r.queries,
+                r.query_frames.clone(),
+                r.clamps,
+            )
+        };
+        assert_eq!(
+            rows_alone.iter().map(key).collect::<Vec<_>>(),
+            rows_batched.iter().map(key).collect::<Vec<_>>()
+        );
+        assert!(rows_alone.iter().all(|r| r.success));
+        assert_eq!(files(&alone), files(&batched));
+        // episodes end at their own success frames, so the batches shrink as they drop out
+        let ends: std::collections::BTreeSet<usize> =
+            rows_batched[..4].iter().map(|r| r.frames).collect();
+        assert!(ends.len() > 1, "{ends:?}");
+        assert_eq!(policy.batch_sizes[0], 4);
+        assert!(policy.batch_sizes.contains(&1) || policy.batch_sizes.contains(&2));
+        let queries: usize = rows_batched.iter().map(|r| r.queries).sum();
+        assert_eq!(policy.batch_sizes.iter().sum::<usize>(), queries);
+    }
 }

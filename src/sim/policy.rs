@@ -1,20 +1,27 @@
-//! What drives the simulation: the [`Policy`] trait (reset per episode, a chunk per query),
-//! the built-in [`Expert`] (synth's demonstrator for the episode's scene, task and s), and the
-//! messages of policy protocol v1 that external policies speak (`external.rs`).
+//! What drives the simulation: the [`Policy`] trait (reset per episode, a chunk per query, or
+//! one batch of chunks for the episodes stepped in lockstep), the built-in [`Expert`] (synth's
+//! demonstrator for the episode's scene, task and s), and the messages of the policy protocol
+//! (v1: one observation a message; v2: a batch) that external policies speak (`external.rs`).
 
 use serde::Serialize;
 
 use crate::error::Invalid;
 
-/// Version of the policy protocol.
+/// Version of the policy protocol a `reset` names: 1, which every policy speaks.
 pub const POLICY_PROTOCOL_VERSION: u32 = 1;
+/// The versions momo-data speaks, sent in every `reset`; a policy's `ready` chooses one
+/// (no `protocol_version` in it means 1).
+pub const POLICY_PROTOCOL_VERSIONS: [u32; 2] = [1, 2];
 
 /// The `reset` message: what the policy is asked to do in the next episode.
 #[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct ResetInfo {
     #[serde(rename = "type")]
     pub kind: &'static str,
+    /// Always 1 (the version every policy speaks).
     pub protocol_version: u32,
+    /// The versions momo-data speaks ([1, 2]); `ready` may choose 2.
+    pub protocol_versions: Vec<u32>,
     /// The episode's path in the output (as in annotations.csv).
     pub episode: String,
     pub episode_index: usize,
@@ -50,6 +57,66 @@ pub struct ObserveMessage {
     pub qvel: [f64; 7],
     pub images: Vec<ImageRef>,
     pub payload_bytes: usize,
+}
+
+/// The answer to `reset` (one JSON line).
+#[derive(Debug, Clone, serde::Deserialize, schemars::JsonSchema)]
+#[allow(dead_code)]
+pub struct ReadyMessage {
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// The version the policy chose of the reset's `protocol_versions` (default 1). With 2,
+    /// the episodes reset before an `observe_batch` are stepped in lockstep: each query is one
+    /// `observe_batch` answered by one `chunk_batch`, and the next `reset` after an
+    /// `observe_batch` starts a new batch (the last one's episodes are over).
+    pub protocol_version: Option<u32>,
+    /// The chunk length the policy serves (informative).
+    pub chunk: Option<usize>,
+}
+
+/// Protocol v2's query: one header line with the observations of every episode of the batch
+/// still running (in the order they were reset), then `payload_bytes` of all their images
+/// (each observation's `images[].offset` counts from the payload's start).
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub struct ObserveBatchMessage {
+    #[serde(rename = "type")]
+    pub kind: &'static str,
+    pub frame: usize,
+    pub observations: Vec<BatchObservation>,
+    pub payload_bytes: usize,
+}
+
+/// One episode's observation in an `observe_batch`.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub struct BatchObservation {
+    /// The episode's `episode_index` in its `reset`.
+    pub episode_index: usize,
+    pub frame: usize,
+    pub qpos: [f64; 7],
+    pub qvel: [f64; 7],
+    pub images: Vec<ImageRef>,
+}
+
+/// Protocol v2's answer: one chunk per observation, in the same order, each naming its
+/// episode.
+#[derive(Debug, Clone, serde::Deserialize, schemars::JsonSchema)]
+#[allow(dead_code)]
+pub struct ChunkBatchMessage {
+    #[serde(rename = "type")]
+    pub kind: String,
+    pub chunks: Vec<BatchChunk>,
+}
+
+/// One chunk of a `chunk_batch`: a v1 chunk's fields and the episode it answers.
+#[derive(Debug, Clone, serde::Deserialize, schemars::JsonSchema)]
+#[allow(dead_code)]
+pub struct BatchChunk {
+    pub episode_index: usize,
+    pub actions: Vec<Vec<f64>>,
+    pub codes_sp: Option<Vec<u64>>,
+    pub codes_te: Option<Vec<u64>>,
+    pub z_sp: Option<Vec<f64>>,
+    pub z_te: Option<Vec<f64>>,
 }
 
 /// Where one camera's image sits in an `observe` payload.
@@ -92,11 +159,25 @@ pub fn schemas() -> Vec<(&'static str, serde_json::Value)> {
             "policy_chunk.schema.json",
             j(schemars::schema_for!(ChunkMessage)),
         ),
+        (
+            "policy_ready.schema.json",
+            j(schemars::schema_for!(ReadyMessage)),
+        ),
+        (
+            "policy_observe_batch.schema.json",
+            j(schemars::schema_for!(ObserveBatchMessage)),
+        ),
+        (
+            "policy_chunk_batch.schema.json",
+            j(schemars::schema_for!(ChunkBatchMessage)),
+        ),
     ]
 }
 
 /// One observation: the follower's joints and every camera's image (HWC uint8).
 pub struct Observation<'a> {
+    /// The episode's `episode_index` (its `reset`'s).
+    pub episode_index: usize,
     pub frame: usize,
     pub qpos: [f64; 7],
     pub qvel: [f64; 7],
@@ -123,6 +204,15 @@ pub trait Policy {
     fn reset(&mut self, info: &ResetInfo, demo: &[[f64; 7]]) -> Result<(), Invalid>;
     /// The chunk for an observation.
     fn act(&mut self, obs: &Observation) -> Result<Chunk, Invalid>;
+    /// Whether the episodes reset since the last query may be stepped in lockstep and queried
+    /// together with [`Policy::act_batch`] (known after the first `reset`).
+    fn batched(&self) -> bool {
+        false
+    }
+    /// One chunk per observation, in order, for episodes stepped in lockstep.
+    fn act_batch(&mut self, obs: &[Observation]) -> Result<Vec<Chunk>, Invalid> {
+        obs.iter().map(|o| self.act(o)).collect()
+    }
 }
 
 /// Chunk length the expert serves (2 s at 50 Hz, the paper's T).

@@ -2,10 +2,8 @@
 //! stdout lines into events, keep its stderr (`RUN/stderr.log`, the tail for errors), enforce
 //! `timeout_s`, and stop the whole process group on timeout or interrupt.
 
-use std::collections::VecDeque;
-use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
-use std::process::{Child, Stdio};
+use std::process::Stdio;
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -17,37 +15,8 @@ use crate::error::Invalid;
 /// Lines of stderr kept for the error message.
 const STDERR_TAIL_LINES: usize = 20;
 
-/// Stop the child and everything it started (its process group), politely first.
-pub(crate) fn kill_tree(child: &Arc<Mutex<Child>>, pgid: Option<u32>) {
-    #[cfg(unix)]
-    if let Some(pg) = pgid {
-        // SAFETY: kill(2) with a negative pid signals a process group; no memory is touched.
-        unsafe {
-            libc::kill(-(pg as i32), libc::SIGTERM);
-        }
-        let deadline = Instant::now() + Duration::from_millis(1500);
-        while Instant::now() < deadline {
-            let done = child
-                .lock()
-                .map(|mut c| matches!(c.try_wait(), Ok(Some(_))))
-                .unwrap_or(true);
-            if done {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        // SAFETY: as above.
-        unsafe {
-            libc::kill(-(pg as i32), libc::SIGKILL);
-        }
-    }
-    #[cfg(not(unix))]
-    let _ = pgid;
-    if let Ok(mut c) = child.lock() {
-        let _ = c.kill();
-        let _ = c.wait();
-    }
-}
+pub(crate) use crate::child::kill_tree;
+use crate::child::{Line, MAX_LINE, StderrLog, read_lines, tee_stderr};
 
 /// Parse one stdout line: an event, a non-JSON line kept as a log, or a protocol error.
 pub fn parse_line(line: &str) -> Result<Event, Invalid> {
@@ -111,8 +80,13 @@ pub fn run(
     let stderr = child.stderr.take().expect("piped");
     let child = Arc::new(Mutex::new(child));
     let _registered = crate::interrupt::register_child(pid);
-    let (out_thread, rx) = read_lines(stdout);
-    let (err_thread, tail) = tee_stderr(stderr, run_dir.join("stderr.log"));
+    let (out_thread, rx) = read_lines(stdout, MAX_LINE);
+    let (err_thread, tail) = tee_stderr(
+        stderr,
+        StderrLog::create(&run_dir.join("stderr.log")),
+        String::new(),
+        STDERR_TAIL_LINES,
+    );
     let tail_text = || {
         let t = tail.lock().unwrap_or_else(|e| e.into_inner());
         if t.is_empty() {
@@ -131,7 +105,7 @@ pub fn run(
     loop {
         if stdout_open {
             match rx.recv_timeout(Duration::from_millis(20)) {
-                Ok(Some(line)) => {
+                Ok(Line::Text(line)) => {
                     line_no += 1;
                     if protocol_error.is_none() {
                         protocol_error = take_line(&line, line_no, log);
@@ -142,7 +116,18 @@ pub fn run(
                     }
                     continue;
                 }
-                Ok(None) | Err(mpsc::RecvTimeoutError::Disconnected) => stdout_open = false,
+                Ok(Line::TooLong) => {
+                    if protocol_error.is_none() {
+                        protocol_error = Some(format!(
+                            "line {}: longer than {} MiB (an event is one short JSON line)",
+                            line_no + 1,
+                            MAX_LINE >> 20
+                        ));
+                    }
+                    kill_tree(&child, Some(pid));
+                    stdout_open = false;
+                }
+                Ok(Line::End) | Err(mpsc::RecvTimeoutError::Disconnected) => stdout_open = false,
                 Err(mpsc::RecvTimeoutError::Timeout) => {}
             }
         } else {
@@ -182,13 +167,14 @@ pub fn run(
                 let grace = Instant::now() + Duration::from_secs(2);
                 while Instant::now() < grace {
                     match rx.recv_timeout(Duration::from_millis(50)) {
-                        Ok(Some(line)) => {
+                        Ok(Line::Text(line)) => {
                             line_no += 1;
                             if protocol_error.is_none() {
                                 protocol_error = take_line(&line, line_no, log);
                             }
                         }
-                        Ok(None) | Err(mpsc::RecvTimeoutError::Disconnected) => break,
+                        Ok(Line::TooLong) | Ok(Line::End) => break,
+                        Err(mpsc::RecvTimeoutError::Disconnected) => break,
                         Err(mpsc::RecvTimeoutError::Timeout) => {}
                     }
                 }
@@ -227,76 +213,6 @@ fn spawn(spec: &Spec, manifest: &Path) -> std::io::Result<std::process::Child> {
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-}
-
-/// A thread sending each stdout line (`None` at the end).
-fn read_lines(
-    stdout: std::process::ChildStdout,
-) -> (std::thread::JoinHandle<()>, mpsc::Receiver<Option<String>>) {
-    let (tx, rx) = mpsc::channel::<Option<String>>();
-    let out_thread = std::thread::spawn(move || {
-        let mut r = BufReader::new(stdout);
-        let mut buf = Vec::new();
-        loop {
-            buf.clear();
-            match r.read_until(b'\n', &mut buf) {
-                Ok(0) | Err(_) => break,
-                Ok(_) => {
-                    let line = String::from_utf8_lossy(&buf).into_owned();
-                    if tx.send(Some(line)).is_err() {
-                        break;
-                    }
-                }
-            }
-        }
-        let _ = tx.send(None);
-    });
-    (out_thread, rx)
-}
-
-/// The last stderr lines, kept for the failure message.
-type Tail = Arc<Mutex<VecDeque<String>>>;
-
-/// A thread copying stderr into `RUN/stderr.log` and keeping its last lines.
-fn tee_stderr(
-    stderr: std::process::ChildStderr,
-    err_path: std::path::PathBuf,
-) -> (std::thread::JoinHandle<()>, Tail) {
-    let tail = Arc::new(Mutex::new(VecDeque::<String>::new()));
-    let tail_w = tail.clone();
-    let err_thread = std::thread::spawn(move || {
-        let mut file = std::fs::File::create(&err_path).ok();
-        let mut r = BufReader::new(stderr);
-        let mut chunk = [0u8; 8192];
-        let mut partial = String::new();
-        loop {
-            match r.read(&mut chunk) {
-                Ok(0) | Err(_) => break,
-                Ok(n) => {
-                    if let Some(f) = file.as_mut() {
-                        let _ = f.write_all(&chunk[..n]);
-                    }
-                    partial.push_str(&String::from_utf8_lossy(&chunk[..n]));
-                    let mut t = tail_w.lock().unwrap_or_else(|e| e.into_inner());
-                    while let Some(i) = partial.find('\n') {
-                        t.push_back(partial[..i].to_string());
-                        partial.drain(..=i);
-                        if t.len() > STDERR_TAIL_LINES {
-                            t.pop_front();
-                        }
-                    }
-                }
-            }
-        }
-        if !partial.is_empty() {
-            let mut t = tail_w.lock().unwrap_or_else(|e| e.into_inner());
-            t.push_back(partial);
-            if t.len() > STDERR_TAIL_LINES {
-                t.pop_front();
-            }
-        }
-    });
-    (err_thread, tail)
 }
 
 #[cfg(test)]

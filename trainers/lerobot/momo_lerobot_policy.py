@@ -1,9 +1,15 @@
 """A policy that `lerobot-train` saved (ACT, Diffusion, or any LeRobot policy with
-`predict_action_chunk`), answering momo-data's policy protocol v1 (README, "rollout") behind
+`predict_action_chunk`), answering momo-data's policy protocol (README, "rollout") behind
 `momo-data rollout --policy lerobot --model PRETRAINED_DIR`.
 
     → {"type":"reset", "model": PRETRAINED_DIR, "task": ..., "joint_names": [...], "cameras": [...], "image_shape": [H, W, 3], ...}
-    ← {"type":"ready", "chunk": T}
+    ← {"type":"ready", "protocol_version": 2, "chunk": T}
+    → {"type":"observe_batch", "observations": [{"episode_index": i, "qpos": [...], "images": [...]}, ...], "payload_bytes": n} + n bytes
+    ← {"type":"chunk_batch", "chunks": [{"episode_index": i, "actions": [[...], ...]}, ...]}
+
+A policy without an observation history (ACT) answers v2, one forward per batch. One with a
+history (Diffusion's queues) keeps one episode at a time, v1:
+
     → {"type":"observe", "frame": f, "qpos": [...], "images": [...], "payload_bytes": n} + n bytes
     ← {"type":"chunk", "actions": [[...], ...]}
 
@@ -79,6 +85,9 @@ def load(path):
 PROVIDED = ("observation.state", "observation.velocity", "observation.mode_scaler")
 
 
+WARNED = set()     # features already noted as left out (once a run, not once an episode)
+
+
 def check_features(policy, path, reset):
     """The observation must give every input the policy's model reads — its state, its
     cameras, its environment state — with their shapes; other state features of the dataset
@@ -106,7 +115,8 @@ def check_features(policy, path, reset):
         elif key == "observation.environment_state":
             fail(f"{path}: input feature {key} is not one the simulation observes "
                  f"(it gives {', '.join(PROVIDED)} and observation.images.<camera>)")
-        else:
+        elif key not in WARNED:
+            WARNED.add(key)
             sys.stderr.write(f"lerobot policy: input feature {key} is not observed in the simulation; "
                              f"left out (the model reads {', '.join(PROVIDED[:1])} and its cameras)\n")
     act = cfg.output_features.get("action")
@@ -116,7 +126,7 @@ def check_features(policy, path, reset):
 
 
 def chunk_of(policy, pre, post, batch):
-    """The policy's action chunk (T × J, raw units) for one preprocessed observation."""
+    """The policy's action chunks (B × T × J, raw units) for a batch of observations."""
     import torch
     from lerobot.policies.utils import populate_queues
     batch = pre(batch)
@@ -132,16 +142,42 @@ def chunk_of(policy, pre, post, batch):
         else:
             actions = policy.predict_action_chunk(batch)
     actions = post(actions)
-    return actions[0].float().cpu().numpy()
+    return actions.float().cpu().numpy()
+
+
+def batch_of(policy, observations, payload, resets):
+    """Protocol observations (and the payload their images sit in) → LeRobot's batch, as its
+    recorder builds one: qpos → observation.state, each camera → observation.images.<cam>
+    (float C × H × W in [0, 1]), the task string → task."""
+    import numpy as np
+    import torch
+    feats = policy.config.input_features
+    batch = {}
+    for key, col in (("observation.state", lambda o, r: o["qpos"]),
+                     ("observation.velocity", lambda o, r: o.get("qvel")),
+                     ("observation.mode_scaler", lambda o, r: [r["mode_scaler"]])):
+        if key in feats:
+            batch[key] = torch.tensor([col(o, r) for o, r in zip(observations, resets)], dtype=torch.float32)
+    for key in feats:
+        if not key.startswith("observation.images."):
+            continue
+        cam, ims = key[len("observation.images."):], []
+        for o in observations:
+            im = next(i for i in o["images"] if i["camera"] == cam)
+            h, w, c = im["shape"]
+            ims.append(np.frombuffer(payload, dtype=np.uint8, count=h * w * c, offset=im["offset"]).reshape(h, w, c))
+        batch[key] = torch.from_numpy(np.stack(ims)).permute(0, 3, 1, 2).float().div(255.0)
+    batch["task"] = [r["task"] for r in resets]
+    return batch
 
 
 def main():
     out = protocol_stdout()
-    import numpy as np
     import torch
     torch.set_num_threads(int(os.environ.get("MOMO_POLICY_THREADS", "1")))
     inp = sys.stdin.buffer
-    loaded, path, reset = None, None, None
+    loaded, path = None, None
+    resets, batch_open, last = {}, False, None   # v2: this batch's episodes; v1: the last one
 
     def answer(d):
         out.write(json.dumps(d) + "\n")
@@ -161,32 +197,34 @@ def main():
                 fail("no pretrained directory (pass `momo-data rollout --policy lerobot --model PRETRAINED_DIR`)")
             if want != path:
                 loaded, path = load(want), want
-            reset = msg
             policy = loaded[0]
             check_features(policy, path, msg)
+            history = hasattr(policy, "_queues")
+            version = 2 if 2 in msg.get("protocol_versions", []) and not history else 1
+            if batch_open or version == 1:      # a reset after a query starts a new batch
+                resets, batch_open = {}, False
+            resets[msg["episode_index"]] = last = msg
             policy.reset()
             # a policy that samples (Diffusion's noise) draws the same per episode
             torch.manual_seed(int(msg.get("episode_index", 0)))
             chunk = getattr(policy.config, "n_action_steps", None) or getattr(policy.config, "chunk_size", None)
-            answer({"type": "ready", "chunk": chunk})
+            answer({"type": "ready", "protocol_version": version, "chunk": chunk})
             continue
-        if kind != "observe":
-            fail(f"unexpected message {kind!r}")
         payload = inp.read(int(msg.get("payload_bytes", 0)))
         policy, pre, post = loaded
-        feats = policy.config.input_features
-        given = {"observation.state": msg["qpos"], "observation.velocity": msg.get("qvel"),
-                 "observation.mode_scaler": [reset["mode_scaler"]]}
-        batch = {k: torch.tensor(v, dtype=torch.float32)[None] for k, v in given.items() if k in feats and v is not None}
-        for im in msg.get("images", []):
-            h, w, c = im["shape"]
-            a = np.frombuffer(payload, dtype=np.uint8, count=h * w * c, offset=im["offset"]).reshape(h, w, c)
-            key = f"observation.images.{im['camera']}"
-            if key in policy.config.input_features:
-                batch[key] = torch.from_numpy(a.copy()).permute(2, 0, 1).float().div(255.0)[None]
-        batch["task"] = [reset["task"]]
-        actions = chunk_of(policy, pre, post, batch)
-        answer({"type": "chunk", "actions": actions.astype(float).round(7).tolist()})
+        if kind == "observe_batch":
+            batch_open = True
+            obs = msg["observations"]
+            rs = [resets[o["episode_index"]] for o in obs]
+            actions = chunk_of(policy, pre, post, batch_of(policy, obs, payload, rs))
+            answer({"type": "chunk_batch", "chunks": [
+                {"episode_index": r["episode_index"], "actions": a.astype(float).round(7).tolist()}
+                for r, a in zip(rs, actions)]})
+        elif kind == "observe":
+            actions = chunk_of(policy, pre, post, batch_of(policy, [msg], payload, [last]))
+            answer({"type": "chunk", "actions": actions[0].astype(float).round(7).tolist()})
+        else:
+            fail(f"unexpected message {kind!r}")
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@
     out = m.encode(actions)                  # N × T × J float32 → codes_sp, codes_te, zq_sp, zq_te
     a = m.decode(out["codes_sp"], donor["codes_te"])   # → N × T × J
     chunk = m.act(observation, "pick", 0.9)  # observation keyed as robomimic.hdf5's obs/ group
+    chunks = m.act_many([o1, o2], ["pick", "push"], [0.1, 0.9])   # one forward for a batch
 """
 from __future__ import annotations
 
@@ -88,24 +89,35 @@ class Momo:
         """One observation (arrays keyed as robomimic.hdf5's obs/: "qpos", "<camera>_image"
         H × W × 3 uint8), a task (name or index) and s → the action chunk T × J (float32);
         with return_codes, also the predicted codes (K × L_sp, K × L_te)."""
+        out = self.act_many([observation], [task], [s], return_codes=return_codes)
+        return tuple(x[0] for x in out) if return_codes else out[0]
+
+    @torch.no_grad()
+    def act_many(self, observations, tasks, ss, return_codes=False):
+        """B observations with their tasks and s in one forward → B × T × J chunks (float32);
+        with return_codes, also the codes (B × K × L_sp, B × K × L_te)."""
         if self.policy is None:
             raise ValueError("this run has no Stage 2 policy (trained with s2_steps = 0)")
-        q = torch.as_tensor(np.asarray(observation["qpos"], dtype=np.float32))[None]
+        q = torch.as_tensor(np.stack([np.asarray(o["qpos"], dtype=np.float32) for o in observations]))
         imgs = None
         if self.cfg.cameras:
-            try:
-                frames = [np.asarray(observation[f"{c}_image"], dtype=np.uint8) for c in self.cfg.cameras]
-            except KeyError as e:
-                raise ValueError(f"observation has no {e.args[0]!r} (the model's cameras: {self.cfg.cameras})") from None
             want = tuple(self.cfg.image_hw) + (3,)
-            for c, f in zip(self.cfg.cameras, frames):
-                if f.shape != want:
-                    raise ValueError(f"{c}_image of shape {f.shape}: the model was trained on {want}")
-            imgs = torch.from_numpy(np.stack(frames)).permute(0, 3, 1, 2)[None]
-        a, cs, ct = act_batch(self.policy, self.stage1, imgs, q, torch.tensor([self.task_index(task)]),
-                              torch.tensor([float(s)]), self.device)
-        chunk = a[0].numpy().astype(np.float32)
-        return (chunk, cs[0].numpy(), ct[0].numpy()) if return_codes else chunk
+            per = []
+            for o in observations:
+                try:
+                    frames = [np.asarray(o[f"{c}_image"], dtype=np.uint8) for c in self.cfg.cameras]
+                except KeyError as e:
+                    raise ValueError(f"observation has no {e.args[0]!r} (the model's cameras: {self.cfg.cameras})") from None
+                for c, f in zip(self.cfg.cameras, frames):
+                    if f.shape != want:
+                        raise ValueError(f"{c}_image of shape {f.shape}: the model was trained on {want}")
+                per.append(np.stack(frames))
+            imgs = torch.from_numpy(np.stack(per)).permute(0, 1, 4, 2, 3)
+        a, cs, ct = act_batch(self.policy, self.stage1, imgs, q,
+                              torch.tensor([self.task_index(t) for t in tasks]),
+                              torch.tensor([float(s) for s in ss]), self.device)
+        chunks = a.numpy().astype(np.float32)
+        return (chunks, cs.numpy(), ct.numpy()) if return_codes else chunks
 
 
 def load(run, device="cpu"):

@@ -1,14 +1,17 @@
 """The MoMo policy behind `momo-data rollout --policy momo --model RUN`: the policy protocol's
 child (README, "rollout"). Reads JSON header lines (and their binary payloads) on stdin,
-answers on stdout:
+answers on stdout. It speaks v2 when the driver offers it, one forward per batch:
 
-    → {"type":"reset", "model": RUN, "task": ..., "mode_scaler": s, "cameras": [...], "image_shape": [H, W, 3], ...}
-    ← {"type":"ready"}
-    → {"type":"observe", "frame": f, "qpos": [...], "qvel": [...], "payload_bytes": n, "images": [...]} + n bytes
-    ← {"type":"chunk", "actions": [[...], ...], "codes_sp": [...], "codes_te": [...]}
+    → {"type":"reset", "model": RUN, "episode_index": i, "task": ..., "mode_scaler": s, "protocol_versions": [1, 2], ...}
+    ← {"type":"ready", "protocol_version": 2, "chunk": T}
+    ...                                         (one reset per episode of the batch)
+    → {"type":"observe_batch", "observations": [{"episode_index": i, "qpos": [...], "images": [...]}, ...],
+       "payload_bytes": n} + n bytes
+    ← {"type":"chunk_batch", "chunks": [{"episode_index": i, "actions": [[...], ...], "codes_sp": [...], ...}, ...]}
     → {"type":"close"}
 
-Each chunk is `Momo.act` of the observation (argmax codes → decode → + offset); the predicted
+(v1, for a driver that offers only it: `observe` with one observation, answered by `chunk`.)
+Each chunk is `Momo.act_many` of the batch (argmax codes → decode → + offset); the predicted
 codes and their quantized latents (z_sp^q, z_te^q) go back with it, flattened position-major
 as in latents.parquet (momo-data writes them to ROLLOUTS/latents.parquet for the report's PCA).
 """
@@ -21,12 +24,40 @@ import sys
 import numpy as np
 
 
+def observation_of(o, payload):
+    """A protocol observation and its payload → arrays keyed as robomimic.hdf5's obs/."""
+    obs = {"qpos": np.asarray(o["qpos"], dtype=np.float32)}
+    for im in o.get("images", []):
+        h, w, c = im["shape"]
+        obs[f"{im['camera']}_image"] = np.frombuffer(payload, dtype=np.uint8, count=h * w * c,
+                                                     offset=im["offset"]).reshape(h, w, c)
+    return obs
+
+
+def chunk_answers(model, observations, resets):
+    """One forward for the batch → the chunks' JSON dicts, in order."""
+    chunks, cs, ct = model.act_many(observations, [r["task"] for r in resets],
+                                    [r["mode_scaler"] for r in resets], return_codes=True)
+    zs, zt = model.latents(cs, ct)
+    return [{"episode_index": r["episode_index"], "actions": chunks[b].astype(float).round(7).tolist(),
+             "codes_sp": cs[b].flatten().tolist(), "codes_te": ct[b].flatten().tolist(),
+             "z_sp": zs[b].flatten().round(6).tolist(), "z_te": zt[b].flatten().round(6).tolist()}
+            for b, r in enumerate(resets)]
+
+
 def main():
     import torch
     torch.set_num_threads(int(os.environ.get("MOMO_POLICY_THREADS", "1")))
     from . import load
     inp, out = sys.stdin.buffer, sys.stdout
-    model, run, info = None, None, None
+    model, run = None, None
+    resets, batch_open = {}, False      # v2: the episodes of the current batch, by episode_index
+    last = None                         # v1: the episode last reset
+
+    def answer(d):
+        out.write(json.dumps(d) + "\n")
+        out.flush()
+
     while True:
         line = inp.readline()
         if not line:
@@ -41,26 +72,26 @@ def main():
                 sys.exit("momo policy: no training run (pass `momo-data rollout --policy momo --model RUN`)")
             if want != run:
                 model, run = load(want), want
-            info = msg
             if msg["task"] not in model.cfg.tasks:
                 sys.exit(f"momo policy: task {msg['task']!r} is not one the run was trained on ({model.cfg.tasks})")
-            out.write(json.dumps({"type": "ready", "chunk": model.cfg.T}) + "\n")
-            out.flush()
+            version = 2 if 2 in msg.get("protocol_versions", []) else 1
+            if batch_open or version == 1:  # a reset after a query starts a new batch
+                resets, batch_open = {}, False
+            resets[msg["episode_index"]] = last = msg
+            answer({"type": "ready", "protocol_version": version, "chunk": model.cfg.T})
             continue
-        if kind != "observe":
-            sys.exit(f"momo policy: unexpected message {kind!r}")
         payload = inp.read(int(msg.get("payload_bytes", 0)))
-        obs = {"qpos": np.asarray(msg["qpos"], dtype=np.float32)}
-        for im in msg.get("images", []):
-            h, w, c = im["shape"]
-            obs[f"{im['camera']}_image"] = np.frombuffer(payload, dtype=np.uint8, count=h * w * c,
-                                                         offset=im["offset"]).reshape(h, w, c)
-        chunk, cs, ct = model.act(obs, info["task"], info["mode_scaler"], return_codes=True)
-        zs, zt = model.latents(cs, ct)
-        out.write(json.dumps({"type": "chunk", "actions": chunk.astype(float).round(7).tolist(),
-                              "codes_sp": cs.flatten().tolist(), "codes_te": ct.flatten().tolist(),
-                              "z_sp": zs.flatten().round(6).tolist(), "z_te": zt.flatten().round(6).tolist()}) + "\n")
-        out.flush()
+        if kind == "observe_batch":
+            batch_open = True
+            obs = msg["observations"]
+            answer({"type": "chunk_batch", "chunks": chunk_answers(
+                model, [observation_of(o, payload) for o in obs], [resets[o["episode_index"]] for o in obs])})
+        elif kind == "observe":             # v1: the one episode last reset
+            c = chunk_answers(model, [observation_of(msg, payload)], [last])[0]
+            del c["episode_index"]
+            answer({"type": "chunk", **c})
+        else:
+            sys.exit(f"momo policy: unexpected message {kind!r}")
 
 
 if __name__ == "__main__":

@@ -168,6 +168,21 @@ def test_the_trained_policy_drives_the_simulation(small, run, tmp_path):
     assert all(p["n_rollout"] == 16 + encoded for p in rep["pca"])
     assert {(c["task"], c["mode_scaler"], c["transfer"]) for c in rep["completion"]} == {
         ("pick", 0.1, False), ("pick", 0.9, False), ("push", 0.1, False), ("push", 0.9, True)}
+    # protocol v2: one forward for the batch (here the 4 episodes at once, 2 children) gives each
+    # episode what a batch of one gives, up to the rounding of a batched matmul
+    momo("rollout", "--policy", "momo", "--model", d / "run", "--tasks", "pick,push", "--mode-scaler", "0.1,0.9",
+         "--episodes", "1", "--duration", "2", "--image-size", "32x32", "--cameras", "cam_high",
+         "--query-every", "25", "--batch", "1", "--jobs", "1", "--out", tmp_path / "r1")
+    alone = pq.read_table(tmp_path / "r1" / "rollouts.parquet").to_pylist()
+    assert [(r["codes_sp"], r["codes_te"]) for r in alone] == [(r["codes_sp"], r["codes_te"]) for r in rows]
+    for ep in ("pick/s_0.10/episode_0.hdf5", "push/s_0.90/episode_0.hdf5"):
+        with h5py.File(tmp_path / "r" / ep, "r") as a, h5py.File(tmp_path / "r1" / ep, "r") as b:
+            assert np.abs(a["action"][:] - b["action"][:]).max() < 1e-5
+    obs = [{"qpos": np.full(7, 0.1 * i, np.float32), "cam_high_image": np.full((32, 32, 3), 40 * i, np.uint8)}
+           for i in range(3)]
+    many = m.act_many(obs, ["pick", "push", "pick"], [0.1, 0.5, 0.9])
+    for i, o in enumerate(obs):
+        assert np.abs(many[i] - m.act(o, ["pick", "push", "pick"][i], [0.1, 0.5, 0.9][i])).max() < 1e-5
     p = momo("rollout", "--policy", "momo", "--tasks", "pick", "--episodes", "1", "--no-images",
              "--out", tmp_path / "r2", check=False)
     assert p.returncode == 1 and "--model RUN" in p.stderr, p.stderr
