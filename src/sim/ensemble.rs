@@ -39,8 +39,12 @@ impl Ensembler {
                 break;
             }
         }
-        let covering: Vec<&(usize, Vec<Vec<f64>>)> =
-            self.chunks.iter().filter(|(s, _)| *s <= frame).collect();
+        // chunks may differ in length: one behind the front may already have ended
+        let covering: Vec<&(usize, Vec<Vec<f64>>)> = self
+            .chunks
+            .iter()
+            .filter(|(s, c)| *s <= frame && s + c.len() > frame)
+            .collect();
         if covering.is_empty() {
             return None;
         }
@@ -82,5 +86,15 @@ mod tests {
         e.push(0, vec![vec![1.0]; 3]);
         e.push(1, vec![vec![3.0]; 3]);
         assert_eq!(e.action(1), Some(vec![3.0]));
+    }
+
+    #[test]
+    fn a_short_chunk_behind_a_long_one_stops_voting_when_it_ends() {
+        // found by the protocol fuzzer: chunks of a policy may differ in length
+        let mut e = Ensembler::new(0.0, 0);
+        e.push(0, vec![vec![1.0]; 10]);
+        e.push(1, vec![vec![3.0]; 1]);
+        assert_eq!(e.action(1), Some(vec![2.0]));
+        assert_eq!(e.action(2), Some(vec![1.0]));
     }
 }

@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 use serde_json::json;
 
 use super::policy::{BatchObservation, Chunk, ImageRef, Observation, Policy, ResetInfo};
+use super::wire;
 use crate::child::{Line, MAX_LINE, StderrLog, Tail, kill_tree, read_lines, tee_stderr};
 use crate::error::Invalid;
 use crate::trainer::spec::Spec;
@@ -24,18 +25,91 @@ pub const DEFAULT_TIMEOUT_S: f64 = 120.0;
 /// Lines of the child's stderr kept for errors.
 const TAIL: usize = 15;
 
-/// A running external policy.
-pub struct External {
-    name: String,
+/// Where a policy's messages go and its answer lines come from: a child process
+/// ([`External::start`]), or a script of lines (the protocol fuzzer).
+pub(crate) trait Pipe: Send {
+    /// Write one message's pieces and flush.
+    fn send(&mut self, pieces: &[&[u8]]) -> std::io::Result<()>;
+    /// The next stdout item within `wait`.
+    fn recv(&mut self, wait: Duration) -> Result<Line, mpsc::RecvTimeoutError>;
+    /// How the policy ended, waiting up to `wait`; None while it runs.
+    fn exit_status(&mut self, wait: Duration) -> Option<String>;
+    /// Stop it and everything it started.
+    fn stop(&mut self);
+    /// Its last stderr lines, as the end of an error message.
+    fn tail(&self) -> String;
+}
+
+/// A policy child: its process group, pipes, and the threads reading them.
+struct ChildPipe {
     child: Arc<Mutex<Child>>,
     pid: u32,
     stdin: Option<ChildStdin>,
     lines: mpsc::Receiver<Line>,
     tail: Tail,
+    _guard: crate::interrupt::ChildGuard,
+}
+
+impl Pipe for ChildPipe {
+    fn send(&mut self, pieces: &[&[u8]]) -> std::io::Result<()> {
+        let w = self
+            .stdin
+            .as_mut()
+            .ok_or_else(|| std::io::Error::other("stdin closed"))?;
+        for piece in pieces {
+            w.write_all(piece)?;
+        }
+        w.flush()
+    }
+
+    fn recv(&mut self, wait: Duration) -> Result<Line, mpsc::RecvTimeoutError> {
+        self.lines.recv_timeout(wait)
+    }
+
+    fn exit_status(&mut self, wait: Duration) -> Option<String> {
+        let deadline = Instant::now() + wait;
+        loop {
+            if let Ok(mut c) = self.child.lock()
+                && let Ok(Some(st)) = c.try_wait()
+            {
+                return Some(match st.code() {
+                    Some(c) => format!("exit code {c}"),
+                    None => "killed by a signal".into(),
+                });
+            }
+            if Instant::now() >= deadline {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    fn stop(&mut self) {
+        self.stdin = None;
+        kill_tree(&self.child, Some(self.pid));
+        // Give the stderr reader a moment to collect the child's last words.
+        std::thread::sleep(Duration::from_millis(50));
+    }
+
+    fn tail(&self) -> String {
+        crate::child::tail_text(&self.tail, "policy")
+    }
+}
+
+impl Drop for ChildPipe {
+    fn drop(&mut self) {
+        // the whole group, even when the child itself has exited (a grandchild may remain)
+        self.stop();
+    }
+}
+
+/// A running external policy.
+pub struct External {
+    name: String,
+    pipe: Box<dyn Pipe>,
     timeout: Duration,
     /// The protocol version the first `ready` chose (0 before it).
     version: u32,
-    _guard: crate::interrupt::ChildGuard,
 }
 
 impl External {
@@ -65,44 +139,41 @@ impl External {
         let stderr = child.stderr.take().expect("piped");
         let (_, lines) = read_lines(stdout, MAX_LINE);
         let (_, tail) = tee_stderr(stderr, log, prefix, TAIL);
-        Ok(External {
-            name: spec.name.clone(),
+        let pipe = ChildPipe {
             child: Arc::new(Mutex::new(child)),
             pid,
             stdin,
             lines,
             tail,
-            timeout: Duration::from_secs_f64(spec.timeout_s.unwrap_or(DEFAULT_TIMEOUT_S)),
-            version: 0,
             _guard: guard,
-        })
+        };
+        let timeout = Duration::from_secs_f64(spec.timeout_s.unwrap_or(DEFAULT_TIMEOUT_S));
+        Ok(External::over(spec.name.clone(), Box::new(pipe), timeout))
     }
 
-    fn stderr_tail(&self) -> String {
-        crate::child::tail_text(&self.tail, "policy")
+    /// A policy behind any pipe.
+    pub(crate) fn over(name: String, pipe: Box<dyn Pipe>, timeout: Duration) -> External {
+        External {
+            name,
+            pipe,
+            timeout,
+            version: 0,
+        }
     }
 
     fn fail(&mut self, what: String) -> Invalid {
-        self.stop();
-        // Give the stderr reader a moment to collect the child's last words.
-        std::thread::sleep(Duration::from_millis(50));
-        format!("policy {:?} {what}{}", self.name, self.stderr_tail()).into()
+        self.pipe.stop();
+        format!("policy {:?} {what}{}", self.name, self.pipe.tail()).into()
     }
 
     /// Send one message: a JSON header line and its payload, in pieces.
     fn send(&mut self, header: &serde_json::Value, payload: &[&[u8]]) -> Result<(), Invalid> {
         let mut line = serde_json::to_vec(header).expect("json");
         line.push(b'\n');
-        let res = match self.stdin.as_mut() {
-            Some(w) => {
-                let mut r = w.write_all(&line);
-                for piece in payload {
-                    r = r.and_then(|_| w.write_all(piece));
-                }
-                r.and_then(|_| w.flush())
-            }
-            None => Err(std::io::Error::other("stdin closed")),
-        };
+        let mut pieces = Vec::with_capacity(payload.len() + 1);
+        pieces.push(line.as_slice());
+        pieces.extend_from_slice(payload);
+        let res = self.pipe.send(&pieces);
         res.map_err(|e| {
             self.fail(format!(
                 "stopped reading its input ({e}): it exited or crashed"
@@ -110,8 +181,9 @@ impl External {
         })
     }
 
-    /// The next answer line, parsed, within the timeout.
-    fn answer(&mut self, expect: &str) -> Result<serde_json::Value, Invalid> {
+    /// The next answer line, of type `expect`, within the timeout (parsed by the caller,
+    /// with `wire`'s bounded visitors).
+    fn answer(&mut self, expect: &str) -> Result<String, Invalid> {
         let deadline = Instant::now() + self.timeout;
         loop {
             if crate::interrupt::requested() {
@@ -124,26 +196,24 @@ impl External {
                     self.timeout.as_secs_f64()
                 )));
             }
-            match self
-                .lines
-                .recv_timeout(left.min(Duration::from_millis(100)))
-            {
+            match self.pipe.recv(left.min(Duration::from_millis(100))) {
                 Ok(Line::Text(line)) => {
                     let trimmed = line.trim();
                     if trimmed.is_empty() {
                         continue;
                     }
-                    let v: serde_json::Value = match serde_json::from_str(trimmed) {
-                        Ok(v) => v,
+                    let shown = || trimmed.chars().take(120).collect::<String>();
+                    let kind = match wire::kind_of(trimmed) {
+                        Ok(k) => k,
                         Err(e) => {
-                            let shown: String = trimmed.chars().take(120).collect();
+                            let shown = shown();
                             return Err(self.fail(format!(
                                 "answered {shown:?}, which is not a JSON line ({e}; NaN and Infinity are not JSON numbers); log to stderr, not stdout"
                             )));
                         }
                     };
-                    if v.get("type").and_then(|t| t.as_str()) != Some(expect) {
-                        let shown: String = trimmed.chars().take(120).collect();
+                    if kind.as_deref() != Some(expect) {
+                        let shown = shown();
                         let chose = if self.version == 2 {
                             " (its ready chose protocol version 2)"
                         } else {
@@ -153,7 +223,7 @@ impl External {
                             "answered {shown:?}, expected a {{\"type\":\"{expect}\"}} message{chose}"
                         )));
                     }
-                    return Ok(v);
+                    return Ok(trimmed.to_string());
                 }
                 Ok(Line::TooLong) => {
                     return Err(self.fail(format!(
@@ -162,70 +232,51 @@ impl External {
                     )));
                 }
                 Ok(Line::End) | Err(mpsc::RecvTimeoutError::Disconnected) => {
-                    let code = self.wait_exit();
-                    return Err(self.fail(format!("exited ({code}) instead of sending {expect:?}")));
+                    let what = match self.pipe.exit_status(Duration::from_millis(500)) {
+                        Some(code) => format!("exited ({code}) instead of sending {expect:?}"),
+                        None => format!(
+                            "closed its stdout (still running) instead of sending {expect:?}"
+                        ),
+                    };
+                    return Err(self.fail(what));
                 }
-                Err(mpsc::RecvTimeoutError::Timeout) => {}
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    // An exit whose stdout a grandchild still holds sends no end of file.
+                    if let Some(code) = self.pipe.exit_status(Duration::ZERO) {
+                        match self.pipe.recv(Duration::from_millis(200)) {
+                            Ok(Line::Text(_)) | Ok(Line::TooLong) => {
+                                return Err(self.fail(format!(
+                                    "exited ({code}) after its last answer, with {expect:?} still due"
+                                )));
+                            }
+                            _ => {
+                                return Err(self.fail(format!(
+                                    "exited ({code}) instead of sending {expect:?}"
+                                )));
+                            }
+                        }
+                    }
+                }
             }
         }
     }
 
-    fn wait_exit(&mut self) -> String {
-        let deadline = Instant::now() + Duration::from_millis(500);
-        while Instant::now() < deadline {
-            if let Ok(mut c) = self.child.lock()
-                && let Ok(Some(st)) = c.try_wait()
-            {
-                return match st.code() {
-                    Some(c) => format!("exit code {c}"),
-                    None => "killed by a signal".into(),
-                };
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        "still running, stdout closed".into()
-    }
-
-    /// Stop the child and its process group.
-    pub fn stop(&mut self) {
-        self.stdin = None;
-        kill_tree(&self.child, Some(self.pid));
-    }
-
-    /// Ask the child to finish (`close`), then make sure it has.
+    /// Ask the policy to finish (`close`), then make sure it has, and its whole group.
     pub fn close(mut self) {
         let _ = self.send(&json!({"type": "close"}), &[]);
-        self.stdin = None;
-        let deadline = Instant::now() + Duration::from_millis(1500);
-        while Instant::now() < deadline {
-            if let Ok(mut c) = self.child.lock()
-                && matches!(c.try_wait(), Ok(Some(_)))
-            {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        self.stop();
-    }
-}
-
-impl Drop for External {
-    fn drop(&mut self) {
-        if let Ok(mut c) = self.child.lock()
-            && matches!(c.try_wait(), Ok(Some(_)))
-        {
-            return;
-        }
-        self.stop();
+        let _ = self.pipe.exit_status(Duration::from_millis(1500));
+        self.pipe.stop();
     }
 }
 
 impl Policy for External {
     fn reset(&mut self, info: &ResetInfo, _demo: &[[f64; 7]]) -> Result<(), Invalid> {
         self.send(&serde_json::to_value(info).expect("json"), &[])?;
-        let v = self.answer("ready")?;
-        let chose = match v.get("protocol_version") {
-            None | Some(serde_json::Value::Null) => 1,
+        let line = self.answer("ready")?;
+        let named = wire::ready_version(&line)
+            .map_err(|e| self.fail(format!("sent a malformed ready: {e}")))?;
+        let chose = match &named {
+            None => 1,
             Some(x) => match x.as_u64() {
                 Some(n @ (1 | 2)) => n as u32,
                 _ => {
@@ -237,7 +288,7 @@ impl Policy for External {
         };
         if self.version == 0 {
             self.version = chose;
-        } else if chose != self.version && v.get("protocol_version").is_some() {
+        } else if chose != self.version && named.is_some() {
             return Err(self.fail(format!(
                 "chose protocol_version {chose} in a ready after choosing {} in its first",
                 self.version
@@ -262,8 +313,9 @@ impl Policy for External {
         .expect("json");
         let pieces: Vec<&[u8]> = obs.images.iter().map(|(_, img)| img.as_slice()).collect();
         self.send(&header, &pieces)?;
-        let v = self.answer("chunk")?;
-        parse_chunk(&v).map_err(|e| self.fail(format!("sent a malformed chunk: {e}")))
+        let line = self.answer("chunk")?;
+        wire::chunk(&line, obs.qpos.len())
+            .map_err(|e| self.fail(format!("sent a malformed chunk: {e}")))
     }
 
     fn batched(&self) -> bool {
@@ -299,9 +351,9 @@ impl Policy for External {
             .flat_map(|o| o.images.iter().map(|(_, img)| img.as_slice()))
             .collect();
         self.send(&header, &pieces)?;
-        let v = self.answer("chunk_batch")?;
+        let line = self.answer("chunk_batch")?;
         let want: Vec<usize> = obs.iter().map(|o| o.episode_index).collect();
-        parse_chunk_batch(&v, &want)
+        wire::chunk_batch(&line, 7, &want)
             .map_err(|e| self.fail(format!("sent a malformed chunk_batch: {e}")))
     }
 }
@@ -319,103 +371,4 @@ fn image_refs(obs: &Observation, mut offset: usize) -> (Vec<ImageRef>, usize) {
         offset += img.len();
     }
     (images, offset)
-}
-
-/// A `chunk_batch` answer to the observations of episodes `want`, in order: one chunk each,
-/// each naming its episode.
-pub fn parse_chunk_batch(v: &serde_json::Value, want: &[usize]) -> Result<Vec<Chunk>, Invalid> {
-    let chunks = v
-        .get("chunks")
-        .and_then(|a| a.as_array())
-        .ok_or("no \"chunks\" array")?;
-    if chunks.len() != want.len() {
-        return Err(format!(
-            "{} chunks for {} observations (episodes {})",
-            chunks.len(),
-            want.len(),
-            list(want)
-        )
-        .into());
-    }
-    let mut out = Vec::with_capacity(chunks.len());
-    for (i, (c, &ep)) in chunks.iter().zip(want).enumerate() {
-        match c.get("episode_index").and_then(|e| e.as_u64()) {
-            Some(e) if e as usize == ep => {}
-            Some(e) => {
-                return Err(format!(
-                    "chunks[{i}] answers episode_index {e}, but observation {i} is episode {ep} (chunks go in the order of the observations: {})",
-                    list(want)
-                )
-                .into());
-            }
-            None => return Err(format!("chunks[{i}] has no integer \"episode_index\"").into()),
-        }
-        out.push(parse_chunk(c).map_err(|e| format!("chunks[{i}] (episode {ep}): {e}"))?);
-    }
-    Ok(out)
-}
-
-fn list(eps: &[usize]) -> String {
-    let shown: Vec<String> = eps.iter().take(8).map(|e| e.to_string()).collect();
-    let more = if eps.len() > 8 { ", …" } else { "" };
-    format!("{}{more}", shown.join(", "))
-}
-
-/// A `chunk` answer: `actions` (rows of numbers), optional `codes_sp` / `codes_te` (integers).
-pub fn parse_chunk(v: &serde_json::Value) -> Result<Chunk, Invalid> {
-    let rows = v
-        .get("actions")
-        .and_then(|a| a.as_array())
-        .ok_or("no \"actions\" array")?;
-    let mut actions = Vec::with_capacity(rows.len());
-    for (r, row) in rows.iter().enumerate() {
-        let row = row
-            .as_array()
-            .ok_or_else(|| format!("actions[{r}] is not an array of numbers"))?;
-        let mut out = Vec::with_capacity(row.len());
-        for (j, x) in row.iter().enumerate() {
-            // JSON has no NaN or Infinity; a policy that prints them (Python's json does)
-            // sends a line serde reads as null or not at all.
-            out.push(
-                x.as_f64()
-                    .ok_or_else(|| format!("actions[{r}][{j}] is {x}, not a finite number"))?,
-            );
-        }
-        actions.push(out);
-    }
-    let codes = |k: &str| -> Result<Option<Vec<i64>>, Invalid> {
-        match v.get(k) {
-            None | Some(serde_json::Value::Null) => Ok(None),
-            Some(serde_json::Value::Array(a)) => a
-                .iter()
-                .map(|x| {
-                    x.as_i64()
-                        .ok_or_else(|| format!("{k} holds {x}, not an integer").into())
-                })
-                .collect::<Result<Vec<_>, Invalid>>()
-                .map(Some),
-            Some(x) => Err(format!("{k} is {x}, not an array of integers").into()),
-        }
-    };
-    let floats = |k: &str| -> Result<Option<Vec<f64>>, Invalid> {
-        match v.get(k) {
-            None | Some(serde_json::Value::Null) => Ok(None),
-            Some(serde_json::Value::Array(a)) => a
-                .iter()
-                .map(|x| {
-                    x.as_f64()
-                        .ok_or_else(|| format!("{k} holds {x}, not a number").into())
-                })
-                .collect::<Result<Vec<_>, Invalid>>()
-                .map(Some),
-            Some(x) => Err(format!("{k} is {x}, not an array of numbers").into()),
-        }
-    };
-    Ok(Chunk {
-        actions,
-        codes_sp: codes("codes_sp")?,
-        codes_te: codes("codes_te")?,
-        z_sp: floats("z_sp")?,
-        z_te: floats("z_te")?,
-    })
 }

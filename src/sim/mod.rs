@@ -12,6 +12,7 @@ pub mod ensemble;
 pub mod external;
 pub mod policy;
 pub mod rollouts;
+pub mod wire;
 pub mod world;
 
 use std::path::PathBuf;
@@ -381,6 +382,26 @@ pub fn run(o: &RolloutOptions) -> Result<RolloutSummary> {
     })
 }
 
+/// Roll out every planned episode of `o` with one policy into `root`, batch after batch (no
+/// commit, no summary): the protocol fuzzer's driver, the same path `run` takes per child.
+pub(crate) fn roll_into(
+    o: &RolloutOptions,
+    policy: &mut dyn Policy,
+    root: &std::path::Path,
+) -> Result<Vec<RolloutRow>> {
+    let plans = plan(o)?;
+    let ctx = Ctx {
+        o,
+        model: None,
+        params: Default::default(),
+    };
+    let mut rows = Vec::with_capacity(plans.len());
+    for g in plans.chunks(o.batch.unwrap_or(o.episodes).max(1)) {
+        rows.extend(ctx.group(g, policy, root)?);
+    }
+    Ok(rows)
+}
+
 /// Of the workers' results, an error: an interrupt first (exit 130 wins), else the first.
 fn pick_error(results: Vec<Result<()>>) -> Option<Error> {
     let mut errs: Vec<Error> = results.into_iter().filter_map(|r| r.err()).collect();
@@ -702,6 +723,43 @@ impl<'p> EpisodeRun<'p> {
     fn take(&mut self, chunk: Chunk, ms: f64, query_every: usize) -> Result<()> {
         let f = self.f;
         policy::check_chunk(&chunk, 7, query_every).map_err(|e| self.at(f, e))?;
+        // every query of an episode has codes and latents of one length (rollouts.parquet's
+        // and latents.parquet's rows, the report's PCA)
+        let firsts = [
+            (
+                "codes_sp",
+                chunk.codes_sp.as_ref().map(Vec::len),
+                self.codes_sp.first().map(Vec::len),
+            ),
+            (
+                "codes_te",
+                chunk.codes_te.as_ref().map(Vec::len),
+                self.codes_te.first().map(Vec::len),
+            ),
+        ];
+        let lat = self.latents.as_ref().and_then(|l| l.first());
+        let lats = [
+            (
+                "z_sp",
+                chunk.z_sp.as_ref().map(Vec::len),
+                lat.map(|l| l.0.len()),
+            ),
+            (
+                "z_te",
+                chunk.z_te.as_ref().map(Vec::len),
+                lat.map(|l| l.1.len()),
+            ),
+        ];
+        for (name, now, first) in firsts.into_iter().chain(lats) {
+            if let (Some(a), Some(b)) = (now, first)
+                && a != b
+            {
+                return Err(self.at(
+                    f,
+                    format!("{name} has {a} values, the episode's first chunk had {b}").into(),
+                ));
+            }
+        }
         self.latency += ms;
         self.query_frames.push(f as i64);
         match (&chunk.codes_sp, &chunk.codes_te) {

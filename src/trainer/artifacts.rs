@@ -54,7 +54,7 @@ fn artifact_path(run: &Path, p: &str) -> std::result::Result<(PathBuf, String), 
 }
 
 /// Check every artifact the trainer named.
-pub(super) fn check_artifacts(
+pub(crate) fn check_artifacts(
     run: &Path,
     named: &[(ArtifactKind, String)],
 ) -> std::result::Result<Vec<ArtifactRecord>, Failure> {

@@ -34,15 +34,32 @@ def observation_of(o, payload):
     return obs
 
 
+_FORMATS = {}
+
+
+def json_array(x, spec):
+    """A flat JSON array of x's numbers, formatted with one C-level % (json.dumps of a
+    .tolist() is 5× slower, and an answer of 20 chunks carries 70 000 numbers)."""
+    x = np.asarray(x).ravel()
+    f = _FORMATS.get((spec, x.size))
+    if f is None:
+        f = _FORMATS[(spec, x.size)] = "[" + ",".join([spec] * x.size) + "]"
+    return f % tuple(x.tolist())
+
+
 def chunk_answers(model, observations, resets):
-    """One forward for the batch → the chunks' JSON dicts, in order."""
+    """One forward for the batch → each chunk as a JSON object's text, in order: actions in
+    float32's round-trip precision (%.9g), the codes, the latents to 6 digits."""
     chunks, cs, ct = model.act_many(observations, [r["task"] for r in resets],
                                     [r["mode_scaler"] for r in resets], return_codes=True)
     zs, zt = model.latents(cs, ct)
-    return [{"episode_index": r["episode_index"], "actions": chunks[b].astype(float).round(7).tolist(),
-             "codes_sp": cs[b].flatten().tolist(), "codes_te": ct[b].flatten().tolist(),
-             "z_sp": zs[b].flatten().round(6).tolist(), "z_te": zt[b].flatten().round(6).tolist()}
-            for b, r in enumerate(resets)]
+    out = []
+    for b, r in enumerate(resets):
+        rows = ",".join(json_array(row, "%.9g") for row in chunks[b])
+        out.append('{"episode_index":%d,"actions":[%s],"codes_sp":%s,"codes_te":%s,"z_sp":%s,"z_te":%s}' % (
+            r["episode_index"], rows, json_array(cs[b], "%d"), json_array(ct[b], "%d"),
+            json_array(zs[b], "%.6g"), json_array(zt[b], "%.6g")))
+    return out
 
 
 def main():
@@ -55,7 +72,7 @@ def main():
     last = None                         # v1: the episode last reset
 
     def answer(d):
-        out.write(json.dumps(d) + "\n")
+        out.write((d if isinstance(d, str) else json.dumps(d)) + "\n")
         out.flush()
 
     while True:
@@ -84,12 +101,12 @@ def main():
         if kind == "observe_batch":
             batch_open = True
             obs = msg["observations"]
-            answer({"type": "chunk_batch", "chunks": chunk_answers(
-                model, [observation_of(o, payload) for o in obs], [resets[o["episode_index"]] for o in obs])})
+            chunks = chunk_answers(model, [observation_of(o, payload) for o in obs],
+                                   [resets[o["episode_index"]] for o in obs])
+            answer('{"type":"chunk_batch","chunks":[%s]}' % ",".join(chunks))
         elif kind == "observe":             # v1: the one episode last reset
             c = chunk_answers(model, [observation_of(msg, payload)], [last])[0]
-            del c["episode_index"]
-            answer({"type": "chunk", **c})
+            answer('{"type":"chunk",' + c[1:])
         else:
             sys.exit(f"momo policy: unexpected message {kind!r}")
 
