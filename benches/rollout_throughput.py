@@ -6,7 +6,8 @@ MoMo run, timed as whole `momo-data rollout` processes in one run:
     protocol v2);
   - v2, one child, a (task, s) cell of 20 episodes a query (`--jobs 1`);
   - v2, two children (`--jobs 2`);
-  - and the same at `--query-every 1` (the paper's rate), v2 only unless --all.
+  - and the same at `--query-every 1` (the paper's rate), v2 with two children only unless
+    --all (v1 there takes about 90 min).
 
     python3 benches/rollout_throughput.py --model WORK/momo/run [--bin target/release/momo-data]
         [--episodes 20] [--query-every 10,1] [--all] [--json]
@@ -59,7 +60,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         for every in [int(x) for x in a.query_every.split(",")]:
             for name, extra in configs:
-                if every == 1 and extra[:2] == ["--batch", "1"] and not a.all:
+                if every == 1 and extra != ["--jobs", "2"] and not a.all:
                     continue
                 r = rollout(a.bin, a.model, Path(tmp) / "r", every, a.episodes, extra)
                 r.update(config=name, query_every=every)

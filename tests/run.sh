@@ -30,12 +30,16 @@ if [ ! -x "$lerobot_venv/bin/python" ] || ! cmp -s "$lreq" "$lerobot_venv/.momo-
   cp "$lreq" "$lerobot_venv/.momo-requirements"
 fi
 export MOMO_LEROBOT_PYTHON="$lerobot_venv/bin/python"
+# The binary the Python tests run: where cargo puts it, CARGO_TARGET_DIR honoured.
+target="${CARGO_TARGET_DIR:-$PWD/target}"
+case "$target" in /*) ;; *) target="$PWD/$target" ;; esac
+bin="$target/release/momo-data"
 echo "== cargo test"
 cargo test --release
 echo "== python interop tests"
-MOMO_BIN="$PWD/target/release/momo-data" "$venv/bin/python" -m pytest -q tests/python
+MOMO_BIN="$bin" "$venv/bin/python" -m pytest -q tests/python
 # The MoMo model (trainers/momo): its own tests need torch, so they run in the LeRobot venv
 # (torch, numpy, h5py, pyarrow, safetensors, pytest), through the same binary.
 echo "== MoMo model tests (trainers/momo/tests)"
-MOMO_BIN="$PWD/target/release/momo-data" MOMO_PYTHON="$lerobot_venv/bin/python" \
+MOMO_BIN="$bin" MOMO_PYTHON="$lerobot_venv/bin/python" \
   "$lerobot_venv/bin/python" -m pytest -q -p no:cacheprovider trainers/momo/tests

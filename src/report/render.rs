@@ -29,12 +29,29 @@ pub fn num(v: f64) -> String {
     }
 }
 
+/// A mean and its SEM as papers print them: the SEM to one significant digit and the mean to
+/// the same decimal place (`0.686 ± 0.002`, `12 ± 3`); without a usable SEM, the mean alone or
+/// both at 4 significant digits.
 fn pm(mean: f64, sem: f64) -> String {
     if sem.is_nan() {
-        num(mean)
-    } else {
-        format!("{} ± {}", num(mean), num(sem))
+        return num(mean);
     }
+    if !(mean.is_finite() && sem.is_finite()) || sem < 1e-9 || mean.abs() >= 1e6 {
+        return format!("{} ± {}", num(mean), num(sem));
+    }
+    let d = (-sem.log10().floor()).clamp(0.0, 9.0) as usize;
+    let (m, s) = (format!("{mean:.d$}"), format!("{sem:.d$}"));
+    // -0.000 reads as a sign the data do not have
+    let m = if m
+        .trim_start_matches('-')
+        .chars()
+        .all(|c| c == '0' || c == '.')
+    {
+        m.trim_start_matches('-').to_string()
+    } else {
+        m
+    };
+    format!("{m} ± {s}")
 }
 
 fn p_value(p: f64) -> String {
@@ -292,5 +309,11 @@ mod tests {
         assert_eq!(num(12.3456), "12.35");
         assert_eq!(num(-1.5e-5), "-1.500e-5");
         assert_eq!(p_value(3e-7), "3.00e-7");
+        assert_eq!(pm(0.68552, 0.002247), "0.686 ± 0.002");
+        assert_eq!(pm(12.3, 2.7), "12 ± 3");
+        assert_eq!(pm(0.5, 0.05), "0.50 ± 0.05");
+        assert_eq!(pm(-0.0001, 0.02), "0.00 ± 0.02");
+        assert_eq!(pm(0.3, 0.0), "0.3000 ± 0");
+        assert_eq!(pm(0.3, f64::NAN), "0.3000");
     }
 }
