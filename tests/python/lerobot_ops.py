@@ -1,5 +1,6 @@
-"""LeRobot's own operations on a momo-data LeRobot dataset, run with the real lerobot 0.4.4 and
-torch (in their own venv: tests/run.sh makes it). Invoked by test_lerobot.py as
+"""LeRobot's own operations on a momo-data LeRobot dataset, run with the real lerobot (0.4.4 or
+0.6.x, whichever the venv has: the two differ in how a dataset is reopened for appending and how
+a video codec is named) and torch (in their own venv: tests/run.sh makes it). Invoked by test_lerobot.py as
 
     python lerobot_ops.py OP ARGS…   → prints one JSON object on stdout
 
@@ -92,6 +93,9 @@ def main():
         ds = open_ds(args[0])
         before = ds.meta.total_episodes
         items = [ds[i] for i in range(ds.meta.episodes[0]["length"])]
+        # lerobot 0.6 opens a finished dataset read-only; appending goes through resume()
+        if hasattr(LeRobotDataset, "resume"):
+            ds = LeRobotDataset.resume(repo_id=f"momo/{Path(args[0]).name}", root=args[0], video_backend="pyav")
         for it in items:
             ds.add_frame(frame_of(it, ds.features))
         ds.save_episode()
@@ -113,9 +117,14 @@ def main():
         video = any(v["dtype"] == "video" for v in feats.values())
         for v in feats.values():
             v.pop("info", None)
+        try:                    # lerobot 0.6: the codec is an encoder config
+            from lerobot.configs.video import RGBEncoderConfig
+            codec = {"rgb_encoder": RGBEncoderConfig(vcodec="h264")}
+        except ImportError:     # 0.4
+            codec = {"vcodec": "h264"}
         twin = LeRobotDataset.create(repo_id="momo/twin", fps=src.meta.fps, features=feats, root=args[1],
                                      robot_type=src.meta.robot_type, use_videos=video,
-                                     image_writer_threads=0, vcodec="h264", video_backend="pyav")
+                                     image_writer_threads=0, video_backend="pyav", **codec)
         ep = None
         for i in range(len(src)):
             it = src[i]

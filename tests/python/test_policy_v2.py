@@ -101,7 +101,7 @@ def test_v2_batches_give_the_bytes_of_v1_for_any_batch_and_any_jobs(tmp_path):
             assert len(seen) == min(int(jobs), -(-12 // batch)), (name, jobs, seen)
             # 3 s at 50 fps, a query every 5 frames: 30 queries an episode, all in lockstep
             assert sum(sum(s) for s in seen) == 12 * 30
-            assert max(max(s) for s in seen) == batch, (name, jobs, seen)
+            assert max((max(s) for s in seen if s), default=0) == batch, (name, jobs, seen)
     rows = pq.read_table(tmp_path / "all_2" / "rollouts.parquet").to_pylist()
     assert [r["queries"] for r in rows] == [30] * 12
 
