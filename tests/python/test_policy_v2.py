@@ -106,8 +106,8 @@ def test_v2_batches_give_the_bytes_of_v1_for_any_batch_and_any_jobs(tmp_path):
     assert [r["queries"] for r in rows] == [30] * 12
 
 
-def test_a_v2_policy_also_serves_a_v1_only_driver_choice(tmp_path):
-    # a ready without protocol_version is v1 (every policy written before v2)
+def test_a_ready_without_a_protocol_version_is_v1(tmp_path):
+    # every policy written before v2 answers so: it is queried one observation at a time
     spec = spec_of(tmp_path, bad_ready={"type": "ready"})
     momo(*ARGS, "--policy", spec, "--jobs", "1", "--out", tmp_path / "r")
     assert sizes(tmp_path) == [[]]
