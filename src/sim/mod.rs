@@ -329,15 +329,11 @@ pub fn run(o: &RolloutOptions) -> Result<RolloutSummary> {
                     .collect();
                 handles
                     .into_iter()
-                    .map(|h| {
-                        h.join().unwrap_or_else(|_| {
-                            Err(Error::Usage("a rollout worker panicked".into()))
-                        })
-                    })
+                    // a panic is a bug: it goes on as the panic it was, not as a usage error
+                    .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
                     .collect()
             });
-            // The first failing group's error (by order of the plans), so the message does not
-            // depend on which child failed first.
+            // An interrupt wins (exit 130); otherwise the first worker's error.
             if let Some(e) = pick_error(results) {
                 return Err(e);
             }
@@ -589,7 +585,6 @@ struct EpisodeRun<'p> {
     now: Option<Measured>,
     images: Vec<(String, Vec<u8>)>,
     done: bool,
-    finished: bool,
 }
 
 impl<'p> EpisodeRun<'p> {
@@ -666,7 +661,6 @@ impl<'p> EpisodeRun<'p> {
             now: None,
             images: Vec::new(),
             done: false,
-            finished: false,
         };
         policy
             .reset(&info, &demo.leader)
@@ -803,8 +797,7 @@ impl<'p> EpisodeRun<'p> {
 
     /// Write the episode's recording; its row of `rollouts.parquet`.
     fn finish(&mut self, ctx: &Ctx, root: &std::path::Path) -> Result<RolloutRow> {
-        debug_assert!(self.done && !self.finished);
-        self.finished = true;
+        debug_assert!(self.done);
         let o = ctx.o;
         let p = self.p;
         let n = self.leader.len();
