@@ -250,6 +250,41 @@ impl Drop for BackgroundSync {
     }
 }
 
+/// A `flock` on a directory, held until the value is dropped (the kernel releases it when
+/// the process dies, so a dead holder never blocks anyone).
+#[derive(Debug)]
+pub struct DirLock {
+    _file: File,
+}
+
+impl DirLock {
+    /// Lock `dir`, exclusively or shared, without waiting: `Ok(None)` when another process
+    /// holds a conflicting lock on it.
+    pub fn try_new(dir: &Path, exclusive: bool) -> Result<Option<DirLock>> {
+        let f = File::open(dir).at(dir)?;
+        #[cfg(unix)]
+        {
+            use std::os::fd::AsRawFd;
+            let kind = if exclusive {
+                libc::LOCK_EX
+            } else {
+                libc::LOCK_SH
+            };
+            // SAFETY: flock on a file descriptor we own; no memory is passed.
+            if unsafe { libc::flock(f.as_raw_fd(), kind | libc::LOCK_NB) } != 0 {
+                let e = std::io::Error::last_os_error();
+                if e.raw_os_error() == Some(libc::EWOULDBLOCK) {
+                    return Ok(None);
+                }
+                return Err(Error::io(dir, e));
+            }
+        }
+        #[cfg(not(unix))]
+        let _ = exclusive;
+        Ok(Some(DirLock { _file: f }))
+    }
+}
+
 /// Whether another open file holds the lock on the staging directory `path` (its builder is
 /// alive).
 pub fn is_locked(path: &Path) -> bool {

@@ -29,12 +29,19 @@ fn main() -> ExitCode {
         _ if momo_data::interrupt::requested() => {
             interrupted(matches!(outcome, Ok(Outcome::Ok(..))))
         }
-        Ok(Outcome::Ok(text, json)) => {
-            print_outcome(&common, &text, &json);
-            ExitCode::SUCCESS
-        }
+        Ok(Outcome::Ok(text, json)) => match print_outcome(&common, &text, &json) {
+            Ok(()) => ExitCode::SUCCESS,
+            // A stdout that cannot take the summary (a full disk under `> file`) is an error,
+            // not a panic; what the command wrote is committed all the same.
+            Err(e) => {
+                eprintln!(
+                    "momo-data: error: {name}: stdout: writing the summary failed: {e} (the command itself had completed)"
+                );
+                ExitCode::from(1)
+            }
+        },
         Ok(Outcome::Failed(text, json)) => {
-            print_outcome(&common, &text, &json);
+            let _ = print_outcome(&common, &text, &json);
             ExitCode::from(1)
         }
         Err(e) => {
@@ -82,11 +89,19 @@ fn interrupted(committed: bool) -> ExitCode {
     ExitCode::from(130)
 }
 
-fn print_outcome(common: &Common, text: &str, json: &serde_json::Value) {
-    if common.json {
-        println!("{}", serde_json::to_string_pretty(json).expect("json"));
-    } else if !text.is_empty() {
-        print!("{text}");
+/// Print the summary on stdout. A closed pipe (`| head`) is not a failure: the work is done.
+fn print_outcome(common: &Common, text: &str, json: &serde_json::Value) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let written = if common.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(json).expect("json"))
+    } else {
+        out.write_all(text.as_bytes())
+    }
+    .and_then(|()| out.flush());
+    match written {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => other,
     }
 }
 

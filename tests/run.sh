@@ -30,6 +30,23 @@ if [ ! -x "$lerobot_venv/bin/python" ] || ! cmp -s "$lreq" "$lerobot_venv/.momo-
   cp "$lreq" "$lerobot_venv/.momo-requirements"
 fi
 export MOMO_LEROBOT_PYTHON="$lerobot_venv/bin/python"
+# The current LeRobot (0.6.1, which needs Python >= 3.12) in a second cached venv: test_lerobot.py
+# runs its interop tests against both versions. Python 3.12 is python3.12 on PATH, or pyenv's.
+lerobot06_venv="${MOMO_LEROBOT06_VENV:-$HOME/.cache/momo-data/lerobot-0.6.1}"
+l6req=tests/python/requirements-lerobot06.txt
+if [ ! -x "$lerobot06_venv/bin/python" ] || ! cmp -s "$l6req" "$lerobot06_venv/.momo-requirements"; then
+  py312=$(command -v python3.12 || ls -d "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3.12 2>/dev/null | tail -1 || true)
+  if [ -n "$py312" ]; then
+    echo "== setting up $lerobot06_venv (lerobot 0.6.1 + torch on $py312, for test_lerobot.py)"
+    rm -rf "$lerobot06_venv"
+    "$py312" -m venv "$lerobot06_venv"
+    "$lerobot06_venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$l6req"
+    cp "$l6req" "$lerobot06_venv/.momo-requirements"
+  else
+    echo "== no Python 3.12 (python3.12 or pyenv's): test_lerobot.py skips lerobot 0.6.1 (fails if MOMO_REQUIRE_LEROBOT=1)"
+  fi
+fi
+[ -x "$lerobot06_venv/bin/python" ] && export MOMO_LEROBOT06_PYTHON="$lerobot06_venv/bin/python"
 # The binary the Python tests run: where cargo puts it, CARGO_TARGET_DIR honoured.
 target="${CARGO_TARGET_DIR:-$PWD/target}"
 case "$target" in /*) ;; *) target="$PWD/$target" ;; esac

@@ -100,12 +100,17 @@ pub fn recover(parts: &Path) -> Result<Recovery> {
         )
     })?;
     if is_locked(&j.staging) {
-        return Err(Error::Usage(format!(
-            "{}: a merge --adopt into {} is running (its staging directory {} is locked); wait for it to end",
-            parts.display(),
-            j.target.display(),
-            j.staging.display()
-        )));
+        return Err(Error::io(
+            parts,
+            std::io::Error::new(
+                std::io::ErrorKind::ResourceBusy,
+                format!(
+                    "a merge --adopt into {} is running (its staging directory {} is locked); wait for it to end",
+                    j.target.display(),
+                    j.staging.display()
+                ),
+            ),
+        ));
     }
     let committed = match (j.probe, j.moves.first()) {
         (Some(id), Some((_, dst))) => file_id(&j.target.join(dst)) == Some(id),
@@ -405,11 +410,18 @@ fn move_all(parts: &Path, staging: &Path, moves: &[(String, String)]) -> Result<
 fn write_journal(parts: &Path, j: &Journal) -> Result<()> {
     use std::io::Write;
     let tmp = parts.join(format!("{JOURNAL}.tmp-{}", std::process::id()));
-    let mut f = std::fs::File::create(&tmp).at(&tmp)?;
-    f.write_all(serde_json::to_string_pretty(j).expect("json").as_bytes())
-        .at(&tmp)?;
-    f.sync_all().at(&tmp)?;
-    rename_noreplace(&tmp, &parts.join(JOURNAL))?;
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp).at(&tmp)?;
+        f.write_all(serde_json::to_string_pretty(j).expect("json").as_bytes())
+            .at(&tmp)?;
+        f.sync_all().at(&tmp)?;
+        rename_noreplace(&tmp, &parts.join(JOURNAL))
+    })();
+    if written.is_err() {
+        // A full disk fails the write: leave PARTS as it was, with no temp file in it.
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written?;
     sync_dir(parts);
     Ok(())
 }

@@ -164,6 +164,24 @@ fn mismatch(
 /// Run `merge`.
 pub fn run(opts: &MergeOptions) -> Result<MergeSummary> {
     let plan = PlanFile::read(&opts.plan)?;
+    // One `--adopt` of PARTS at a time, and none while a copying merge reads it: an adopting
+    // merge moves the parts' files (and a recovery moves them back), so another merge must
+    // neither plan from those files nor move them under the first one's journal. Copying
+    // merges only read PARTS and may run side by side. The lock is the kernel's, so a killed
+    // merge never holds it; its journal is recovered below.
+    let _parts_lock = crate::fsutil::DirLock::try_new(&opts.parts, opts.adopt)?.ok_or_else(|| {
+        Error::io(
+            &opts.parts,
+            std::io::Error::new(
+                std::io::ErrorKind::ResourceBusy,
+                if opts.adopt {
+                    "another merge of these parts is running (merge --adopt needs them to itself); wait for it to end"
+                } else {
+                    "a merge --adopt of these parts is running (it moves their files); wait for it to end"
+                },
+            ),
+        )
+    })?;
     // A killed `--adopt` left PARTS half-moved: finish or undo it before looking at the parts
     // (or at the output, which it may have committed).
     let recovery = super::adopt::recover(&opts.parts)?;

@@ -190,9 +190,9 @@ pub fn aggregate(parts: &[FeatureStats]) -> Option<FeatureStats> {
 
 impl FeatureStats {
     /// The statistics' names and values in LeRobot's order (`min`, `max`, `mean`, `std`,
-    /// `count`, `q01` … `q99`): per channel as (C, 1, 1) for images; `min` and `max` as
-    /// integers for LeRobot's int64 columns (`ints`).
-    pub fn entries(&self, ints: bool) -> Vec<(&'static str, Value)> {
+    /// `count`, `q01` … `q99`): per channel as (C, 1, 1) for images, doubles throughout (the
+    /// int64 columns' `min` and `max` too, as lerobot 0.6 writes them).
+    pub fn entries(&self) -> Vec<(&'static str, Value)> {
         let shaped = |v: &[f64]| -> Value {
             if self.image {
                 Value::Array(v.iter().map(|x| json!([[x]])).collect())
@@ -200,16 +200,9 @@ impl FeatureStats {
                 json!(v)
             }
         };
-        let extreme = |v: &[f64]| -> Value {
-            if ints {
-                json!(v.iter().map(|x| *x as i64).collect::<Vec<_>>())
-            } else {
-                shaped(v)
-            }
-        };
         let mut out = vec![
-            ("min", extreme(&self.min)),
-            ("max", extreme(&self.max)),
+            ("min", shaped(&self.min)),
+            ("max", shaped(&self.max)),
             ("mean", shaped(&self.mean)),
             ("std", shaped(&self.std)),
             ("count", json!([self.count])),

@@ -4,7 +4,7 @@ a video codec is named) and torch (in their own venv: tests/run.sh makes it). In
 
     python lerobot_ops.py OP ARGS…   → prints one JSON object on stdout
 
-OPs: load ROOT; epoch ROOT; delete ROOT OUT; split ROOT OUT; append ROOT; aggregate ROOT1 ROOT2 OUT;
+OPs: version; info ROOT (meta/info.json through 0.6's DatasetInfo); load ROOT; epoch ROOT; delete ROOT OUT; split ROOT OUT; append ROOT; aggregate ROOT1 ROOT2 OUT;
 twin ROOT OUT (write the same episodes with LeRobotDataset.create + add_frame + save_episode +
 finalize, so the test can compare the two on disk; video cameras encoded by LeRobot as H.264);
 frames ROOT ROBOMIMIC (decode every camera frame at every timestamp, with a ±2-frame
@@ -169,6 +169,32 @@ def main():
                             for e in base.meta.episodes}) for c in base.meta.video_keys}
         s = {"frames": len(psnr), "misplaced": misplaced, "timing_checked": int(checked), "min_psnr": float(np.min(psnr)), "mean_psnr": float(np.mean(psnr)),
              "files": {c: len(v) for c, v in files.items()}, "len": len(ds)}
+    elif op == "info":
+        # meta/info.json through lerobot 0.6's DatasetInfo (a dataclass that drops unknown keys
+        # with a warning); 0.4 reads info.json as a plain dict.
+        import dataclasses
+        import logging
+        try:
+            from lerobot.datasets.utils import DatasetInfo
+        except ImportError:
+            DatasetInfo = None
+        info = json.loads((Path(args[0]) / "meta/info.json").read_text())
+        if DatasetInfo is None or not dataclasses.is_dataclass(DatasetInfo):
+            s = {"dataclass": False}
+        else:
+            warned = []
+            handler = logging.Handler()
+            handler.emit = lambda r: warned.append(r.getMessage())
+            logging.getLogger().addHandler(handler)
+            logging.getLogger("lerobot").setLevel(logging.DEBUG)
+            parsed = DatasetInfo.from_dict(info)
+            logging.getLogger().removeHandler(handler)
+            s = {"dataclass": True, "warnings": warned,
+                 "fields": sorted(f.name for f in dataclasses.fields(parsed)),
+                 "total_frames": parsed.total_frames, "features": sorted(parsed.features)}
+    elif op == "version":
+        import lerobot
+        s = {"version": lerobot.__version__}
     elif op == "digest":
         # Every item of the dataset (decoded images and videos included), hashed key by key in
         # order, with the dataset statistics LeRobot loaded: two datasets with equal digests

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from conftest import BIN, momo, write_aloha_episode
-from test_lerobot import lerobot
+from test_lerobot import LeRobot
 from test_mcap import annotations, write_ros2
 
 STRACE = shutil.which("strace")
@@ -67,6 +67,7 @@ def assert_same_content(one, adopted, lerobot_too=True):
         ia, ib = (json.loads((d / "lerobot/meta/info.json").read_text()) for d in (one, adopted))
         assert ia == ib
         if lerobot_too:
+            lerobot = LeRobot("0.6.1")  # the current release reads both
             da, db = lerobot("digest", one / "lerobot"), lerobot("digest", adopted / "lerobot")
             assert da == db
     v = momo("validate", adopted, "--json")
@@ -222,6 +223,27 @@ def test_adopt_across_filesystems_stops_before_moving(tmp_path, aloha):
     assert sorted(str(p.relative_to(parts)) for p in parts.rglob("*")) == before
 
 
+def files_of(d):
+    return {str(p.relative_to(d)): p.read_bytes() for p in d.rglob("*") if p.is_file()}
+
+
+def fault_setup(tmp_path, aloha):
+    """For the fault-injection tests: a one-machine ingest at tmp_path/one, a 3-way plan, and
+    fresh() to put a pristine copy of its parts at work/parts (returns (plan, work, fresh))."""
+    assert STRACE, "strace is required (MOMO_REQUIRE_STRACE=1)"
+    opts = ["--annotations", aloha / "annotations.csv", "--valid-fraction", "0.34", "--lerobot-images", "video"]
+    momo("ingest", aloha, *opts, "--out", tmp_path / "one")
+    plan, pristine = shard(tmp_path, [aloha], opts, 3, "s")
+    work = tmp_path / "work"
+    work.mkdir()
+
+    def fresh():
+        for d in work.iterdir():
+            shutil.rmtree(d)
+        shutil.copytree(pristine, work / "parts")
+    return plan, work, fresh
+
+
 KILL_AT = "renameat2,unlink,unlinkat,rmdir"
 
 
@@ -243,23 +265,11 @@ def calls_of(args, cwd):
 @pytest.mark.skipif(STRACE is None and os.environ.get("MOMO_REQUIRE_STRACE") != "1",
                     reason="strace not installed (.ci/run installs it)")
 def test_sigkill_at_every_rename_then_the_next_run_finishes_or_rolls_back(tmp_path, aloha):
-    assert STRACE, "strace is required (MOMO_REQUIRE_STRACE=1)"
-    opts = ["--annotations", aloha / "annotations.csv", "--valid-fraction", "0.34", "--lerobot-images", "video"]
-    momo("ingest", aloha, *opts, "--out", tmp_path / "one")
-    plan, pristine = shard(tmp_path, [aloha], opts, 3, "s")
-    work = tmp_path / "work"
-    work.mkdir()
+    plan, work, fresh = fault_setup(tmp_path, aloha)
 
-    def fresh():
-        for d in work.iterdir():
-            shutil.rmtree(d)
-        shutil.copytree(pristine, work / "parts")
-
-    def files(d):
-        return {str(p.relative_to(d)): p.read_bytes() for p in d.rglob("*") if p.is_file()}
 
     fresh()
-    whole = files(work / "parts")
+    whole = files_of(work / "parts")
     args = ["merge", plan, "parts", "--out", "ds", "--adopt"]
     calls = calls_of(args, work)
     renames = [c for c in calls if c[0] == "renameat2"]
@@ -270,7 +280,7 @@ def test_sigkill_at_every_rename_then_the_next_run_finishes_or_rolls_back(tmp_pa
     assert after, "the parts' leftovers and the journal are removed after the commit"
     # every rename, then the first and the last removal after the commit
     points = [(calls.index(c), c) for c in renames] + [(commit + 1, after[0]), (len(calls) - 1, after[-1])]
-    one = files(tmp_path / "one")
+    one = files_of(tmp_path / "one")
     for i, (name, nth, line) in points:
         fresh()
         p = subprocess.run([STRACE, "-qq", "-o", os.devnull, "-e", f"trace={name}", "-e",
@@ -285,8 +295,8 @@ def test_sigkill_at_every_rename_then_the_next_run_finishes_or_rolls_back(tmp_pa
         elif nth % 2:
             # the next run is a plain merge: it rolls the moves back, then copies
             momo("merge", plan, work / "parts", "--out", work / "copy")
-            assert files(work / "parts") == whole, line
-            assert files(work / "copy") == one, line
+            assert files_of(work / "parts") == whole, line
+            assert files_of(work / "copy") == one, line
             shutil.rmtree(work / "copy")
         r = momo("merge", plan, work / "parts", "--out", work / "ds", "--adopt", "--json")
         assert json.loads(r.stdout)["adopted"] is True
@@ -295,3 +305,89 @@ def test_sigkill_at_every_rename_then_the_next_run_finishes_or_rolls_back(tmp_pa
         assert list((work / "parts").iterdir()) == [], line
         assert [p.name for p in work.iterdir() if p.name.startswith(".")] == [], line
         assert_same_content(tmp_path / "one", work / "ds", lerobot_too=False)
+
+
+
+@pytest.mark.skipif(STRACE is None and os.environ.get("MOMO_REQUIRE_STRACE") != "1",
+                    reason="strace not installed (.ci/run installs it)")
+def test_merges_racing_on_one_parts_give_one_dataset_and_clear_refusals(tmp_path, aloha):
+    """A `merge --adopt` held up mid-move (strace delays its first move by 4 s): a second one
+    into the same --out, one into another --out and a copying merge all exit 1 saying the
+    parts are being merged, touching nothing; the first ends with the one-machine dataset and
+    PARTS consumed once."""
+    assert STRACE, "strace is required (MOMO_REQUIRE_STRACE=1)"
+    opts = ["--annotations", aloha / "annotations.csv", "--lerobot-images", "video"]
+    momo("ingest", aloha, *opts, "--out", tmp_path / "one")
+    plan, parts = shard(tmp_path, [aloha], opts, 3, "s")
+    # renameat2 #1 is the journal's; #2 the first move
+    first = subprocess.Popen([STRACE, "-qq", "-o", os.devnull, "-e", "trace=renameat2", "-e",
+                              "inject=renameat2:delay_enter=4000000:when=2", str(BIN), "merge", str(plan),
+                              str(parts), "--out", str(tmp_path / "ds"), "--adopt"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        journal = parts / ".adopt.json"
+        for _ in range(200):
+            if journal.exists():
+                break
+            subprocess.run(["sleep", "0.02"])
+        assert journal.exists(), "the first merge wrote its journal"
+        before = files_of(parts)
+        for out, extra, want in [(tmp_path / "ds", ["--adopt"], "another merge of these parts is running"),
+                                 (tmp_path / "other", ["--adopt"], "another merge of these parts is running"),
+                                 (tmp_path / "copy", [], "a merge --adopt of these parts is running")]:
+            r = momo("merge", plan, parts, "--out", out, *extra, check=False)
+            assert r.returncode == 1 and f"{parts}: {want}" in r.stderr, (out, r.stderr)
+            assert r.stderr.count("error:") == 1 and "wait for it to end" in r.stderr
+            if out != tmp_path / "ds":
+                assert not out.exists()
+        assert files_of(parts) == before, "a refused merge moved nothing"
+    finally:
+        out, err = first.communicate(timeout=120)
+    assert first.returncode == 0, err
+    assert_same_content(tmp_path / "one", tmp_path / "ds", lerobot_too=False)
+    assert list(parts.iterdir()) == []
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+    # PARTS is consumed: a later merge finds nothing to adopt, and says so
+    r = momo("merge", plan, parts, "--out", tmp_path / "again", "--adopt", check=False)
+    assert r.returncode == 1 and not (tmp_path / "again").exists()
+
+
+@pytest.mark.skipif(STRACE is None and os.environ.get("MOMO_REQUIRE_STRACE") != "1",
+                    reason="strace not installed (.ci/run installs it)")
+def test_a_full_disk_during_merge_adopt_exits_1_with_parts_whole_then_the_next_merge_succeeds(tmp_path, aloha):
+    """ENOSPC injected at the journal's write, at writes of the metadata (first, middle, last)
+    and at the commit's rename: exit 1 naming the lack of space, every part file back (by
+    content), no journal or temp file in PARTS, nothing at --out; then, with space, the merge
+    gives the one-machine dataset."""
+    plan, work, fresh = fault_setup(tmp_path, aloha)
+
+    fresh()
+    whole = files_of(work / "parts")
+    args = ["merge", plan, "parts", "--out", "ds", "--adopt"]
+    p = subprocess.run([STRACE, "-qq", "-e", "trace=write,renameat2", "-o", "/dev/stderr", str(BIN), *map(str, args)],
+                       capture_output=True, text=True, cwd=work, timeout=300)
+    assert p.returncode == 0, p.stderr
+    lines = [line for line in p.stderr.splitlines() if line.startswith(("write(", "renameat2("))]
+    calls = [line.partition("(")[0] for line in lines]
+    # the writes of files (the summary on stdout comes after the commit)
+    writes = [i for i, line in enumerate(lines) if line.startswith("write(") and not line.startswith(("write(1,", "write(2,"))]
+    renames = [i for i, c in enumerate(calls) if c == "renameat2"]
+    assert writes and writes[0] < renames[0], "the journal is written before it is renamed into place"
+    nth = lambda i: calls[:i + 1].count(calls[i])
+    points = [("write", 1)] + [("write", nth(i)) for i in (writes[len(writes) // 2], writes[-1])
+                               if i > renames[0]] + [("renameat2", len(renames))]
+    assert len(points) >= 3, points
+    for name, k in points:
+        fresh()
+        shutil.rmtree(work / "ds", ignore_errors=True)
+        p = subprocess.run([STRACE, "-qq", "-o", os.devnull, "-e", f"trace={name}", "-e",
+                            f"inject={name}:error=ENOSPC:when={k}", str(BIN), *map(str, args)],
+                           capture_output=True, text=True, cwd=work, timeout=300)
+        assert p.returncode == 1, (name, k, p.stderr[-2000:])
+        assert "No space left on device" in p.stderr, (name, k, p.stderr[-2000:])
+        assert files_of(work / "parts") == whole, (name, k)
+        assert [x.name for x in (work / "parts").iterdir() if x.name.startswith(".")] == [], (name, k)
+        assert not (work / "ds").exists() and [x.name for x in work.iterdir() if x.name.startswith(".")] == []
+        momo("merge", plan, work / "parts", "--out", work / "ds", "--adopt")
+        assert_same_content(tmp_path / "one", work / "ds", lerobot_too=False)
+        assert list((work / "parts").iterdir()) == []

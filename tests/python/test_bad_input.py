@@ -1,12 +1,14 @@
 """Every kind of bad input: a clear error that names the file and the field, exit code 1, and no
 dataset (or staging directory) left behind. Fixtures are written with h5py."""
 
+import os
 import shutil
+import subprocess
 
 import h5py
 import pytest
 
-from conftest import momo, write_aloha_episode
+from conftest import BIN, momo, write_aloha_episode
 
 
 def run_bad(tmp_path, src, *extra):
@@ -121,3 +123,21 @@ def test_validate_lists_every_violation(tmp_path):
     assert p.returncode == 1
     for needle in ["attrs[total]", "attrs[num_samples]", "/mask/train"]:
         assert needle in p.stdout, (needle, p.stdout)
+
+
+@pytest.mark.parametrize("json_flag", [[], ["--json"]])
+def test_a_stdout_that_cannot_take_the_summary_is_exit_1_not_a_panic_and_a_closed_pipe_is_quiet(tmp_path, json_flag):
+    momo("synth", "--out", tmp_path / "rec", "--tasks", "pick", "--episodes", "1", "--no-images", "--duration", "0.5")
+    with open("/dev/full", "w") as full:  # a full disk under `> file`
+        p = subprocess.run([str(BIN), "synth", "--out", tmp_path / "rec2", "--tasks", "pick", "--episodes", "1",
+                            "--no-images", "--duration", "0.5", *json_flag], stdout=full, stderr=subprocess.PIPE,
+                           text=True)
+    assert p.returncode == 1 and "panicked" not in p.stderr, p.stderr
+    assert "synth: stdout: writing the summary failed: No space left on device" in p.stderr, p.stderr
+    assert (tmp_path / "rec2" / "annotations.csv").exists(), "the output was committed before the summary"
+    # `| head -c0`: the reader is gone before the summary is written
+    r, w = os.pipe()
+    os.close(r)
+    p = subprocess.run([str(BIN), "inspect", tmp_path / "rec" / "pick" / "mode_a" / "episode_0.hdf5", *json_flag], stdout=w, stderr=subprocess.PIPE, text=True)
+    os.close(w)
+    assert p.returncode == 0 and p.stderr == "", p.stderr

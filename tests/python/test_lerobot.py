@@ -1,13 +1,22 @@
-"""momo-data's LeRobot v3 datasets in the real LeRobot 0.4.4 (with torch), and next to the
-same episodes written by LeRobot's own writer: load, a DataLoader epoch with action chunks,
-delete_episodes, split_dataset, add_frame + save_episode + finalize, aggregate_datasets — each
-reloads, keeps every camera's statistics, and gives the same on-disk schema (data and
-meta/episodes, column by column, child names included) as the LeRobot-written twin.
+"""momo-data's LeRobot v3 datasets in the real LeRobot (with torch), both the 0.4.4 release and
+the current 0.6.1, and next to the same episodes written by LeRobot's own writer: load, a
+DataLoader epoch with action chunks, delete_episodes, split_dataset, add_frame + save_episode +
+finalize, aggregate_datasets (of ours with LeRobot's own too) — each reloads, keeps every
+camera's statistics, and gives the same on-disk schema (data and meta/episodes, column by
+column, child names included) as the LeRobot-written twin. info.json parses into 0.6's
+DatasetInfo with no dropped key. ACT trained by lerobot-train rolls out in the simulation.
+
+The two versions' own writers differ in two ways: 0.6 stores the int64 columns' per-episode
+min and max as doubles (its statistics promote integers to float64), 0.4.4 as int64; and 0.6
+writes info.json's keys in its DatasetInfo's field order. momo-data writes as the current
+release does; 0.4.4 reads, edits and aggregates that with its own files (tested below), and its
+layout check allows exactly those two differences.
 
 Also robomimic 0.3.0's own train() with real torch (BC, validate=True) on a default ingest.
 
-LeRobot (and robomimic with real torch) run in their own venv (tests/run.sh creates it:
-`MOMO_LEROBOT_PYTHON`); without it the tests are skipped, unless MOMO_REQUIRE_LEROBOT=1 (CI)."""
+Each LeRobot runs in its own venv (tests/run.sh creates them: `MOMO_LEROBOT_PYTHON` for 0.4.4,
+`MOMO_LEROBOT06_PYTHON` for 0.6.1); without one, its tests are skipped, unless
+MOMO_REQUIRE_LEROBOT=1 (CI)."""
 
 import json
 import os
@@ -23,23 +32,41 @@ import pytest
 from conftest import momo
 
 HERE = Path(__file__).resolve().parent
-PY = os.environ.get("MOMO_LEROBOT_PYTHON")
+# (tested version, the variable naming its venv's Python)
+VENVS = {"0.4.4": "MOMO_LEROBOT_PYTHON", "0.6.1": "MOMO_LEROBOT06_PYTHON"}
+INT_COLUMNS = ("frame_index", "episode_index", "index", "task_index")
 
 
-def lerobot_python_or_skip():
-    if not PY or not Path(PY).exists():
+def python_or_skip(version):
+    var = VENVS[version]
+    py = os.environ.get(var)
+    if not py or not Path(py).exists():
         if os.environ.get("MOMO_REQUIRE_LEROBOT") == "1":
-            pytest.fail(f"MOMO_LEROBOT_PYTHON={PY!r}: no lerobot venv (tests/run.sh makes it)")
-        pytest.skip("no lerobot venv (set MOMO_LEROBOT_PYTHON; tests/run.sh makes one)")
+            pytest.fail(f"{var}={py!r}: no lerobot {version} venv (tests/run.sh makes it)")
+        pytest.skip(f"no lerobot {version} venv (set {var}; tests/run.sh makes one)")
+    return py
 
 
-def lerobot(*args):
-    lerobot_python_or_skip()
-    env = dict(os.environ, HF_HUB_OFFLINE="1", HF_DATASETS_OFFLINE="1", TOKENIZERS_PARALLELISM="false")
-    p = subprocess.run([PY, str(HERE / "lerobot_ops.py"), *map(str, args)], capture_output=True,
-                       text=True, env=env)
-    assert p.returncode == 0, f"lerobot {args}:\n{p.stderr[-4000:]}"
-    return json.loads(p.stdout.strip().splitlines()[-1])
+class LeRobot:
+    """One installed LeRobot: runs lerobot_ops.py OPs in its venv."""
+
+    def __init__(self, version):
+        self.version, self.py = version, python_or_skip(version)
+
+    def __call__(self, *args):
+        env = dict(os.environ, HF_HUB_OFFLINE="1", HF_DATASETS_OFFLINE="1", TOKENIZERS_PARALLELISM="false")
+        p = subprocess.run([self.py, str(HERE / "lerobot_ops.py"), *map(str, args)], capture_output=True,
+                           text=True, env=env)
+        assert p.returncode == 0, f"lerobot {self.version} {args}:\n{p.stderr[-4000:]}"
+        return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module", params=list(VENVS))
+def lerobot(request):
+    lr = LeRobot(request.param)
+    got = lr("version")["version"]
+    assert got == request.param, f"{VENVS[request.param]} has lerobot {got}, not {request.param}"
+    return lr
 
 
 def schema(path):
@@ -48,14 +75,26 @@ def schema(path):
     return [(f.name, str(f.type), f.nullable) for f in s]
 
 
-def assert_same_layout(ours, theirs):
+def assert_same_layout(ours, theirs, lerobot):
+    """`ours` (momo-data's, or LeRobot's edit of it) against `theirs` (LeRobot's own writer):
+    the same columns, types and metadata. With 0.4.4 two differences are allowed: the int64
+    columns' per-episode min and max (0.4.4 writes int64 there, 0.6 and momo-data double) and
+    the order of info.json's keys."""
+    def allowed(row):
+        name, typ, nullable = row
+        extreme = any(name == f"stats/{c}/{s}" for c in INT_COLUMNS for s in ("min", "max"))
+        if lerobot.version.startswith("0.4.") and extreme and typ == "list<element: int64>":
+            return (name, "list<element: double>", nullable)
+        return row
     for rel in ("data/chunk-000/file-000.parquet", "meta/episodes/chunk-000/file-000.parquet"):
-        a, b = schema(ours / rel), schema(theirs / rel)
+        a, b = schema(ours / rel), [allowed(r) for r in schema(theirs / rel)]
         assert a == b, f"{rel}:\n ours   {[x for x in a if x not in b]}\n theirs {[x for x in b if x not in a]}"
     hf = lambda p: json.loads(pq.ParquetFile(p / "data/chunk-000/file-000.parquet").schema_arrow.metadata[b"huggingface"])["info"]
     assert hf(ours) == hf(theirs)
     ia, ib = (json.loads((p / "meta/info.json").read_text()) for p in (ours, theirs))
-    assert list(ia) == list(ib) and list(ia["features"]) == list(ib["features"])
+    # info.json's keys in 0.6's order (0.4.4 had robot_type second and features last)
+    order = (lambda d: sorted(d)) if lerobot.version.startswith("0.4.") else list
+    assert order(ia) == order(ib) and list(ia["features"]) == list(ib["features"])
 
 
 @pytest.fixture(scope="module")
@@ -68,13 +107,24 @@ def ds(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def twin(ds, tmp_path_factory):
+def twin(ds, lerobot, tmp_path_factory):
     out = tmp_path_factory.mktemp("twin") / "twin"
     lerobot("twin", ds, out)
     return out
 
 
-def test_load_and_a_dataloader_epoch(ds):
+def test_info_json_parses_into_the_current_dataset_info_with_no_dropped_key(ds, lerobot):
+    i = lerobot("info", ds)
+    if lerobot.version.startswith("0.4."):
+        assert i == {"dataclass": False}  # 0.4 reads info.json as a dict
+        return
+    assert i["dataclass"] and i["warnings"] == [], i
+    info = json.loads((ds / "meta/info.json").read_text())
+    assert set(info) <= set(i["fields"]) and i["total_frames"] == info["total_frames"]
+    assert i["features"] == sorted(info["features"])
+
+
+def test_load_and_a_dataloader_epoch(ds, lerobot):
     s = lerobot("load", ds)
     info = json.loads((ds / "meta/info.json").read_text())
     assert s["episodes"] == info["total_episodes"] == 8 and s["len"] == info["total_frames"]
@@ -86,12 +136,18 @@ def test_load_and_a_dataloader_epoch(ds):
     assert e["shapes"]["action"][1:] == [10, 7] and e["shapes"]["observation.images.cam_high"][1:] == [3, 24, 32]
 
 
-def test_the_twin_written_by_lerobot_has_our_layout(ds, twin):
-    assert_same_layout(ds, twin)
+def test_the_twin_written_by_lerobot_has_our_layout(ds, twin, lerobot):
+    assert_same_layout(ds, twin, lerobot)
+    # the statistics' values agree too (min and max of every column exactly)
+    ours, theirs = (pq.read_table(p / "meta/episodes/chunk-000/file-000.parquet").to_pylist() for p in (ds, twin))
+    for a, b in zip(ours, theirs):
+        for k in a:
+            if k.startswith("stats/") and k.endswith(("/min", "/max")) and "images" not in k:
+                assert np.allclose(a[k], b[k], atol=1e-6), (k, a[k], b[k])
 
 
 @pytest.mark.parametrize("root", ["ours", "twin"])
-def test_delete_and_split_keep_every_camera_stat(ds, twin, tmp_path, root):
+def test_delete_and_split_keep_every_camera_stat(ds, twin, lerobot, tmp_path, root):
     src = ds if root == "ours" else twin
     d = lerobot("delete", src, tmp_path / "deleted")
     assert d["episodes"] == 6 and d["camera_stats"] == ["observation.images.cam_high", "observation.images.cam_left_wrist"]
@@ -102,10 +158,10 @@ def test_delete_and_split_keep_every_camera_stat(ds, twin, tmp_path, root):
     if root == "ours":
         # the edited copies keep the layout LeRobot's own edit gives its own dataset
         lerobot("delete", twin, tmp_path / "twin_deleted")
-        assert_same_layout(tmp_path / "deleted", tmp_path / "twin_deleted")
+        assert_same_layout(tmp_path / "deleted", tmp_path / "twin_deleted", lerobot)
 
 
-def test_append_and_aggregate_reload(ds, twin, tmp_path):
+def test_append_and_aggregate_reload(ds, twin, lerobot, tmp_path):
     mine = tmp_path / "mine"
     shutil.copytree(ds, mine)
     a = lerobot("append", mine)
@@ -119,17 +175,23 @@ def test_append_and_aggregate_reload(ds, twin, tmp_path):
     assert g["episodes"] == 16 and g["frames"] == 2 * lerobot("load", ds)["frames"]
     assert len(g["camera_stats"]) == 2
     lerobot("aggregate", twin, twin, tmp_path / "twin_ab")
-    assert_same_layout(tmp_path / "ab", tmp_path / "twin_ab")
+    assert_same_layout(tmp_path / "ab", tmp_path / "twin_ab", lerobot)
+    # ours with LeRobot's own in one dataset (with 0.4.4: double extremes beside int64 ones)
+    m = lerobot("aggregate", ds, twin, tmp_path / "mixed")
+    assert m["episodes"] == 16 and len(m["camera_stats"]) == 2
+    assert lerobot("load", tmp_path / "mixed")["len"] == m["frames"]
+    lerobot("epoch", tmp_path / "mixed")
 
 
 def test_robomimic_trains_bc_with_validation_on_a_default_ingest(tmp_path):
     """robomimic 0.3.0's train() with real torch: BC, validate=True on the `valid` filter key of a
-    default ingest of a small synthetic set (no empty validation set)."""
-    lerobot_python_or_skip()
+    default ingest of a small synthetic set (no empty validation set). In the 0.4.4 venv, which
+    has robomimic's training modules."""
+    py = python_or_skip("0.4.4")
     momo("synth", "--out", tmp_path / "rec", "--tasks", "pick,pour", "--episodes", "2", "--no-images",
          "--duration", "1")
     momo("ingest", tmp_path / "rec", "--annotations", tmp_path / "rec" / "annotations.csv", "--out", tmp_path / "ds")
-    p = subprocess.run([PY, str(HERE / "robomimic_train.py"), str(tmp_path / "ds" / "robomimic.hdf5"),
+    p = subprocess.run([py, str(HERE / "robomimic_train.py"), str(tmp_path / "ds" / "robomimic.hdf5"),
                         str(tmp_path / "run")], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr[-4000:]
     assert "Validation Epoch 2" in p.stdout and "filter_key=valid" in p.stdout, p.stdout[-3000:]
@@ -156,7 +218,7 @@ def vds(tmp_path_factory):
     return d / "ds"
 
 
-def test_video_frames_decode_at_every_timestamp_close_to_the_source(vds):
+def test_video_frames_decode_at_every_timestamp_close_to_the_source(vds, lerobot):
     root = vds / "lerobot"
     info = json.loads((root / "meta/info.json").read_text())
     cam = info["features"]["observation.images.cam_high"]
@@ -187,7 +249,7 @@ def test_validate_catches_a_video_file_whose_timing_or_frames_are_wrong(vds, tmp
     assert p.returncode == 1 and f"{mp4}: mp4: no moov box" in p.stdout, p.stdout
 
 
-def test_video_dataset_loads_trains_and_has_lerobots_layout(vds, tmp_path):
+def test_video_dataset_loads_trains_and_has_lerobots_layout(vds, lerobot, tmp_path):
     root = vds / "lerobot"
     s = lerobot("load", root)
     assert s["episodes"] == 8 and s["camera_stats"] == ["observation.images.cam_high",
@@ -195,22 +257,17 @@ def test_video_dataset_loads_trains_and_has_lerobots_layout(vds, tmp_path):
     e = lerobot("epoch", root)
     assert e["samples"] == s["len"] and e["shapes"]["observation.images.cam_high"][1:] == [3, 48, 64]
     lerobot("twin", root, tmp_path / "twin")
-    assert_same_layout(root, tmp_path / "twin")
+    assert_same_layout(root, tmp_path / "twin", lerobot)
     # LeRobot's own edit re-cuts the videos and keeps every camera's statistics
     d = lerobot("delete", root, tmp_path / "deleted")
     assert d["episodes"] == 6 and len(d["camera_stats"]) == 2
     assert lerobot("load", tmp_path / "deleted")["len"] == d["frames"]  # ds[0] decodes a frame
 
 
-def rollout_env():
-    lerobot_python_or_skip()
-    return dict(os.environ, MOMO_LEROBOT_PYTHON=PY, HF_HUB_OFFLINE="1", HF_DATASETS_OFFLINE="1")
-
-
 @pytest.fixture(scope="module")
-def act_run(tmp_path_factory):
+def act_run(lerobot, tmp_path_factory):
     """A tiny ACT trained by the real lerobot-train through `train --trainer lerobot-act`."""
-    env = rollout_env()
+    env = dict(os.environ, MOMO_LEROBOT_PYTHON=lerobot.py, HF_HUB_OFFLINE="1", HF_DATASETS_OFFLINE="1")
     d = tmp_path_factory.mktemp("act")
     momo("synth", "--out", d / "rec", "--tasks", "pick,look", "--episodes", "1", "--image-size", "32x32",
          "--cameras", "cam_high", "--duration", "3")

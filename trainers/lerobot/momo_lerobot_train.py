@@ -44,6 +44,17 @@ def arg(v):
     return str(v)
 
 
+def no_env_eval():
+    """The flag that turns lerobot-train's simulator evaluation off: `--eval_freq=0` in lerobot
+    0.4, `--env_eval_freq=0` in 0.6 (it renamed the field), read from its config's fields."""
+    import contextlib
+    import dataclasses
+    with contextlib.redirect_stdout(sys.stderr):  # stdout is the event stream
+        from lerobot.configs.train import TrainPipelineConfig
+    names = {f.name for f in dataclasses.fields(TrainPipelineConfig)}
+    return "--env_eval_freq=0" if "env_eval_freq" in names else "--eval_freq=0"
+
+
 def main():
     path = os.environ.get("MOMO_MANIFEST")
     if not path:
@@ -68,7 +79,7 @@ def main():
            f"--output_dir={out_dir}", f"--steps={steps}", f"--save_freq={steps}",
            f"--batch_size={int(p.get('batch_size', 8))}", f"--num_workers={int(p.get('num_workers', 0))}",
            f"--log_freq={int(p.get('log_freq', 50))}", f"--seed={int(m['seed'])}",
-           "--wandb.enable=false", "--eval_freq=0"]
+           "--wandb.enable=false", no_env_eval()]
     if "lr" in p:
         cmd.append(f"--policy.optimizer_lr={p['lr']}")
     for k, v in sorted(p.items()):

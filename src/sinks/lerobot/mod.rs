@@ -221,8 +221,9 @@ fn hf_features(fields: &[Field]) -> String {
     .render(None)
 }
 
-/// Whether `feature` is one of LeRobot's int64 columns (whose min and max are stored as
-/// integers).
+/// Whether `feature` is one of LeRobot's int64 columns. Their statistics are doubles, min and
+/// max included, as lerobot 0.6 writes them (its stats promote integers to float64 first;
+/// 0.4.4 kept the extremes int64, and reads either).
 fn is_int(feature: &str) -> bool {
     matches!(
         feature,
@@ -702,7 +703,7 @@ impl LeRobotWriter {
                 if !agg.image && agg.count > 0 {
                     agg.quantiles = exact_quantiles(&files, k, agg.mean.len(), agg.count)?;
                 }
-                let entries = agg.entries(is_int(k));
+                let entries = agg.entries();
                 let doc = Doc::obj(entries.into_iter().map(|(n, v)| (n, v.into())).collect());
                 Ok(Some((k.clone(), doc)))
             })
@@ -718,9 +719,12 @@ impl LeRobotWriter {
 
         let total_frames: usize = self.rows.iter().map(|r| r.length).sum();
         let n = self.rows.len();
+        // The keys in the order lerobot 0.6 writes them (its `DatasetInfo` fields; 0.4.4 had
+        // robot_type second and features last, and reads either).
         let info = Doc::obj(vec![
             ("codebase_version", json!(CODEBASE_VERSION).into()),
-            ("robot_type", json!(self.robot_type).into()),
+            ("fps", json!(self.layout.fps.round() as i64).into()),
+            ("features", info_features(&self.layout, self.images)),
             ("total_episodes", json!(n).into()),
             ("total_frames", json!(total_frames).into()),
             ("total_tasks", json!(self.tasks.len()).into()),
@@ -736,10 +740,6 @@ impl LeRobotWriter {
                 }
                 .into(),
             ),
-            ("fps", json!(self.layout.fps.round() as i64).into()),
-            // LeRobot splits are episode ranges; momo's validation episodes are spread over
-            // the dataset (stratified), so the split lives in momo.json and robomimic's masks.
-            ("splits", json!({"train": format!("0:{n}")}).into()),
             ("data_path", json!(DATA_PATH).into()),
             (
                 "video_path",
@@ -749,7 +749,10 @@ impl LeRobotWriter {
                 }
                 .into(),
             ),
-            ("features", info_features(&self.layout, self.images)),
+            ("robot_type", json!(self.robot_type).into()),
+            // LeRobot splits are episode ranges; momo's validation episodes are spread over
+            // the dataset (stratified), so the split lives in momo.json and robomimic's masks.
+            ("splits", json!({"train": format!("0:{n}")}).into()),
         ]);
         let p = self.root.join(files::INFO);
         std::fs::write(&p, info.render(Some(4))).at(&p)?;
@@ -868,21 +871,16 @@ impl LeRobotWriter {
                 continue;
             }
             let image = per_row[0].image;
-            let ints = is_int(feature);
             type Get = Box<dyn Fn(&FeatureStats) -> Vec<f64>>;
-            let mut stat_cols: Vec<(String, Get, bool)> = vec![
-                ("min".into(), Box::new(|s| s.min.clone()), ints),
-                ("max".into(), Box::new(|s| s.max.clone()), ints),
-                ("mean".into(), Box::new(|s| s.mean.clone()), false),
-                ("std".into(), Box::new(|s| s.std.clone()), false),
+            let mut stat_cols: Vec<(String, Get)> = vec![
+                ("min".into(), Box::new(|s| s.min.clone())),
+                ("max".into(), Box::new(|s| s.max.clone())),
+                ("mean".into(), Box::new(|s| s.mean.clone())),
+                ("std".into(), Box::new(|s| s.std.clone())),
             ];
-            let mut quantile_cols: Vec<(String, Get, bool)> = Vec::new();
+            let mut quantile_cols: Vec<(String, Get)> = Vec::new();
             for (qi, (_, qn)) in stats::QUANTILES.iter().enumerate() {
-                quantile_cols.push((
-                    qn.to_string(),
-                    Box::new(move |s| s.quantiles[qi].clone()),
-                    false,
-                ));
+                quantile_cols.push((qn.to_string(), Box::new(move |s| s.quantiles[qi].clone())));
             }
             let mut push = |name: String, a: ArrayRef| {
                 fields.push(Field::new(
@@ -892,8 +890,8 @@ impl LeRobotWriter {
                 ));
                 cols.push(a);
             };
-            for (sname, get, as_int) in stat_cols.drain(..) {
-                push(sname, self.stat_column(&per_row, &get, image, as_int));
+            for (sname, get) in stat_cols.drain(..) {
+                push(sname, self.stat_column(&per_row, &get, image));
             }
             let mut b = ListBuilder::new(Int64Builder::new()).with_field(item(DataType::Int64));
             for s in &per_row {
@@ -901,8 +899,8 @@ impl LeRobotWriter {
                 b.append(true);
             }
             push("count".into(), Arc::new(b.finish()));
-            for (sname, get, _) in quantile_cols {
-                push(sname, self.stat_column(&per_row, &get, image, false));
+            for (sname, get) in quantile_cols {
+                push(sname, self.stat_column(&per_row, &get, image));
             }
         }
         for name in ["chunk_index", "file_index"].map(|c| format!("{}/{c}", files::EPISODES_PREFIX))
@@ -915,25 +913,15 @@ impl LeRobotWriter {
         write_table(path, &batch)
     }
 
-    /// One per-episode statistic as a list column: `list<double>`, `list<int64>` for the
-    /// extremes of int64 features, `list<list<list<double>>>` (C, 1, 1) for images.
+    /// One per-episode statistic as a list column: `list<double>` (the int64 features' too,
+    /// as lerobot 0.6 writes them), `list<list<list<double>>>` (C, 1, 1) for images.
     fn stat_column(
         &self,
         per_row: &[&FeatureStats],
         get: &dyn Fn(&FeatureStats) -> Vec<f64>,
         image: bool,
-        as_int: bool,
     ) -> ArrayRef {
         let item = |t: DataType| Arc::new(Field::new(LIST_ITEM, t, true));
-        if as_int {
-            let mut b = ListBuilder::new(Int64Builder::new()).with_field(item(DataType::Int64));
-            for s in per_row {
-                b.values()
-                    .append_slice(&get(s).iter().map(|v| *v as i64).collect::<Vec<_>>());
-                b.append(true);
-            }
-            return Arc::new(b.finish());
-        }
         if image {
             let inner =
                 || ListBuilder::new(Float64Builder::new()).with_field(item(DataType::Float64));
