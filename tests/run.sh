@@ -35,7 +35,11 @@ export MOMO_LEROBOT_PYTHON="$lerobot_venv/bin/python"
 lerobot06_venv="${MOMO_LEROBOT06_VENV:-$HOME/.cache/momo-data/lerobot-0.6.1}"
 l6req=tests/python/requirements-lerobot06.txt
 if [ ! -x "$lerobot06_venv/bin/python" ] || ! cmp -s "$l6req" "$lerobot06_venv/.momo-requirements"; then
-  py312=$(command -v python3.12 || ls -d "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3.12 2>/dev/null | tail -1 || true)
+  # (pyenv's shim for python3.12 exists even when 3.12 is not an active version: try each)
+  py312=""
+  for c in python3.12 "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3.12; do
+    if "$c" -c 'import sys, venv; assert sys.version_info >= (3, 12)' >/dev/null 2>&1; then py312=$c; break; fi
+  done
   if [ -n "$py312" ]; then
     echo "== setting up $lerobot06_venv (lerobot 0.6.1 + torch on $py312, for test_lerobot.py)"
     rm -rf "$lerobot06_venv"
