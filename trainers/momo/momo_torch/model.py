@@ -119,11 +119,12 @@ PRESETS = {
     "paper": dict(),
     # A CPU default the pipelines use: same structure, narrower, smaller codebooks (B·K = 640
     # vectors a step keeps ~10 per code at 64 codes, above the dead-code threshold).
-    # Stage 2 gets 3 000 steps at lr 1e-3 with the offset weighted 10× (500 steps at 3e-4 with
-    # equal weights left the decoded chunks nearly still: BENCHMARKS.md, issue 35).
+    # Stage 2 gets 5 000 steps at lr 1e-3 with the offset weighted 10× (500 steps at 3e-4 with
+    # equal weights left the decoded chunks nearly still; 5 000 against 3 000 took closed-loop
+    # success from 75 to 91 of 360: BENCHMARKS.md, issue 35).
     "cpu": dict(D=64, te_hidden=256, sp_levels=[16, 64, 64, 64], te_levels=[64, 64, 64, 64],
                 dead_threshold=1.0, steps=1000, d_model=128, layers=2, heads=4, backbone="small",
-                s2_steps=3000, s2_lr=1e-3, lr=1e-3, w_offset=10.0),
+                s2_steps=5000, s2_lr=1e-3, lr=1e-3, w_offset=10.0),
 }
 
 
