@@ -446,6 +446,39 @@ fn same_filesystem(parts: &Path, out: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Refuse before anything moves when a directory a file is moved out of (or PARTS, where the
+/// journal goes) cannot be written: a rename out of it would fail midway (a read-only mount,
+/// an immutable directory, missing permissions).
+fn writable_sources(parts: &Path, moves: &[(String, String)]) -> Result<()> {
+    let mut dirs: std::collections::BTreeSet<PathBuf> = moves
+        .iter()
+        .filter_map(|(src, _)| parts.join(src).parent().map(Path::to_path_buf))
+        .collect();
+    dirs.insert(parts.to_path_buf());
+    for dir in dirs {
+        #[cfg(unix)]
+        {
+            use std::os::unix::ffi::OsStrExt;
+            let c = std::ffi::CString::new(dir.as_os_str().as_bytes())
+                .map_err(|_| Error::io(&dir, std::io::Error::other("a NUL in the path")))?;
+            // SAFETY: access() reads the NUL-terminated path we own; no memory is kept.
+            if unsafe { libc::access(c.as_ptr(), libc::W_OK) } != 0 {
+                let e = std::io::Error::last_os_error();
+                return Err(Error::io(
+                    &dir,
+                    std::io::Error::new(
+                        e.kind(),
+                        format!(
+                            "merge --adopt moves the parts' files out of this directory, but it cannot be written ({e}); nothing was moved. Run merge without --adopt (it copies), or make it writable"
+                        ),
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Run `merge --adopt` of the checked parts (`partials`, in order) under `parts` into `out`
 /// (replacing an existing dataset under `force`).
 pub fn run(
@@ -471,6 +504,7 @@ pub fn run(
         )?);
     }
     let moves: Vec<(String, String)> = plans.iter().flat_map(|p| p.moves.clone()).collect();
+    writable_sources(parts, &moves)?;
     remove_orphans(out)?;
     let staged = StagedDir::begin_kept(out, force)?;
     let abs = |p: &Path| std::path::absolute(p).at(p);

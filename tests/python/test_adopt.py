@@ -391,3 +391,27 @@ def test_a_full_disk_during_merge_adopt_exits_1_with_parts_whole_then_the_next_m
         momo("merge", plan, work / "parts", "--out", work / "ds", "--adopt")
         assert_same_content(tmp_path / "one", work / "ds", lerobot_too=False)
         assert list((work / "parts").iterdir()) == []
+
+
+@pytest.mark.skipif(shutil.which("chattr") is None, reason="no chattr (e2fsprogs)")
+def test_adopt_of_a_part_directory_that_cannot_be_written_stops_before_moving(tmp_path, aloha):
+    """An immutable part directory (chattr +i: even root cannot rename out of it) is named
+    before anything moves; PARTS stays whole and the merge succeeds once it is writable."""
+    opts = ["--annotations", aloha / "annotations.csv"]
+    plan, parts = shard(tmp_path, [aloha], opts, 2, "s")
+    whole = files_of(parts)
+    locked = parts / "part-1" / "lerobot" / "data" / "chunk-000"
+    if subprocess.run(["chattr", "+i", locked], capture_output=True).returncode != 0:
+        pytest.skip("this filesystem has no immutable attribute")
+    try:
+        r = momo("merge", plan, parts, "--out", tmp_path / "ds", "--adopt", check=False)
+        assert r.returncode == 1, r.stderr
+        assert f"{locked}: merge --adopt moves the parts' files out of this directory, but it cannot be written" in r.stderr
+        assert "without --adopt" in r.stderr and r.stderr.count("error:") == 1
+        assert files_of(parts) == whole and not (tmp_path / "ds").exists()
+        assert [p.name for p in parts.iterdir() if p.name.startswith(".")] == []
+        assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+    finally:
+        subprocess.run(["chattr", "-i", locked], check=True)
+    momo("merge", plan, parts, "--out", tmp_path / "ds", "--adopt")
+    assert list(parts.iterdir()) == []
