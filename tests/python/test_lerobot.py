@@ -138,7 +138,7 @@ def test_load_and_a_dataloader_epoch(ds, lerobot):
 
 def test_the_twin_written_by_lerobot_has_our_layout(ds, twin, lerobot):
     assert_same_layout(ds, twin, lerobot)
-    # the statistics' values agree too (min and max of every column exactly)
+    # the statistics' values agree too (min and max of every non-image column, within 1e-6)
     ours, theirs = (pq.read_table(p / "meta/episodes/chunk-000/file-000.parquet").to_pylist() for p in (ds, twin))
     for a, b in zip(ours, theirs):
         for k in a:
