@@ -99,6 +99,7 @@ Examples:
   momo-data train dataset --trainer momo --set nproc=2 --set steps=2000 --out run   # torchrun, 2 processes
   momo-data train dataset --trainer trainers/momo/momo-paper.toml --out run         # the paper's sizes
   momo-data train dataset --trainer lerobot-act --set steps=2000 --out act_run      # lerobot-train's ACT
+  momo-data train dataset --trainer lerobot-momo --out momo_lr   # MoMo through lerobot-train (its plugin)
 
 Protocol: RUN/manifest.json lists the dataset, features and pairs paths, parameters, seed and
 output directory; the trainer finds it through $MOMO_MANIFEST and prints JSON lines on stdout:

@@ -50,7 +50,13 @@ if [ ! -x "$lerobot06_venv/bin/python" ] || ! cmp -s "$l6req" "$lerobot06_venv/.
     echo "== no Python 3.12 (python3.12 or pyenv's): test_lerobot.py skips lerobot 0.6.1 (fails if MOMO_REQUIRE_LEROBOT=1)"
   fi
 fi
-[ -x "$lerobot06_venv/bin/python" ] && export MOMO_LEROBOT06_PYTHON="$lerobot06_venv/bin/python"
+if [ -x "$lerobot06_venv/bin/python" ]; then
+  export MOMO_LEROBOT06_PYTHON="$lerobot06_venv/bin/python"
+  # MoMo's LeRobot plugin (and momo_torch) from this checkout, for test_lerobot_plugin.py:
+  # installed editable on every run, so the cached venv always runs this tree's code
+  "$MOMO_LEROBOT06_PYTHON" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation \
+    -e trainers/momo -e trainers/momo/lerobot_plugin
+fi
 # The binary the Python tests run: where cargo puts it, CARGO_TARGET_DIR honoured.
 target="${CARGO_TARGET_DIR:-$PWD/target}"
 case "$target" in /*) ;; *) target="$PWD/$target" ;; esac

@@ -36,9 +36,10 @@ pub enum TrainerChoice {
 }
 
 /// The bundled trainers: a name that stands for a spec file shipped with momo-data.
-pub const BUNDLED: [(&str, &str); 2] = [
+pub const BUNDLED: [(&str, &str); 3] = [
     ("momo", "momo/momo.toml"),
     ("lerobot-act", "lerobot/act.toml"),
+    ("lerobot-momo", "lerobot/momo.toml"),
 ];
 
 /// Where the bundled trainers live: `$MOMO_TRAINERS` when set, else the `trainers/` directory
@@ -64,7 +65,7 @@ impl TrainerChoice {
             return Ok(TrainerChoice::External(p));
         }
         Err(Error::Usage(format!(
-            "{s:?}: expected the built-in `rvq`, a bundled trainer (`momo`, `lerobot-act`) or a trainer spec file (*.toml)"
+            "{s:?}: expected the built-in `rvq`, a bundled trainer (`momo`, `lerobot-act`, `lerobot-momo`) or a trainer spec file (*.toml)"
         )))
     }
 }
@@ -76,9 +77,10 @@ pub struct TrainOptions {
     /// The training dataset (after `features`; `pair-swaps` optional).
     pub dataset: PathBuf,
     /// `rvq` (built in, no Python), `momo` (the MoMo model in PyTorch, trainers/momo),
-    /// `lerobot-act` (LeRobot's ACT through lerobot-train, trainers/lerobot) or a trainer spec
-    /// file (*.toml).
-    #[arg(long, value_name = "rvq|momo|lerobot-act|SPEC.toml", default_value = "rvq", value_parser = TrainerChoice::parse)]
+    /// `lerobot-act` (LeRobot's ACT through lerobot-train, trainers/lerobot), `lerobot-momo`
+    /// (MoMo through lerobot-train, as the lerobot_policy_momo plugin) or a trainer spec file
+    /// (*.toml).
+    #[arg(long, value_name = "rvq|momo|lerobot-act|lerobot-momo|SPEC.toml", default_value = "rvq", value_parser = TrainerChoice::parse)]
     pub trainer: TrainerChoice,
     /// The run directory (must not exist unless --force).
     #[arg(long, value_name = "RUN")]

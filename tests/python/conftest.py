@@ -22,6 +22,17 @@ def momo(*args, check=True, env=None):
     return p
 
 
+def lerobot_python(var, version):
+    """The Python of the lerobot `version` venv named by `var` (tests/run.sh makes them); the
+    test is skipped without it, or fails under MOMO_REQUIRE_LEROBOT=1 (CI)."""
+    py = os.environ.get(var)
+    if not py or not Path(py).exists():
+        if os.environ.get("MOMO_REQUIRE_LEROBOT") == "1":
+            pytest.fail(f"{var}={py!r}: no lerobot {version} venv (tests/run.sh makes it)")
+        pytest.skip(f"no lerobot {version} venv (set {var}; tests/run.sh makes one)")
+    return py
+
+
 def wait_for_file(path, timeout=20):
     """Wait until `path` exists (a child process announcing itself); True if it did."""
     import time

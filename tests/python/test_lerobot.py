@@ -29,7 +29,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import momo
+from conftest import lerobot_python, momo
 
 HERE = Path(__file__).resolve().parent
 # (tested version, the variable naming its venv's Python)
@@ -38,13 +38,7 @@ INT_COLUMNS = ("frame_index", "episode_index", "index", "task_index")
 
 
 def python_or_skip(version):
-    var = VENVS[version]
-    py = os.environ.get(var)
-    if not py or not Path(py).exists():
-        if os.environ.get("MOMO_REQUIRE_LEROBOT") == "1":
-            pytest.fail(f"{var}={py!r}: no lerobot {version} venv (tests/run.sh makes it)")
-        pytest.skip(f"no lerobot {version} venv (set {var}; tests/run.sh makes one)")
-    return py
+    return lerobot_python(VENVS[version], version)
 
 
 class LeRobot:

@@ -63,15 +63,11 @@ def load(path):
         fail(f"{cfg_file}: not a JSON policy config ({e})")
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import get_policy_class, make_pre_post_processors
-    try:
-        from lerobot.utils.import_utils import register_third_party_plugins
-        register_third_party_plugins()
-    except ImportError:         # older LeRobot: no third-party plugins
-        pass
-    known = PreTrainedConfig.get_known_choices()
+    from momo_lerobot_types import known_policy_types, plugin_hint
+    known = known_policy_types()
     if kind not in known:
-        fail(f"{cfg_file}: type {kind!r} is not a policy LeRobot knows ({', '.join(sorted(known))}); "
-             f"a plugin policy's package (lerobot_policy_{kind}) must be installed in this Python")
+        fail(f"{cfg_file}: type {kind!r} is not a policy LeRobot knows; {plugin_hint(kind)} "
+             f"(known: {', '.join(known)})")
     cfg = PreTrainedConfig.from_pretrained(path)
     cfg.device = "cpu"
     policy = get_policy_class(cfg.type).from_pretrained(path, config=cfg)

@@ -55,6 +55,15 @@ def no_env_eval():
     return "--env_eval_freq=0" if "env_eval_freq" in names else "--eval_freq=0"
 
 
+def check_policy_type(kind):
+    """Exit naming the fix when `kind` is not a policy type LeRobot knows in this Python."""
+    from momo_lerobot_types import known_policy_types, plugin_hint
+    known = known_policy_types()
+    if kind not in known:
+        sys.exit(f"policy type {kind!r} is not one LeRobot knows in {sys.executable}; {plugin_hint(kind)} "
+                 f"(known: {', '.join(known)})")
+
+
 def main():
     path = os.environ.get("MOMO_MANIFEST")
     if not path:
@@ -70,6 +79,10 @@ def main():
     p = dict(m["params"])
     run = m["output_dir"]
     steps = int(p.get("steps", 1000))
+    check_policy_type(p.get("policy", "act"))
+    if p.get("policy") == "momo" and not (m.get("features") or {}).get("swap_pairs"):
+        sys.exit(f"{ds['dir']}: no swap pairs in features/ — MoMo's Stage 1 trains on same-task, opposite-mode "
+                 f"pairs (run `momo-data features` and `momo-data pair-swaps` on it first)")
     out_dir = os.path.join(run, "lerobot")
     cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train",
            f"--dataset.repo_id=momo-data/{os.path.basename(os.path.normpath(ds['dir']))}",

@@ -121,12 +121,20 @@ class Momo:
 
 
 def load(run, device="cpu"):
-    """Load a finished run directory (its checkpoint/)."""
+    """Load a finished run directory (its checkpoint/), or a MoMo policy that `lerobot-train
+    --policy.type=momo` saved (its `pretrained_model/`, or the output directory whose
+    `checkpoints/last/pretrained_model` it is)."""
     from safetensors.torch import load_file
     d = os.path.join(run, "checkpoint")
     cfg_path = os.path.join(d, "config.json")
+    # a LeRobot pretrained_model/: the directory itself, a momo-data run's checkpoint/ (`train
+    # --trainer lerobot-momo` copies it there), or lerobot-train's output directory
+    for lr in (run, d, os.path.join(run, "checkpoints", "last", "pretrained_model")):
+        if os.path.isfile(os.path.join(lr, "config.json")) and os.path.isfile(os.path.join(lr, "model.safetensors")):
+            return _load_lerobot(lr, device)
     if not os.path.isfile(cfg_path):
-        raise FileNotFoundError(f"{cfg_path}: not a finished MoMo run (no checkpoint/config.json)")
+        raise FileNotFoundError(f"{cfg_path}: not a finished MoMo run (no checkpoint/config.json, "
+                                f"nor a lerobot-train pretrained_model/ with config.json and model.safetensors)")
     with open(cfg_path) as f:
         meta = json.load(f)
     cfg = MomoConfig.from_dict(meta["config"])
@@ -140,3 +148,31 @@ def load(run, device="cpu"):
         pol.load_state_dict(load_file(os.path.join(d, "stage2.safetensors"), device=str(dev)))
         pol.eval()
     return Momo(cfg, stage1, pol, meta["chunk_params"], meta["joint_names"], dev)
+
+
+def _load_lerobot(path, device):
+    """A `pretrained_model/` of the LeRobot plugin (lerobot_policy_momo): its config.json holds
+    every MomoConfig field, its model.safetensors the `stage1.` and `stage2.` weights and the
+    optimizer-step count, which says whether Stage 2 trained."""
+    from dataclasses import fields
+    from safetensors.torch import load_file
+    cfg_path = os.path.join(path, "config.json")
+    with open(cfg_path) as f:
+        meta = json.load(f)
+    if meta.get("type") != "momo":
+        raise ValueError(f"{cfg_path}: a LeRobot policy of type {meta.get('type')!r}, not momo")
+    cfg = MomoConfig.from_dict({f.name: meta[f.name] for f in fields(MomoConfig) if f.name in meta})
+    dev = torch.device(device)
+    state = load_file(os.path.join(path, "model.safetensors"), device=str(dev))
+    part = {p: {k[len(p) + 1:]: v for k, v in state.items() if k.startswith(p + ".")} for p in ("stage1", "stage2")}
+    stage1 = Stage1(cfg).to(dev)
+    stage1.load_state_dict(part["stage1"])
+    stage1.eval()
+    pol = None
+    if int(state["step"]) > cfg.steps:
+        pol = Policy(cfg).to(dev)
+        pol.load_state_dict(part["stage2"])
+        pol.eval()
+    chunk_params = dict(chunk=cfg.T, stride=int(meta.get("stride", 5)), dct_coeffs=cfg.C, dct_norm=cfg.dct_norm,
+                        fps=cfg.fps, pad=bool(meta.get("pad", True)))
+    return Momo(cfg, stage1, pol, chunk_params, list(meta.get("joint_names", [])), dev)
