@@ -30,7 +30,8 @@ import json, sys
 import numpy as np, torch
 import momo_torch
 from momo_torch import data as D
-from momo_torch.train import encode_all, stage1_metrics
+from momo_torch.infer import encode_all
+from momo_torch.train import stage1_metrics
 run, fdir = sys.argv[1], sys.argv[2]
 m = momo_torch.load(run)
 chunks = D.read_chunks({"arrays": f"{fdir}/features.hdf5", "chunks": f"{fdir}/chunks.parquet"})

@@ -325,19 +325,6 @@ pub struct PairSwapsArgs {
     pub common: Common,
 }
 
-/// Parse `--topic ROLE=TOPIC`.
-pub(crate) fn parse_topic(s: &str) -> Result<(String, String), Invalid> {
-    let (role, topic) = s
-        .split_once('=')
-        .ok_or_else(|| format!("{s:?} is not ROLE=TOPIC"))?;
-    if crate::sources::mcap::Role::parse(role).is_none() {
-        return Err(format!(
-            "unknown role {role:?} (follower_left, follower_right, leader_left, leader_right, camera.<name>)"
-        ).into());
-    }
-    Ok((role.to_string(), topic.to_string()))
-}
-
 #[derive(Debug, Args)]
 pub struct ReportArgs {
     #[command(flatten)]

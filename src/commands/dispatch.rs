@@ -23,7 +23,7 @@ pub fn dispatch(command: Command) -> Result<Outcome> {
         Command::Validate(a) => validate::execute(&a.dataset),
         Command::Train(a) => train::execute(&a.options),
         Command::Rollout(a) => rollout::execute(&a.options),
-        Command::Run(a) => run::execute(&a.options),
+        Command::Run(a) => run::execute(&a.options, &dispatch),
         Command::Schemas(a) => schemas::execute(&a),
     }
 }

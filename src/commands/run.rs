@@ -3,10 +3,11 @@
 
 use crate::cli::Outcome;
 use crate::error::{Error, IoContext, Result};
-use crate::pipeline::{RunOptions, RunSummary, run};
+use crate::pipeline::{RunOptions, RunSummary, Runner, run};
 
-/// Run the pipeline (each stage through [`super::dispatch::dispatch`]) and print its stages.
-pub fn execute(o: &RunOptions) -> Result<Outcome> {
+/// Run the pipeline, each stage through `dispatch` (the dispatcher hands itself in, so this file
+/// does not import it back), and print its stages.
+pub fn execute(o: &RunOptions, dispatch: Runner) -> Result<Outcome> {
     let mut o = o.clone();
     if !o.check
         && let Some(w) = o.workdir.take()
@@ -20,7 +21,7 @@ pub fn execute(o: &RunOptions) -> Result<Outcome> {
         o.pipeline = std::path::absolute(&o.pipeline).at(&o.pipeline)?;
         std::env::set_current_dir(&w).map_err(|e| Error::io(&w, e))?;
     }
-    let s = run(&o, &super::dispatch::dispatch)?;
+    let s = run(&o, dispatch)?;
     Ok(Outcome::of(to_text(&s), &s))
 }
 

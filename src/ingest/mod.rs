@@ -97,7 +97,7 @@ pub struct Settings {
     pub max_gap: f64,
     /// MCAP: map a topic to a role, ROLE=TOPIC; roles follower_left, follower_right,
     /// leader_left, leader_right, camera.<name> (default: the ALOHA ROS 2 topic names).
-    #[arg(long = "topic", value_name = "ROLE=TOPIC", value_parser = crate::cli::parse_topic)]
+    #[arg(long = "topic", value_name = "ROLE=TOPIC", value_parser = crate::sources::mcap::parse_topic)]
     pub topics: Vec<(String, String)>,
     /// MCAP: split a recording at every gap longer than --max-gap into episodes NAME#0,
     /// NAME#1, … (parts shorter than 1 s are left out, and said so) instead of failing.

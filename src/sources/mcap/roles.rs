@@ -187,3 +187,16 @@ pub(super) fn map_joints(v: &Value, leader: bool) -> std::result::Result<Mapped,
     }
     Ok((p, q, e))
 }
+
+/// Parse `--topic ROLE=TOPIC`.
+pub(crate) fn parse_topic(s: &str) -> Result<(String, String), Invalid> {
+    let (role, topic) = s
+        .split_once('=')
+        .ok_or_else(|| format!("{s:?} is not ROLE=TOPIC"))?;
+    if Role::parse(role).is_none() {
+        return Err(format!(
+            "unknown role {role:?} (follower_left, follower_right, leader_left, leader_right, camera.<name>)"
+        ).into());
+    }
+    Ok((role.to_string(), topic.to_string()))
+}

@@ -31,6 +31,31 @@ def act_batch(pol, stage1, images, qpos, task, s, device):
     return a.cpu(), csp.cpu(), cte.cpu()
 
 
+@torch.no_grad()
+def encode_all(model, actions, dct, device, batch=256):
+    """Codes and quantized latents of N chunks (raw actions, DCT), in batches."""
+    out = dict(codes_sp=[], codes_te=[], zq_sp=[], zq_te=[], z_sp=[])
+    K = model.cfg.K
+    for i in range(0, len(actions), batch):
+        a = torch.as_tensor(actions[i:i + batch]).to(device)
+        d = torch.as_tensor(dct[i:i + batch]).to(device)
+        q = model.quantize(a, d)
+        n = a.shape[0]
+        out["codes_sp"].append(q["sp"]["codes"].view(n, K, -1).cpu())
+        out["codes_te"].append(q["te"]["codes"].view(n, K, -1).cpu())
+        out["zq_sp"].append(q["zq_sp"].float().cpu())
+        out["zq_te"].append(q["zq_te"].float().cpu())
+        out["z_sp"].append(q["z_sp"].float().cpu())
+    return {k: torch.cat(v) if v else torch.zeros(0) for k, v in out.items()}
+
+
+@torch.no_grad()
+def decode_all(model, codes_sp, codes_te, device, batch=256):
+    outs = [model.decode_codes(codes_sp[i:i + batch].to(device), codes_te[i:i + batch].to(device)).cpu()
+            for i in range(0, len(codes_sp), batch)]
+    return torch.cat(outs) if outs else torch.zeros(0)
+
+
 class Momo:
     """A loaded run: the frozen Stage 1 tokenizer and (when trained) the Stage 2 policy."""
 
@@ -49,7 +74,6 @@ class Momo:
         """N × T × J raw chunks (as features.hdf5 stores them) → dict of codes_sp (N × K × L_sp),
         codes_te (N × K × L_te), zq_sp and zq_te (N × K × D). The DCT of joint deltas is
         computed as `features` does, with its recorded coefficients and norm."""
-        from .train import encode_all
         a = self._check(actions)
         e = encode_all(self.stage1, a, D.dct_of(a, self.cfg.C, self.cfg.dct_norm), self.device)
         return {k: e[k].numpy() for k in ("codes_sp", "codes_te", "zq_sp", "zq_te")}
@@ -57,7 +81,6 @@ class Momo:
     @torch.no_grad()
     def decode(self, codes_sp, codes_te):
         """Codes (any mix, e.g. a base's spatial and a donor's temporal codes) → N × T × J."""
-        from .train import decode_all
         cs, ct = torch.as_tensor(np.asarray(codes_sp), dtype=torch.long), torch.as_tensor(np.asarray(codes_te), dtype=torch.long)
         if cs.shape[0] != ct.shape[0] or cs.shape[1:] != (self.cfg.K, len(self.cfg.sp_levels)) \
                 or ct.shape[1:] != (self.cfg.K, len(self.cfg.te_levels)):

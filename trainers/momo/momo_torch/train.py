@@ -18,6 +18,7 @@ import torch
 import torch.nn.functional as F
 
 from . import data as D
+from .infer import act_batch, decode_all, encode_all
 from .model import MomoConfig, Stage1, Policy, _distributed
 
 RANK = int(os.environ.get("RANK", "0"))
@@ -107,31 +108,6 @@ def train_stage1(cfg, chunks, pairs, rng, device, progress, log_every):
             progress(step + 1, {"stage1/loss": float(loss.detach()), **{f"stage1/{k}": float(v.detach()) for k, v in terms.items()}})
     model.eval()
     return model
-
-
-@torch.no_grad()
-def encode_all(model, actions, dct, device, batch=256):
-    """Codes and quantized latents of N chunks (raw actions, DCT), in batches."""
-    out = dict(codes_sp=[], codes_te=[], zq_sp=[], zq_te=[], z_sp=[])
-    K = model.cfg.K
-    for i in range(0, len(actions), batch):
-        a = torch.as_tensor(actions[i:i + batch]).to(device)
-        d = torch.as_tensor(dct[i:i + batch]).to(device)
-        q = model.quantize(a, d)
-        n = a.shape[0]
-        out["codes_sp"].append(q["sp"]["codes"].view(n, K, -1).cpu())
-        out["codes_te"].append(q["te"]["codes"].view(n, K, -1).cpu())
-        out["zq_sp"].append(q["zq_sp"].float().cpu())
-        out["zq_te"].append(q["zq_te"].float().cpu())
-        out["z_sp"].append(q["z_sp"].float().cpu())
-    return {k: torch.cat(v) if v else torch.zeros(0) for k, v in out.items()}
-
-
-@torch.no_grad()
-def decode_all(model, codes_sp, codes_te, device, batch=256):
-    outs = [model.decode_codes(codes_sp[i:i + batch].to(device), codes_te[i:i + batch].to(device)).cpu()
-            for i in range(0, len(codes_sp), batch)]
-    return torch.cat(outs) if outs else torch.zeros(0)
 
 
 def linear_probe(x_train, y_train, x_test, y_test, classes, l2=1e-3, iters=200):
@@ -328,7 +304,6 @@ def conditioning(pol, stage1, chunks, dataset, cfg, device, limit=400):
     items = D.StartFrames(dataset["robomimic"], D.demo_keys(dataset["momo_json"]), chunks, rows, cfg.cameras)
     loader = torch.utils.data.DataLoader(items, batch_size=64, shuffle=False)
     faster = []
-    from .infer import act_batch
     for imgs, qpos, task, s, _ in loader:
         v = []
         for sv in (0.1, 0.9):
