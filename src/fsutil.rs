@@ -56,19 +56,9 @@ fn sibling(target: &Path, kind: &str) -> Result<PathBuf> {
 }
 
 /// Take an exclusive, non-blocking `flock` on `path` (a file or a directory): `None` when
-/// another open file holds it (a live writer).
+/// another open file holds it (a live writer), or when it cannot be opened or locked.
 fn try_lock(path: &Path) -> Option<File> {
-    let f = File::open(path).ok()?;
-    #[cfg(unix)]
-    {
-        use std::os::fd::AsRawFd;
-        // SAFETY: flock on a file descriptor we own; no memory is passed.
-        let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
-        if r != 0 {
-            return None;
-        }
-    }
-    Some(f)
+    DirLock::try_new(path, true).ok().flatten().map(|l| l.file)
 }
 
 fn lock_new(path: &Path) -> Result<File> {
@@ -254,7 +244,8 @@ impl Drop for BackgroundSync {
 /// the process dies, so a dead holder never blocks anyone).
 #[derive(Debug)]
 pub struct DirLock {
-    _file: File,
+    /// Held for the lock; dropping it releases the lock.
+    file: File,
 }
 
 impl DirLock {
@@ -281,7 +272,7 @@ impl DirLock {
         }
         #[cfg(not(unix))]
         let _ = exclusive;
-        Ok(Some(DirLock { _file: f }))
+        Ok(Some(DirLock { file: f }))
     }
 }
 
