@@ -58,18 +58,7 @@ impl PolicyChoice {
         if s == "expert" {
             return Ok(PolicyChoice::Expert);
         }
-        if let Some((_, rel)) = BUNDLED.iter().find(|(n, _)| *n == s) {
-            return Ok(PolicyChoice::External(crate::trainer::spec::bundled(
-                "policy", s, rel,
-            )?));
-        }
-        let p = PathBuf::from(s);
-        if p.extension().is_some_and(|e| e == "toml") {
-            return Ok(PolicyChoice::External(p));
-        }
-        Err(Error::Usage(format!(
-            "{s:?}: expected the built-in `expert`, a bundled policy (`momo`, `lerobot`) or a policy spec file (*.toml)"
-        )))
+        crate::trainer::spec::choose("policy", "expert", s, &BUNDLED).map(PolicyChoice::External)
     }
 }
 

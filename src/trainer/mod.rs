@@ -57,16 +57,7 @@ impl TrainerChoice {
         if s == "rvq" {
             return Ok(TrainerChoice::Rvq);
         }
-        if let Some((_, rel)) = BUNDLED.iter().find(|(name, _)| *name == s) {
-            return Ok(TrainerChoice::External(spec::bundled("trainer", s, rel)?));
-        }
-        let p = PathBuf::from(s);
-        if p.extension().is_some_and(|e| e == "toml") {
-            return Ok(TrainerChoice::External(p));
-        }
-        Err(Error::Usage(format!(
-            "{s:?}: expected the built-in `rvq`, a bundled trainer (`momo`, `lerobot-act`, `lerobot-momo`) or a trainer spec file (*.toml)"
-        )))
+        spec::choose("trainer", "rvq", s, &BUNDLED).map(TrainerChoice::External)
     }
 }
 

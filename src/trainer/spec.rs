@@ -96,6 +96,24 @@ pub fn bundled(what: &str, name: &str, rel: &str) -> Result<PathBuf> {
     Ok(spec)
 }
 
+/// The spec file a `--trainer` / `--policy` value names when it is not the caller's built-in:
+/// a bundled name (`bundled`: name → path under the trainers directory) or a `*.toml` path.
+/// `what` (trainer, policy) and `builtin` word the error for anything else.
+pub fn choose(what: &str, builtin: &str, s: &str, bundled: &[(&str, &str)]) -> Result<PathBuf> {
+    if let Some((_, rel)) = bundled.iter().find(|(name, _)| *name == s) {
+        return self::bundled(what, s, rel);
+    }
+    let p = PathBuf::from(s);
+    if p.extension().is_some_and(|e| e == "toml") {
+        return Ok(p);
+    }
+    let names: Vec<String> = bundled.iter().map(|(n, _)| format!("`{n}`")).collect();
+    Err(Error::Usage(format!(
+        "{s:?}: expected the built-in `{builtin}`, a bundled {what} ({}) or a {what} spec file (*.toml)",
+        names.join(", ")
+    )))
+}
+
 /// A loaded spec.
 #[derive(Debug, Clone)]
 pub struct Spec {
