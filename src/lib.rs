@@ -46,7 +46,8 @@
 //! into, so a library caller and the command line cannot drift):
 //! [`synth::run`], [`ingest::run`] (+ [`ingest::plan_file::run`], [`ingest::shard::run`],
 //! [`ingest::merge::run`]), [`features::stage::run`], [`pairing::stage::run`],
-//! [`trainer::run`], [`report::write::run`], [`pipeline::run`]; [`dataset::Dataset`] reads what
+//! [`trainer::run`], [`sim::run`] (closed-loop rollouts), [`report::write::run`],
+//! [`pipeline::run`]; [`dataset::Dataset`] reads what
 //! they wrote, and [`error::Error`] is every failure. The modules the binary alone needs
 //! (`cli`, `commands`) are hidden from the docs, and the plumbing (commit protocol, progress
 //! bars, shard parts, annotations, schemas) is private to the crate.
