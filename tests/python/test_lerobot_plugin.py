@@ -116,7 +116,8 @@ def test_s_comes_from_the_batch_or_the_config(run, py06):
     assert "no observation.mode_scaler and --policy.mode_scaler is not set" in got["no_s"]
 
 
-def test_the_stages_share_one_optimizer_in_sequence(py06):
+def test_the_stage_schedule_gives_stage1_its_steps_then_stage2_the_rest(py06):
+    """MomoStagesSchedulerConfig on an optimizer of one Stage 1 and one Stage 2 group."""
     got = ops(py06, "schedule")
     lrs = np.array(got["lrs"])
     assert (lrs[:4, 0] > 0).all() and (lrs[4:, 0] == 0).all()      # Stage 1: its 4 steps, then still
