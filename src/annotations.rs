@@ -93,10 +93,10 @@ impl CsvAnnotations {
             let mode_scaler = match get(c_s) {
                 None => None,
                 Some(s) => {
-                    match s.parse::<f64>() {
-                        Ok(v) if (0.0..=1.0).contains(&v) => Some(v),
-                        _ => {
-                            problems.push(format!("line {line} ({episode}): mode_scaler: {s:?} is not a number in [0, 1]"));
+                    match crate::episode::ModeScaler::parse(s) {
+                        Ok(v) => Some(v.get()),
+                        Err(e) => {
+                            problems.push(format!("line {line} ({episode}): mode_scaler: {e}"));
                             return;
                         }
                     }

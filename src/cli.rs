@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 use crate::error::Invalid;
-use crate::pipeline::stage::{StageCommand, StageSpec};
+use crate::pipeline::stage::{CommandLine, StageCommand, StageSpec};
 
 /// Turn robot teleoperation recordings into training-ready datasets for
 /// motion-mode-conditioned imitation learning.
@@ -20,6 +20,9 @@ Examples:
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// `--json` and `--jobs`: global, so every subcommand takes them after its name.
+    #[command(flatten)]
+    pub common: Common,
 }
 
 /// Options every subcommand takes.
@@ -192,16 +195,12 @@ Examples:
 pub struct SynthArgs {
     #[command(flatten)]
     pub options: crate::synth::SynthOptions,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 #[derive(Debug, Args)]
 pub struct RolloutArgs {
     #[command(flatten)]
     pub options: crate::sim::RolloutOptions,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 #[derive(Debug, Args)]
@@ -215,8 +214,6 @@ pub struct IngestArgs {
     /// Which shard of --plan: K/N with K in 0..N (Slurm's $SLURM_ARRAY_TASK_ID/N).
     #[arg(long, value_name = "K/N", requires = "plan", value_parser = parse_shard)]
     pub shard: Option<(usize, usize)>,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 /// `--shard K/N --out PARTS/part-K` and `--merge PARTS` of `features` and `pair-swaps`.
@@ -283,16 +280,12 @@ fn parse_shard(s: &str) -> Result<(usize, usize), Invalid> {
 pub struct PlanArgs {
     #[command(flatten)]
     pub options: crate::ingest::plan_file::PlanOptions,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 #[derive(Debug, Args)]
 pub struct MergeArgs {
     #[command(flatten)]
     pub options: crate::ingest::merge::MergeOptions,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 #[derive(Debug, Args)]
@@ -306,8 +299,6 @@ pub struct FeaturesArgs {
     /// Replace existing features (and the swap pairs built on them).
     #[arg(long)]
     pub force: bool,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 #[derive(Debug, Args)]
@@ -321,32 +312,24 @@ pub struct PairSwapsArgs {
     /// Replace existing swap pairs.
     #[arg(long)]
     pub force: bool,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 #[derive(Debug, Args)]
 pub struct ReportArgs {
     #[command(flatten)]
     pub options: crate::report::write::ReportOptions,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     #[command(flatten)]
     pub options: crate::trainer::TrainOptions,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
     #[command(flatten)]
     pub options: crate::pipeline::RunOptions,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 #[derive(Debug, Args)]
@@ -356,24 +339,18 @@ pub struct StatsArgs {
     /// A JSON array of cases: {"x": [...], "y": [...]} (spearman) or {"x": [[...]], "init":
     /// [[...]], "iterations": N} (kmeans).
     pub input: PathBuf,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 #[derive(Debug, Args)]
 pub struct InspectArgs {
     /// An ALOHA episode or MCAP file, a Robomimic HDF5 file, a dataset or training-run directory.
     pub path: PathBuf,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 #[derive(Debug, Args)]
 pub struct ValidateArgs {
     /// A dataset directory written by `ingest`.
     pub dataset: PathBuf,
-    #[command(flatten)]
-    pub common: Common,
 }
 
 #[derive(Debug, Args)]
@@ -384,31 +361,26 @@ pub struct SchemasArgs {
     /// Only check that the files there are up to date; exit 1 if not.
     #[arg(long)]
     pub check: bool,
-    #[command(flatten)]
-    pub common: Common,
 }
 
-/// What a command wants printed: the text, and the `--json` value.
-pub enum Outcome {
-    Ok(String, serde_json::Value),
-    /// Ran, but found problems (validate): exit 1 after printing.
-    Failed(String, serde_json::Value),
-}
+/// The command line the pipeline parses its stages with.
+impl CommandLine for Cli {
+    type Command = Command;
 
-impl Outcome {
-    /// A successful outcome printing `text`, or `summary` with `--json`.
-    pub fn of<T: serde::Serialize>(text: String, summary: &T) -> Outcome {
-        Outcome::Ok(
-            text,
-            serde_json::to_value(summary).expect("summaries serialize"),
-        )
+    fn stage_specs() -> Vec<StageSpec> {
+        Command::stage_specs().to_vec()
     }
 
-    /// The `--json` value.
-    pub fn json(&self) -> &serde_json::Value {
-        match self {
-            Outcome::Ok(_, j) | Outcome::Failed(_, j) => j,
-        }
+    fn definition() -> clap::Command {
+        <Cli as clap::CommandFactory>::command()
+    }
+
+    fn parse(argv: &[String]) -> Result<Command, clap::Error> {
+        Cli::try_parse_from(argv).map(|c| c.command)
+    }
+
+    fn as_stage(command: &Command) -> Option<&dyn StageCommand> {
+        command.as_stage()
     }
 }
 
@@ -426,11 +398,6 @@ impl Command {
         ]
     }
 
-    /// The stage facts of the command `name`, if it can be a pipeline stage.
-    pub fn stage_spec(name: &str) -> Option<StageSpec> {
-        Self::stage_specs().into_iter().find(|s| s.command == name)
-    }
-
     /// The parsed command as a pipeline stage, if it can be one.
     pub fn as_stage(&self) -> Option<&dyn StageCommand> {
         Some(match self {
@@ -443,46 +410,6 @@ impl Command {
             Command::Report(a) => a,
             _ => return None,
         })
-    }
-
-    /// The options every command takes.
-    pub fn common(&self) -> &Common {
-        match self {
-            Command::Synth(a) => &a.common,
-            Command::Ingest(a) => &a.common,
-            Command::Plan(a) => &a.common,
-            Command::Merge(a) => &a.common,
-            Command::Features(a) => &a.common,
-            Command::PairSwaps(a) => &a.common,
-            Command::Train(a) => &a.common,
-            Command::Rollout(a) => &a.common,
-            Command::Run(a) => &a.common,
-            Command::Inspect(a) => &a.common,
-            Command::Report(a) => &a.common,
-            Command::Stats(a) => &a.common,
-            Command::Validate(a) => &a.common,
-            Command::Schemas(a) => &a.common,
-        }
-    }
-
-    /// The subcommand's name, as typed.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Command::Synth(_) => "synth",
-            Command::Ingest(_) => "ingest",
-            Command::Plan(_) => "plan",
-            Command::Merge(_) => "merge",
-            Command::Features(_) => "features",
-            Command::PairSwaps(_) => "pair-swaps",
-            Command::Train(_) => "train",
-            Command::Rollout(_) => "rollout",
-            Command::Run(_) => "run",
-            Command::Inspect(_) => "inspect",
-            Command::Report(_) => "report",
-            Command::Stats(_) => "stats",
-            Command::Validate(_) => "validate",
-            Command::Schemas(_) => "schemas",
-        }
     }
 }
 
@@ -506,7 +433,7 @@ mod tests {
                 spec.out_key
             );
         }
-        assert!(Command::stage_spec("validate").is_none());
+        assert!(Cli::stage_spec("validate").is_none());
     }
 
     #[test]

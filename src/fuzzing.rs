@@ -61,9 +61,10 @@ pub fn annotations_csv(data: &[u8]) {
 
 /// Parse `data` as a pipeline file, and each stage's command line.
 pub fn pipeline_toml(data: &[u8]) {
-    if let Ok(p) = crate::pipeline::config::parse(&String::from_utf8_lossy(data)) {
+    use crate::cli::Cli;
+    if let Ok(p) = crate::pipeline::config::parse::<Cli>(&String::from_utf8_lossy(data)) {
         for s in &p.stages {
-            let _ = s.parse(false);
+            let _ = s.parse::<Cli>(false);
         }
     }
 }
@@ -227,8 +228,11 @@ mod tests {
             tasks: Some(vec!["pick".into()]),
             episodes: 1,
             dof: 14,
-            cameras: vec!["cam_high".into()],
-            image_size: (8, 8),
+            camera: crate::synth::CameraArgs {
+                cameras: vec!["cam_high".into()],
+                image_size: (8, 8),
+                ..Default::default()
+            },
             duration: Some(0.2),
             ..crate::synth::SynthOptions::new(dir.path().join("rec"))
         })

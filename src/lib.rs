@@ -74,6 +74,7 @@ pub mod ingest;
 pub(crate) mod inspect;
 pub mod interrupt;
 pub mod manifest;
+pub mod outcome;
 pub mod pairing;
 pub mod pipeline;
 pub(crate) mod progress;

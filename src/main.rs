@@ -3,9 +3,9 @@
 
 use std::process::ExitCode;
 
-use clap::Parser;
-use momo_data::cli::Outcome;
+use clap::{CommandFactory, FromArgMatches};
 use momo_data::cli::{Cli, Command, Common};
+use momo_data::outcome::Outcome;
 
 fn main() -> ExitCode {
     // glibc maps every allocation over its mmap threshold (at most 32 MiB) afresh and unmaps
@@ -21,9 +21,10 @@ fn main() -> ExitCode {
     // A signal only asks the work to stop; it unwinds on this thread, removing what it was
     // building, and the exit code is 130 whatever it had reached (src/interrupt.rs).
     momo_data::interrupt::install();
-    let cli = Cli::parse();
-    let common = cli.command.common().clone();
-    let name = cli.command.name();
+    let matches = Cli::command().get_matches();
+    let name = matches.subcommand_name().unwrap_or("momo-data").to_string();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    let common = cli.common;
     let outcome = run(cli.command, &common);
     let code = match outcome {
         _ if momo_data::interrupt::requested() => {

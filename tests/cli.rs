@@ -193,6 +193,30 @@ fn usage_errors_exit_2_and_data_errors_exit_1() {
     );
     let r = run(&["ingest", "--out", out.to_str().unwrap()]);
     assert_eq!(r.status.code(), Some(2));
+    // s is checked where it is parsed, with one message, for both commands that take it
+    for cmd in ["synth", "rollout"] {
+        let r = run(&[
+            cmd,
+            "--out",
+            out.to_str().unwrap(),
+            "--mode-scaler",
+            "0.1,1.5",
+        ]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("\"1.5\" is not a number in [0, 1]"),
+            "{cmd}: {err}"
+        );
+    }
+    // --json is global: accepted before or after the subcommand
+    let r = run(&["--json", "validate", out.to_str().unwrap()]);
+    assert_eq!(
+        r.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
     let notes = tmp.path().join("notes.hdf5");
     std::fs::write(&notes, "just text").unwrap();
     let r = run(&[

@@ -1,12 +1,13 @@
 //! The one place that turns a parsed command line into the call of its command file, shared by
 //! the binary and `run`'s pipeline stages.
 
-use crate::cli::{Command, Outcome};
+use crate::cli::Command;
 use crate::commands::{
     features, ingest, inspect, merge, pair_swaps, plan, report, rollout, run, schemas, stats,
     synth, train, validate,
 };
 use crate::error::Result;
+use crate::outcome::Outcome;
 
 /// Run one command; the options go straight through to it.
 pub fn dispatch(command: Command) -> Result<Outcome> {

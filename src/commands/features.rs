@@ -2,10 +2,11 @@
 //! one machine, as one shard, or merged from shards (the stage is [`crate::features::stage`]);
 //! this file picks the mode and prints the summary.
 
-use crate::cli::{FeaturesArgs, Outcome, StageMode};
+use crate::cli::{FeaturesArgs, StageMode};
 use crate::dataset::{Dataset, stamp_path};
 use crate::error::Result;
 use crate::features::stage::{run, run_merge, run_shard};
+use crate::outcome::Outcome;
 use crate::pipeline::stage::{StageCommand, StageIo, StageSpec, dataset_inputs};
 
 /// Run `features` in the mode the flags ask for.

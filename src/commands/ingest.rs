@@ -4,10 +4,11 @@
 
 use std::time::Instant;
 
-use crate::cli::{IngestArgs, Outcome};
+use crate::cli::IngestArgs;
 use crate::dataset::{Dataset, stamp_path};
 use crate::error::{Error, Result};
 use crate::ingest::{self, IngestSummary, Settings, shard};
+use crate::outcome::Outcome;
 use crate::pipeline::cache::Input;
 use crate::pipeline::stage::{StageCommand, StageIo, StageSpec, writes_output};
 

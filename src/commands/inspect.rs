@@ -3,8 +3,8 @@
 
 use serde_json::Value;
 
-use crate::cli::Outcome;
 use crate::error::Result;
+use crate::outcome::Outcome;
 
 /// Inspect `path` and print the summary.
 pub fn execute(path: &std::path::Path) -> Result<Outcome> {

@@ -3,9 +3,9 @@
 
 use std::time::Instant;
 
-use crate::cli::Outcome;
 use crate::error::Result;
 use crate::ingest::merge::{MergeOptions, run};
+use crate::outcome::Outcome;
 
 /// Merge the parts and print the dataset's summary.
 pub fn execute(o: &MergeOptions) -> Result<Outcome> {

@@ -2,9 +2,10 @@
 //! machine, as one shard, or merged from shards (the stage is [`crate::pairing::stage`]);
 //! this file picks the mode and prints the summary.
 
-use crate::cli::{Outcome, PairSwapsArgs, StageMode};
+use crate::cli::{PairSwapsArgs, StageMode};
 use crate::dataset::{Dataset, stamp_path};
 use crate::error::Result;
+use crate::outcome::Outcome;
 use crate::pairing::stage::{run, run_merge, run_shard};
 use crate::pipeline::cache::Input;
 use crate::pipeline::stage::{StageCommand, StageIo, StageSpec, dataset_inputs};

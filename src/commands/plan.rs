@@ -1,9 +1,9 @@
 //! `momo-data plan`: a sharded ingest planned into `PLAN.json` (and a Slurm recipe with
 //! `--emit slurm`). The planning lives in [`crate::ingest::plan_file`]; this file prints it.
 
-use crate::cli::Outcome;
 use crate::error::Result;
 use crate::ingest::plan_file::{PlanOptions, run};
+use crate::outcome::Outcome;
 
 /// Write the plan and print its shards.
 pub fn execute(o: &PlanOptions) -> Result<Outcome> {

@@ -1,9 +1,10 @@
 //! `momo-data report`: the evaluation report of a set of rollouts. Building and writing it
 //! lives in [`crate::report::write`]; this file prints the summary.
 
-use crate::cli::{Outcome, ReportArgs};
+use crate::cli::ReportArgs;
 use crate::dataset::stamp_path;
 use crate::error::Result;
+use crate::outcome::Outcome;
 use crate::pipeline::cache::Input;
 use crate::pipeline::stage::{StageCommand, StageIo, StageSpec, dataset_inputs, writes_output};
 use crate::report::write::{ReportOptions, run};

@@ -1,9 +1,10 @@
 //! `momo-data rollout`: closed-loop rollouts in the simulation ([`crate::sim`]); this file
 //! runs it, prints the completion per cell, and declares the command as a pipeline stage.
 
-use crate::cli::{Outcome, RolloutArgs};
+use crate::cli::RolloutArgs;
 use crate::dataset::stamp_path;
 use crate::error::Result;
+use crate::outcome::Outcome;
 use crate::pipeline::cache::Input;
 use crate::pipeline::stage::{StageCommand, StageIo, StageSpec, writes_output};
 use crate::sim::{PolicyChoice, RolloutOptions, run};

@@ -1,13 +1,14 @@
 //! `momo-data run PIPELINE.toml`: validate a staged pipeline and run the stages that are not
 //! up to date (the machinery lives in [`crate::pipeline`]); this file renders its summary.
 
-use crate::cli::Outcome;
+use crate::cli::Cli;
 use crate::error::{Error, IoContext, Result};
+use crate::outcome::Outcome;
 use crate::pipeline::{RunOptions, RunSummary, Runner, run};
 
 /// Run the pipeline, each stage through `dispatch` (the dispatcher hands itself in, so this file
 /// does not import it back), and print its stages.
-pub fn execute(o: &RunOptions, dispatch: Runner) -> Result<Outcome> {
+pub fn execute(o: &RunOptions, dispatch: Runner<Cli>) -> Result<Outcome> {
     let mut o = o.clone();
     if !o.check
         && let Some(w) = o.workdir.take()
@@ -16,12 +17,12 @@ pub fn execute(o: &RunOptions, dispatch: Runner) -> Result<Outcome> {
         // the commands must see it as the current directory: like `git -C`, the binary changes
         // into it here, at its edge; the library never changes the process's directory. The
         // file is checked first, so a bad one creates no workdir.
-        crate::pipeline::load_for(&o)?;
+        crate::pipeline::load_for::<Cli>(&o)?;
         std::fs::create_dir_all(&w).at(&w)?;
         o.pipeline = std::path::absolute(&o.pipeline).at(&o.pipeline)?;
         std::env::set_current_dir(&w).map_err(|e| Error::io(&w, e))?;
     }
-    let s = run(&o, dispatch)?;
+    let s = run::<Cli>(&o, dispatch)?;
     Ok(Outcome::of(to_text(&s), &s))
 }
 

@@ -4,8 +4,9 @@
 use std::path::Path;
 
 use crate::analysis::spearman::{Spearman, spearman};
-use crate::cli::{Outcome, StatsArgs};
+use crate::cli::StatsArgs;
 use crate::error::{Error, Result};
+use crate::outcome::Outcome;
 
 /// Run the statistic `a.what` on the cases in `a.input` and print the results as JSON.
 pub fn execute(a: &StatsArgs) -> Result<Outcome> {

@@ -1,9 +1,10 @@
 //! `momo-data synth`: synthetic teleoperation recordings (the generator is [`crate::synth`]);
 //! this file runs it and prints what it wrote.
 
-use crate::cli::{Outcome, SynthArgs};
+use crate::cli::SynthArgs;
 use crate::dataset::stamp_path;
 use crate::error::Result;
+use crate::outcome::Outcome;
 use crate::pipeline::stage::{StageCommand, StageIo, StageSpec, writes_output};
 use crate::synth::{SynthOptions, run};
 

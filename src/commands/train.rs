@@ -1,9 +1,10 @@
 //! `momo-data train`: run a trainer plugin on a dataset (the protocol and runners live in
 //! [`crate::trainer`]); this file renders its summary.
 
-use crate::cli::{Outcome, TrainArgs};
+use crate::cli::TrainArgs;
 use crate::dataset::{Dataset, stamp_path};
 use crate::error::Result;
+use crate::outcome::Outcome;
 use crate::pipeline::cache::Input;
 use crate::pipeline::stage::{StageCommand, StageIo, StageSpec, dataset_inputs, writes_output};
 use crate::trainer::{RunState, RunStatus, TrainOptions, TrainSummary, TrainerChoice, run};

@@ -4,8 +4,8 @@
 
 use std::path::Path;
 
-use crate::cli::Outcome;
 use crate::error::Result;
+use crate::outcome::Outcome;
 
 /// Check the dataset and print the violations and warnings.
 pub fn execute(dataset: &Path) -> Result<Outcome> {

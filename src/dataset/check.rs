@@ -94,11 +94,8 @@ fn check_manifest(m: &Manifest, path: &Path, v: &mut Vec<String>) {
                 e.demo_key, e.index
             ));
         }
-        if !(0.0..=1.0).contains(&e.mode_scaler) {
-            v.push(format!(
-                "{p}: episodes[{i}].mode_scaler: {} is outside [0, 1]",
-                e.mode_scaler
-            ));
+        if let Err(why) = crate::episode::ModeScaler::new(e.mode_scaler) {
+            v.push(format!("{p}: episodes[{i}].mode_scaler: {why}"));
         }
     }
     let cov = Coverage::compute(m.episodes.iter().map(|e| (e.task.as_str(), e.mode)));

@@ -71,6 +71,36 @@ impl Mode {
     }
 }
 
+/// A motion-mode scaler s, checked once to lie in [0, 1]: every place that takes s from
+/// outside (a flag, annotations.csv, MCAP metadata, a latents table) makes one of these, so
+/// the check and its message are written here only.
+#[derive(Debug, Clone, Copy, PartialEq, PartialOrd)]
+pub struct ModeScaler(f64);
+
+impl ModeScaler {
+    /// `s`, or why it is not a scaler.
+    pub fn new(s: f64) -> Result<ModeScaler, Invalid> {
+        if (0.0..=1.0).contains(&s) {
+            Ok(ModeScaler(s))
+        } else {
+            Err(Invalid::new(format!("{s} is not in [0, 1]")))
+        }
+    }
+
+    /// Parse a decimal scaler (the value parser of the `--mode-scaler` flags).
+    pub fn parse(text: &str) -> Result<ModeScaler, Invalid> {
+        match text.trim().parse::<f64>() {
+            Ok(s) if (0.0..=1.0).contains(&s) => Ok(ModeScaler(s)),
+            _ => Err(Invalid::new(format!("{text:?} is not a number in [0, 1]"))),
+        }
+    }
+
+    /// The value.
+    pub fn get(self) -> f64 {
+        self.0
+    }
+}
+
 /// Which split an episode belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
@@ -309,4 +339,25 @@ pub struct TopicStats {
     pub dropped_estimate: usize,
     /// First message relative to frame 0 (s; ≤ 0: every required topic covers the grid).
     pub start_offset_s: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mode_scaler_is_a_number_in_the_closed_unit_interval() {
+        assert_eq!(ModeScaler::parse(" 0.9 ").unwrap().get(), 0.9);
+        assert_eq!(ModeScaler::new(0.0).unwrap().get(), 0.0);
+        assert_eq!(ModeScaler::new(1.0).unwrap().get(), 1.0);
+        for bad in ["1.5", "-0.1", "NaN", "inf", "x", ""] {
+            let e = ModeScaler::parse(bad).unwrap_err().to_string();
+            assert!(e.contains("is not a number in [0, 1]"), "{bad}: {e}");
+        }
+        assert!(ModeScaler::new(f64::NAN).is_err());
+        assert_eq!(
+            ModeScaler::new(-1.0).unwrap_err().to_string(),
+            "-1 is not in [0, 1]"
+        );
+    }
 }

@@ -20,12 +20,11 @@
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
-use clap::{ArgAction, CommandFactory, Parser};
+use clap::ArgAction;
 use toml::Spanned;
 use toml::de::{DeTable, DeValue};
 
-use super::stage::StageSpec;
-use crate::cli::{Cli, Command};
+use super::stage::{CommandLine, StageSpec};
 use crate::error::Invalid;
 
 /// Flags the pipeline sets itself.
@@ -39,6 +38,8 @@ pub struct Stage {
     pub command: String,
     /// Line of the `[stage.NAME]` header.
     pub line: usize,
+    /// The command's facts.
+    pub spec: StageSpec,
     /// The command line after the subcommand (without `--force`), with references resolved;
     /// positionals first, then options sorted by key, so it is also the stage's parameters.
     pub args: Vec<String>,
@@ -52,13 +53,13 @@ pub struct Stage {
 
 impl Stage {
     /// The parsed command line (with `--force` when asked).
-    pub fn parse(&self, force: bool) -> Result<Command, Invalid> {
+    pub fn parse<C: CommandLine>(&self, force: bool) -> Result<C::Command, Invalid> {
         let mut argv = vec!["momo-data".to_string(), self.command.clone()];
         argv.extend(self.args.iter().cloned());
         if force {
             argv.push("--force".into());
         }
-        Cli::try_parse_from(&argv).map(|c| c.command).map_err(|e| {
+        C::parse(&argv).map_err(|e| {
             let text = e.render().to_string();
             text.lines()
                 .find(|l| !l.trim().is_empty())
@@ -90,6 +91,7 @@ enum Arg {
 struct RawStage {
     name: String,
     command: String,
+    spec: StageSpec,
     line: usize,
     /// (key, clap arg id, long flag or None for positionals, value, line)
     values: Vec<(String, Option<String>, Arg, usize)>,
@@ -111,8 +113,9 @@ fn scalar(v: &DeValue) -> Option<String> {
     }
 }
 
-/// Parse and validate pipeline text; `Err` lists every problem as `line N: …`.
-pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
+/// Parse and validate pipeline text, its stages' command lines as `C` parses them; `Err` lists
+/// every problem as `line N: …`.
+pub fn parse<C: CommandLine>(text: &str) -> Result<Pipeline, Vec<String>> {
     let (doc, syntax) = DeTable::parse_recoverable(text);
     let mut errors: Vec<(usize, String)> = Vec::new();
     for e in &syntax {
@@ -126,7 +129,11 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
     // Stages with a problem of their own: their command lines are not parsed (they are
     // incomplete), every other stage's is.
     let mut bad: HashSet<String> = HashSet::new();
-    let (name, raw) = read_tables(text, &doc, &mut errors, &mut bad);
+    let commands = Commands {
+        specs: C::stage_specs(),
+        definition: C::definition(),
+    };
+    let (name, raw) = read_tables(text, &doc, &commands, &mut errors, &mut bad);
     if raw.is_empty() && errors.is_empty() {
         errors.push((1, "no stages: add [stage.NAME] tables".into()));
     }
@@ -146,6 +153,7 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
         .map(|&i| Stage {
             name: raw[i].name.clone(),
             command: raw[i].command.clone(),
+            spec: raw[i].spec,
             line: raw[i].line,
             args: args[i].clone(),
             deps: Vec::new(),
@@ -167,7 +175,7 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
     }
     // Finally the command lines themselves, as the command would parse them.
     for s in stages.iter().filter(|s| !bad.contains(&s.name)) {
-        if let Err(e) = s.parse(false).map_err(|e| e.to_string()) {
+        if let Err(e) = s.parse::<C>(false).map_err(|e| e.to_string()) {
             let line = s
                 .key_lines
                 .iter()
@@ -188,12 +196,12 @@ pub fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
 fn read_tables(
     text: &str,
     doc: &DeTable,
+    commands: &Commands,
     errors: &mut Vec<(usize, String)>,
     bad: &mut HashSet<String>,
 ) -> (String, Vec<RawStage>) {
     let mut name = "pipeline".to_string();
     let mut raw: Vec<RawStage> = Vec::new();
-    let cli = Cli::command();
     for (k, v) in doc.iter() {
         let kline = line_of(text, k.span().start);
         match k.get_ref().as_ref() {
@@ -217,7 +225,7 @@ fn read_tables(
                 DeValue::Table(t) => {
                     for (sk, sv) in t.iter() {
                         let before = errors.len();
-                        stage(text, &cli, sk, sv, &mut raw, errors);
+                        stage(text, commands, sk, sv, &mut raw, errors);
                         if errors.len() > before {
                             bad.insert(sk.get_ref().to_string());
                         }
@@ -236,19 +244,30 @@ fn read_tables(
     (name, raw)
 }
 
+/// The commands a stage may run, as the command line `C` of [`parse`] defines them.
+struct Commands {
+    specs: Vec<StageSpec>,
+    definition: clap::Command,
+}
+
+impl Commands {
+    fn spec(&self, name: &str) -> Option<StageSpec> {
+        self.specs.iter().find(|s| s.command == name).copied()
+    }
+
+    /// The names of the commands a stage may run, for messages.
+    fn names(&self) -> String {
+        self.specs
+            .iter()
+            .map(|s| s.command)
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
 /// The key of a stage's options that names its output.
 fn out_key(s: &RawStage) -> &'static str {
-    spec(s).out_key
-}
-
-/// The facts of a stage's command (the command was checked when the stage was read).
-fn spec(s: &RawStage) -> StageSpec {
-    Command::stage_spec(&s.command).expect("stage commands are checked when read")
-}
-
-/// The names of the commands a stage may run, for messages.
-fn stage_commands() -> String {
-    Command::stage_specs().map(|s| s.command).join(", ")
+    s.spec.out_key
 }
 
 /// Every stage's output (an output may itself be a reference: features' dataset = "@ingest").
@@ -454,7 +473,7 @@ fn check_writers(raw: &[RawStage], outputs: &[Option<String>], errors: &mut Vec<
     let mut writers: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     for (i, s) in raw.iter().enumerate() {
         if let Some(o) = &outputs[i] {
-            let slot = (spec(s).writes)(Path::new(o)).display().to_string();
+            let slot = (s.spec.writes)(Path::new(o)).display().to_string();
             writers.entry(slot).or_default().push(i);
         }
     }
@@ -480,7 +499,7 @@ fn render(mut errors: Vec<(usize, String)>) -> Vec<String> {
 /// Check one `[stage.NAME]` table and collect its values as command-line pieces.
 fn stage(
     text: &str,
-    cli: &clap::Command,
+    commands: &Commands,
     key: &Spanned<std::borrow::Cow<str>>,
     value: &Spanned<DeValue>,
     raw: &mut Vec<RawStage>,
@@ -505,30 +524,36 @@ fn stage(
         ));
         return;
     };
-    let command = match t.get("run").map(|v| v.get_ref()) {
-        Some(DeValue::String(c)) if Command::stage_spec(c).is_some() => c.to_string(),
-        Some(DeValue::String(c)) => {
+    let run = match t.get("run").map(|v| v.get_ref()) {
+        Some(DeValue::String(c)) => Some((c.to_string(), commands.spec(c))),
+        _ => None,
+    };
+    let spec = match run {
+        Some((_, Some(spec))) => spec,
+        Some((c, None)) => {
             errors.push((
                 line,
                 format!(
                     "stage {name:?}: run = {c:?} is not a stage command ({})",
-                    stage_commands()
+                    commands.names()
                 ),
             ));
             return;
         }
-        _ => {
+        None => {
             errors.push((
                 line,
                 format!(
                     "stage {name:?}: needs run = \"COMMAND\" ({})",
-                    stage_commands()
+                    commands.names()
                 ),
             ));
             return;
         }
     };
-    let sub = cli
+    let command = spec.command.to_string();
+    let sub = commands
+        .definition
         .find_subcommand(&command)
         .expect("stage commands are subcommands");
     let mut values = Vec::new();
@@ -595,6 +620,7 @@ fn stage(
     raw.push(RawStage {
         name,
         command,
+        spec,
         line,
         values,
     });
@@ -662,6 +688,12 @@ fn piece(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cli::Cli;
+
+    /// The pipeline as the binary reads it: stages parsed by its command line.
+    fn parse(text: &str) -> Result<Pipeline, Vec<String>> {
+        super::parse::<Cli>(text)
+    }
 
     const GOOD: &str = r#"
 [pipeline]
@@ -730,7 +762,7 @@ out = "out/rds"
         assert!(rec.args.contains(&"0.1,0.9".to_string()), "{:?}", rec.args);
         assert!(rec.args.contains(&"--no-images".to_string()));
         for s in &p.stages {
-            s.parse(true).unwrap();
+            s.parse::<Cli>(true).unwrap();
         }
     }
 

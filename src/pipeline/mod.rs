@@ -13,12 +13,12 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::cli::{Command, Outcome};
 use crate::dataset::Dataset;
 use crate::error::{Error, IoContext, Result};
+use crate::outcome::Outcome;
 use cache::{HashCache, Input, Stamp};
 pub use config::{Pipeline, Stage};
-use stage::{StageCommand, StageIo};
+use stage::{CommandLine, StageCommand, StageIo};
 
 /// What `run` is asked to do: the `momo-data run` options (the doc comments are the `--help`
 /// text).
@@ -69,10 +69,10 @@ pub struct RunSummary {
     pub report: Option<PathBuf>,
 }
 
-/// Parse and validate a pipeline file.
-pub fn load(path: &Path) -> Result<Pipeline> {
+/// Parse and validate a pipeline file, its stages as `C` parses them.
+pub fn load<C: CommandLine>(path: &Path) -> Result<Pipeline> {
     let text = std::fs::read_to_string(path).at(path)?;
-    config::parse(&text).map_err(|list| Error::Many {
+    config::parse::<C>(&text).map_err(|list| Error::Many {
         summary: format!(
             "{}: invalid pipeline ({} problem(s))",
             path.display(),
@@ -84,9 +84,9 @@ pub fn load(path: &Path) -> Result<Pipeline> {
 
 /// Load and validate the pipeline `o` names, and the stages its `--force` names: every check
 /// that needs nothing on disk besides the file (a caller runs it before creating the workdir).
-pub fn load_for(o: &RunOptions) -> Result<Pipeline> {
+pub fn load_for<C: CommandLine>(o: &RunOptions) -> Result<Pipeline> {
     let file = std::path::absolute(&o.pipeline).at(&o.pipeline)?;
-    let pipeline = load(&file)?;
+    let pipeline = load::<C>(&file)?;
     for f in &o.force {
         if !pipeline.stages.iter().any(|s| &s.name == f) {
             let names: Vec<&str> = pipeline.stages.iter().map(|s| s.name.as_str()).collect();
@@ -172,7 +172,7 @@ impl StageReport {
 
 /// How a stage's command runs: the binary passes its dispatcher (`commands::dispatch`), so
 /// the pipeline needs no knowledge of the commands beyond their parsed command lines.
-pub type Runner<'a> = &'a dyn Fn(Command) -> Result<Outcome>;
+pub type Runner<'a, C> = &'a dyn Fn(<C as CommandLine>::Command) -> Result<Outcome>;
 
 /// Run (or check) a pipeline, each stage's command through `runner`, in the current
 /// directory: the relative paths of the file mean "under the workdir" and are recorded as
@@ -180,10 +180,10 @@ pub type Runner<'a> = &'a dyn Fn(Command) -> Result<Outcome>;
 /// depend on where it lives. This function never changes the process's directory; a caller
 /// running a pipeline elsewhere changes into it first, as `momo-data run --workdir` does
 /// (`commands::run`). A `workdir` other than the current directory is refused.
-pub fn run(o: &RunOptions, runner: Runner) -> Result<RunSummary> {
+pub fn run<C: CommandLine>(o: &RunOptions, runner: Runner<C>) -> Result<RunSummary> {
     let started = Instant::now();
     let file = std::path::absolute(&o.pipeline).at(&o.pipeline)?;
-    let pipeline = load_for(o)?;
+    let pipeline = load_for::<C>(o)?;
     if o.check {
         // Validation only: nothing is created, not even the workdir.
         let workdir = match &o.workdir {
@@ -216,14 +216,14 @@ pub fn run(o: &RunOptions, runner: Runner) -> Result<RunSummary> {
     }
 
     // Outputs that exist but were not written by a pipeline are not overwritten unasked.
-    let commands: Vec<Command> = pipeline
+    let commands: Vec<C::Command> = pipeline
         .stages
         .iter()
-        .map(|s| s.parse(false).expect("validated"))
+        .map(|s| s.parse::<C>(false).expect("validated"))
         .collect();
     let stage_cmds: Vec<&dyn StageCommand> = commands
         .iter()
-        .map(|c| c.as_stage().expect("validated: a stage command"))
+        .map(|c| C::as_stage(c).expect("validated: a stage command"))
         .collect();
     let ios: Vec<StageIo> = stage_cmds.iter().map(|c| c.io()).collect();
     refuse_unowned(&pipeline, &stage_cmds, &ios, &workdir, o, &file)?;
@@ -274,7 +274,7 @@ pub fn run(o: &RunOptions, runner: Runner) -> Result<RunSummary> {
             s.name,
             s.command
         );
-        let summary = execute(runner, &pipeline, s, io, &stamp, &pending, &file)?;
+        let summary = execute::<C>(runner, &pipeline, s, io, &stamp, &pending, &file)?;
         ran[i] = true;
         let secs = t0.elapsed().as_secs_f64();
         eprintln!("      done in {secs:.1} s");
@@ -333,8 +333,8 @@ fn refuse_unowned(
 /// Run one stage that is not up to date: mark it pending, drop its stamp, run the command,
 /// then record provenance, write the stamp and clear the marker (a kill between any two
 /// re-runs it). Returns the command's JSON summary.
-fn execute(
-    runner: Runner,
+fn execute<C: CommandLine>(
+    runner: Runner<C>,
     pipeline: &Pipeline,
     s: &Stage,
     io: &StageIo,
@@ -344,7 +344,7 @@ fn execute(
 ) -> Result<serde_json::Value> {
     let force = io.owned.exists();
     let cmd = s
-        .parse(force)
+        .parse::<C>(force)
         .map_err(|e| Error::Usage(format!("stage {:?}: {e}", s.name)))?;
     // The marker first, then the stamp is removed: an interrupted stage must not look
     // finished, nor its output foreign.
@@ -387,7 +387,7 @@ fn execute(
 
 /// Note the pipeline stage in the dataset's `momo.json` (`provenance`, stage `run:<name>`).
 fn record_provenance(p: &Pipeline, s: &Stage, stamp: &Stamp, file: &Path) -> Result<()> {
-    if !Command::stage_spec(&s.command).is_some_and(|sp| sp.records_provenance) {
+    if !s.spec.records_provenance {
         return Ok(());
     }
     let ds = Dataset::at(&s.output);

@@ -1,8 +1,9 @@
 //! What the pipeline asks of a command that can be a stage: its facts before the command line
 //! is parsed ([`StageSpec`]: the option naming its output, what it writes there, whether the
 //! dataset records it), and after ([`StageCommand`]: what it reads and leaves behind). Each
-//! command declares both in its own file under `commands/`; `cli::Command` lists the commands
-//! that can be stages.
+//! command declares both in its own file under `commands/`. The command line they are parsed
+//! with is handed in ([`CommandLine`]: the binary's `cli::Cli`), as the dispatcher that runs
+//! them is, so the pipeline imports neither.
 
 use std::path::{Path, PathBuf};
 
@@ -22,6 +23,31 @@ pub struct StageSpec {
     pub writes: fn(&Path) -> PathBuf,
     /// The stage is noted in the output dataset's `momo.json` provenance.
     pub records_provenance: bool,
+}
+
+/// The command line a pipeline's stages are parsed with (the binary's `cli::Cli`): a type
+/// parameter of the pipeline's calls, so the pipeline never imports the command line that
+/// runs it.
+pub trait CommandLine {
+    /// One parsed command line.
+    type Command;
+
+    /// The facts of every command a stage may run, in the order the pipeline documents them.
+    fn stage_specs() -> Vec<StageSpec>;
+
+    /// The clap definition: a stage's keys are checked against its subcommand's flags.
+    fn definition() -> clap::Command;
+
+    /// Parse `argv`: the program's name, the subcommand, its arguments.
+    fn parse(argv: &[String]) -> Result<Self::Command, clap::Error>;
+
+    /// The parsed command as a stage (`None`: a command that cannot be one).
+    fn as_stage(command: &Self::Command) -> Option<&dyn StageCommand>;
+
+    /// The facts of the stage command `name`, if it can be one.
+    fn stage_spec(name: &str) -> Option<StageSpec> {
+        Self::stage_specs().into_iter().find(|s| s.command == name)
+    }
 }
 
 /// The whole output directory (the `writes` of most stages).

@@ -301,13 +301,8 @@ fn labels(
                 "null in id, source, task or mode_scaler",
             ));
         };
-        if !(0.0..=1.0).contains(&s) {
-            return Err(Error::input(
-                path,
-                format!("row {row} ({id}) mode_scaler"),
-                format!("{s} is not in [0, 1]"),
-            ));
-        }
+        crate::episode::ModeScaler::new(s)
+            .map_err(|e| Error::input(path, format!("row {row} ({id}) mode_scaler"), e))?;
         let t = match src {
             "train" => true,
             "rollout" => false,

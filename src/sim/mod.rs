@@ -21,7 +21,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::episode::Mode;
+use crate::episode::{Mode, ModeScaler};
 use crate::error::{Error, Invalid, IoContext, Result};
 use crate::fsutil::StagedDir;
 use crate::imaging;
@@ -86,9 +86,10 @@ pub struct RolloutOptions {
         long,
         value_name = "S",
         value_delimiter = ',',
-        default_value = "0.1,0.5,0.9"
+        default_value = "0.1,0.5,0.9",
+        value_parser = ModeScaler::parse
     )]
-    pub mode_scaler: Vec<f64>,
+    pub mode_scaler: Vec<ModeScaler>,
     /// Episodes per (task, s) cell.
     #[arg(long, default_value_t = 20)]
     pub episodes: usize,
@@ -103,18 +104,9 @@ pub struct RolloutOptions {
     /// demonstrations are also retimed to it.
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
-    /// Comma-separated camera names, rendered for the policy and the recording.
-    #[arg(long, value_delimiter = ',', default_value = "cam_high,cam_left_wrist")]
-    pub cameras: Vec<String>,
-    /// Image size HxW.
-    #[arg(long, value_name = "HxW", default_value = "480x640", value_parser = imaging::parse_size)]
-    pub image_size: (usize, usize),
-    /// No cameras at all (the policy sees joints only).
-    #[arg(long, conflicts_with = "image_size")]
-    pub no_images: bool,
-    /// Image storage of the recordings: JPEG-compressed or raw frames.
-    #[arg(long, value_enum, default_value_t = Compress::Jpeg)]
-    pub compress: Compress,
+    // the cameras rendered for the policy and the recording
+    #[command(flatten)]
+    pub camera: crate::synth::CameraArgs,
     /// Query the policy every N frames (1 = every frame, as the paper).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub query_every: usize,
@@ -183,11 +175,6 @@ fn plan(o: &RolloutOptions) -> Result<Vec<Planned>> {
         crate::episode::check_name(t)
             .map_err(|why| Error::Usage(format!("--tasks: task name {why}")))?;
     }
-    if let Some(s) = o.mode_scaler.iter().find(|s| !(0.0..=1.0).contains(*s)) {
-        return Err(Error::Usage(format!(
-            "--mode-scaler must be in [0, 1], not {s}"
-        )));
-    }
     if o.episodes == 0 || o.query_every == 0 || o.batch == Some(0) {
         return Err(Error::Usage(
             "--episodes, --query-every and --batch must be at least 1".into(),
@@ -203,7 +190,7 @@ fn plan(o: &RolloutOptions) -> Result<Vec<Planned>> {
     }
     let mut out = Vec::new();
     for (ti, task) in tasks.iter().enumerate() {
-        for &s in &o.mode_scaler {
+        for s in o.mode_scaler.iter().map(|s| s.get()) {
             let dir = format!("s_{s:.2}");
             for i in 0..o.episodes {
                 out.push(Planned {
@@ -446,7 +433,7 @@ struct Ctx<'a> {
 
 impl Ctx<'_> {
     fn images(&self) -> Option<(usize, usize)> {
-        (!self.o.no_images).then_some(self.o.image_size)
+        self.o.camera.images()
     }
 
     /// Roll out one group of episodes with one policy and write their recordings; their rows
@@ -600,7 +587,7 @@ impl<'p> EpisodeRun<'p> {
                 .map(|s| s.to_string())
                 .collect(),
             cameras: if shape.is_some() {
-                o.cameras.clone()
+                o.camera.cameras.clone()
             } else {
                 vec![]
             },
@@ -612,6 +599,7 @@ impl<'p> EpisodeRun<'p> {
         };
         let renderers: Vec<(String, Renderer)> = match ctx.images() {
             Some((h, w)) => o
+                .camera
                 .cameras
                 .iter()
                 .enumerate()
@@ -682,7 +670,7 @@ impl<'p> EpisodeRun<'p> {
             self.images = self
                 .renderers
                 .iter_mut()
-                .map(|(cam, r)| Ok((cam.clone(), camera_frame(r, &state, ctx.o.compress)?)))
+                .map(|(cam, r)| Ok((cam.clone(), camera_frame(r, &state, ctx.o.camera.compress)?)))
                 .collect::<Result<_>>()?;
         }
         self.now = Some((q, qvel, truth, state));
@@ -865,9 +853,9 @@ fn write_recording(
 ) -> Result<()> {
     let layout = synth::AlohaLayout {
         dof: 7,
-        cameras: &o.cameras,
-        images: (!o.no_images).then_some(o.image_size),
-        compress: o.compress,
+        cameras: &o.camera.cameras,
+        images: o.camera.images(),
+        compress: o.camera.compress,
         seed: o.seed,
     };
     synth::write_aloha(

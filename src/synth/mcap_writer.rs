@@ -173,7 +173,7 @@ pub(super) fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Resul
         }
     }
     if let Some((h, wd)) = opts.images() {
-        let (name, def, suffix) = match opts.compress {
+        let (name, def, suffix) = match opts.camera.compress {
             Compress::Jpeg => (
                 "sensor_msgs/msg/CompressedImage",
                 msg::defs::compressed_image(),
@@ -183,7 +183,7 @@ pub(super) fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Resul
         };
         let schema = w.add_schema(name, "ros2msg", def.as_bytes()).map_err(err)?;
         let cams = (duration_ns as f64 * 1e-9 * CAMERA_HZ).floor() as u64;
-        for (ci, cam) in opts.cameras.iter().enumerate() {
+        for (ci, cam) in opts.camera.cameras.iter().enumerate() {
             let ch = w
                 .add_channel(
                     schema,
@@ -207,7 +207,7 @@ pub(super) fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Resul
                 let f = ((t as f64 * 1e-9 * FPS).round() as usize).min(n - 1);
                 frame.clear();
                 renderer.render(&states[f], &mut frame);
-                let msg = image_message(opts.compress, base + t, cam, &frame, (h, wd));
+                let msg = image_message(opts.camera.compress, base + t, cam, &frame, (h, wd));
                 write(&mut w, ch, base + t, &msg).map_err(err)?;
             }
         }

@@ -12,7 +12,7 @@ use hdf5_pure::{AttrValue, FileBuilder};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::episode::Mode;
+use crate::episode::{Mode, ModeScaler};
 use crate::error::{Error, IoContext, Result};
 use crate::fsutil::StagedDir;
 use crate::imaging;
@@ -69,26 +69,16 @@ pub struct SynthOptions {
     /// Joint vector width: 7 (one arm) or 14 (two arms, ALOHA layout).
     #[arg(long, default_value_t = 7)]
     pub dof: usize,
-    /// Comma-separated camera names.
-    #[arg(long, value_delimiter = ',', default_value = "cam_high,cam_left_wrist")]
-    pub cameras: Vec<String>,
-    /// Image size HxW.
-    #[arg(long, value_name = "HxW", default_value = "480x640", value_parser = imaging::parse_size)]
-    pub image_size: (usize, usize),
-    /// Write no images at all.
-    #[arg(long, conflicts_with = "image_size")]
-    pub no_images: bool,
-    /// Image storage: JPEG-compressed (Interbotix default) or raw frames.
-    #[arg(long, value_enum, default_value_t = Compress::Jpeg)]
-    pub compress: Compress,
+    #[command(flatten)]
+    pub camera: CameraArgs,
     /// Recording format: ALOHA episode HDF5, or ROS 2 MCAP (JointState at 100 Hz with jittered
     /// stamps, cameras at 30 Hz as Image or CompressedImage, a `momo` metadata record).
     #[arg(long, value_enum, default_value_t = RecordingFormat::Aloha)]
     pub format: RecordingFormat,
     /// Write every task at each of these motion-mode scalers s in [0, 1] (rollout-style sets,
     /// e.g. 0.1,0.5,0.9) instead of the paper's task × mode coverage.
-    #[arg(long, value_name = "S", value_delimiter = ',')]
-    pub mode_scaler: Vec<f64>,
+    #[arg(long, value_name = "S", value_delimiter = ',', value_parser = ModeScaler::parse)]
+    pub mode_scaler: Vec<ModeScaler>,
     /// Fixed episode duration in seconds (default: 20 s in Mode A down to 16 s in Mode B).
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
@@ -108,10 +98,7 @@ impl SynthOptions {
             tasks: None,
             episodes: 5,
             dof: 7,
-            cameras: vec!["cam_high".into(), "cam_left_wrist".into()],
-            image_size: (480, 640),
-            no_images: false,
-            compress: Compress::Jpeg,
+            camera: CameraArgs::default(),
             format: RecordingFormat::Aloha,
             mode_scaler: vec![],
             duration: None,
@@ -120,6 +107,43 @@ impl SynthOptions {
         }
     }
 
+    /// The frame size, or `None` for no images.
+    pub fn images(&self) -> Option<(usize, usize)> {
+        self.camera.images()
+    }
+}
+
+/// The camera flags of `synth` and `rollout` (which renders synth's world): the cameras, their
+/// frame size, and how the frames are stored.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CameraArgs {
+    /// Comma-separated camera names.
+    #[arg(long, value_delimiter = ',', default_value = "cam_high,cam_left_wrist")]
+    pub cameras: Vec<String>,
+    /// Image size HxW.
+    #[arg(long, value_name = "HxW", default_value = "480x640", value_parser = imaging::parse_size)]
+    pub image_size: (usize, usize),
+    /// No cameras at all (no images written; a policy sees joints only).
+    #[arg(long, conflicts_with = "image_size")]
+    pub no_images: bool,
+    /// Image storage: JPEG-compressed (Interbotix default) or raw frames.
+    #[arg(long, value_enum, default_value_t = Compress::Jpeg)]
+    pub compress: Compress,
+}
+
+impl Default for CameraArgs {
+    /// The command line's defaults: two cameras at 480x640, JPEG.
+    fn default() -> Self {
+        CameraArgs {
+            cameras: vec!["cam_high".into(), "cam_left_wrist".into()],
+            image_size: (480, 640),
+            no_images: false,
+            compress: Compress::Jpeg,
+        }
+    }
+}
+
+impl CameraArgs {
     /// The frame size, or `None` for no images.
     pub fn images(&self) -> Option<(usize, usize)> {
         (!self.no_images).then_some(self.image_size)
@@ -189,7 +213,10 @@ fn plan(opts: &SynthOptions) -> Result<Vec<Plan>> {
             false => opts
                 .mode_scaler
                 .iter()
-                .map(|s| (Mode::from_scaler(*s), *s, format!("s_{s:.2}")))
+                .map(|s| {
+                    let s = s.get();
+                    (Mode::from_scaler(s), s, format!("s_{s:.2}"))
+                })
                 .collect(),
             true => {
                 let modes: &[Mode] = DEFAULT_COVERAGE
@@ -231,11 +258,6 @@ pub fn run(opts: &SynthOptions) -> Result<SynthSummary> {
         return Err(Error::Usage(format!(
             "--dof must be 7 or 14, not {}",
             opts.dof
-        )));
-    }
-    if let Some(s) = opts.mode_scaler.iter().find(|s| !(0.0..=1.0).contains(*s)) {
-        return Err(Error::Usage(format!(
-            "--mode-scaler must be in [0, 1], not {s}"
         )));
     }
     if opts.episodes == 0 {
@@ -283,11 +305,11 @@ pub fn run(opts: &SynthOptions) -> Result<SynthSummary> {
         episodes: written,
         dof: opts.dof,
         cameras: if opts.images().is_some() {
-            opts.cameras.clone()
+            opts.camera.cameras.clone()
         } else {
             vec![]
         },
-        compress: opts.compress,
+        compress: opts.camera.compress,
     })
 }
 
@@ -406,9 +428,9 @@ fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
     let Generated { arms, n, states } = generate(opts, p);
     let layout = AlohaLayout {
         dof: opts.dof,
-        cameras: &opts.cameras,
+        cameras: &opts.camera.cameras,
         images: opts.images(),
-        compress: opts.compress,
+        compress: opts.camera.compress,
         seed: opts.seed,
     };
     write_aloha(&layout, &p.task, &arms, &states, path)?;

@@ -239,16 +239,11 @@ pub fn meta_annotation(path: &Path) -> Result<Option<MetaAnnotation>> {
     };
     let mode_scaler = match field("mode_scaler") {
         None => None,
-        Some(s) => match s.parse::<f64>() {
-            Ok(v) if (0.0..=1.0).contains(&v) => Some(v),
-            _ => {
-                return Err(Error::input(
-                    path,
-                    "metadata momo.mode_scaler",
-                    format!("{s:?} is not a number in [0, 1]"),
-                ));
-            }
-        },
+        Some(s) => Some(
+            crate::episode::ModeScaler::parse(s)
+                .map_err(|e| Error::input(path, "metadata momo.mode_scaler", e))?
+                .get(),
+        ),
     };
     Ok(Some(MetaAnnotation {
         task: field("task").map(str::to_string),
