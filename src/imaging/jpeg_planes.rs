@@ -1008,7 +1008,6 @@ impl JpegPlanes {
         let (h0, v0) = (luma.h_samp, luma.v_samp);
         let mcu_cols = luma.block_cols / h0;
         let mcu_rows = luma.range.blocks() / luma.block_cols / v0;
-        let dw = dst.1;
         let (mh, mw) = (8 * v0, 8 * h0);
         let GamutScratch {
             near,
@@ -1072,40 +1071,9 @@ impl JpegPlanes {
                 // Each chroma component's samples over the MCU with one sample of margin (the
                 // image's edge samples repeated past it, as a decoder does).
                 for (k, c) in components[1..].iter().enumerate() {
-                    let (h, v) = (c.h_samp, c.v_samp);
-                    let (rows_k, cols_k) = c.coded;
-                    let (y0, x0) = (my * v * 8, mx * h * 8);
-                    let (ph, pw) = (v * 8 + 2, h * 8 + 2);
-                    let patch = &mut patches[k];
-                    patch.clear();
-                    patch.resize(ph * pw, 0.0);
-                    // Away from the image's left and right edges a patch row is a sample of
-                    // the block to the left, each block's row of 8, one of the block to the
-                    // right.
-                    let inner = x0 >= 1 && x0 + pw - 1 <= cols_k;
-                    for (py, row) in patch.chunks_exact_mut(pw).enumerate() {
-                        let cy = (y0 + py).saturating_sub(1).min(rows_k.max(1) - 1);
-                        let line = row_at(cy, c.block_cols);
-                        let at = |x: usize| f32::from(c.plane[line + (x / 8) * 64 + x % 8]) - 128.0;
-                        if inner {
-                            let (first, mid) = row.split_first_mut().expect("a margin");
-                            let (last, mid) = mid.split_last_mut().expect("a margin");
-                            *first = at(x0 - 1);
-                            *last = at(x0 + pw - 2);
-                            for (b, o) in mid.chunks_exact_mut(8).enumerate() {
-                                let s = &c.plane[line + (x0 / 8 + b) * 64..][..8];
-                                for (o, &v) in o.iter_mut().zip(s) {
-                                    *o = f32::from(v) - 128.0;
-                                }
-                            }
-                        } else {
-                            for (px, o) in row.iter_mut().enumerate() {
-                                *o = at((x0 + px).saturating_sub(1).min(cols_k.max(1) - 1));
-                            }
-                        }
-                    }
+                    chroma_patch(c, my, mx, &mut patches[k]);
                     // Exact ranges: upsampling only blends samples of the patch.
-                    (lo[k + 1], hi[k + 1]) = extent(patch);
+                    (lo[k + 1], hi[k + 1]) = extent(&patches[k]);
                 }
                 if !may_leave_gamut(lo, hi) {
                     continue;
@@ -1113,91 +1081,152 @@ impl JpegPlanes {
                 // The chroma upsampled to the MCU's luma grid, separably: patch rows blended
                 // per luma row, then per luma column, with the decoder's taps.
                 for (k, c) in components[1..].iter().enumerate() {
-                    let h = c.h_samp;
-                    let pw = h * 8 + 2;
                     let (ty, tx) = &taps[k];
-                    let (patch, u) = (&patches[k], &mut up[k]);
-                    u.clear();
-                    u.resize(mh * mw, 0.0);
-                    // One blended patch row (at most 2 · 8 + 2 samples), on the stack: the
-                    // loops below then see no aliasing and no bounds to check.
-                    #[cfg(target_arch = "x86_64")]
-                    if h == 1 && h_max == 2 && mw == 16 && use_avx2() {
-                        // SAFETY: the CPU has AVX2; patch rows of 10 samples, u rows of 16.
-                        unsafe { upsample_2x_avx2(patch, ty, u) };
-                        continue;
-                    }
-                    let mut blend = [0f32; 18];
-                    let blend = &mut blend[..pw];
-                    for (&[(ra, wa), (rb, wb)], urow) in ty.iter().zip(u.chunks_exact_mut(mw)) {
-                        let (a, b) = (
-                            &patch[ra * pw..(ra + 1) * pw],
-                            &patch[rb * pw..(rb + 1) * pw],
-                        );
-                        for ((o, &a), &b) in blend.iter_mut().zip(a).zip(b) {
-                            *o = wa * a + wb * b;
-                        }
-                        if h_max / h == 2 && mw == 16 * h {
-                            // The taps of a 2× axis, unrolled: pixel 2j is ¾ of sample j and ¼
-                            // of sample j − 1, pixel 2j + 1 ¾ of j and ¼ of j + 1 (patch
-                            // indices one higher).
-                            for (o, s) in urow.chunks_exact_mut(2).zip(blend.windows(3)) {
-                                o[0] = 0.75 * s[1] + 0.25 * s[0];
-                                o[1] = 0.75 * s[1] + 0.25 * s[2];
-                            }
-                        } else {
-                            for (o, &[(ca, va), (cb, vb)]) in urow.iter_mut().zip(tx.iter()) {
-                                *o = va * blend[ca] + vb * blend[cb];
-                            }
-                        }
-                    }
+                    upsample_chroma(c.h_samp, h_max, (mh, mw), (ty, tx), &patches[k], &mut up[k]);
                 }
                 // Per luma block: what the clamp changes, weighed into the outputs.
                 for n in 0..v0 * h0 {
-                    let (j, i) = (n / h0, n % h0);
-                    let (by, bx) = (my * v0 + j, mx * h0 + i);
-                    let mut corr = [[[0f32; 8]; 8]; 3];
-                    // Per lane, how far the clamp moved any channel (lanes keep this SIMD).
-                    let mut moved = [0f32; 8];
-                    for y in 0..8 {
-                        let p = (by * luma.block_cols + bx) * 64 + y * 8;
-                        let yrow: [u8; 8] = luma.plane[p..p + 8].try_into().expect("8 samples");
-                        let at = (j * 8 + y) * mw + i * 8;
-                        let eight = |p: &[f32]| -> [f32; 8] {
-                            p[at..at + 8].try_into().expect("8 samples")
-                        };
-                        let (cbs, crs) = (eight(&up[0]), eight(&up[1]));
-                        // Channel by channel, lane by lane (SIMD).
-                        let mut rgb = [[0f32; 8]; 3];
-                        for x in 0..8 {
-                            let (yv, cb, cr) = (f32::from(yrow[x]), cbs[x], crs[x]);
-                            rgb[0][x] = yv + 1.402 * cr;
-                            rgb[1][x] = yv - 0.344_136 * cb - 0.714_136 * cr;
-                            rgb[2][x] = yv + 1.772 * cb;
-                        }
-                        for (v, c) in rgb.iter().zip(corr.iter_mut()) {
-                            for x in 0..8 {
-                                let d = clamp_u8(v[x]) - v[x];
-                                c[y][x] = d;
-                                moved[x] += d.abs();
-                            }
-                        }
-                    }
-                    if moved == [0.0; 8] {
-                        continue;
-                    }
-                    let (rows, cols) = (luma.rows.of(by), luma.cols.of(bx));
-                    for (c, p) in corr.iter().enumerate() {
-                        if correction[c].len() != dst.0 * dw {
-                            correction[c] = vec![0.0; dst.0 * dw];
-                        }
-                        weigh(p, rows, cols, &mut correction[c], dw);
-                    }
-                    *corrected = true;
+                    let (by, bx) = (my * v0 + n / h0, mx * h0 + n % h0);
+                    let at = ((n / h0) * 8, (n % h0) * 8);
+                    *corrected |= correct_block(luma, (by, bx), up, (at, mw), correction, *dst);
                 }
             }
         }
     }
+}
+
+/// Chroma component `c`'s samples over MCU (`my`, `mx`) with one sample of margin, the
+/// image's edge samples repeated past it as a decoder does, into `patch` (centred, −128..127).
+fn chroma_patch(c: &Component, my: usize, mx: usize, patch: &mut Vec<f32>) {
+    let (h, v) = (c.h_samp, c.v_samp);
+    let (rows_k, cols_k) = c.coded;
+    let (y0, x0) = (my * v * 8, mx * h * 8);
+    let (ph, pw) = (v * 8 + 2, h * 8 + 2);
+    patch.clear();
+    patch.resize(ph * pw, 0.0);
+    // Away from the image's left and right edges a patch row is a sample of
+    // the block to the left, each block's row of 8, one of the block to the
+    // right.
+    let inner = x0 >= 1 && x0 + pw - 1 <= cols_k;
+    for (py, row) in patch.chunks_exact_mut(pw).enumerate() {
+        let cy = (y0 + py).saturating_sub(1).min(rows_k.max(1) - 1);
+        let line = row_at(cy, c.block_cols);
+        let at = |x: usize| f32::from(c.plane[line + (x / 8) * 64 + x % 8]) - 128.0;
+        if inner {
+            let (first, mid) = row.split_first_mut().expect("a margin");
+            let (last, mid) = mid.split_last_mut().expect("a margin");
+            *first = at(x0 - 1);
+            *last = at(x0 + pw - 2);
+            for (b, o) in mid.chunks_exact_mut(8).enumerate() {
+                let s = &c.plane[line + (x0 / 8 + b) * 64..][..8];
+                for (o, &v) in o.iter_mut().zip(s) {
+                    *o = f32::from(v) - 128.0;
+                }
+            }
+        } else {
+            for (px, o) in row.iter_mut().enumerate() {
+                *o = at((x0 + px).saturating_sub(1).min(cols_k.max(1) - 1));
+            }
+        }
+    }
+}
+
+/// One chroma patch (of a component `h` samples wide per MCU, `h_max` the widest) upsampled to
+/// the MCU's `mh` × `mw` luma grid into `u`, separably: patch rows blended per luma row, then
+/// per luma column, with the decoder's taps `ty`, `tx`.
+fn upsample_chroma(
+    h: usize,
+    h_max: usize,
+    (mh, mw): (usize, usize),
+    (ty, tx): (&[Taps2], &[Taps2]),
+    patch: &[f32],
+    u: &mut Vec<f32>,
+) {
+    let pw = h * 8 + 2;
+    u.clear();
+    u.resize(mh * mw, 0.0);
+    // One blended patch row (at most 2 · 8 + 2 samples), on the stack: the
+    // loops below then see no aliasing and no bounds to check.
+    #[cfg(target_arch = "x86_64")]
+    if h == 1 && h_max == 2 && mw == 16 && use_avx2() {
+        // SAFETY: the CPU has AVX2; patch rows of 10 samples, u rows of 16.
+        unsafe { upsample_2x_avx2(patch, ty, u) };
+        return;
+    }
+    let mut blend = [0f32; 18];
+    let blend = &mut blend[..pw];
+    for (&[(ra, wa), (rb, wb)], urow) in ty.iter().zip(u.chunks_exact_mut(mw)) {
+        let (a, b) = (
+            &patch[ra * pw..(ra + 1) * pw],
+            &patch[rb * pw..(rb + 1) * pw],
+        );
+        for ((o, &a), &b) in blend.iter_mut().zip(a).zip(b) {
+            *o = wa * a + wb * b;
+        }
+        if h_max / h == 2 && mw == 16 * h {
+            // The taps of a 2× axis, unrolled: pixel 2j is ¾ of sample j and ¼
+            // of sample j − 1, pixel 2j + 1 ¾ of j and ¼ of j + 1 (patch
+            // indices one higher).
+            for (o, s) in urow.chunks_exact_mut(2).zip(blend.windows(3)) {
+                o[0] = 0.75 * s[1] + 0.25 * s[0];
+                o[1] = 0.75 * s[1] + 0.25 * s[2];
+            }
+        } else {
+            for (o, &[(ca, va), (cb, vb)]) in urow.iter_mut().zip(tx.iter()) {
+                *o = va * blend[ca] + vb * blend[cb];
+            }
+        }
+    }
+}
+
+/// Luma block (`by`, `bx`) converted with its upsampled chroma `up` (the MCU's grid, `mw`
+/// wide, the block at (`y0`, `x0`) in it): what clamping to [0, 255] changes, weighed into
+/// `correction` (allocated for `dst` on first use). Whether the clamp changed anything.
+fn correct_block(
+    luma: &Component,
+    (by, bx): (usize, usize),
+    up: &[Vec<f32>; 2],
+    ((y0, x0), mw): ((usize, usize), usize),
+    correction: &mut [Vec<f32>; 3],
+    dst: (usize, usize),
+) -> bool {
+    let dw = dst.1;
+    let mut corr = [[[0f32; 8]; 8]; 3];
+    // Per lane, how far the clamp moved any channel (lanes keep this SIMD).
+    let mut moved = [0f32; 8];
+    for y in 0..8 {
+        let p = (by * luma.block_cols + bx) * 64 + y * 8;
+        let yrow: [u8; 8] = luma.plane[p..p + 8].try_into().expect("8 samples");
+        let at = (y0 + y) * mw + x0;
+        let eight = |p: &[f32]| -> [f32; 8] { p[at..at + 8].try_into().expect("8 samples") };
+        let (cbs, crs) = (eight(&up[0]), eight(&up[1]));
+        // Channel by channel, lane by lane (SIMD).
+        let mut rgb = [[0f32; 8]; 3];
+        for x in 0..8 {
+            let (yv, cb, cr) = (f32::from(yrow[x]), cbs[x], crs[x]);
+            rgb[0][x] = yv + 1.402 * cr;
+            rgb[1][x] = yv - 0.344_136 * cb - 0.714_136 * cr;
+            rgb[2][x] = yv + 1.772 * cb;
+        }
+        for (v, c) in rgb.iter().zip(corr.iter_mut()) {
+            for x in 0..8 {
+                let d = clamp_u8(v[x]) - v[x];
+                c[y][x] = d;
+                moved[x] += d.abs();
+            }
+        }
+    }
+    if moved == [0.0; 8] {
+        return false;
+    }
+    let (rows, cols) = (luma.rows.of(by), luma.cols.of(bx));
+    for (c, p) in corr.iter().enumerate() {
+        if correction[c].len() != dst.0 * dw {
+            correction[c] = vec![0.0; dst.0 * dw];
+        }
+        weigh(p, rows, cols, &mut correction[c], dw);
+    }
+    true
 }
 
 /// The gamut check's chroma upsampling of one MCU for the common case (chroma 2× subsampled
