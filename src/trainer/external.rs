@@ -98,32 +98,21 @@ pub fn run(
 
     let started = Instant::now();
     let deadline = timeout_s.map(|t| started + Duration::from_secs_f64(t));
-    let mut line_no = 0usize;
-    let mut protocol_error: Option<String> = None;
+    let mut said = Said::default();
     let mut stdout_open = true;
     let mut status = None;
     loop {
         if stdout_open {
             match rx.recv_timeout(Duration::from_millis(20)) {
                 Ok(Line::Text(line)) => {
-                    line_no += 1;
-                    if protocol_error.is_none() {
-                        protocol_error = take_line(&line, line_no, log);
-                        if protocol_error.is_some() {
-                            // The protocol is broken: stop the trainer rather than guess.
-                            kill_tree(&child, Some(pid));
-                        }
+                    if said.line(&line, log) {
+                        // The protocol is broken: stop the trainer rather than guess.
+                        kill_tree(&child, Some(pid));
                     }
                     continue;
                 }
                 Ok(Line::TooLong) => {
-                    if protocol_error.is_none() {
-                        protocol_error = Some(format!(
-                            "line {}: longer than {} MiB (an event is one short JSON line)",
-                            line_no + 1,
-                            MAX_LINE >> 20
-                        ));
-                    }
+                    said.too_long();
                     kill_tree(&child, Some(pid));
                     stdout_open = false;
                 }
@@ -161,45 +150,81 @@ pub fn run(
             ));
         }
         if let Some(st) = status {
-            // Drain what the trainer printed before exiting, but do not wait on grandchildren
-            // that keep the pipe open.
             if stdout_open {
-                let grace = Instant::now() + Duration::from_secs(2);
-                while Instant::now() < grace {
-                    match rx.recv_timeout(Duration::from_millis(50)) {
-                        Ok(Line::Text(line)) => {
-                            line_no += 1;
-                            if protocol_error.is_none() {
-                                protocol_error = take_line(&line, line_no, log);
-                            }
-                        }
-                        Ok(Line::TooLong) | Ok(Line::End) => break,
-                        Err(mpsc::RecvTimeoutError::Disconnected) => break,
-                        Err(mpsc::RecvTimeoutError::Timeout) => {}
-                    }
-                }
-            }
-            if !stdout_open {
+                said.drain(&rx, log);
+            } else {
                 let _ = out_thread.join();
             }
             let _ = err_thread.join();
-            if let Some(e) = protocol_error {
-                return Err(fail(
-                    format!("broke the event protocol: {e}"),
-                    st.code(),
-                    tail_text(),
-                ));
-            }
-            return match st.code() {
-                Some(0) => Ok(Some(0)),
-                Some(c) => Err(fail(format!("exited with code {c}"), Some(c), tail_text())),
-                None => Err(fail(
-                    format!("was killed by a signal ({st})"),
-                    None,
-                    tail_text(),
-                )),
-            };
+            return verdict(st, said.error, tail_text());
         }
+    }
+}
+
+/// What the trainer's stdout has said so far: its lines counted, the first protocol error.
+#[derive(Default)]
+struct Said {
+    lines: usize,
+    error: Option<String>,
+}
+
+impl Said {
+    /// Take one line (its events go to `log`); whether it broke the protocol just now.
+    fn line(&mut self, line: &str, log: &mut EventLog) -> bool {
+        self.lines += 1;
+        if self.error.is_some() {
+            return false;
+        }
+        self.error = take_line(line, self.lines, log);
+        self.error.is_some()
+    }
+
+    /// The next line was over the limit.
+    fn too_long(&mut self) {
+        if self.error.is_none() {
+            self.error = Some(format!(
+                "line {}: longer than {} MiB (an event is one short JSON line)",
+                self.lines + 1,
+                MAX_LINE >> 20
+            ));
+        }
+    }
+
+    /// What the trainer printed before it exited, for at most 2 s: grandchildren that keep
+    /// the pipe open are not waited for.
+    fn drain(&mut self, rx: &mpsc::Receiver<Line>, log: &mut EventLog) {
+        let grace = Instant::now() + Duration::from_secs(2);
+        while Instant::now() < grace {
+            match rx.recv_timeout(Duration::from_millis(50)) {
+                Ok(Line::Text(line)) => {
+                    self.line(&line, log);
+                }
+                Ok(Line::TooLong) | Ok(Line::End) => break,
+                Err(mpsc::RecvTimeoutError::Disconnected) => break,
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
+            }
+        }
+    }
+}
+
+/// The run's result from the trainer's exit status and what its stdout said.
+fn verdict(
+    st: std::process::ExitStatus,
+    protocol_error: Option<String>,
+    tail: Option<String>,
+) -> Result<Option<i32>, Failure> {
+    let fail = |cause: String, exit_code: Option<i32>| Failure {
+        cause,
+        exit_code,
+        stderr_tail: tail.clone(),
+    };
+    if let Some(e) = protocol_error {
+        return Err(fail(format!("broke the event protocol: {e}"), st.code()));
+    }
+    match st.code() {
+        Some(0) => Ok(Some(0)),
+        Some(c) => Err(fail(format!("exited with code {c}"), Some(c))),
+        None => Err(fail(format!("was killed by a signal ({st})"), None)),
     }
 }
 

@@ -318,103 +318,11 @@ fn decode_on_grid(
 ) -> Result<Episode> {
     let n = grid.frames;
     let j = 7 * arms.len();
-    let (mut qpos, mut qvel, mut effort, mut action) = (
-        vec![0f32; n * j],
-        vec![0f32; n * j],
-        vec![0f32; n * j],
-        vec![0f32; n * j],
-    );
-    for (a, side) in arms.iter().enumerate() {
-        let f = &x.joints[&Role::Follower(side.clone())].1;
-        let l = &x.joints[&Role::Leader(side.clone())].1;
-        let ft: Vec<i64> = f.iter().map(|s| s.t).collect();
-        let lt: Vec<i64> = l.iter().map(|s| s.t).collect();
-        for (k, (i0, i1, w)) in resample::linear_weights(&ft, &grid).into_iter().enumerate() {
-            for c in 0..7 {
-                let lerp = |a: f64, b: f64| (a + (b - a) * w) as f32;
-                qpos[k * j + a * 7 + c] = lerp(f[i0].pos[c], f[i1].pos[c]);
-                qvel[k * j + a * 7 + c] = lerp(f[i0].vel[c], f[i1].vel[c]);
-                effort[k * j + a * 7 + c] = lerp(f[i0].eff[c], f[i1].eff[c]);
-            }
-        }
-        for (k, (i0, i1, w)) in resample::linear_weights(&lt, &grid).into_iter().enumerate() {
-            for c in 0..7 {
-                action[k * j + a * 7 + c] =
-                    (l[i0].pos[c] + (l[i1].pos[c] - l[i0].pos[c]) * w) as f32;
-            }
-        }
-    }
-    let mut cameras = Vec::new();
-    for c in cams {
-        let (topic, samples) = &x.images[&Role::Camera(c.clone())];
-        let t: Vec<i64> = samples.iter().map(|s| s.t).collect();
-        let pick = resample::previous_indices(&t, &grid);
-        let field = format!("topic {topic} (camera.{c})");
-        if let Some((h0, w0, first)) = &samples[pick[0]].resized {
-            crate::episode::check_budget(n, &[(*h0, *w0)])
-                .map_err(|e| Error::input(path, &field, e))?;
-            let mut frames = Vec::with_capacity(n * first.len());
-            for &i in &pick {
-                let (h, w, px) = samples[i].resized.as_ref().expect("all resized");
-                if (*h, *w) != (*h0, *w0) {
-                    return Err(Error::input(
-                        path,
-                        &field,
-                        format!("message {i} is {h}x{w}, the first used one {h0}x{w0}"),
-                    ));
-                }
-                frames.extend_from_slice(px);
-            }
-            let (dh, dw) = opts.resize_to.expect("resized");
-            cameras.push(Camera {
-                name: c.clone(),
-                height: dh,
-                width: dw,
-                frames,
-            });
-            continue;
-        }
-        let (h0, w0, _) =
-            decode_image(&samples[pick[0]]).map_err(|e| Error::input(path, &field, e))?;
-        let dst = ropts.image_size.unwrap_or((h0, w0));
-        // decode each used message once, in parallel, in order
-        let mut used: Vec<usize> = pick.clone();
-        used.dedup();
-        let decoded: Vec<Result<Vec<u8>>> = used
-            .par_iter()
-            .map(|&i| {
-                let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
-                let (h, w) = decode_resampled(&samples[i], dst, &mut o).map_err(|e| {
-                    let t = samples[i].t;
-                    Error::input(path, &field, format!("message {i} (stamped {t} ns): {e}"))
-                })?;
-                if (h, w) != (h0, w0) {
-                    return Err(Error::input(
-                        path,
-                        &field,
-                        format!("message {i} is {h}x{w}, the first used one {h0}x{w0}"),
-                    ));
-                }
-                Ok(o)
-            })
-            .collect();
-        let decoded: Vec<Vec<u8>> = decoded.into_iter().collect::<Result<_>>()?;
-        crate::episode::check_budget(n, &[dst]).map_err(|e| Error::input(path, &field, e))?;
-        let mut frames = Vec::with_capacity(n * dst.0 * dst.1 * 3);
-        let mut u = 0;
-        for (k, i) in pick.iter().enumerate() {
-            if k > 0 && *i != pick[k - 1] {
-                u += 1;
-            }
-            frames.extend_from_slice(&decoded[u]);
-        }
-        cameras.push(Camera {
-            name: c.clone(),
-            height: dst.0,
-            width: dst.1,
-            frames,
-        });
-    }
+    let [qpos, qvel, effort, action] = joints_on_grid(x, arms, &grid);
+    let cameras = cams
+        .iter()
+        .map(|c| camera_on_grid(path, ropts, opts, c, x, &grid))
+        .collect::<Result<Vec<Camera>>>()?;
     let topics = required
         .iter()
         .map(|(role, topic, t)| topic_stats(role, topic, t, &grid))
@@ -438,6 +346,119 @@ fn decode_on_grid(
         action: Matrix::new(n, j, action),
         cameras,
         recording: Some(info),
+    })
+}
+
+/// The arms' joints interpolated on `grid`: qpos, qvel, effort (the followers) and the action
+/// (the leaders), each frames × 7·arms, row-major.
+fn joints_on_grid(x: &Extracted, arms: &[String], grid: &resample::Grid) -> [Vec<f32>; 4] {
+    let n = grid.frames;
+    let j = 7 * arms.len();
+    let (mut qpos, mut qvel, mut effort, mut action) = (
+        vec![0f32; n * j],
+        vec![0f32; n * j],
+        vec![0f32; n * j],
+        vec![0f32; n * j],
+    );
+    for (a, side) in arms.iter().enumerate() {
+        let f = &x.joints[&Role::Follower(side.clone())].1;
+        let l = &x.joints[&Role::Leader(side.clone())].1;
+        let ft: Vec<i64> = f.iter().map(|s| s.t).collect();
+        let lt: Vec<i64> = l.iter().map(|s| s.t).collect();
+        for (k, (i0, i1, w)) in resample::linear_weights(&ft, grid).into_iter().enumerate() {
+            for c in 0..7 {
+                let lerp = |a: f64, b: f64| (a + (b - a) * w) as f32;
+                qpos[k * j + a * 7 + c] = lerp(f[i0].pos[c], f[i1].pos[c]);
+                qvel[k * j + a * 7 + c] = lerp(f[i0].vel[c], f[i1].vel[c]);
+                effort[k * j + a * 7 + c] = lerp(f[i0].eff[c], f[i1].eff[c]);
+            }
+        }
+        for (k, (i0, i1, w)) in resample::linear_weights(&lt, grid).into_iter().enumerate() {
+            for c in 0..7 {
+                action[k * j + a * 7 + c] =
+                    (l[i0].pos[c] + (l[i1].pos[c] - l[i0].pos[c]) * w) as f32;
+            }
+        }
+    }
+    [qpos, qvel, effort, action]
+}
+
+/// Camera `c`'s frames on `grid`: the latest message at or before each frame, decoded (or
+/// already resized while reading) once per message used.
+fn camera_on_grid(
+    path: &Path,
+    ropts: &super::aloha_hdf5::ReadOptions,
+    opts: &McapOptions,
+    c: &str,
+    x: &Extracted,
+    grid: &resample::Grid,
+) -> Result<Camera> {
+    let n = grid.frames;
+    let (topic, samples) = &x.images[&Role::Camera(c.to_string())];
+    let t: Vec<i64> = samples.iter().map(|s| s.t).collect();
+    let pick = resample::previous_indices(&t, grid);
+    let field = format!("topic {topic} (camera.{c})");
+    if let Some((h0, w0, first)) = &samples[pick[0]].resized {
+        crate::episode::check_budget(n, &[(*h0, *w0)])
+            .map_err(|e| Error::input(path, &field, e))?;
+        let mut frames = Vec::with_capacity(n * first.len());
+        for &i in &pick {
+            let (h, w, px) = samples[i].resized.as_ref().expect("all resized");
+            if (*h, *w) != (*h0, *w0) {
+                return Err(Error::input(
+                    path,
+                    &field,
+                    format!("message {i} is {h}x{w}, the first used one {h0}x{w0}"),
+                ));
+            }
+            frames.extend_from_slice(px);
+        }
+        let (dh, dw) = opts.resize_to.expect("resized");
+        return Ok(Camera {
+            name: c.to_string(),
+            height: dh,
+            width: dw,
+            frames,
+        });
+    }
+    let (h0, w0, _) = decode_image(&samples[pick[0]]).map_err(|e| Error::input(path, &field, e))?;
+    let dst = ropts.image_size.unwrap_or((h0, w0));
+    // decode each used message once, in parallel, in order
+    let mut used: Vec<usize> = pick.clone();
+    used.dedup();
+    let decoded: Vec<Result<Vec<u8>>> = used
+        .par_iter()
+        .map(|&i| {
+            let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
+            let (h, w) = decode_resampled(&samples[i], dst, &mut o).map_err(|e| {
+                let t = samples[i].t;
+                Error::input(path, &field, format!("message {i} (stamped {t} ns): {e}"))
+            })?;
+            if (h, w) != (h0, w0) {
+                return Err(Error::input(
+                    path,
+                    &field,
+                    format!("message {i} is {h}x{w}, the first used one {h0}x{w0}"),
+                ));
+            }
+            Ok(o)
+        })
+        .collect();
+    let decoded: Vec<Vec<u8>> = decoded.into_iter().collect::<Result<_>>()?;
+    crate::episode::check_budget(n, &[dst]).map_err(|e| Error::input(path, &field, e))?;
+    let mut frames = Vec::with_capacity(n * dst.0 * dst.1 * 3);
+    let mut u = 0;
+    for (k, i) in pick.iter().enumerate() {
+        if k > 0 && *i != pick[k - 1] {
+            u += 1;
+        }
+        frames.extend_from_slice(&decoded[u]);
+    }
+    Ok(Camera {
+        name: c.to_string(),
+        height: dst.0,
+        width: dst.1,
+        frames,
     })
 }
 
