@@ -222,117 +222,21 @@ pub fn run(o: &RolloutOptions) -> Result<RolloutSummary> {
         }
         None => Default::default(),
     };
-    let run_dir = match &o.model {
-        Some(r) => {
-            if !r.is_dir() {
-                return Err(Error::input(
-                    r,
-                    "directory",
-                    "missing (--model names a finished training run)",
-                ));
-            }
-            Some(std::path::absolute(r).at(r)?.to_string_lossy().into_owned())
-        }
-        None => None,
-    };
+    let model = model_dir(o)?;
     let staged = StagedDir::begin(&o.out, o.force)?;
     let root = staged.path().to_path_buf();
     let progress = crate::progress::bar(plans.len() as u64, "rollout");
     let ctx = Ctx {
         o,
-        model: run_dir,
+        model,
         params: params.into_iter().collect(),
     };
     let rows: Vec<RolloutRow> = match &spec {
-        None => plans
-            .par_iter()
-            .map(|p| {
-                crate::interrupt::check()?;
-                let mut row = ctx
-                    .group(std::slice::from_ref(p), &mut Expert::default(), &root)
-                    .map_err(|e| name_source(e, &o.out))?;
-                progress.inc(1);
-                Ok(row.remove(0))
-            })
-            .collect::<Result<_>>()?,
-        Some(sp) => {
-            let batch = o.batch.unwrap_or(o.episodes).max(1);
-            let groups: Vec<&[Planned]> = plans.chunks(batch).collect();
-            let children = rayon::current_num_threads().clamp(1, groups.len().max(1));
-            let log = crate::child::StderrLog::create(&root.join("policy_stderr.log"));
-            let next = std::sync::atomic::AtomicUsize::new(0);
-            let done: std::sync::Mutex<Vec<Option<Vec<RolloutRow>>>> =
-                std::sync::Mutex::new(vec![None; groups.len()]);
-            // Each child takes the next group until none is left; rows land by group index,
-            // so the output does not depend on which child ran what.
-            let worker = |k: usize| -> Result<()> {
-                let prefix = if children > 1 {
-                    format!("[policy {k}] ")
-                } else {
-                    String::new()
-                };
-                let mut child = external::External::start(sp, log.clone(), prefix)
-                    .map_err(|e| Error::input(&sp.path, "command", e))?;
-                loop {
-                    let g = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                    if g >= groups.len() {
-                        break;
-                    }
-                    crate::interrupt::check()?;
-                    let rows = ctx
-                        .group(groups[g], &mut child, &root)
-                        .map_err(|e| name_source(e, &sp.path))?;
-                    progress.inc(rows.len() as u64);
-                    done.lock().unwrap_or_else(|e| e.into_inner())[g] = Some(rows);
-                }
-                child.close();
-                Ok(())
-            };
-            let results: Vec<Result<()>> = std::thread::scope(|sc| {
-                let handles: Vec<_> = (0..children)
-                    .map(|k| {
-                        let worker = &worker;
-                        let next = &next;
-                        sc.spawn(move || {
-                            let r = worker(k);
-                            if r.is_err() {
-                                // the others stop at their next group
-                                next.store(usize::MAX / 2, std::sync::atomic::Ordering::SeqCst);
-                            }
-                            r
-                        })
-                    })
-                    .collect();
-                handles
-                    .into_iter()
-                    // a panic is a bug: it goes on as the panic it was, not as a usage error
-                    .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
-                    .collect()
-            });
-            // An interrupt wins (exit 130); otherwise the first worker's error.
-            if let Some(e) = pick_error(results) {
-                return Err(e);
-            }
-            done.into_inner()
-                .unwrap_or_else(|e| e.into_inner())
-                .into_iter()
-                .flat_map(|g| g.expect("every group ran"))
-                .collect()
-        }
+        None => expert_rows(&ctx, &plans, &root, &progress)?,
+        Some(sp) => policy_rows(&ctx, sp, &plans, &root, &progress)?,
     };
     progress.finish_and_clear();
-    let mut csv = String::from("episode,task,mode,mode_scaler\n");
-    for (p, r) in plans.iter().zip(&rows) {
-        let mode = Mode::from_scaler(p.s).map(|m| m.as_str()).unwrap_or("");
-        csv.push_str(&format!(
-            "{},{},{},{}\n",
-            r.episode, r.task, mode, r.mode_scaler
-        ));
-    }
-    let ann = root.join(synth::ANNOTATIONS_FILE);
-    std::fs::write(&ann, csv).at(&ann)?;
-    rollouts::write(&root.join(rollouts::ROLLOUTS), &rows, o.record_latency)?;
-    rollouts::write_latents(&root.join(rollouts::LATENTS), &rows)?;
+    write_tables(&root, &plans, &rows, o.record_latency)?;
     crate::interrupt::check()?;
     let out = staged.commit()?;
     let queries: usize = rows.iter().map(|r| r.queries).sum();
@@ -352,6 +256,139 @@ pub fn run(o: &RolloutOptions) -> Result<RolloutSummary> {
         episodes: rows,
         policy_latency_ms: latency,
     })
+}
+
+/// `--model` as the absolute path sent in `reset`, after checking it is a directory.
+fn model_dir(o: &RolloutOptions) -> Result<Option<String>> {
+    Ok(match &o.model {
+        Some(r) => {
+            if !r.is_dir() {
+                return Err(Error::input(
+                    r,
+                    "directory",
+                    "missing (--model names a finished training run)",
+                ));
+            }
+            Some(std::path::absolute(r).at(r)?.to_string_lossy().into_owned())
+        }
+        None => None,
+    })
+}
+
+/// The expert's episodes, one at a time on every thread.
+fn expert_rows(
+    ctx: &Ctx,
+    plans: &[Planned],
+    root: &std::path::Path,
+    progress: &indicatif::ProgressBar,
+) -> Result<Vec<RolloutRow>> {
+    plans
+        .par_iter()
+        .map(|p| {
+            crate::interrupt::check()?;
+            let mut row = ctx
+                .group(std::slice::from_ref(p), &mut Expert::default(), root)
+                .map_err(|e| name_source(e, &ctx.o.out))?;
+            progress.inc(1);
+            Ok(row.remove(0))
+        })
+        .collect()
+}
+
+/// An external policy's episodes: `--batch` episodes a group, one policy child per thread,
+/// each taking the next group until none is left. Rows land by group index, so the output
+/// does not depend on which child ran what.
+fn policy_rows(
+    ctx: &Ctx,
+    sp: &crate::trainer::spec::Spec,
+    plans: &[Planned],
+    root: &std::path::Path,
+    progress: &indicatif::ProgressBar,
+) -> Result<Vec<RolloutRow>> {
+    let o = ctx.o;
+    let batch = o.batch.unwrap_or(o.episodes).max(1);
+    let groups: Vec<&[Planned]> = plans.chunks(batch).collect();
+    let children = rayon::current_num_threads().clamp(1, groups.len().max(1));
+    let log = crate::child::StderrLog::create(&root.join("policy_stderr.log"));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let done: std::sync::Mutex<Vec<Option<Vec<RolloutRow>>>> =
+        std::sync::Mutex::new(vec![None; groups.len()]);
+    let worker = |k: usize| -> Result<()> {
+        let prefix = if children > 1 {
+            format!("[policy {k}] ")
+        } else {
+            String::new()
+        };
+        let mut child = external::External::start(sp, log.clone(), prefix)
+            .map_err(|e| Error::input(&sp.path, "command", e))?;
+        loop {
+            let g = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            if g >= groups.len() {
+                break;
+            }
+            crate::interrupt::check()?;
+            let rows = ctx
+                .group(groups[g], &mut child, root)
+                .map_err(|e| name_source(e, &sp.path))?;
+            progress.inc(rows.len() as u64);
+            done.lock().unwrap_or_else(|e| e.into_inner())[g] = Some(rows);
+        }
+        child.close();
+        Ok(())
+    };
+    let results: Vec<Result<()>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = (0..children)
+            .map(|k| {
+                let worker = &worker;
+                let next = &next;
+                sc.spawn(move || {
+                    let r = worker(k);
+                    if r.is_err() {
+                        // the others stop at their next group
+                        next.store(usize::MAX / 2, std::sync::atomic::Ordering::SeqCst);
+                    }
+                    r
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            // a panic is a bug: it goes on as the panic it was, not as a usage error
+            .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+            .collect()
+    });
+    // An interrupt wins (exit 130); otherwise the first worker's error.
+    if let Some(e) = pick_error(results) {
+        return Err(e);
+    }
+    Ok(done
+        .into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .into_iter()
+        .flat_map(|g| g.expect("every group ran"))
+        .collect())
+}
+
+/// `annotations.csv`, `rollouts.parquet` and `latents.parquet` of the rolled-out episodes.
+fn write_tables(
+    root: &std::path::Path,
+    plans: &[Planned],
+    rows: &[RolloutRow],
+    record_latency: bool,
+) -> Result<()> {
+    let mut csv = String::from("episode,task,mode,mode_scaler\n");
+    for (p, r) in plans.iter().zip(rows) {
+        let mode = Mode::from_scaler(p.s).map(|m| m.as_str()).unwrap_or("");
+        csv.push_str(&format!(
+            "{},{},{},{}\n",
+            r.episode, r.task, mode, r.mode_scaler
+        ));
+    }
+    let ann = root.join(synth::ANNOTATIONS_FILE);
+    std::fs::write(&ann, csv).at(&ann)?;
+    rollouts::write(&root.join(rollouts::ROLLOUTS), rows, record_latency)?;
+    rollouts::write_latents(&root.join(rollouts::LATENTS), rows)?;
+    Ok(())
 }
 
 /// Roll out every planned episode of `o` with one policy into `root`, batch after batch (no
