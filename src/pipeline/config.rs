@@ -571,36 +571,17 @@ fn stage(
             ));
             continue;
         }
-        let arg = sub.get_arguments().find(|a| {
-            if a.is_positional() {
-                a.get_id().as_str() == kname
-            } else {
-                a.get_long() == Some(flag.as_str())
+        let arg = match option(sub, &kname) {
+            Ok(arg) => arg,
+            Err(known) => {
+                errors.push((
+                    kline,
+                    format!(
+                        "stage {name:?}: `{command}` has no option {kname:?} (options: {known})"
+                    ),
+                ));
+                continue;
             }
-        });
-        let Some(arg) = arg else {
-            let mut known: Vec<String> = sub
-                .get_arguments()
-                .filter(|a| !a.is_hide_set())
-                .filter_map(|a| {
-                    if a.is_positional() {
-                        Some(a.get_id().to_string())
-                    } else {
-                        a.get_long()
-                            .filter(|l| !MANAGED.contains(l))
-                            .map(|l| l.replace('-', "_"))
-                    }
-                })
-                .collect();
-            known.sort();
-            errors.push((
-                kline,
-                format!(
-                    "stage {name:?}: `{command}` has no option {kname:?} (options: {})",
-                    known.join(", ")
-                ),
-            ));
-            continue;
         };
         let long = if arg.is_positional() {
             None
@@ -624,6 +605,36 @@ fn stage(
         line,
         values,
     });
+}
+
+/// The argument of subcommand `sub` a stage key names (a positional by its id, an option by
+/// its long flag with `_` for `-`), or the keys `sub` takes, for the message.
+fn option<'a>(sub: &'a clap::Command, key: &str) -> Result<&'a clap::Arg, String> {
+    let flag = key.replace('_', "-");
+    let found = sub.get_arguments().find(|a| {
+        if a.is_positional() {
+            a.get_id().as_str() == key
+        } else {
+            a.get_long() == Some(flag.as_str())
+        }
+    });
+    found.ok_or_else(|| {
+        let mut known: Vec<String> = sub
+            .get_arguments()
+            .filter(|a| !a.is_hide_set())
+            .filter_map(|a| {
+                if a.is_positional() {
+                    Some(a.get_id().to_string())
+                } else {
+                    a.get_long()
+                        .filter(|l| !MANAGED.contains(l))
+                        .map(|l| l.replace('-', "_"))
+                }
+            })
+            .collect();
+        known.sort();
+        known.join(", ")
+    })
 }
 
 /// A stage option's TOML value as command-line pieces (`None`: a switch set to false, or a

@@ -185,24 +185,7 @@ pub fn run<C: CommandLine>(o: &RunOptions, runner: Runner<C>) -> Result<RunSumma
     let file = std::path::absolute(&o.pipeline).at(&o.pipeline)?;
     let pipeline = load_for::<C>(o)?;
     if o.check {
-        // Validation only: nothing is created, not even the workdir.
-        let workdir = match &o.workdir {
-            Some(w) => std::path::absolute(w).at(w)?,
-            None => std::env::current_dir().map_err(|e| Error::io(".", e))?,
-        };
-        let stages = pipeline
-            .stages
-            .iter()
-            .map(|s| StageReport::of(s, "checked", None, 0.0, None))
-            .collect();
-        return Ok(RunSummary {
-            pipeline: pipeline.name,
-            file,
-            workdir,
-            stages,
-            seconds: started.elapsed().as_secs_f64(),
-            report: None,
-        });
+        return checked(o, pipeline, file, started);
     }
     let workdir = std::env::current_dir().map_err(|e| Error::io(".", e))?;
     if let Some(w) = &o.workdir
@@ -243,17 +226,15 @@ pub fn run<C: CommandLine>(o: &RunOptions, runner: Runner<C>) -> Result<RunSumma
         let forced = o.force.contains(&s.name);
         let upstream_ran = s.deps.iter().any(|d| ran[*d]);
         if o.dry_run {
-            // Inputs of a stage after one that would run do not exist (or will change) yet.
-            let (status, reason) = if upstream_ran {
-                ("would-run", Some("upstream would run".to_string()))
-            } else {
-                let pending = pending_marker(&workdir, &s.name).exists();
-                match decide(s, stage_cmds[i], io, &mut cache, forced, pending) {
-                    Ok((_, Some(r))) => ("would-run", Some(r)),
-                    Ok((_, None)) => ("up-to-date", None),
-                    Err(_) => ("would-run", Some("inputs missing".to_string())),
-                }
-            };
+            let (status, reason) = would_run(
+                s,
+                stage_cmds[i],
+                io,
+                &mut cache,
+                forced,
+                upstream_ran,
+                &workdir,
+            );
             ran[i] = status == "would-run";
             reports.push(StageReport::of(s, status, reason, 0.0, None));
             continue;
@@ -289,6 +270,55 @@ pub fn run<C: CommandLine>(o: &RunOptions, runner: Runner<C>) -> Result<RunSumma
         seconds: started.elapsed().as_secs_f64(),
         report,
     })
+}
+
+/// `run --check`: the file validated, every stage listed; nothing is created, not even the
+/// workdir.
+fn checked(
+    o: &RunOptions,
+    pipeline: Pipeline,
+    file: PathBuf,
+    started: Instant,
+) -> Result<RunSummary> {
+    let workdir = match &o.workdir {
+        Some(w) => std::path::absolute(w).at(w)?,
+        None => std::env::current_dir().map_err(|e| Error::io(".", e))?,
+    };
+    let stages = pipeline
+        .stages
+        .iter()
+        .map(|s| StageReport::of(s, "checked", None, 0.0, None))
+        .collect();
+    Ok(RunSummary {
+        pipeline: pipeline.name,
+        file,
+        workdir,
+        stages,
+        seconds: started.elapsed().as_secs_f64(),
+        report: None,
+    })
+}
+
+/// `run --dry-run`'s verdict on one stage: would it run, and why. The inputs of a stage after
+/// one that would run do not exist (or will change) yet, so it would run too.
+fn would_run(
+    s: &Stage,
+    cmd: &dyn StageCommand,
+    io: &StageIo,
+    cache: &mut HashCache,
+    forced: bool,
+    upstream_ran: bool,
+    workdir: &Path,
+) -> (&'static str, Option<String>) {
+    if upstream_ran {
+        return ("would-run", Some("upstream would run".to_string()));
+    }
+    let pending = pending_marker(workdir, &s.name).exists();
+    match decide(s, cmd, io, cache, forced, pending) {
+        Ok((_, Some(r))) => ("would-run", Some(r)),
+        Ok((_, None)) => ("up-to-date", None),
+        Err(_) => ("would-run", Some("inputs missing".to_string())),
+    }
 }
 
 /// Outputs that exist but were not written by a pipeline are not overwritten unasked: every
