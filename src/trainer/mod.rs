@@ -118,6 +118,44 @@ pub struct TrainSummary {
     pub rvq: Option<rvq::RvqMetrics>,
 }
 
+/// `status.json` while the trainer runs: this process's pid and host, so another
+/// `momo-data` can tell a live run from one whose process died.
+fn running_status(trainer: &str) -> RunStatus {
+    RunStatus {
+        protocol_version: PROTOCOL_VERSION,
+        state: RunState::Running,
+        trainer: trainer.to_string(),
+        exit_code: None,
+        cause: None,
+        stderr_tail: None,
+        events: 0,
+        artifacts: vec![],
+        pid: Some(std::process::id()),
+        host: Some(hostname()),
+    }
+}
+
+/// `status.json` of a run whose trainer finished and whose artifacts passed their checks.
+fn succeeded_status(
+    trainer: &str,
+    exit_code: Option<i32>,
+    events: usize,
+    artifacts: Vec<ArtifactRecord>,
+) -> RunStatus {
+    RunStatus {
+        protocol_version: PROTOCOL_VERSION,
+        state: RunState::Succeeded,
+        trainer: trainer.to_string(),
+        exit_code,
+        cause: None,
+        stderr_tail: None,
+        events,
+        artifacts,
+        pid: None,
+        host: None,
+    }
+}
+
 fn fail_status(
     trainer: &str,
     cause: &str,
@@ -326,30 +364,18 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
     };
     let manifest_path = run.join("manifest.json");
     write_manifest(&manifest_path, &rm)?;
-    RunStatus {
-        protocol_version: PROTOCOL_VERSION,
-        state: RunState::Running,
-        trainer: info.name.clone(),
-        exit_code: None,
-        cause: None,
-        stderr_tail: None,
-        events: 0,
-        artifacts: vec![],
-        pid: Some(std::process::id()),
-        host: Some(hostname()),
-    }
-    .write(&run)?;
+    running_status(&info.name).write(&run)?;
 
     let mut log = EventLog::create(&run)?;
-    let mut rvq_metrics = None;
-    let outcome: std::result::Result<Option<i32>, Failure> = match &spec {
-        None => rvq::train(&rm, &mut log)
-            .map(|m| {
-                rvq_metrics = Some(m);
-                None
-            })
-            .map_err(Failure::from),
-        Some(sp) => external::run(sp, &manifest_path, &run, timeout, &mut log),
+    let (outcome, rvq_metrics) = match &spec {
+        None => match rvq::train(&rm, &mut log) {
+            Ok(m) => (Ok(None), Some(m)),
+            Err(e) => (Err(Failure::from(e)), None),
+        },
+        Some(sp) => (
+            external::run(sp, &manifest_path, &run, timeout, &mut log),
+            None,
+        ),
     };
     log.finish();
     let outcome = outcome.and_then(|code| {
@@ -375,19 +401,7 @@ pub fn run(o: &TrainOptions) -> Result<TrainSummary> {
     };
     match outcome {
         Ok((code, artifacts)) => {
-            RunStatus {
-                protocol_version: PROTOCOL_VERSION,
-                state: RunState::Succeeded,
-                trainer: info.name.clone(),
-                exit_code: code,
-                cause: None,
-                stderr_tail: None,
-                events: log.count,
-                artifacts: artifacts.clone(),
-                pid: None,
-                host: None,
-            }
-            .write(&run)?;
+            succeeded_status(&info.name, code, log.count, artifacts.clone()).write(&run)?;
             commit(&mut rm, staged)?;
             Ok(TrainSummary {
                 run: final_run,
