@@ -13,7 +13,10 @@
 //! // Every options struct is also the command's clap `Args`; `new` gives its defaults.
 //! let rec = synth::run(&synth::SynthOptions {
 //!     episodes: 2,
-//!     image_size: (48, 64),
+//!     camera: synth::CameraArgs {
+//!         image_size: (48, 64),
+//!         ..Default::default()
+//!     },
 //!     force: true,
 //!     ..synth::SynthOptions::new("recordings")
 //! })?;

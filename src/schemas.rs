@@ -50,48 +50,8 @@ pub fn all() -> Vec<(&'static str, serde_json::Value)> {
 
 /// A Parquet table layout as JSON: the Arrow schema the writer uses, column by column.
 fn table(path: &str, description: &str, schema: &arrow_schema::Schema) -> serde_json::Value {
-    let ty = |t: &arrow_schema::DataType| match t {
-        arrow_schema::DataType::FixedSizeList(f, _) => {
-            format!("fixed_size_list<{}>[C*J]", f.data_type()).to_lowercase()
-        }
-        other => other.to_string().to_lowercase(),
-    };
-    let columns: Vec<serde_json::Value> = schema
-        .fields()
-        .iter()
-        .map(|f| serde_json::json!({"name": f.name(), "type": ty(f.data_type()), "nullable": f.is_nullable()}))
-        .collect();
+    let columns = crate::dataset::tables::columns(schema);
     serde_json::json!({"table": path, "description": description, "columns": columns})
-}
-
-/// Check that a Parquet file's columns are those of `schema_file` (by name, order and type).
-pub fn check_table(schema_file: &str, actual: &arrow_schema::Schema) -> Vec<String> {
-    let Some((_, want)) = all().into_iter().find(|(n, _)| *n == schema_file) else {
-        return vec![format!("no schema named {schema_file}")];
-    };
-    let got = table("", "", actual);
-    let (w, g) = (&want["columns"], &got["columns"]);
-    if w == g {
-        return vec![];
-    }
-    let names = |v: &serde_json::Value| -> Vec<String> {
-        v.as_array()
-            .into_iter()
-            .flatten()
-            .map(|c| {
-                format!(
-                    "{} {}",
-                    c["name"].as_str().unwrap_or(""),
-                    c["type"].as_str().unwrap_or("")
-                )
-            })
-            .collect()
-    };
-    vec![format!(
-        "columns {:?} differ from schemas/{schema_file} {:?}",
-        names(g),
-        names(w)
-    )]
 }
 
 /// Write the schemas into `dir`, or with `check` report which ones differ.

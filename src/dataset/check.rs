@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use arrow_array::Array;
 use serde::Serialize;
 
-use crate::dataset::tables::{int_col, read_batches, str_col};
+use crate::dataset::tables::{check_columns, int_col, read_batches, str_col};
 use crate::error::Result;
 use crate::manifest::{Coverage, Manifest, SCHEMA_VERSION};
 
@@ -112,7 +112,11 @@ fn check_features(m: &Manifest, ds: &crate::dataset::Dataset, v: &mut Vec<String
         return;
     };
     if let Some(b) = chunks.first() {
-        for problem in crate::schemas::check_table("chunks.table.json", &b.schema()) {
+        for problem in check_columns(
+            "chunks.table.json",
+            &super::features::chunks_schema(1),
+            &b.schema(),
+        ) {
             v.push(format!("{}: {problem}", cp.display()));
         }
     }
@@ -160,7 +164,11 @@ fn check_features(m: &Manifest, ds: &crate::dataset::Dataset, v: &mut Vec<String
         return;
     };
     if let Some(b) = pairs.first() {
-        for problem in crate::schemas::check_table("swap_pairs.table.json", &b.schema()) {
+        for problem in check_columns(
+            "swap_pairs.table.json",
+            &super::swap_pairs::schema(),
+            &b.schema(),
+        ) {
             v.push(format!("{}: {problem}", pp.display()));
         }
     }

@@ -1,5 +1,6 @@
-//! Whole small Parquet tables read for `validate`'s checks, and typed column access; a table
-//! that cannot be read is a violation line, not an error.
+//! Whole small Parquet tables read for `validate`'s checks, their columns held against the
+//! schema their writer uses, and typed column access; a table that cannot be read is a
+//! violation line, not an error.
 
 use std::fs::File;
 use std::path::Path;
@@ -45,4 +46,49 @@ pub fn str_col(b: &RecordBatch, name: &str) -> Option<arrow_array::StringArray> 
         .as_any()
         .downcast_ref::<arrow_array::StringArray>()
         .cloned()
+}
+
+/// A table's columns as `schemas/*.table.json` lists them: name, type (a fixed-size list as
+/// `[C*J]`, whatever its width) and nullability.
+pub fn columns(schema: &arrow_schema::Schema) -> Vec<serde_json::Value> {
+    let ty = |t: &arrow_schema::DataType| match t {
+        arrow_schema::DataType::FixedSizeList(f, _) => {
+            format!("fixed_size_list<{}>[C*J]", f.data_type()).to_lowercase()
+        }
+        other => other.to_string().to_lowercase(),
+    };
+    schema
+        .fields()
+        .iter()
+        .map(|f| serde_json::json!({"name": f.name(), "type": ty(f.data_type()), "nullable": f.is_nullable()}))
+        .collect()
+}
+
+/// Check that a Parquet file's columns (`actual`) are those of the schema its writer uses
+/// (`want`, published as `schemas/<name>`): by name, order and type.
+pub fn check_columns(
+    name: &str,
+    want: &arrow_schema::Schema,
+    actual: &arrow_schema::Schema,
+) -> Vec<String> {
+    let (w, g) = (columns(want), columns(actual));
+    if w == g {
+        return vec![];
+    }
+    let names = |v: &[serde_json::Value]| -> Vec<String> {
+        v.iter()
+            .map(|c| {
+                format!(
+                    "{} {}",
+                    c["name"].as_str().unwrap_or(""),
+                    c["type"].as_str().unwrap_or("")
+                )
+            })
+            .collect()
+    };
+    vec![format!(
+        "columns {:?} differ from schemas/{name} {:?}",
+        names(&g),
+        names(&w)
+    )]
 }
