@@ -177,20 +177,7 @@ pub fn plan_episodes(
             });
         }
     }
-    if !problems.is_empty() || !unreadable.is_empty() {
-        let summary = match (unreadable.len(), problems.len()) {
-            (0, n) => format!("{n} episode(s) without a usable annotation"),
-            (u, 0) => format!("{u} recording(s) could not be read"),
-            (u, n) => format!(
-                "{u} recording(s) could not be read and {n} episode(s) have no usable annotation"
-            ),
-        };
-        unreadable.extend(problems);
-        return Err(Error::Many {
-            summary,
-            list: unreadable,
-        });
-    }
+    refuse(unreadable, problems)?;
     planned.sort_by(|a, b| a.source.cmp(&b.source));
     for w in planned.windows(2) {
         if w[0].source == w[1].source {
@@ -202,14 +189,38 @@ pub fn plan_episodes(
     }
     assign_splits(&mut planned, s.valid_fraction, s.seed);
     if !planned.is_empty() && planned.iter().all(|p| p.split != Split::Valid) {
-        notes.push(format!(
-            "no validation episode: robomimic's filter_by_attribute=\"valid\" and validate=True need \
-             one (give --valid-fraction > 0 with at least 2 episodes in some task × mode cell, \
-             or a split column in the annotations CSV); --valid-fraction is {}",
-            s.valid_fraction
-        ));
+        notes.push(no_valid_note(s.valid_fraction));
     }
     Ok(planned)
+}
+
+/// Every recording that could not be read and every episode without a usable annotation, as
+/// one error naming each (the unreadable first), or nothing.
+fn refuse(mut unreadable: Vec<String>, problems: Vec<String>) -> Result<()> {
+    if problems.is_empty() && unreadable.is_empty() {
+        return Ok(());
+    }
+    let summary = match (unreadable.len(), problems.len()) {
+        (0, n) => format!("{n} episode(s) without a usable annotation"),
+        (u, 0) => format!("{u} recording(s) could not be read"),
+        (u, n) => format!(
+            "{u} recording(s) could not be read and {n} episode(s) have no usable annotation"
+        ),
+    };
+    unreadable.extend(problems);
+    Err(Error::Many {
+        summary,
+        list: unreadable,
+    })
+}
+
+/// The note of a plan without a validation episode.
+fn no_valid_note(valid_fraction: f64) -> String {
+    format!(
+        "no validation episode: robomimic's filter_by_attribute=\"valid\" and validate=True need \
+         one (give --valid-fraction > 0 with at least 2 episodes in some task × mode cell, \
+         or a split column in the annotations CSV); --valid-fraction is {valid_fraction}"
+    )
 }
 
 /// Why a recording is left out of the plan: it cannot be read, or it reads but cannot be an
