@@ -325,63 +325,7 @@ pub fn resolve_with_metadata(
     dir: Option<(String, Mode)>,
     meta: Option<&MetaAnnotation>,
 ) -> std::result::Result<Annotation, Invalid> {
-    let mut csv_owned = csv.cloned();
-    if let Some(m) = meta {
-        let row = csv_owned.get_or_insert_with(|| CsvRow {
-            line: 0,
-            episode: String::new(),
-            task: None,
-            mode: None,
-            mode_scaler: None,
-            split: None,
-            segment: None,
-        });
-        let from = |r: &CsvRow| {
-            if r.line == 0 {
-                "the momo metadata".to_string()
-            } else {
-                "CSV".to_string()
-            }
-        };
-        if let Some(t) = &m.task
-            && let Err(why) = crate::episode::check_name(t)
-        {
-            return Err(format!("the MCAP metadata record momo: task {why}").into());
-        }
-        match (&row.task, &m.task) {
-            (Some(a), Some(b)) if a != b => {
-                return Err(format!(
-                    "task conflict: {} says {a:?}, the MCAP metadata record momo says {b:?}",
-                    from(row)
-                )
-                .into());
-            }
-            (None, Some(b)) => row.task = Some(b.clone()),
-            _ => {}
-        }
-        match (row.mode, m.mode) {
-            (Some(a), Some(b)) if a != b => {
-                return Err(format!(
-                    "mode conflict: CSV says {}, the MCAP metadata record momo says {}",
-                    a.as_str(),
-                    b.as_str()
-                )
-                .into());
-            }
-            (None, Some(b)) => row.mode = Some(b),
-            _ => {}
-        }
-        match (row.mode_scaler, m.mode_scaler) {
-            (Some(a), Some(b)) if a != b => {
-                return Err(format!(
-                    "mode_scaler conflict: CSV says {a}, the MCAP metadata record momo says {b}"
-                )
-                .into());
-            }
-            (None, Some(b)) => row.mode_scaler = Some(b),
-            _ => {}
-        }
-    }
+    let csv_owned = with_metadata(csv, meta)?;
     let csv = csv_owned.as_ref();
     // Where the "CSV" values came from: a row of the CSV, or the recording's metadata alone.
     let said = match csv {
@@ -446,6 +390,74 @@ pub fn resolve_with_metadata(
         split: csv.and_then(|r| r.split),
         segment: csv.and_then(|r| r.segment),
     })
+}
+
+/// The CSV row with the MCAP metadata record's task, mode and s filled in where the row has
+/// none (a row of its own, line 0, when the CSV has none); a value both give differently is
+/// a conflict.
+fn with_metadata(
+    csv: Option<&CsvRow>,
+    meta: Option<&MetaAnnotation>,
+) -> std::result::Result<Option<CsvRow>, Invalid> {
+    let mut csv_owned = csv.cloned();
+    let Some(m) = meta else {
+        return Ok(csv_owned);
+    };
+    let row = csv_owned.get_or_insert_with(|| CsvRow {
+        line: 0,
+        episode: String::new(),
+        task: None,
+        mode: None,
+        mode_scaler: None,
+        split: None,
+        segment: None,
+    });
+    let from = |r: &CsvRow| {
+        if r.line == 0 {
+            "the momo metadata".to_string()
+        } else {
+            "CSV".to_string()
+        }
+    };
+    if let Some(t) = &m.task
+        && let Err(why) = crate::episode::check_name(t)
+    {
+        return Err(format!("the MCAP metadata record momo: task {why}").into());
+    }
+    match (&row.task, &m.task) {
+        (Some(a), Some(b)) if a != b => {
+            return Err(format!(
+                "task conflict: {} says {a:?}, the MCAP metadata record momo says {b:?}",
+                from(row)
+            )
+            .into());
+        }
+        (None, Some(b)) => row.task = Some(b.clone()),
+        _ => {}
+    }
+    match (row.mode, m.mode) {
+        (Some(a), Some(b)) if a != b => {
+            return Err(format!(
+                "mode conflict: CSV says {}, the MCAP metadata record momo says {}",
+                a.as_str(),
+                b.as_str()
+            )
+            .into());
+        }
+        (None, Some(b)) => row.mode = Some(b),
+        _ => {}
+    }
+    match (row.mode_scaler, m.mode_scaler) {
+        (Some(a), Some(b)) if a != b => {
+            return Err(format!(
+                "mode_scaler conflict: CSV says {a}, the MCAP metadata record momo says {b}"
+            )
+            .into());
+        }
+        (None, Some(b)) => row.mode_scaler = Some(b),
+        _ => {}
+    }
+    Ok(csv_owned)
 }
 
 #[cfg(test)]
