@@ -20,7 +20,8 @@ from safetensors.torch import load_file, save_file
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "trainers" / "momo"))
 from momo_torch import data as D  # noqa: E402
 from momo_torch import train as TR  # noqa: E402
-from momo_torch.model import MomoConfig, Stage1  # noqa: E402
+from momo_torch.config import MomoConfig  # noqa: E402
+from momo_torch.model import Stage1  # noqa: E402
 
 
 def main():

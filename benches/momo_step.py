@@ -17,7 +17,8 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "trainers" / "momo"))
-from momo_torch.model import MomoConfig, PRESETS, Stage1, Policy, delta_dct, dct_matrix  # noqa: E402
+from momo_torch.config import MomoConfig, PRESETS  # noqa: E402
+from momo_torch.model import Stage1, Policy, delta_dct, dct_matrix  # noqa: E402
 
 
 def main():

@@ -15,7 +15,8 @@ import os
 import numpy as np
 import torch
 
-from .model import MomoConfig, Stage1, Policy
+from .config import MomoConfig
+from .model import Stage1, Policy
 from . import data as D
 
 

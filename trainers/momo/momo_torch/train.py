@@ -19,7 +19,9 @@ import torch.nn.functional as F
 
 from . import data as D
 from .infer import act_batch, decode_all, encode_all
-from .model import MomoConfig, Stage1, Policy, _distributed
+from .config import MomoConfig
+from .model import Stage1, Policy
+from .quantize import _distributed
 
 RANK = int(os.environ.get("RANK", "0"))
 WORLD = int(os.environ.get("WORLD_SIZE", "1"))

@@ -13,7 +13,9 @@ import pytest
 import torch
 
 from momo_torch import model as M
-from momo_torch.model import MomoConfig, PRESETS, ResidualVQ, Stage1, Policy
+from momo_torch.config import MomoConfig, PRESETS
+from momo_torch.model import Stage1, Policy
+from momo_torch.quantize import ResidualVQ
 from momo_torch.train import RUN_PARAMS
 
 torch.set_num_threads(1)

@@ -25,7 +25,7 @@ from lerobot.optim import AdamWConfig
 from lerobot.optim.schedulers import LRSchedulerConfig
 
 import momo_torch
-from momo_torch.model import MomoConfig as ModelConfig, PRESETS
+from momo_torch.config import MomoConfig as ModelConfig, PRESETS
 
 # The element types of MomoConfig's list fields (its annotations say only `list`; LeRobot's
 # command-line parser needs the element type).
