@@ -209,7 +209,7 @@ fn usage_errors_exit_2_and_data_errors_exit_1() {
             "{cmd}: {err}"
         );
     }
-    // --json is global: accepted before or after the subcommand
+    // --json is global: accepted before the subcommand too (after it, as every other test)
     let r = run(&["--json", "validate", out.to_str().unwrap()]);
     assert_eq!(
         r.status.code(),

@@ -89,10 +89,9 @@ impl ModeScaler {
 
     /// Parse a decimal scaler (the value parser of the `--mode-scaler` flags).
     pub fn parse(text: &str) -> Result<ModeScaler, Invalid> {
-        match text.trim().parse::<f64>() {
-            Ok(s) if (0.0..=1.0).contains(&s) => Ok(ModeScaler(s)),
-            _ => Err(Invalid::new(format!("{text:?} is not a number in [0, 1]"))),
-        }
+        let s = text.trim().parse::<f64>().ok();
+        s.and_then(|s| ModeScaler::new(s).ok())
+            .ok_or_else(|| Invalid::new(format!("{text:?} is not a number in [0, 1]")))
     }
 
     /// The value.

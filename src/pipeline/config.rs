@@ -34,11 +34,9 @@ const MANAGED: [&str; 4] = ["force", "json", "jobs", "help"];
 #[derive(Debug)]
 pub struct Stage {
     pub name: String,
-    /// `synth`, `ingest`, …
-    pub command: String,
     /// Line of the `[stage.NAME]` header.
     pub line: usize,
-    /// The command's facts.
+    /// The command's facts (`spec.command`: `synth`, `ingest`, …).
     pub spec: StageSpec,
     /// The command line after the subcommand (without `--force`), with references resolved;
     /// positionals first, then options sorted by key, so it is also the stage's parameters.
@@ -54,7 +52,7 @@ pub struct Stage {
 impl Stage {
     /// The parsed command line (with `--force` when asked).
     pub fn parse<C: CommandLine>(&self, force: bool) -> Result<C::Command, Invalid> {
-        let mut argv = vec!["momo-data".to_string(), self.command.clone()];
+        let mut argv = vec!["momo-data".to_string(), self.spec.command.to_string()];
         argv.extend(self.args.iter().cloned());
         if force {
             argv.push("--force".into());
@@ -90,7 +88,6 @@ enum Arg {
 
 struct RawStage {
     name: String,
-    command: String,
     spec: StageSpec,
     line: usize,
     /// (key, clap arg id, long flag or None for positionals, value, line)
@@ -152,7 +149,6 @@ pub fn parse<C: CommandLine>(text: &str) -> Result<Pipeline, Vec<String>> {
         .iter()
         .map(|&i| Stage {
             name: raw[i].name.clone(),
-            command: raw[i].command.clone(),
             spec: raw[i].spec,
             line: raw[i].line,
             args: args[i].clone(),
@@ -182,7 +178,10 @@ pub fn parse<C: CommandLine>(text: &str) -> Result<Pipeline, Vec<String>> {
                 .find(|(l, _)| e.contains(&format!("'--{l} ")) || e.contains(&format!("'--{l}'")))
                 .map(|(_, line)| *line)
                 .unwrap_or(s.line);
-            errors.push((line, format!("stage {:?} ({}): {e}", s.name, s.command)));
+            errors.push((
+                line,
+                format!("stage {:?} ({}): {e}", s.name, s.spec.command),
+            ));
         }
     }
     if errors.is_empty() {
@@ -600,7 +599,6 @@ fn stage(
     }
     raw.push(RawStage {
         name,
-        command,
         spec,
         line,
         values,

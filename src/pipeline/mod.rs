@@ -134,7 +134,7 @@ fn decide(
         })?;
         inputs.insert(p.to_string_lossy().into_owned(), h);
     }
-    let stamp = Stamp::compute(&stage.name, &stage.command, &stage.args, inputs);
+    let stamp = Stamp::compute(&stage.name, stage.spec.command, &stage.args, inputs);
     let reason = if forced {
         Some("forced".to_string())
     } else if pending {
@@ -160,7 +160,7 @@ impl StageReport {
     ) -> StageReport {
         StageReport {
             name: s.name.clone(),
-            command: s.command.clone(),
+            command: s.spec.command.to_string(),
             status: status.into(),
             reason,
             seconds,
@@ -214,7 +214,7 @@ pub fn run<C: CommandLine>(o: &RunOptions, runner: Runner<C>) -> Result<RunSumma
         .stages
         .iter()
         .rev()
-        .find(|s| s.command == "report")
+        .find(|s| s.spec.command == "report")
         .map(|s| workdir.join(&s.output));
     let report = report_dir.map(|d| d.join("index.html"));
     let mut reports = Vec::new();
@@ -244,7 +244,12 @@ pub fn run<C: CommandLine>(o: &RunOptions, runner: Runner<C>) -> Result<RunSumma
         let pending = pending_marker(&workdir, &s.name);
         let (stamp, reason) = decide(s, stage_cmds[i], io, &mut cache, forced, pending.exists())?;
         let Some(reason) = reason else {
-            eprintln!("[{}/{total}] {} ({}): up to date", i + 1, s.name, s.command);
+            eprintln!(
+                "[{}/{total}] {} ({}): up to date",
+                i + 1,
+                s.name,
+                s.spec.command
+            );
             let secs = t0.elapsed().as_secs_f64();
             reports.push(StageReport::of(s, "skipped", None, secs, None));
             continue;
@@ -253,7 +258,7 @@ pub fn run<C: CommandLine>(o: &RunOptions, runner: Runner<C>) -> Result<RunSumma
             "[{}/{total}] {} ({}): running ({reason})",
             i + 1,
             s.name,
-            s.command
+            s.spec.command
         );
         let summary = execute::<C>(runner, &pipeline, s, io, &stamp, &pending, &file)?;
         ran[i] = true;
@@ -389,7 +394,7 @@ fn execute<C: CommandLine>(
     }
     let outcome = runner(cmd).map_err(|e| Error::Input {
         path: file.to_path_buf(),
-        field: format!("stage {:?} ({}, line {})", s.name, s.command, s.line),
+        field: format!("stage {:?} ({}, line {})", s.name, s.spec.command, s.line),
         cause: crate::error::Invalid::from_error(e),
     })?;
     let summary = match outcome {
@@ -430,7 +435,7 @@ fn record_provenance(p: &Pipeline, s: &Stage, stamp: &Stamp, file: &Path) -> Res
             parameters: serde_json::json!({
                 "pipeline": p.name,
                 "file": file.file_name().map(|f| f.to_string_lossy().into_owned()),
-                "command": s.command,
+                "command": s.spec.command,
                 "args": s.args,
                 "stamp": stamp.key,
             }),
