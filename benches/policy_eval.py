@@ -1,7 +1,9 @@
 """A policy's closed-loop evaluation against the expert's, as issue 35's goals table: success per
 (task, s) cell, Spearman rho of s against speed and acceleration per task, pace (speed_mean per
 cell over the expert's) and smoothness (accel_mean / speed_mean per cell over the expert's), and
-the start pose across s of each episode index.
+the start pose across s of each episode index, and how the policy follows the scene: per task,
+the slope of its waist and shoulder at its nearest approach to the expert's first held pose, on
+the expert's there (1: it goes where the object is; 0: the same place in every scene).
 
     python3 benches/policy_eval.py --policy WORK/momo --expert WORK/expert [--json]
 
@@ -37,6 +39,38 @@ def start_spread(root, rows):
     return max(float(np.ptp(np.stack(v), axis=0).max()) for v in firsts.values())
 
 
+def qpos_of(root, episode):
+    with h5py.File(root / "rollouts" / episode, "r") as f:
+        return f["observations/qpos"][:, :3]
+
+
+def first_hold(q):
+    """The expert's first held pose: the first frame, after it has moved 0.2 rad, at which the
+    waist, shoulder and elbow all move less than 2 mrad a frame."""
+    moved = np.flatnonzero(np.abs(q - q[0]).max(1) > 0.2)[0]
+    v = np.abs(np.diff(q, axis=0)).max(1)
+    return q[moved + np.flatnonzero(v[moved:] < 0.002)[0]]
+
+
+def scene_tracking(proot, prows, eroot):
+    """Per task: the least-squares slope of the policy's waist (and shoulder) at its nearest
+    approach to the expert's first held pose, on the expert's, over every episode and s."""
+    pts = defaultdict(list)
+    for r in prows:
+        key = first_hold(qpos_of(eroot, r["episode"]))
+        q = qpos_of(proot, r["episode"])
+        near = q[np.abs(q - key).max(1).argmin()]
+        pts[r["task"]].append((key[0], near[0], key[1], near[1]))
+    out = {}
+    for t, v in sorted(pts.items()):
+        v = np.array(v)
+        # a joint whose held pose does not depend on the scene (the expert's spread is its
+        # sensor noise) has no slope to measure
+        out[t] = {j: (float(np.polyfit(v[:, c], v[:, c + 1], 1)[0]) if np.std(v[:, c]) > 0.02 else None)
+                  for j, c in (("waist", 0), ("shoulder", 2))}
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--policy", required=True)
@@ -44,7 +78,7 @@ def main():
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     proot, prows, prep = load(a.policy)
-    _, _, erep = load(a.expert)
+    eroot, _, erep = load(a.expert)
     succ = defaultdict(list)
     for r in prows:
         succ[(r["task"], r["mode_scaler"])].append(r["success"])
@@ -59,7 +93,8 @@ def main():
                           success=float(np.mean(succ[key])), n=len(succ[key]),
                           pace=m["speed_mean"]["mean"] / e["speed_mean"]["mean"], smoothness=smooth))
     rho = [dict(task=s["task"], metric=s["metric"], rho=s["rho"], p=s["p"]) for s in prep["spearman"]]
-    out = dict(cells=cells, spearman=rho, start_spread_rad=start_spread(proot, prows))
+    out = dict(cells=cells, spearman=rho, start_spread_rad=start_spread(proot, prows),
+               scene_tracking=scene_tracking(proot, prows, eroot))
     if a.json:
         print(json.dumps(out, indent=1))
         return
@@ -79,6 +114,11 @@ def main():
         print(f"| {t} | {sp['rho']:.2f} | {sp['p']:.1e} | {ac['rho']:.2f} | {ac['p']:.1e} |")
     print()
     print(f"start pose across s, largest spread: {out['start_spread_rad']:.4f} rad")
+    print()
+    print("| task | waist slope on the scene's | shoulder slope |")
+    print("|---|---|---|")
+    for t, d in out["scene_tracking"].items():
+        print("| " + " | ".join([t] + ["—" if d[j] is None else f"{d[j]:.2f}" for j in ("waist", "shoulder")]) + " |")
 
 
 if __name__ == "__main__":

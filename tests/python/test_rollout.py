@@ -234,6 +234,28 @@ def test_the_first_observation_is_the_demonstrations_first_frame_at_every_s(tmp_
         assert np.abs(f["observations/qpos"][0] - firsts[("pick", "0.90", 0)][0]).max() < 1e-6
 
 
+def test_qvel_is_the_backward_difference_of_the_observed_qpos(tmp_path):
+    """The observation's qvel is (qpos[f] − qpos[f−1]) · fps of the qpos the policy was sent
+    (zero at frame 0): the definition momo_torch's training reads from a recording's qpos
+    (`data.velocity_of`), so a policy that reads velocities sees in the rollout what it was
+    trained on."""
+    spec = policy(tmp_path, '''
+sys.stderr.write(json.dumps([msg["frame"], msg["qpos"], msg["qvel"]]) + "\\n")
+answer({"type": "chunk", "actions": [[q + 0.02 * (j < 3) for j, q in enumerate(msg["qpos"])]] * 2})
+''')
+    momo("rollout", "--policy", spec, "--tasks", "look", "--mode-scaler", "0.5", "--episodes", "1",
+         "--no-images", "--duration", "1", "--query-every", "1", "--out", tmp_path / "r")
+    seen = [json.loads(l) for l in (tmp_path / "r" / "policy_stderr.log").read_text().splitlines()]
+    frames = [f for f, _, _ in seen]
+    assert frames == list(range(50)), frames
+    q = np.array([q for _, q, _ in seen])
+    v = np.array([v for _, _, v in seen])
+    assert np.all(v[0] == 0.0)
+    assert np.abs(v[1:] - np.diff(q, axis=0) * 50).max() < 1e-9
+    # the arm moves (the commands step 0.02 rad a frame): the velocity is not only noise
+    assert np.abs(v[10:, :3]).mean() > 0.3, np.abs(v[10:, :3]).mean()
+
+
 def test_a_policy_sees_the_cameras_and_the_reset(tmp_path):
     spec = policy(tmp_path, '''
 if n == 1:

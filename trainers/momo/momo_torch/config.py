@@ -71,6 +71,20 @@ class MomoConfig:
                                      # chunks, in which no joint moves by more than this)
     anchor: bool = True              # the decoded chunk starts at the observed qpos (its motion
                                      # relative to its first frame, placed where the arm is)
+    image_pos: bool = True           # a learned embedding of each camera token's feature-map cell
+                                     # (ACT adds a 2D sine one): without it the transformer sees
+                                     # the cells as a bag and cannot tell where the object is
+                                     # (runs saved before it load with it off)
+    velocity: bool = False           # a proprioception token of the joint velocities, as the
+                                     # rollout measures them ((qpos[t] − qpos[t−1]) · fps): where
+                                     # a task passes one pose going and coming back (look,
+                                     # highfive), the pose alone cannot say which way to go
+    proprio_dropout: float = 0.0     # Stage 2 training: the fraction of samples whose qpos (and
+                                     # velocity) tokens are replaced by a learned "unknown" token,
+                                     # so the image has to carry where the scene's object is
+    keypoints: int = 0               # a spatial-softmax keypoint token a camera with this many
+                                     # keypoints (robomimic's image head), read from the
+                                     # backbone's stem; 0: none
 
     def check(self):
         need = max(self.sp_levels + self.te_levels)
@@ -107,8 +121,9 @@ PRESETS = {
     # vectors a step keeps ~10 per code at 64 codes, above the dead-code threshold).
     # Stage 2 gets 5 000 steps at lr 1e-3 with the offset weighted 10× (500 steps at 3e-4 with
     # equal weights left the decoded chunks nearly still; 5 000 against 3 000 took closed-loop
-    # success from 75 to 91 of 360: BENCHMARKS.md, issue 35).
+    # success from 75 to 91 of 360; the velocity token took it from 108 to 152, look's first
+    # successes: BENCHMARKS.md, issue 35).
     "cpu": dict(D=64, te_hidden=256, sp_levels=[16, 64, 64, 64], te_levels=[64, 64, 64, 64],
                 dead_threshold=1.0, steps=1000, d_model=128, layers=2, heads=4, backbone="small",
-                s2_steps=5000, s2_lr=1e-3, lr=1e-3, w_offset=10.0),
+                s2_steps=5000, s2_lr=1e-3, lr=1e-3, w_offset=10.0, velocity=True),
 }

@@ -128,13 +128,23 @@ def dataset_episodes(momo_json):
     return m
 
 
+def velocity_of(qpos, t, fps):
+    """The joint velocities at frame t of an episode's measured qpos (frames × J), as the
+    rollout measures them: (qpos[t] − qpos[t−1]) · fps, zero at the first frame."""
+    if t == 0:
+        return np.zeros(qpos.shape[1], dtype=np.float32)
+    return ((qpos[t] - qpos[t - 1]) * fps).astype(np.float32)
+
+
 class StartFrames(torch.utils.data.Dataset):
     """Stage 2 items: the start frame of chunk rows `rows` from `robomimic.hdf5` — camera images
-    (cams × 3 × H × W uint8), qpos, task index and s — read from the file item by item (the file
-    is opened lazily in each worker), so memory does not grow with the dataset."""
+    (cams × 3 × H × W uint8), qpos, the joint velocities as the rollout measures them
+    (`velocity_of`), task index and s — read from the file item by item (the file is
+    opened lazily in each worker), so memory does not grow with the dataset."""
 
-    def __init__(self, robomimic, demo_keys, chunks, rows, cameras):
+    def __init__(self, robomimic, demo_keys, chunks, rows, cameras, fps):
         self.path, self.demo_keys, self.c, self.rows, self.cameras = robomimic, demo_keys, chunks, rows, cameras
+        self.fps = fps
         self.f = None
 
     def __len__(self):
@@ -146,12 +156,14 @@ class StartFrames(torch.utils.data.Dataset):
         r = int(self.rows[i])
         g = self.f["data"][self.demo_keys[int(self.c.episode[r])]]["obs"]
         t = int(self.c.start[r])
-        qpos = torch.from_numpy(g["qpos"][t].astype(np.float32))
+        q = g["qpos"][max(t - 1, 0):t + 1]
+        qpos = torch.from_numpy(q[-1].astype(np.float32))
+        qvel = torch.from_numpy(velocity_of(q, len(q) - 1, self.fps))
         if self.cameras:
             imgs = torch.from_numpy(np.stack([g[f"{cam}_image"][t] for cam in self.cameras])).permute(0, 3, 1, 2)
         else:
             imgs = torch.zeros(0, dtype=torch.uint8)
-        return imgs, qpos, int(self.c.task[r]), float(self.c.s[r]), r
+        return imgs, qpos, qvel, int(self.c.task[r]), float(self.c.s[r]), r
 
 
 def cameras_of(robomimic):

@@ -21,12 +21,12 @@ from . import data as D
 
 
 @torch.no_grad()
-def act_batch(pol, stage1, images, qpos, task, s, device):
+def act_batch(pol, stage1, images, qpos, task, s, device, qvel=None):
     """Stage 2 inference on a batch: argmax codes → summed code embeddings per stack → fuse →
     decode → + offset (§III-E). Returns (raw actions B × T × J, codes_sp, codes_te)."""
     cfg = pol.cfg
     logits, off, base = pol(None if images is None else images.to(device), qpos.to(device), task.to(device),
-                            s.to(device), stage1)
+                            s.to(device), stage1, None, None if qvel is None else qvel.to(device))
     csp, cte = Policy.argmax_codes(logits, len(cfg.sp_levels))
     a = stage1.denorm_a(base + off)
     return a.cpu(), csp.cpu(), cte.cpu()
@@ -123,6 +123,11 @@ class Momo:
         if self.policy is None:
             raise ValueError("this run has no Stage 2 policy (trained with s2_steps = 0)")
         q = torch.as_tensor(np.stack([np.asarray(o["qpos"], dtype=np.float32) for o in observations]))
+        qv = None
+        if self.cfg.velocity:
+            if any("qvel" not in o for o in observations):
+                raise ValueError("observation has no 'qvel': the model reads the joint velocities (velocity = true)")
+            qv = torch.as_tensor(np.stack([np.asarray(o["qvel"], dtype=np.float32) for o in observations]))
         imgs = None
         if self.cfg.cameras:
             want = tuple(self.cfg.image_hw) + (3,)
@@ -139,9 +144,14 @@ class Momo:
             imgs = torch.from_numpy(np.stack(per)).permute(0, 1, 4, 2, 3)
         a, cs, ct = act_batch(self.policy, self.stage1, imgs, q,
                               torch.tensor([self.task_index(t) for t in tasks]),
-                              torch.tensor([float(s) for s in ss]), self.device)
+                              torch.tensor([float(s) for s in ss]), self.device, qv)
         chunks = a.numpy().astype(np.float32)
         return (chunks, cs.numpy(), ct.numpy()) if return_codes else chunks
+
+
+# What a config saved before a field existed meant by leaving it out: the architecture it was
+# trained with (a new default describes new runs, not the weights of old ones).
+OLD_RUNS = dict(image_pos=False, keypoints=0, velocity=False, proprio_dropout=0.0)
 
 
 def load(run, device="cpu"):
@@ -161,7 +171,7 @@ def load(run, device="cpu"):
                                 f"nor a lerobot-train pretrained_model/ with config.json and model.safetensors)")
     with open(cfg_path) as f:
         meta = json.load(f)
-    cfg = MomoConfig.from_dict(meta["config"])
+    cfg = MomoConfig.from_dict({**OLD_RUNS, **meta["config"]})
     dev = torch.device(device)
     stage1 = Stage1(cfg).to(dev)
     stage1.load_state_dict(load_file(os.path.join(d, "stage1.safetensors"), device=str(dev)))
@@ -185,7 +195,7 @@ def _load_lerobot(path, device):
         meta = json.load(f)
     if meta.get("type") != "momo":
         raise ValueError(f"{cfg_path}: a LeRobot policy of type {meta.get('type')!r}, not momo")
-    cfg = MomoConfig.from_dict({f.name: meta[f.name] for f in fields(MomoConfig) if f.name in meta})
+    cfg = MomoConfig.from_dict({**OLD_RUNS, **{f.name: meta[f.name] for f in fields(MomoConfig) if f.name in meta}})
     dev = torch.device(device)
     state = load_file(os.path.join(path, "model.safetensors"), device=str(dev))
     part = {p: {k[len(p) + 1:]: v for k, v in state.items() if k.startswith(p + ".")} for p in ("stage1", "stage2")}

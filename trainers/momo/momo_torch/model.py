@@ -284,7 +284,8 @@ class Stage1(nn.Module):
 
 
 class SmallCNN(nn.Module):
-    """The CPU preset's image backbone: four stride-2 convs → a 4 × 4 feature map."""
+    """The CPU preset's image backbone: four stride-2 convs → a 4 × 4 feature map; `stem` runs
+    the first two (the 1/4-resolution map the keypoints read), `rest` the others."""
 
     def __init__(self, out=128):
         super().__init__()
@@ -293,10 +294,27 @@ class SmallCNN(nn.Module):
         for i in range(4):
             layers += [nn.Conv2d(chans[i], chans[i + 1], 3, stride=2, padding=1), nn.GroupNorm(1, chans[i + 1]), nn.GELU()]
         self.net = nn.Sequential(*layers, nn.AdaptiveAvgPool2d(4))
-        self.channels = out
+        self.channels, self.stem_channels, self.cells = out, chans[2], 16
+
+    def stem(self, x):
+        return self.net[:6](x)
+
+    def rest(self, x):
+        return self.net[6:](x)
 
     def forward(self, x):
         return self.net(x)
+
+
+class ResNetBody(nn.Sequential):
+    """A ResNet's layers up to its pooling, then a pool to 3 × 4 cells; `stem` runs to layer2
+    (1/8 resolution, the map the keypoints read), `rest` the others."""
+
+    def stem(self, x):
+        return self[:6](x)
+
+    def rest(self, x):
+        return self[6:](x)
 
 
 def resnet34_backbone(weights_file=""):
@@ -306,14 +324,33 @@ def resnet34_backbone(weights_file=""):
     m = torchvision.models.resnet34(weights=None)
     if weights_file:
         m.load_state_dict(torch.load(weights_file, map_location="cpu"))
-    body = nn.Sequential(*list(m.children())[:-2], nn.AdaptiveAvgPool2d((3, 4)))
-    body.channels = 512
+    body = ResNetBody(*list(m.children())[:-2], nn.AdaptiveAvgPool2d((3, 4)))
+    body.channels, body.stem_channels, body.cells = 512, 128, 12
     return body
+
+
+class SpatialSoftmax(nn.Module):
+    """Keypoints (robomimic's and Diffusion Policy's image head, after Levine et al. 2016): a
+    1 × 1 conv to n maps, a softmax over each map's cells with a learned temperature, and each
+    map's expected (x, y) in [−1, 1] → B × n × 2. Where the object is comes out as a number
+    that moves with it (a cell token only says which of 16 cells it fell in)."""
+
+    def __init__(self, channels, n):
+        super().__init__()
+        self.proj = nn.Conv2d(channels, n, 1)
+        self.log_temp = nn.Parameter(torch.zeros(()))
+
+    def forward(self, f):
+        B, _, h, w = f.shape
+        a = torch.softmax(self.proj(f).flatten(2) / self.log_temp.exp(), -1)   # B × n × h·w
+        ys, xs = torch.meshgrid(torch.linspace(-1, 1, h, device=f.device),
+                                torch.linspace(-1, 1, w, device=f.device), indexing="ij")
+        return torch.stack([(a * xs.reshape(-1)).sum(-1), (a * ys.reshape(-1)).sum(-1)], -1)
 
 
 class Policy(nn.Module):
     """Stage 2 (§III-D, Fig. 3b): a transformer encoder over one token per camera feature-map
-    cell, the proprioception at the chunk's start, a task embedding, an embedding of s, and K
+    cell (with its camera's and, `image_pos`, its cell's embedding), the proprioception at the chunk's start, a task embedding, an embedding of s, and K
     query tokens; at each query position one classification head per level of both stacks and
     an offset head: one J-vector of the continuous correction per position, upsampled to T
     frames as ψ upsamples the latent (linear interpolation), so the correction is as smooth
@@ -329,7 +366,21 @@ class Policy(nn.Module):
                              else resnet34_backbone(cfg.backbone_weights))
             self.img_proj = nn.Linear(self.backbone.channels, d)
             self.cam_emb = nn.Embedding(len(cfg.cameras), d)
+            if cfg.image_pos:
+                # where in the image a feature is: the object's place sets the waist and the
+                # reach of every task (a bag of cells tracked the scene's yaw at a slope of
+                # 0.1-0.5 instead of 1: BENCHMARKS.md, issue 35)
+                self.cell_emb = nn.Parameter(torch.randn(self.backbone.cells, d) * 0.02)
+            if cfg.keypoints:
+                # one more token a camera: its keypoints' coordinates
+                self.keypoints = SpatialSoftmax(self.backbone.stem_channels, cfg.keypoints)
+                self.kp_proj = nn.Linear(2 * cfg.keypoints, d)
         self.proprio = nn.Linear(cfg.J, d)
+        if cfg.velocity:
+            self.vel_proj = nn.Linear(cfg.J, d)
+            self.register_buffer("v_std", torch.ones(cfg.J))
+        if cfg.proprio_dropout:
+            self.unknown = nn.Parameter(torch.randn(2, d) * 0.02)   # qpos, velocity
         self.task_emb = nn.Embedding(max(len(cfg.tasks), 1), d)
         self.s_emb = nn.Sequential(nn.Linear(5, d), nn.GELU(), nn.Linear(d, d))
         self.queries = nn.Parameter(torch.randn(cfg.K, d) * 0.02)
@@ -359,8 +410,9 @@ class Policy(nn.Module):
         h = math.pi * torch.cat([x / 2, x], 1)
         return torch.cat([x, torch.sin(h), torch.cos(h)], 1)
 
-    def forward(self, images, qpos, task, s, stage1, codes=None):
-        """images: B × cams × 3 × H × W uint8 (or None), qpos B × J, task B (int), s B; stage1 the
+    def forward(self, images, qpos, task, s, stage1, codes=None, qvel=None):
+        """images: B × cams × 3 × H × W uint8 (or None), qpos B × J, task B (int), s B, qvel B × J
+        (with `velocity`: the joint velocities, see `data.velocity_of`); stage1 the
         frozen tokenizer (not a submodule) that decodes the codes the offset corrects: `codes`
         (codes_sp, codes_te) when given, else the predicted ones (argmax of every head); with
         `anchor`, the decoded chunk is moved to start at qpos.
@@ -371,12 +423,29 @@ class Policy(nn.Module):
         toks = []
         if cfg.cameras:
             x = images.flatten(0, 1).float() / 255.0
-            f = self.backbone(x)                                 # (B·cams) × ch × h × w
+            stem = self.backbone.stem(x)
+            f = self.backbone.rest(stem)                         # (B·cams) × ch × h × w
             f = f.flatten(2).transpose(1, 2)                     # (B·cams) × cells × ch
             f = self.img_proj(f).view(B, len(cfg.cameras), -1, cfg.d_model)
+            if cfg.image_pos:
+                f = f + self.cell_emb
+            if cfg.keypoints:
+                kp = self.kp_proj(self.keypoints(stem).flatten(1)).view(B, len(cfg.cameras), 1, cfg.d_model)
+                f = torch.cat([f, kp], 2)
             f = f + self.cam_emb.weight[None, :, None, :] + self.type_emb.weight[0]
             toks.append(f.flatten(1, 2))
-        toks.append((self.proprio((qpos - self.q_mean) / self.q_std) + self.type_emb.weight[1])[:, None])
+        prop = [self.proprio((qpos - self.q_mean) / self.q_std)]
+        if cfg.velocity:
+            if qvel is None:
+                raise ValueError("this policy reads the joint velocities (velocity = true): pass qvel")
+            prop.append(self.vel_proj(qvel / self.v_std))
+        if self.training and cfg.proprio_dropout:
+            # where the arm is and how it moves predict most of the next chunk; dropping them
+            # from some samples leaves the image to tell where the object is, which only it can
+            # at the start, when the arm rests in the same pose in every scene
+            drop = torch.rand(B, 1, device=qpos.device) < cfg.proprio_dropout
+            prop = [torch.where(drop, self.unknown[i], p) for i, p in enumerate(prop)]
+        toks += [(p + self.type_emb.weight[1])[:, None] for p in prop]
         toks.append((self.task_emb(task) + self.type_emb.weight[2])[:, None])
         toks.append((self.s_emb(self.s_features(s)) + self.type_emb.weight[3])[:, None])
         toks.append((self.queries + self.type_emb.weight[4])[None].expand(B, -1, -1))
@@ -431,3 +500,4 @@ def codebook_checksum(stage1):
             w = torch.arange(1, e.numel() + 1, dtype=torch.float64).view_as(e)
             total += (e.double() * w).sum() + (rvq.counts(l).double() * (l + 1)).sum()
     return float(total)
+

@@ -27,6 +27,8 @@ import numpy as np
 def observation_of(o, payload):
     """A protocol observation and its payload → arrays keyed as robomimic.hdf5's obs/."""
     obs = {"qpos": np.asarray(o["qpos"], dtype=np.float32)}
+    if "qvel" in o:
+        obs["qvel"] = np.asarray(o["qvel"], dtype=np.float32)
     for im in o.get("images", []):
         h, w, c = im["shape"]
         obs[f"{im['camera']}_image"] = np.frombuffer(payload, dtype=np.uint8, count=h * w * c,

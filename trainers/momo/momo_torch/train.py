@@ -187,12 +187,16 @@ def train_stage2(cfg, stage1, chunks, dataset, rng, device, progress, log_every,
     idle = D.idle_tail(chunks, cfg.idle_tail)
     train_rows = np.flatnonzero(~chunks.valid & ~idle)
     log(f"stage 2: {len(train_rows)} start frames ({int((idle & ~chunks.valid).sum())} in idle tails left out)")
-    items = D.StartFrames(dataset["robomimic"], D.demo_keys(dataset["momo_json"]), chunks, train_rows, cfg.cameras)
+    items = D.StartFrames(dataset["robomimic"], D.demo_keys(dataset["momo_json"]), chunks, train_rows, cfg.cameras, cfg.fps)
     # proprioception statistics over the chunks' start frames (their first action frame
     # is the commanded pose at that frame; qpos is read per item)
     qs = torch.stack([items[i][1] for i in range(0, len(items), max(1, len(items) // 512))])
     pol.q_mean.copy_(qs.mean(0))
     pol.q_std.copy_(qs.std(0).clamp_min(cfg.a_std_floor))
+    if cfg.velocity:
+        # floored at 0.1 rad/s, about twice the measurement's own noise (0.0008 rad · √2 · fps)
+        vs = torch.stack([items[i][2] for i in range(0, len(items), max(1, len(items) // 512))])
+        pol.v_std.copy_(vs.std(0).clamp_min(0.1))
     net = wrap(pol, device)
     opt = torch.optim.AdamW(pol.parameters(), lr=cfg.s2_lr, weight_decay=cfg.weight_decay)
     g = torch.Generator().manual_seed(int(rng.integers(2 ** 31)) + RANK)
@@ -200,7 +204,7 @@ def train_stage2(cfg, stage1, chunks, dataset, rng, device, progress, log_every,
     loader = torch.utils.data.DataLoader(items, batch_size=cfg.s2_batch, sampler=sampler, num_workers=0)
     A, Dc = torch.from_numpy(chunks.actions), torch.from_numpy(chunks.dct)
     amp = device.type == "cuda"
-    for step, (imgs, qpos, task, s, rows) in enumerate(loader):
+    for step, (imgs, qpos, qvel, task, s, rows) in enumerate(loader):
         a, d = A[rows].to(device), Dc[rows].to(device)
         with torch.no_grad():
             q = stage1.quantize(a, d)
@@ -215,7 +219,8 @@ def train_stage2(cfg, stage1, chunks, dataset, rng, device, progress, log_every,
             # wrong as well as the quantisation error; at 30-50 % code accuracy a correction of
             # the true codes' decode left the decoded chunk nearly still.
             logits, off, base = net(imgs.to(device) if cfg.cameras else None, qpos.to(device), task.to(device),
-                                    s.to(device), stage1, None if cfg.offset_target == "predicted" else (csp, cte))
+                                    s.to(device), stage1, None if cfg.offset_target == "predicted" else (csp, cte),
+                                    qvel.to(device))
             target = stage1.norm_a(a) - base
             loss, terms = pol.loss(logits, off, csp, cte, target)
         opt.zero_grad(set_to_none=True)
@@ -303,13 +308,14 @@ def conditioning(pol, stage1, chunks, dataset, cfg, device, limit=400):
     rows = np.array([r for r in np.flatnonzero(chunks.valid) if chunks.task[r] in both][:limit], dtype=np.int64)
     if len(rows) == 0:
         return None
-    items = D.StartFrames(dataset["robomimic"], D.demo_keys(dataset["momo_json"]), chunks, rows, cfg.cameras)
+    items = D.StartFrames(dataset["robomimic"], D.demo_keys(dataset["momo_json"]), chunks, rows, cfg.cameras, cfg.fps)
     loader = torch.utils.data.DataLoader(items, batch_size=64, shuffle=False)
     faster = []
-    for imgs, qpos, task, s, _ in loader:
+    for imgs, qpos, qvel, task, s, _ in loader:
         v = []
         for sv in (0.1, 0.9):
-            a = act_batch(pol, stage1, imgs if cfg.cameras else None, qpos, task, torch.full_like(s, sv), device)[0]
+            a = act_batch(pol, stage1, imgs if cfg.cameras else None, qpos, task, torch.full_like(s, sv), device,
+                          qvel)[0]
             v.append(D.speed_mean(a.numpy(), cfg.fps))
         faster += (v[0] > v[1]).tolist()
     return dict(observations=len(faster), faster_at_low_s=float(np.mean(faster)))

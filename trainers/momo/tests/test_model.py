@@ -348,3 +348,62 @@ def test_the_smooth_decoder_is_a_fixed_filter_of_an_interpolation():
         acc = (x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]).abs().amax((0, 2))
         bends[smooth] = float((acc > 1e-5).float().mean())
     assert bends[True] <= 0.65 and bends[False] > 0.9, bends
+
+
+@pytest.mark.parametrize("image_pos", [True, False])
+def test_where_a_feature_is_in_the_image_reaches_the_prediction(image_pos):
+    """The camera tokens carry their feature-map cell: the same features at other cells give
+    another prediction. Without the cell embedding the transformer (and so the prediction) is
+    blind to a permutation of the cells: it sees a bag and cannot tell where the object is."""
+    cfg = small_cfg(cameras=["cam"], image_hw=[16, 16], backbone="small", d_model=16, heads=2, layers=1,
+                    dropout=0.0, image_pos=image_pos)
+    torch.manual_seed(0)
+    pol, s1 = Policy(cfg).eval(), Stage1(cfg).eval()
+    feats = torch.randn(2, pol.backbone.channels, 4, 4)
+    perm = torch.randperm(16, generator=torch.Generator().manual_seed(1))
+
+    class Fixed(torch.nn.Module):
+        def __init__(self, f):
+            super().__init__()
+            self.f = f
+
+        def stem(self, x):
+            return x
+
+        def rest(self, x):
+            return self.f
+
+    imgs = torch.zeros(2, 1, 3, 16, 16, dtype=torch.uint8)
+    args = (imgs, torch.zeros(2, 3), torch.tensor([0, 1]), torch.tensor([0.1, 0.9]), s1)
+    with torch.no_grad():
+        pol.backbone = Fixed(feats)
+        lg, off, _ = pol(*args)
+        pol.backbone = Fixed(feats.flatten(2)[:, :, perm].view_as(feats))
+        lg2, off2, _ = pol(*args)
+    same = torch.allclose(lg[0], lg2[0], atol=1e-5) and torch.allclose(off, off2, atol=1e-5)
+    assert same != image_pos
+
+
+def test_the_keypoints_are_where_the_maps_peak():
+    """Spatial softmax: a map with one hot cell puts its keypoint at that cell's (x, y) in
+    [−1, 1] once the temperature is low; the keypoint token moves the prediction."""
+    ss = M.SpatialSoftmax(1, 1)
+    with torch.no_grad():
+        ss.proj.weight.fill_(1.0)
+        ss.proj.bias.zero_()
+        ss.log_temp.fill_(-5.0)
+    f = torch.zeros(1, 1, 5, 9)
+    f[0, 0, 1, 6] = 1.0
+    x, y = ss(f)[0, 0].tolist()
+    assert x == pytest.approx(-1 + 2 * 6 / 8, abs=1e-3) and y == pytest.approx(-1 + 2 * 1 / 4, abs=1e-3)
+    cfg = small_cfg(cameras=["cam"], image_hw=[16, 16], backbone="small", d_model=16, heads=2, layers=1,
+                    dropout=0.0, keypoints=4)
+    torch.manual_seed(0)
+    pol, s1 = Policy(cfg).eval(), Stage1(cfg).eval()
+    imgs = torch.randint(0, 255, (2, 1, 3, 16, 16), dtype=torch.uint8, generator=torch.Generator().manual_seed(2))
+    args = (imgs, torch.zeros(2, 3), torch.tensor([0, 1]), torch.tensor([0.1, 0.9]), s1)
+    with torch.no_grad():
+        lg, _, _ = pol(*args)
+        pol.kp_proj.weight.add_(torch.randn(pol.kp_proj.weight.shape, generator=torch.Generator().manual_seed(3)))
+        lg2, _, _ = pol(*args)
+    assert not torch.allclose(lg[0], lg2[0])

@@ -1,6 +1,6 @@
 """The "momo" policy type's configuration for LeRobot (`--policy.type=momo`): every field of
 momo_torch's `MomoConfig`, with the CPU preset's values as defaults (the same sizes as
-trainers/momo/momo.toml), plus what LeRobot's route needs — the scaler s when the batch has
+trainers/momo/momo.toml; the velocity token off, see NOT_ON_THIS_ROUTE), plus what LeRobot's route needs — the scaler s when the batch has
 none, where the dataset's features/ are, and the schedule of the two stages.
 
 The fields are generated from `momo_torch.MomoConfig`, so there is no second list of them to
@@ -34,8 +34,14 @@ LIST_TYPES = {"tasks": list[str], "cameras": list[str], "image_hw": list[int],
 SCALARS = {"int": int, "float": float, "str": str, "bool": bool}
 
 
+# What this route cannot feed yet, off by default: the velocity token reads (qpos[t] −
+# qpos[t−1]) · fps, which a LeRobot batch does not carry (its observation.velocity is the
+# recording's own, a central difference).
+NOT_ON_THIS_ROUTE = dict(velocity=False)
+
+
 def _model_fields():
-    defaults = {**ModelConfig().to_dict(), **PRESETS["cpu"]}
+    defaults = {**ModelConfig().to_dict(), **PRESETS["cpu"], **NOT_ON_THIS_ROUTE}
     out = []
     for f in dataclasses.fields(ModelConfig):
         typ = LIST_TYPES.get(f.name) or SCALARS.get(f.type if isinstance(f.type, str) else f.type.__name__)

@@ -112,6 +112,10 @@ class MomoPolicy(PreTrainedPolicy):
         # training from scratch reads features/ (a checkpoint's config already holds its fields)
         self.data = TrainingData(config, dataset_meta) if dataset_meta is not None else None
         cfg = config.model_config().check()
+        if cfg.velocity:
+            raise ValueError("momo: velocity = true reads the joint velocities as the rollout measures "
+                             "them, which this LeRobot path does not feed yet; train with "
+                             "--policy.velocity=false, or through `momo-data train --trainer momo`")
         self.cfg = cfg
         self.stage1 = Stage1(cfg)
         self.stage2 = Policy(cfg)
