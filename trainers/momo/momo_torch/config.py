@@ -122,8 +122,10 @@ PRESETS = {
     # Stage 2 gets 5 000 steps at lr 1e-3 with the offset weighted 10× (500 steps at 3e-4 with
     # equal weights left the decoded chunks nearly still; 5 000 against 3 000 took closed-loop
     # success from 75 to 91 of 360; the velocity token took it from 108 to 152, look's first
-    # successes: BENCHMARKS.md, issue 35).
+    # successes, and dropping the proprioception from 30 % of the samples gave 156 with
+    # rho(speed) <= -0.85 on every task: BENCHMARKS.md, issue 35).
     "cpu": dict(D=64, te_hidden=256, sp_levels=[16, 64, 64, 64], te_levels=[64, 64, 64, 64],
                 dead_threshold=1.0, steps=1000, d_model=128, layers=2, heads=4, backbone="small",
-                s2_steps=5000, s2_lr=1e-3, lr=1e-3, w_offset=10.0, velocity=True),
+                s2_steps=5000, s2_lr=1e-3, lr=1e-3, w_offset=10.0, velocity=True,
+                proprio_dropout=0.3),
 }
