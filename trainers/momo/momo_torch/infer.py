@@ -111,7 +111,9 @@ class Momo:
     @torch.no_grad()
     def act(self, observation, task, s, return_codes=False):
         """One observation (arrays keyed as robomimic.hdf5's obs/: "qpos", "<camera>_image"
-        H × W × 3 uint8), a task (name or index) and s → the action chunk T × J (float32);
+        H × W × 3 uint8, and with `velocity` "qvel" — as the rollout measures it,
+        (qpos[t] − qpos[t−1]) · fps, `data.velocity_of`; a recording's obs/qvel may be
+        another estimate), a task (name or index) and s → the action chunk T × J (float32);
         with return_codes, also the predicted codes (K × L_sp, K × L_te)."""
         out = self.act_many([observation], [task], [s], return_codes=return_codes)
         return tuple(x[0] for x in out) if return_codes else out[0]
@@ -123,11 +125,6 @@ class Momo:
         if self.policy is None:
             raise ValueError("this run has no Stage 2 policy (trained with s2_steps = 0)")
         q = torch.as_tensor(np.stack([np.asarray(o["qpos"], dtype=np.float32) for o in observations]))
-        qv = None
-        if self.cfg.velocity:
-            if any("qvel" not in o for o in observations):
-                raise ValueError("observation has no 'qvel': the model reads the joint velocities (velocity = true)")
-            qv = torch.as_tensor(np.stack([np.asarray(o["qvel"], dtype=np.float32) for o in observations]))
         imgs = None
         if self.cfg.cameras:
             want = tuple(self.cfg.image_hw) + (3,)
@@ -142,6 +139,11 @@ class Momo:
                         raise ValueError(f"{c}_image of shape {f.shape}: the model was trained on {want}")
                 per.append(np.stack(frames))
             imgs = torch.from_numpy(np.stack(per)).permute(0, 1, 4, 2, 3)
+        qv = None
+        if self.cfg.velocity:
+            if any("qvel" not in o for o in observations):
+                raise ValueError("observation has no 'qvel': the model reads the joint velocities (velocity = true)")
+            qv = torch.as_tensor(np.stack([np.asarray(o["qvel"], dtype=np.float32) for o in observations]))
         a, cs, ct = act_batch(self.policy, self.stage1, imgs, q,
                               torch.tensor([self.task_index(t) for t in tasks]),
                               torch.tensor([float(s) for s in ss]), self.device, qv)

@@ -90,6 +90,10 @@ def test_the_checkpoint_reloads_to_the_same_codes_and_the_api_works(small, run):
         m.act(obs, "nope", 0.5)
     with pytest.raises(ValueError, match="cam_high_image"):
         m.act({"qpos": obs["qpos"]}, "pick", 0.5)
+    # the CPU preset's policy reads the velocities: without them it says so
+    assert m.cfg.velocity
+    with pytest.raises(ValueError, match="no 'qvel'"):
+        m.act({k: v for k, v in obs.items() if k != "qvel"}, "pick", 0.5)
     with pytest.raises(ValueError, match="expected N"):
         m.encode(actions[:, :10])
 
@@ -178,11 +182,34 @@ def test_the_trained_policy_drives_the_simulation(small, run, tmp_path):
     for ep in ("pick/s_0.10/episode_0.hdf5", "push/s_0.90/episode_0.hdf5"):
         with h5py.File(tmp_path / "r" / ep, "r") as a, h5py.File(tmp_path / "r1" / ep, "r") as b:
             assert np.abs(a["action"][:] - b["action"][:]).max() < 1e-5
-    obs = [{"qpos": np.full(7, 0.1 * i, np.float32), "cam_high_image": np.full((32, 32, 3), 40 * i, np.uint8)}
-           for i in range(3)]
+    obs = [{"qpos": np.full(7, 0.1 * i, np.float32), "qvel": np.full(7, 0.2 * i, np.float32),
+            "cam_high_image": np.full((32, 32, 3), 40 * i, np.uint8)} for i in range(3)]
     many = m.act_many(obs, ["pick", "push", "pick"], [0.1, 0.5, 0.9])
     for i, o in enumerate(obs):
         assert np.abs(many[i] - m.act(o, ["pick", "push", "pick"][i], [0.1, 0.5, 0.9][i])).max() < 1e-5
     p = momo("rollout", "--policy", "momo", "--tasks", "pick", "--episodes", "1", "--no-images",
              "--out", tmp_path / "r2", check=False)
     assert p.returncode == 1 and "--model RUN" in p.stderr, p.stderr
+
+
+def test_stage2_reads_the_velocity_the_rollout_sends(small):
+    """Training's velocity at a chunk's start frame is (qpos[t] − qpos[t−1]) · fps of the
+    recording's qpos, zero at frame 0: what the rollout's observation carries as qvel
+    (tests/python/test_rollout.py checks that side), not the recording's obs/qvel."""
+    from momo_torch import data as D
+    man = {"robomimic": str(small / "robomimic.hdf5"), "momo_json": str(small / "momo.json")}
+    chunks = D.read_chunks({"arrays": str(small / "features" / "features.hdf5"),
+                            "chunks": str(small / "features" / "chunks.parquet")})
+    keys = D.demo_keys(man["momo_json"])
+    rows = np.flatnonzero(~chunks.valid)[:40]
+    items = D.StartFrames(man["robomimic"], keys, chunks, rows, ["cam_high"], 50.0)
+    starts = 0
+    with h5py.File(man["robomimic"], "r") as f:
+        for i, r in enumerate(rows):
+            _, qpos, qvel, _, _, row = items[i]
+            q = f["data"][keys[int(chunks.episode[r])]]["obs"]["qpos"][:]
+            t = int(chunks.start[r])
+            want = np.zeros(q.shape[1]) if t == 0 else (q[t] - q[t - 1]) * 50.0
+            assert row == r and np.allclose(qpos.numpy(), q[t]) and np.allclose(qvel.numpy(), want, atol=1e-4)
+            starts += t == 0
+    assert 0 < starts < len(rows)
