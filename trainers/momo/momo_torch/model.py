@@ -350,12 +350,13 @@ class SpatialSoftmax(nn.Module):
 
 class Policy(nn.Module):
     """Stage 2 (§III-D, Fig. 3b): a transformer encoder over one token per camera feature-map
-    cell (with its camera's and, `image_pos`, its cell's embedding), the proprioception at the chunk's start, a task embedding, an embedding of s, and K
-    query tokens; at each query position one classification head per level of both stacks and
-    an offset head: one J-vector of the continuous correction per position, upsampled to T
-    frames as ψ upsamples the latent (linear interpolation), so the correction is as smooth
-    as the decoder's output (a head of T/K independent frames per position added white
-    noise frame to frame)."""
+    cell (with its camera's and, `image_pos`, its cell's embedding; with `keypoints`, one more
+    token a camera), the proprioception at the chunk's start (with `velocity`, a second token of
+    the joint velocities), a task embedding, an embedding of s, and K query tokens; at each
+    query position one classification head per level of both stacks and an offset head: one
+    J-vector of the continuous correction per position, upsampled to T frames as ψ upsamples
+    the latent (linear interpolation), so the correction is as smooth as the decoder's output
+    (a head of T/K independent frames per position added white noise frame to frame)."""
 
     def __init__(self, cfg):
         super().__init__()
@@ -368,8 +369,8 @@ class Policy(nn.Module):
             self.cam_emb = nn.Embedding(len(cfg.cameras), d)
             if cfg.image_pos:
                 # where in the image a feature is: the object's place sets the waist and the
-                # reach of every task (a bag of cells tracked the scene's yaw at a slope of
-                # 0.1-0.5 instead of 1: BENCHMARKS.md, issue 35)
+                # reach of every task, and without it the transformer reads the cells as a bag
+                # (BENCHMARKS.md, issue 35, step L)
                 self.cell_emb = nn.Parameter(torch.randn(self.backbone.cells, d) * 0.02)
             if cfg.keypoints:
                 # one more token a camera: its keypoints' coordinates
@@ -500,4 +501,3 @@ def codebook_checksum(stage1):
             w = torch.arange(1, e.numel() + 1, dtype=torch.float64).view_as(e)
             total += (e.double() * w).sum() + (rvq.counts(l).double() * (l + 1)).sum()
     return float(total)
-
