@@ -387,7 +387,7 @@ fn write_tables(
     let ann = root.join(synth::ANNOTATIONS_FILE);
     std::fs::write(&ann, csv).at(&ann)?;
     rollouts::write(&root.join(rollouts::ROLLOUTS), rows, record_latency)?;
-    rollouts::write_latents(&root.join(rollouts::LATENTS), rows)?;
+    rollouts::write_latents(root, &root.join(rollouts::LATENTS), plans.len())?;
     Ok(())
 }
 
@@ -590,7 +590,7 @@ struct EpisodeRun<'p> {
     codes_sp: Vec<Vec<i64>>,
     codes_te: Vec<Vec<i64>>,
     has_codes: bool,
-    latents: Option<Vec<(Vec<f64>, Vec<f64>)>>,
+    latents: Option<rollouts::Latents>,
     latency: f64,
     prev: Option<[f64; 7]>,
     success_frame: Option<usize>,
@@ -778,7 +778,10 @@ impl<'p> EpisodeRun<'p> {
             _ => self.has_codes = false,
         }
         match (&chunk.z_sp, &chunk.z_te, self.latents.as_mut()) {
-            (Some(a), Some(b), Some(l)) => l.push((a.clone(), b.clone())),
+            (Some(a), Some(b), Some(l)) => l.push((
+                a.iter().map(|&x| x as f32).collect(),
+                b.iter().map(|&x| x as f32).collect(),
+            )),
             _ => self.latents = None,
         }
         self.ens.push(f, chunk.actions);
@@ -837,7 +840,7 @@ impl<'p> EpisodeRun<'p> {
         write_recording(o, p, &arm, &states, root)?;
         let (reached, keys, clamps) = self.world.outcome();
         let has_codes = self.has_codes && queries > 0;
-        Ok(RolloutRow {
+        let row = RolloutRow {
             episode: p.rel.clone(),
             task: p.task.clone(),
             mode_scaler: p.s,
@@ -856,8 +859,11 @@ impl<'p> EpisodeRun<'p> {
             query_frames: std::mem::take(&mut self.query_frames),
             codes_sp: has_codes.then(|| std::mem::take(&mut self.codes_sp)),
             codes_te: has_codes.then(|| std::mem::take(&mut self.codes_te)),
-            latents: self.latents.take().filter(|l| !l.is_empty()),
-        })
+        };
+        if let Some(lat) = self.latents.take().filter(|l| !l.is_empty()) {
+            rollouts::spool_latents(root, p.index, &row, &lat)?;
+        }
+        Ok(row)
     }
 }
 

@@ -48,76 +48,137 @@ pub struct RolloutRow {
     pub codes_sp: Option<Vec<Vec<i64>>>,
     #[serde(skip)]
     pub codes_te: Option<Vec<Vec<i64>>>,
-    /// The latents of the predicted codes per query (when the policy returned them).
-    #[serde(skip)]
-    pub latents: Option<Vec<(Vec<f64>, Vec<f64>)>>,
 }
 
 /// `ROLLOUTS/latents.parquet`: the latents of the codes the policy predicted, one row per
 /// query, in the latents table `report --latents` reads (id `rollout/<episode>/<frame>`).
 pub const LATENTS: &str = "latents.parquet";
 
-/// Write the predicted latents of every row that has them; false when none has.
-pub fn write_latents(path: &Path, rows: &[RolloutRow]) -> Result<bool> {
-    let mut ids = Vec::new();
-    let (mut task, mut s, mut ep) = (Vec::new(), Vec::new(), Vec::new());
+/// One episode's predicted latents, a (z_sp, z_te) pair per query, as `latents.parquet` stores
+/// them (f32).
+pub type Latents = Vec<(Vec<f32>, Vec<f32>)>;
+
+/// Where `rollout` spools each finished episode's latents until it writes `latents.parquet`
+/// (inside its staging directory). At the paper's query rate, every frame, a 21 s episode has
+/// ~1 000 queries of ~10 KB latents each: held for a whole run they took gigabytes.
+const SPOOL: &str = ".latents";
+
+fn spool_part(root: &Path, index: usize) -> std::path::PathBuf {
+    root.join(SPOOL).join(format!("{index:06}.parquet"))
+}
+
+/// Spool episode `index`'s latents (rows `rollout/<episode>/<frame>` of the latents table), so
+/// a run holds one episode's latents at a time; [`write_latents`] gathers them.
+pub fn spool_latents(root: &Path, index: usize, row: &RolloutRow, lat: &Latents) -> Result<()> {
+    let path = spool_part(root, index);
+    let dir = root.join(SPOOL);
+    std::fs::create_dir_all(&dir).at(&dir)?;
+    let n = lat.len();
     let f32_list = || ListBuilder::new(arrow_array::builder::Float32Builder::new());
     let (mut zs, mut zt) = (f32_list(), f32_list());
     let (mut cs, mut ct) = (
         ListBuilder::new(Int64Builder::new()),
         ListBuilder::new(Int64Builder::new()),
     );
-    for (i, r) in rows.iter().enumerate() {
-        let Some(lat) = &r.latents else { continue };
-        for (q, (a, b)) in lat.iter().enumerate() {
-            ids.push(format!("rollout/{}/{}", r.episode, r.query_frames[q]));
-            task.push(r.task.clone());
-            s.push(r.mode_scaler);
-            ep.push(i as i64);
-            zs.values().extend(a.iter().map(|x| Some(*x as f32)));
-            zs.append(true);
-            zt.values().extend(b.iter().map(|x| Some(*x as f32)));
-            zt.append(true);
-            for (builder, codes) in [(&mut cs, &r.codes_sp), (&mut ct, &r.codes_te)] {
-                match codes.as_ref().and_then(|c| c.get(q)) {
-                    Some(c) => {
-                        builder.values().append_slice(c);
-                        builder.append(true);
-                    }
-                    None => builder.append(false),
+    for (q, (a, b)) in lat.iter().enumerate() {
+        zs.values().append_slice(a);
+        zs.append(true);
+        zt.values().append_slice(b);
+        zt.append(true);
+        for (builder, codes) in [(&mut cs, &row.codes_sp), (&mut ct, &row.codes_te)] {
+            match codes.as_ref().and_then(|c| c.get(q)) {
+                Some(c) => {
+                    builder.values().append_slice(c);
+                    builder.append(true);
                 }
+                None => builder.append(false),
             }
         }
     }
-    if ids.is_empty() {
-        return Ok(false);
-    }
-    let n = ids.len();
     let cols: Vec<ArrayRef> = vec![
-        Arc::new(StringArray::from(ids)),
+        Arc::new(StringArray::from_iter_values(
+            row.query_frames[..n]
+                .iter()
+                .map(|f| format!("rollout/{}/{f}", row.episode)),
+        )),
         Arc::new(StringArray::from_iter_values(std::iter::repeat_n(
             "rollout", n,
         ))),
-        Arc::new(StringArray::from(task)),
-        Arc::new(Float64Array::from(s)),
+        Arc::new(StringArray::from_iter_values(std::iter::repeat_n(
+            row.task.as_str(),
+            n,
+        ))),
+        Arc::new(Float64Array::from(vec![row.mode_scaler; n])),
         Arc::new(zs.finish()),
         Arc::new(zt.finish()),
-        Arc::new(Int64Array::from(ep)),
+        Arc::new(Int64Array::from(vec![index as i64; n])),
         Arc::new(Int64Array::from(vec![None::<i64>; n])),
         Arc::new(cs.finish()),
         Arc::new(ct.finish()),
     ];
     let schema = crate::report::latents::schema();
     let batch = RecordBatch::try_new(schema.clone(), cols)
-        .map_err(|e| Error::input(path, "arrow", Invalid::from_error(e)))?;
-    let f = File::create(path).at(path)?;
+        .map_err(|e| Error::input(&path, "arrow", Invalid::from_error(e)))?;
+    let f = File::create(&path).at(&path)?;
     let mut w = ArrowWriter::try_new(f, schema, Some(crate::sinks::parquet_properties(None)))
-        .map_err(|e| Error::input(path, "parquet", Invalid::from_error(e)))?;
+        .map_err(|e| Error::input(&path, "parquet", Invalid::from_error(e)))?;
     w.write(&batch)
-        .map_err(|e| Error::input(path, "parquet", Invalid::from_error(e)))?;
+        .map_err(|e| Error::input(&path, "parquet", Invalid::from_error(e)))?;
     w.close()
-        .map_err(|e| Error::input(path, "parquet", Invalid::from_error(e)))?;
-    Ok(true)
+        .map_err(|e| Error::input(&path, "parquet", Invalid::from_error(e)))?;
+    Ok(())
+}
+
+/// Gather the spooled latents of episodes `0..episodes`, in episode order, into `path` (a row
+/// group an episode, so memory holds one episode's at a time, whatever the run's length), and
+/// remove the spool; false when no episode had latents.
+pub fn write_latents(root: &Path, path: &Path, episodes: usize) -> Result<bool> {
+    let dir = root.join(SPOOL);
+    if !dir.exists() {
+        return Ok(false);
+    }
+    let schema = crate::report::latents::schema();
+    let mut w: Option<ArrowWriter<File>> = None;
+    let parquet_err =
+        |e: parquet::errors::ParquetError| Error::input(path, "parquet", Invalid::from_error(e));
+    for i in 0..episodes {
+        let part = spool_part(root, i);
+        if !part.exists() {
+            continue;
+        }
+        let read = |e: parquet::errors::ParquetError| {
+            Error::input(&part, "parquet", Invalid::from_error(e))
+        };
+        let reader = ParquetRecordBatchReaderBuilder::try_new(File::open(&part).at(&part)?)
+            .map_err(read)?
+            .build()
+            .map_err(read)?;
+        if w.is_none() {
+            let f = File::create(path).at(path)?;
+            w = Some(
+                ArrowWriter::try_new(
+                    f,
+                    schema.clone(),
+                    Some(crate::sinks::parquet_properties(None)),
+                )
+                .map_err(parquet_err)?,
+            );
+        }
+        let wr = w.as_mut().expect("opened above");
+        for b in reader {
+            let b = b.map_err(|e| Error::input(&part, "arrow", Invalid::from_error(e)))?;
+            wr.write(&b).map_err(parquet_err)?;
+        }
+        wr.flush().map_err(parquet_err)?;
+    }
+    std::fs::remove_dir_all(&dir).at(&dir)?;
+    match w {
+        Some(w) => {
+            w.close().map_err(parquet_err)?;
+            Ok(true)
+        }
+        None => Ok(false),
+    }
 }
 
 fn list_of_lists() -> DataType {
@@ -326,4 +387,69 @@ pub fn read(path: &Path) -> Result<Vec<Outcome>> {
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(episode: &str, queries: usize) -> RolloutRow {
+        RolloutRow {
+            episode: episode.into(),
+            task: "pick".into(),
+            mode_scaler: 0.1,
+            frames: 10,
+            completion: 0.0,
+            success: false,
+            success_frame: None,
+            key_poses: 1,
+            clamps: 0,
+            queries,
+            policy_latency_ms: 0.0,
+            query_frames: (0..queries as i64).map(|q| q * 5).collect(),
+            codes_sp: Some(vec![vec![1, 2]; queries]),
+            codes_te: None,
+        }
+    }
+
+    #[test]
+    fn spooled_latents_gather_in_episode_order_and_the_spool_goes() {
+        let dir = std::env::temp_dir().join(format!("momo-latents-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join(LATENTS);
+        assert!(!write_latents(&dir, &out, 3).unwrap(), "no spool: no file");
+        assert!(!out.exists());
+        // episodes finish out of order (two children); episode 1 had no latents
+        let lat = |x: f32, n: usize| vec![(vec![x; 4], vec![-x; 4]); n];
+        spool_latents(&dir, 2, &row("b.hdf5", 1), &lat(2.0, 1)).unwrap();
+        spool_latents(&dir, 0, &row("a.hdf5", 2), &lat(1.0, 2)).unwrap();
+        assert!(write_latents(&dir, &out, 3).unwrap());
+        assert!(!dir.join(SPOOL).exists());
+        let r = ParquetRecordBatchReaderBuilder::try_new(File::open(&out).unwrap()).unwrap();
+        assert_eq!(r.metadata().num_row_groups(), 2, "a row group an episode");
+        let batches: Vec<RecordBatch> = r.build().unwrap().map(|b| b.unwrap()).collect();
+        let ids: Vec<String> = batches
+            .iter()
+            .flat_map(|b| {
+                let c = b.column(0).as_any().downcast_ref::<StringArray>().unwrap();
+                (0..c.len())
+                    .map(|i| c.value(i).to_string())
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        assert_eq!(
+            ids,
+            ["rollout/a.hdf5/0", "rollout/a.hdf5/5", "rollout/b.hdf5/0"]
+        );
+        let ep: Vec<i64> = batches
+            .iter()
+            .flat_map(|b| {
+                let c = b.column(6).as_any().downcast_ref::<Int64Array>().unwrap();
+                c.values().to_vec()
+            })
+            .collect();
+        assert_eq!(ep, [0, 0, 2]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
