@@ -21,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "trainers" / "mo
 from momo_torch import data as D  # noqa: E402
 from momo_torch import train as TR  # noqa: E402
 from momo_torch.config import MomoConfig  # noqa: E402
+from momo_torch.infer import OLD_RUNS  # noqa: E402
 from momo_torch.model import Stage1  # noqa: E402
 
 
@@ -31,10 +32,15 @@ def main():
     over = dict(kv.split("=", 1) for kv in sys.argv[3:])
     man = json.load(open(f"{src}/manifest.json"))
     meta = json.load(open(f"{src}/checkpoint/config.json"))
-    cfg = MomoConfig.from_dict(meta["config"])
+    # a field the run's config lacks means what it meant when the run was saved (infer.OLD_RUNS),
+    # not today's default: only the overrides change the architecture
+    cfg = MomoConfig.from_dict({**OLD_RUNS, **meta["config"]})
     for k, v in over.items():
+        if not hasattr(cfg, k):
+            sys.exit(f"{k}: not a MomoConfig field")
         t = type(getattr(cfg, k))
         setattr(cfg, k, t(v) if t is not bool else v in ("1", "true"))
+    print("stage 2 config:", {k: getattr(cfg, k) for k in sorted(set(over) | set(OLD_RUNS))}, flush=True)
     torch.manual_seed(0)
     torch.set_num_threads(int(os.environ.get("T", "2")))
     s1 = Stage1(cfg)

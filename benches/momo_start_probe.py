@@ -7,7 +7,7 @@ goes; 0: the same place in every scene) and the correlation (issue 35, BENCHMARK
     python3 benches/momo_start_probe.py RUN DATASET/robomimic.hdf5     # a Python with torch
 
 Use the training dataset and one synthesized with another seed (held-out scenes). The velocity
-at frame 0 is zero, as the rollout sends it.
+at frame 0 is zero, the time 0 and the qpos range the pose itself, as the rollout sends them.
 """
 import sys
 from pathlib import Path
@@ -33,7 +33,9 @@ def main():
             a = g["actions"]
             if len(a) < m.cfg.T:
                 continue
-            obs = {"qpos": g["obs/qpos"][0], "qvel": np.zeros(g["obs/qpos"].shape[1], np.float32),
+            q0 = g["obs/qpos"][0]
+            # frame 0 as the rollout sends it: no velocity yet, the range so far the pose itself
+            obs = {"qpos": q0, "qvel": np.zeros(len(q0), np.float32), "frame": 0, "qpos_min": q0, "qpos_max": q0,
                    **{f"{c}_image": g[f"obs/{c}_image"][0] for c in cams}}
             chunk = m.act(obs, g.attrs["task"], float(g.attrs["mode_scaler"]))
             pts.setdefault(g.attrs["task"], []).append((a[m.cfg.T - 1, 0], chunk[-1, 0]))

@@ -85,6 +85,20 @@ class MomoConfig:
     keypoints: int = 0               # a spatial-softmax keypoint token a camera with this many
                                      # keypoints (robomimic's image head), read from the
                                      # backbone's stem; 0: none
+    elapsed: bool = False            # a token of the time since the episode began (frame / fps,
+                                     # as the rollout's observation carries it): where a task rests
+                                     # at one pose twice with one image (highfive raises the hand
+                                     # before and after the high five), nothing else says which
+                                     # way the task goes on
+    qpos_range: bool = False         # a proprioception token of each joint's minimum and maximum
+                                     # over the episode so far: where the arm has been, whatever
+                                     # its pace (a pose the task passes twice, at rest, is told
+                                     # apart without the time, which also encodes the pace)
+    image_aux: float = 0.0           # Stage 2 training: the weight of an auxiliary L1 on the
+                                     # chunk's pose at each of its K positions predicted from the
+                                     # keypoints, the task and s alone (no proprioception), so the
+                                     # keypoints learn where the scene's object is (needs
+                                     # keypoints); 0: none
 
     def check(self):
         need = max(self.sp_levels + self.te_levels)
@@ -100,6 +114,9 @@ class MomoConfig:
             raise ValueError(f"C = {self.C} DCT coefficients from T − 1 = {self.T - 1} deltas")
         if self.offset_target not in ("predicted", "true"):
             raise ValueError(f"offset_target {self.offset_target!r}: expected predicted or true")
+        if self.image_aux and not (self.keypoints and self.cameras):
+            raise ValueError(f"image_aux = {self.image_aux} reads the keypoints: set keypoints > 0 "
+                             f"(and train with a camera)")
         return self
 
     @classmethod
@@ -123,9 +140,11 @@ PRESETS = {
     # equal weights left the decoded chunks nearly still; 5 000 against 3 000 took closed-loop
     # success from 75 to 91 of 360; the velocity token took it from 108 to 152, look's first
     # successes, and dropping the proprioception from 30 % of the samples gave 156 with
-    # rho(speed) <= -0.85 on every task: BENCHMARKS.md, issue 35).
+    # rho(speed) <= -0.85 on every task; keypoints with the image-only auxiliary head and the
+    # time token took it to 292, highfive's first, though rho(speed) weakened to -0.47 .. -0.94:
+    # BENCHMARKS.md, issue 35, steps Q-T).
     "cpu": dict(D=64, te_hidden=256, sp_levels=[16, 64, 64, 64], te_levels=[64, 64, 64, 64],
                 dead_threshold=1.0, steps=1000, d_model=128, layers=2, heads=4, backbone="small",
                 s2_steps=5000, s2_lr=1e-3, lr=1e-3, w_offset=10.0, velocity=True,
-                proprio_dropout=0.3),
+                proprio_dropout=0.3, keypoints=32, image_aux=1.0, elapsed=True),
 }

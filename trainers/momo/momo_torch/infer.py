@@ -21,12 +21,14 @@ from . import data as D
 
 
 @torch.no_grad()
-def act_batch(pol, stage1, images, qpos, task, s, device, qvel=None):
+def act_batch(pol, stage1, images, qpos, task, s, device, qvel=None, elapsed=None, qrange=None):
     """Stage 2 inference on a batch: argmax codes → summed code embeddings per stack → fuse →
     decode → + offset (§III-E). Returns (raw actions B × T × J, codes_sp, codes_te)."""
     cfg = pol.cfg
     logits, off, base = pol(None if images is None else images.to(device), qpos.to(device), task.to(device),
-                            s.to(device), stage1, None, None if qvel is None else qvel.to(device))
+                            s.to(device), stage1, None, None if qvel is None else qvel.to(device),
+                            elapsed=None if elapsed is None else elapsed.to(device),
+                            qrange=None if qrange is None else qrange.to(device))
     csp, cte = Policy.argmax_codes(logits, len(cfg.sp_levels))
     a = stage1.denorm_a(base + off)
     return a.cpu(), csp.cpu(), cte.cpu()
@@ -144,16 +146,31 @@ class Momo:
             if any("qvel" not in o for o in observations):
                 raise ValueError("observation has no 'qvel': the model reads the joint velocities (velocity = true)")
             qv = torch.as_tensor(np.stack([np.asarray(o["qvel"], dtype=np.float32) for o in observations]))
+        el = None
+        if self.cfg.elapsed:
+            if any("frame" not in o for o in observations):
+                raise ValueError("observation has no 'frame': the model reads the time since the episode "
+                                 "began (elapsed = true), frame / fps")
+            el = torch.tensor([float(o["frame"]) / self.cfg.fps for o in observations])
+        qr = None
+        if self.cfg.qpos_range:
+            if any("qpos_min" not in o or "qpos_max" not in o for o in observations):
+                raise ValueError("observation has no 'qpos_min' / 'qpos_max': the model reads each joint's "
+                                 "range of qpos since the episode began (qpos_range = true)")
+            qr = torch.as_tensor(np.stack([np.stack([np.asarray(o["qpos_min"], dtype=np.float32),
+                                                     np.asarray(o["qpos_max"], dtype=np.float32)])
+                                           for o in observations]))
         a, cs, ct = act_batch(self.policy, self.stage1, imgs, q,
                               torch.tensor([self.task_index(t) for t in tasks]),
-                              torch.tensor([float(s) for s in ss]), self.device, qv)
+                              torch.tensor([float(s) for s in ss]), self.device, qv, el, qr)
         chunks = a.numpy().astype(np.float32)
         return (chunks, cs.numpy(), ct.numpy()) if return_codes else chunks
 
 
 # What a config saved before a field existed meant by leaving it out: the architecture it was
 # trained with (a new default describes new runs, not the weights of old ones).
-OLD_RUNS = dict(image_pos=False, keypoints=0, velocity=False, proprio_dropout=0.0)
+OLD_RUNS = dict(image_pos=False, keypoints=0, velocity=False, proprio_dropout=0.0, image_aux=0.0,
+                elapsed=False, qpos_range=False)
 
 
 def load(run, device="cpu"):

@@ -348,6 +348,11 @@ class SpatialSoftmax(nn.Module):
         return torch.stack([(a * xs.reshape(-1)).sum(-1), (a * ys.reshape(-1)).sum(-1)], -1)
 
 
+# seconds: the span the time token's features cover (longer than every episode's horizon;
+# later times read as its end)
+ELAPSED_SPAN = 30.0
+
+
 class Policy(nn.Module):
     """Stage 2 (§III-D, Fig. 3b): a transformer encoder over one token per camera feature-map
     cell (with its camera's and, `image_pos`, its cell's embedding; with `keypoints`, one more
@@ -376,12 +381,21 @@ class Policy(nn.Module):
                 # one more token a camera: its keypoints' coordinates
                 self.keypoints = SpatialSoftmax(self.backbone.stem_channels, cfg.keypoints)
                 self.kp_proj = nn.Linear(2 * cfg.keypoints, d)
+                if cfg.image_aux:
+                    # the auxiliary head: the chunk's K poses from the keypoints, task and s
+                    n_in = 2 * cfg.keypoints * len(cfg.cameras) + max(len(cfg.tasks), 1) + 5
+                    self.aux_head = nn.Sequential(nn.Linear(n_in, d), nn.GELU(), nn.Linear(d, cfg.K * cfg.J))
         self.proprio = nn.Linear(cfg.J, d)
         if cfg.velocity:
             self.vel_proj = nn.Linear(cfg.J, d)
             self.register_buffer("v_std", torch.ones(cfg.J))
+        if cfg.qpos_range:
+            self.range_proj = nn.Linear(2 * cfg.J, d)
         if cfg.proprio_dropout:
-            self.unknown = nn.Parameter(torch.randn(2, d) * 0.02)   # qpos, velocity
+            # qpos, velocity (and with qpos_range, the range)
+            self.unknown = nn.Parameter(torch.randn(2 + int(cfg.qpos_range), d) * 0.02)
+        if cfg.elapsed:
+            self.time_emb = nn.Sequential(nn.Linear(5, d), nn.GELU(), nn.Linear(d, d))
         self.task_emb = nn.Embedding(max(len(cfg.tasks), 1), d)
         self.s_emb = nn.Sequential(nn.Linear(5, d), nn.GELU(), nn.Linear(d, d))
         self.queries = nn.Parameter(torch.randn(cfg.K, d) * 0.02)
@@ -411,14 +425,18 @@ class Policy(nn.Module):
         h = math.pi * torch.cat([x / 2, x], 1)
         return torch.cat([x, torch.sin(h), torch.cos(h)], 1)
 
-    def forward(self, images, qpos, task, s, stage1, codes=None, qvel=None):
+    def forward(self, images, qpos, task, s, stage1, codes=None, qvel=None, aux=False, elapsed=None,
+                qrange=None):
         """images: B × cams × 3 × H × W uint8 (or None), qpos B × J, task B (int), s B, qvel B × J
-        (with `velocity`: the joint velocities, see `data.velocity_of`); stage1 the
+        (with `velocity`: the joint velocities, see `data.velocity_of`), elapsed B (with
+        `elapsed`: seconds since the episode began at the chunk's first frame), qrange B × 2 × J
+        (with `qpos_range`: each joint's minimum and maximum qpos so far); stage1 the
         frozen tokenizer (not a submodule) that decodes the codes the offset corrects: `codes`
         (codes_sp, codes_te) when given, else the predicted ones (argmax of every head); with
         `anchor`, the decoded chunk is moved to start at qpos.
         Returns logits per level ([B × K × n] for sp, then te), the offset B × T × J and the
-        decoded base B × T × J (both normalised; the chunk is base + offset)."""
+        decoded base B × T × J (both normalised; the chunk is base + offset); with `aux` (and
+        `image_aux`), a fourth: the auxiliary head's K poses B × K × J (normalised)."""
         cfg = self.cfg
         B = qpos.shape[0]
         toks = []
@@ -431,7 +449,8 @@ class Policy(nn.Module):
             if cfg.image_pos:
                 f = f + self.cell_emb
             if cfg.keypoints:
-                kp = self.kp_proj(self.keypoints(stem).flatten(1)).view(B, len(cfg.cameras), 1, cfg.d_model)
+                xy = self.keypoints(stem).view(B, -1)              # B × (cams · n · 2)
+                kp = self.kp_proj(xy.view(B * len(cfg.cameras), -1)).view(B, len(cfg.cameras), 1, cfg.d_model)
                 f = torch.cat([f, kp], 2)
             f = f + self.cam_emb.weight[None, :, None, :] + self.type_emb.weight[0]
             toks.append(f.flatten(1, 2))
@@ -440,12 +459,20 @@ class Policy(nn.Module):
             if qvel is None:
                 raise ValueError("this policy reads the joint velocities (velocity = true): pass qvel")
             prop.append(self.vel_proj(qvel / self.v_std))
+        if cfg.qpos_range:
+            if qrange is None:
+                raise ValueError("this policy reads the qpos range so far (qpos_range = true): pass qrange")
+            prop.append(self.range_proj(((qrange - self.q_mean) / self.q_std).flatten(1)))
         if self.training and cfg.proprio_dropout:
             # where the arm is and how it moves predict most of the next chunk; dropping them
             # from some samples leaves the image to tell where the object is, which only it can
             # at the start, when the arm rests in the same pose in every scene
             drop = torch.rand(B, 1, device=qpos.device) < cfg.proprio_dropout
             prop = [torch.where(drop, self.unknown[i], p) for i, p in enumerate(prop)]
+        if cfg.elapsed:
+            if elapsed is None:
+                raise ValueError("this policy reads the time since the episode began (elapsed = true): pass elapsed")
+            prop.append(self.time_emb(self.s_features((elapsed.float() / ELAPSED_SPAN).clamp(0, 1))))
         toks += [(p + self.type_emb.weight[1])[:, None] for p in prop]
         toks.append((self.task_emb(task) + self.type_emb.weight[2])[:, None])
         toks.append((self.s_emb(self.s_features(s)) + self.type_emb.weight[3])[:, None])
@@ -462,7 +489,20 @@ class Policy(nn.Module):
                 # observed pose is a jump the arm cannot make (and, predicted from slightly wrong
                 # codes, a jump toward the chunk's average pose)
                 base = base - base[:, :1] + stage1.norm_a(qpos.float())[:, None]
-        return logits, self.offset_of(h.float(), zs.float(), zt.float(), base), base
+        out = logits, self.offset_of(h.float(), zs.float(), zt.float(), base), base
+        if aux and cfg.image_aux:
+            onehot = F.one_hot(task, max(len(cfg.tasks), 1)).to(xy.dtype)
+            pred = self.aux_head(torch.cat([xy, onehot, self.s_features(s).to(xy.dtype)], 1))
+            out = out + (pred.float().view(B, cfg.K, cfg.J),)
+        return out
+
+    def position_poses(self, a):
+        """The mean pose over each of the K positions' frames of chunks a (B × T × J, the end
+        padded with its last frame as `offset_of` pads): the auxiliary head's target."""
+        cfg, B = self.cfg, a.shape[0]
+        pad = self.frames * cfg.K - cfg.T
+        a = torch.cat([a, a[:, -1:].expand(-1, pad, -1)], 1) if pad else a
+        return a.reshape(B, cfg.K, self.frames, cfg.J).mean(2)
 
     def offset_of(self, h, zq_sp, zq_te, base):
         """The continuous correction B × T × J (normalised units) of the chunk `base` (B × T × J,
@@ -476,14 +516,21 @@ class Policy(nn.Module):
         return F.interpolate(o.transpose(1, 2), scale_factor=self.frames, mode="linear",
                              align_corners=False)[:, :, :cfg.T].transpose(1, 2)
 
-    def loss(self, logits, offset, codes_sp, codes_te, offset_target):
+    def loss(self, logits, offset, codes_sp, codes_te, offset_target, aux=None, actions=None):
         """Eq. (5): mean CE over the K·(L_sp + L_te) heads + L1 offset, weighted w_ce and
-        w_offset (the paper: equal)."""
+        w_offset (the paper: equal); with `aux` (forward's fourth output), + image_aux × the L1
+        of the auxiliary head against the position poses of `actions` (B × T × J, normalised)."""
         targets = [codes_sp[:, :, l] for l in range(codes_sp.shape[2])] + \
                   [codes_te[:, :, l] for l in range(codes_te.shape[2])]
         ce = torch.stack([F.cross_entropy(lg.flatten(0, 1), tg.flatten()) for lg, tg in zip(logits, targets)]).mean()
         l1 = (offset - offset_target).abs().mean()
-        return self.cfg.w_ce * ce + self.cfg.w_offset * l1, dict(ce=ce, offset=l1)
+        total, terms = self.cfg.w_ce * ce + self.cfg.w_offset * l1, dict(ce=ce, offset=l1)
+        if aux is not None:
+            # the scene's object sets where every chunk goes; this term's gradient reaches the
+            # backbone through the keypoints alone (BENCHMARKS.md, issue 35, step Q)
+            terms["image_aux"] = (aux - self.position_poses(actions)).abs().mean()
+            total = total + self.cfg.image_aux * terms["image_aux"]
+        return total, terms
 
     @staticmethod
     def argmax_codes(logits, n_sp):

@@ -27,6 +27,8 @@ import numpy as np
 def observation_of(o, payload):
     """A protocol observation and its payload → arrays keyed as robomimic.hdf5's obs/."""
     obs = {"qpos": np.asarray(o["qpos"], dtype=np.float32)}
+    if "frame" in o:
+        obs["frame"] = int(o["frame"])
     if "qvel" in o:
         obs["qvel"] = np.asarray(o["qvel"], dtype=np.float32)
     for im in o.get("images", []):
@@ -49,9 +51,24 @@ def json_array(x, spec):
     return f % tuple(x.tolist())
 
 
+def track_range(observations, resets):
+    """Each episode's per-joint qpos minimum and maximum over the observations it has sent
+    since its reset (kept in the reset message), into the observations as qpos_min / qpos_max:
+    the `qpos_range` token's input. The policy sees the query frames only; training takes the
+    range over every frame, which differs by what the arm moves between queries near an
+    extreme, where it is slowest."""
+    for o, r in zip(observations, resets):
+        q = o["qpos"]
+        lo, hi = r.get("_qpos_min", q), r.get("_qpos_max", q)
+        r["_qpos_min"], r["_qpos_max"] = np.minimum(lo, q), np.maximum(hi, q)
+        o["qpos_min"], o["qpos_max"] = r["_qpos_min"], r["_qpos_max"]
+
+
 def chunk_answers(model, observations, resets):
     """One forward for the batch → each chunk as a JSON object's text, in order: actions in
     float32's round-trip precision (%.9g), the codes, the latents to 6 digits."""
+    if model.cfg.qpos_range:
+        track_range(observations, resets)
     chunks, cs, ct = model.act_many(observations, [r["task"] for r in resets],
                                     [r["mode_scaler"] for r in resets], return_codes=True)
     zs, zt = model.latents(cs, ct)

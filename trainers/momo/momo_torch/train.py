@@ -204,7 +204,7 @@ def train_stage2(cfg, stage1, chunks, dataset, rng, device, progress, log_every,
     loader = torch.utils.data.DataLoader(items, batch_size=cfg.s2_batch, sampler=sampler, num_workers=0)
     A, Dc = torch.from_numpy(chunks.actions), torch.from_numpy(chunks.dct)
     amp = device.type == "cuda"
-    for step, (imgs, qpos, qvel, task, s, rows) in enumerate(loader):
+    for step, (imgs, qpos, qvel, task, s, rows, qrange) in enumerate(loader):
         a, d = A[rows].to(device), Dc[rows].to(device)
         with torch.no_grad():
             q = stage1.quantize(a, d)
@@ -218,18 +218,21 @@ def train_stage2(cfg, stage1, chunks, dataset, rng, device, progress, log_every,
             # Against the predicted codes (VQ-BeT's offset), it corrects what the heads get
             # wrong as well as the quantisation error; at 30-50 % code accuracy a correction of
             # the true codes' decode left the decoded chunk nearly still.
-            logits, off, base = net(imgs.to(device) if cfg.cameras else None, qpos.to(device), task.to(device),
-                                    s.to(device), stage1, None if cfg.offset_target == "predicted" else (csp, cte),
-                                    qvel.to(device))
-            target = stage1.norm_a(a) - base
-            loss, terms = pol.loss(logits, off, csp, cte, target)
+            out = net(imgs.to(device) if cfg.cameras else None, qpos.to(device), task.to(device),
+                      s.to(device), stage1, None if cfg.offset_target == "predicted" else (csp, cte),
+                      qvel.to(device), aux=bool(cfg.image_aux),
+                      elapsed=torch.from_numpy(chunks.start[rows.numpy()] / cfg.fps).to(device),
+                      qrange=qrange.to(device))
+            logits, off, base = out[:3]
+            na = stage1.norm_a(a)
+            loss, terms = pol.loss(logits, off, csp, cte, na - base, out[3] if len(out) > 3 else None, na)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(pol.parameters(), 1.0)
         opt.step()
         if (step + 1) % log_every == 0 or step + 1 == cfg.s2_steps:
-            progress(offset_step + step + 1, {"stage2/loss": float(loss.detach()), "stage2/ce": float(terms["ce"].detach()),
-                                              "stage2/offset": float(terms["offset"].detach())})
+            progress(offset_step + step + 1, {"stage2/loss": float(loss.detach()),
+                                              **{f"stage2/{k}": float(v.detach()) for k, v in terms.items()}})
     pol.eval()
     return pol, items
 
@@ -311,11 +314,11 @@ def conditioning(pol, stage1, chunks, dataset, cfg, device, limit=400):
     items = D.StartFrames(dataset["robomimic"], D.demo_keys(dataset["momo_json"]), chunks, rows, cfg.cameras, cfg.fps)
     loader = torch.utils.data.DataLoader(items, batch_size=64, shuffle=False)
     faster = []
-    for imgs, qpos, qvel, task, s, _ in loader:
+    for imgs, qpos, qvel, task, s, r, qrange in loader:
         v = []
         for sv in (0.1, 0.9):
             a = act_batch(pol, stage1, imgs if cfg.cameras else None, qpos, task, torch.full_like(s, sv), device,
-                          qvel)[0]
+                          qvel, torch.from_numpy(chunks.start[r.numpy()] / cfg.fps), qrange)[0]
             v.append(D.speed_mean(a.numpy(), cfg.fps))
         faster += (v[0] > v[1]).tolist()
     return dict(observations=len(faster), faster_at_low_s=float(np.mean(faster)))

@@ -407,3 +407,62 @@ def test_the_keypoints_are_where_the_maps_peak():
         pol.kp_proj.weight.add_(torch.randn(pol.kp_proj.weight.shape, generator=torch.Generator().manual_seed(3)))
         lg2, _, _ = pol(*args)
     assert not torch.allclose(lg[0], lg2[0])
+
+
+def test_the_image_auxiliary_head_reads_only_the_keypoints_task_and_s():
+    """`image_aux`: a fourth output, the chunk's K position poses from the keypoints, task and s.
+    Its loss reaches the backbone's stem and the keypoints, never the transformer or the
+    proprioception (so the image alone must say where the chunk goes), and its target is the
+    mean pose of each position's frames."""
+    with pytest.raises(ValueError, match="keypoints"):
+        small_cfg(cameras=["cam"], image_hw=[16, 16], image_aux=1.0)
+    cfg = small_cfg(cameras=["cam"], image_hw=[16, 16], backbone="small", d_model=16, heads=2, layers=1,
+                    dropout=0.0, keypoints=4, image_aux=1.0)
+    torch.manual_seed(0)
+    pol, s1 = Policy(cfg), Stage1(cfg).eval()
+    imgs = torch.randint(0, 255, (2, 1, 3, 16, 16), dtype=torch.uint8, generator=torch.Generator().manual_seed(2))
+    args = (imgs, torch.zeros(2, 3), torch.tensor([0, 1]), torch.tensor([0.1, 0.9]), s1)
+    assert len(pol(*args)) == 3
+    *_, aux = pol(*args, aux=True)
+    assert aux.shape == (2, cfg.K, cfg.J)
+    aux.abs().mean().backward()
+    grad = {n: p.grad is not None and p.grad.abs().sum() > 0 for n, p in pol.named_parameters()}
+    assert grad["backbone.net.0.weight"] and grad["keypoints.proj.weight"] and grad["aux_head.0.weight"]
+    assert not any(v for n, v in grad.items() if n.startswith(("encoder", "queries", "proprio", "backbone.net.6")))
+    a = torch.arange(cfg.T, dtype=torch.float32)[None, :, None].expand(1, -1, cfg.J)
+    frames = cfg.T // cfg.K
+    assert torch.allclose(pol.position_poses(a)[0, :, 0], torch.arange(cfg.K) * frames + (frames - 1) / 2)
+
+
+def test_the_time_token_tells_apart_one_pose_at_two_times():
+    """`elapsed`: the same observation at two times since the episode began gives two
+    predictions (highfive rests at one raised pose before and after the high five); without
+    the time the policy refuses, naming it."""
+    cfg = small_cfg(d_model=16, heads=2, layers=1, dropout=0.0, elapsed=True)
+    torch.manual_seed(0)
+    pol, s1 = Policy(cfg).eval(), Stage1(cfg).eval()
+    args = (None, torch.zeros(2, 3), torch.tensor([0, 0]), torch.tensor([0.9, 0.9]), s1)
+    with torch.no_grad():
+        lg, off, _ = pol(*args, elapsed=torch.tensor([6.0, 13.0]))
+    assert not torch.allclose(lg[0][0], lg[0][1]) and not torch.allclose(off[0], off[1])
+    with pytest.raises(ValueError, match="elapsed"):
+        pol(*args)
+
+
+def test_the_policy_child_tracks_each_episodes_qpos_range_from_its_reset():
+    """`qpos_range`: the policy child sends each observation with its episode's per-joint
+    minimum and maximum over the observations since that episode's reset (two episodes in one
+    batch keep theirs apart; a new reset starts afresh)."""
+    from momo_torch.policy import track_range
+    a, b = {"episode_index": 0}, {"episode_index": 1}
+    seen = []
+    for qa, qb in ([0.0, 1.0], [5.0, 5.0]), ([2.0, -1.0], [4.0, 6.0]), ([1.0, 0.0], [5.0, 5.0]):
+        obs = [{"qpos": np.array(qa)}, {"qpos": np.array(qb)}]
+        track_range(obs, [a, b])
+        seen.append(obs)
+    last = seen[-1]
+    assert last[0]["qpos_min"].tolist() == [0.0, -1.0] and last[0]["qpos_max"].tolist() == [2.0, 1.0]
+    assert last[1]["qpos_min"].tolist() == [4.0, 5.0] and last[1]["qpos_max"].tolist() == [5.0, 6.0]
+    fresh = [{"qpos": np.array([3.0, 3.0])}]
+    track_range(fresh, [{"episode_index": 0}])
+    assert fresh[0]["qpos_min"].tolist() == [3.0, 3.0] == fresh[0]["qpos_max"].tolist()

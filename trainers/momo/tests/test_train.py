@@ -83,6 +83,7 @@ def test_the_checkpoint_reloads_to_the_same_codes_and_the_api_works(small, run):
     assert mixed.shape == (1,) + actions.shape[1:]
     with h5py.File(small / "robomimic.hdf5", "r") as f:
         obs = {k: f["data/demo_0/obs"][k][0] for k in f["data/demo_0/obs"]}
+    obs["frame"] = 0
     chunk, csp, cte = m.act(obs, "pick", 0.1, return_codes=True)
     assert chunk.shape == actions.shape[1:] and chunk.dtype == np.float32 and np.isfinite(chunk).all()
     assert csp.shape == (K, len(m.cfg.sp_levels)) and cte.shape == (K, len(m.cfg.te_levels))
@@ -94,6 +95,12 @@ def test_the_checkpoint_reloads_to_the_same_codes_and_the_api_works(small, run):
     assert m.cfg.velocity
     with pytest.raises(ValueError, match="no 'qvel'"):
         m.act({k: v for k, v in obs.items() if k != "qvel"}, "pick", 0.5)
+    # and the time since the episode began (elapsed): the observation's frame
+    assert m.cfg.elapsed
+    with pytest.raises(ValueError, match="no 'frame'"):
+        m.act({k: v for k, v in obs.items() if k != "frame"}, "pick", 0.5)
+    later = m.act({**obs, "frame": 600}, "pick", 0.1)
+    assert np.abs(later - chunk).max() > 1e-6, "the time reaches the prediction"
     with pytest.raises(ValueError, match="expected N"):
         m.encode(actions[:, :10])
 
@@ -182,7 +189,7 @@ def test_the_trained_policy_drives_the_simulation(small, run, tmp_path):
     for ep in ("pick/s_0.10/episode_0.hdf5", "push/s_0.90/episode_0.hdf5"):
         with h5py.File(tmp_path / "r" / ep, "r") as a, h5py.File(tmp_path / "r1" / ep, "r") as b:
             assert np.abs(a["action"][:] - b["action"][:]).max() < 1e-5
-    obs = [{"qpos": np.full(7, 0.1 * i, np.float32), "qvel": np.full(7, 0.2 * i, np.float32),
+    obs = [{"qpos": np.full(7, 0.1 * i, np.float32), "qvel": np.full(7, 0.2 * i, np.float32), "frame": 10 * i,
             "cam_high_image": np.full((32, 32, 3), 40 * i, np.uint8)} for i in range(3)]
     many = m.act_many(obs, ["pick", "push", "pick"], [0.1, 0.5, 0.9])
     for i, o in enumerate(obs):
@@ -206,10 +213,44 @@ def test_stage2_reads_the_velocity_the_rollout_sends(small):
     starts = 0
     with h5py.File(man["robomimic"], "r") as f:
         for i, r in enumerate(rows):
-            _, qpos, qvel, _, _, row = items[i]
+            _, qpos, qvel, _, _, row, qrange = items[i]
             q = f["data"][keys[int(chunks.episode[r])]]["obs"]["qpos"][:]
             t = int(chunks.start[r])
             want = np.zeros(q.shape[1]) if t == 0 else (q[t] - q[t - 1]) * 50.0
             assert row == r and np.allclose(qpos.numpy(), q[t]) and np.allclose(qvel.numpy(), want, atol=1e-4)
+            assert np.allclose(qrange.numpy(), [q[:t + 1].min(0), q[:t + 1].max(0)])
             starts += t == 0
     assert 0 < starts < len(rows)
+
+
+def test_a_run_saved_before_the_new_fields_loads_as_it_was_trained(run, tmp_path):
+    """A config.json without image_pos, velocity, keypoints, proprio_dropout or image_aux (saved
+    before they existed) describes weights without a cell embedding or velocity token: `load`
+    must build that architecture (infer.OLD_RUNS), not today's defaults, whose extra weights
+    the old state dict does not have."""
+    import torch
+    from safetensors.torch import save_file
+    from momo_torch.config import MomoConfig
+    from momo_torch.infer import OLD_RUNS
+    from momo_torch.model import Policy
+    d, _ = run
+    old = tmp_path / "old"
+    shutil.copytree(d / "run", old)
+    meta = json.loads((old / "checkpoint" / "config.json").read_text())
+    cfg = MomoConfig.from_dict({**meta["config"], **OLD_RUNS})
+    torch.manual_seed(5)
+    pol = Policy(cfg).eval()
+    assert not any(k.startswith(("cell_emb", "vel_proj", "unknown", "aux_head")) for k in pol.state_dict())
+    save_file({k: v.contiguous() for k, v in pol.state_dict().items()}, str(old / "checkpoint" / "stage2.safetensors"))
+    meta["config"] = {k: v for k, v in meta["config"].items() if k not in OLD_RUNS}
+    (old / "checkpoint" / "config.json").write_text(json.dumps(meta))
+    m = momo_torch.load(str(old))
+    assert not m.cfg.image_pos and not m.cfg.velocity and m.cfg.keypoints == 0
+    hw = tuple(cfg.image_hw)
+    obs = {"qpos": np.linspace(-0.2, 0.2, cfg.J).astype(np.float32),
+           "cam_high_image": np.random.default_rng(0).integers(0, 255, hw + (3,), dtype=np.uint8)}
+    chunk = m.act(obs, "pick", 0.1)      # no qvel: the old architecture has no velocity token
+    want, _, _ = momo_torch.infer.act_batch(pol, m.stage1, torch.from_numpy(obs["cam_high_image"])[None, None].permute(0, 1, 4, 2, 3),
+                                            torch.from_numpy(obs["qpos"])[None], torch.tensor([cfg.tasks.index("pick")]),
+                                            torch.tensor([0.1]), torch.device("cpu"))
+    assert np.abs(chunk - want[0].numpy()).max() < 1e-6

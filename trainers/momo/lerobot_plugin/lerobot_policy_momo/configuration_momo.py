@@ -36,8 +36,9 @@ SCALARS = {"int": int, "float": float, "str": str, "bool": bool}
 
 # What this route cannot feed yet, off by default: the velocity token reads (qpos[t] −
 # qpos[t−1]) · fps, which a LeRobot batch does not carry (its observation.velocity is the
-# recording's own, a central difference).
-NOT_ON_THIS_ROUTE = dict(velocity=False)
+# recording's own, a central difference); the time token reads the episode's elapsed time,
+# which `rollout --policy lerobot` does not send, nor a LeRobot batch the qpos range so far.
+NOT_ON_THIS_ROUTE = dict(velocity=False, elapsed=False, qpos_range=False)
 
 
 def _model_fields():

@@ -116,6 +116,14 @@ class MomoPolicy(PreTrainedPolicy):
             raise ValueError("momo: velocity = true reads the joint velocities as the rollout measures "
                              "them, which this LeRobot path does not feed yet; train with "
                              "--policy.velocity=false, or through `momo-data train --trainer momo`")
+        if cfg.elapsed:
+            raise ValueError("momo: elapsed = true reads the time since the episode began, which "
+                             "`rollout --policy lerobot` does not send yet; train with "
+                             "--policy.elapsed=false, or through `momo-data train --trainer momo`")
+        if cfg.qpos_range:
+            raise ValueError("momo: qpos_range = true reads each joint's range of qpos since the episode "
+                             "began, which a LeRobot batch does not carry; train with "
+                             "--policy.qpos_range=false, or through `momo-data train --trainer momo`")
         self.cfg = cfg
         self.stage1 = Stage1(cfg)
         self.stage2 = Policy(cfg)
@@ -222,12 +230,13 @@ class MomoPolicy(PreTrainedPolicy):
             n = a.shape[0]
             csp, cte = q["sp"]["codes"].view(n, cfg.K, -1), q["te"]["codes"].view(n, cfg.K, -1)
         self.stage2.train()
-        logits, off, base = self.stage2(self._images(sub), sub["observation.state"].float(), self._tasks(sub).to(dev),
-                                        self._scalers(sub).to(dev), self.stage1,
-                                        None if cfg.offset_target == "predicted" else (csp, cte))
-        loss, terms = self.stage2.loss(logits, off, csp, cte, self.stage1.norm_a(a) - base)
-        return loss, {"stage2/ce": float(terms["ce"].detach()), "stage2/offset": float(terms["offset"].detach()),
-                      "stage2/frames": float(n)}
+        out = self.stage2(self._images(sub), sub["observation.state"].float(), self._tasks(sub).to(dev),
+                          self._scalers(sub).to(dev), self.stage1,
+                          None if cfg.offset_target == "predicted" else (csp, cte), aux=bool(cfg.image_aux))
+        logits, off, base = out[:3]
+        na = self.stage1.norm_a(a)
+        loss, terms = self.stage2.loss(logits, off, csp, cte, na - base, out[3] if len(out) > 3 else None, na)
+        return loss, {**{f"stage2/{k}": float(v.detach()) for k, v in terms.items()}, "stage2/frames": float(n)}
 
     # -- batch → momo_torch's inputs -----------------------------------------------------------
 
