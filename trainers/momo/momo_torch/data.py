@@ -139,13 +139,14 @@ def velocity_of(qpos, t, fps):
 class StartFrames(torch.utils.data.Dataset):
     """Stage 2 items: the start frame of chunk rows `rows` from `robomimic.hdf5` — camera images
     (cams × 3 × H × W uint8), qpos, the joint velocities as the rollout measures them
-    (`velocity_of`), task index, s, the chunk row, and the per-joint minimum and maximum of
-    qpos over the episode's frames up to this one (2 × J) — read from the file item by item
-    (the file is opened lazily in each worker), so memory does not grow with the dataset."""
+    (`velocity_of`), task index, s, the chunk row, and with `ranges` the per-joint minimum and
+    maximum of qpos over the episode's frames up to this one (2 × J; else 2 × 0, and only the
+    two frames the velocity needs are read) — read from the file item by item (the file is
+    opened lazily in each worker), so memory does not grow with the dataset."""
 
-    def __init__(self, robomimic, demo_keys, chunks, rows, cameras, fps):
+    def __init__(self, robomimic, demo_keys, chunks, rows, cameras, fps, ranges=False):
         self.path, self.demo_keys, self.c, self.rows, self.cameras = robomimic, demo_keys, chunks, rows, cameras
-        self.fps = fps
+        self.fps, self.ranges = fps, ranges
         self.f = None
 
     def __len__(self):
@@ -157,11 +158,12 @@ class StartFrames(torch.utils.data.Dataset):
         r = int(self.rows[i])
         g = self.f["data"][self.demo_keys[int(self.c.episode[r])]]["obs"]
         t = int(self.c.start[r])
-        past = g["qpos"][:t + 1]
-        q = past[max(t - 1, 0):]
+        past = g["qpos"][:t + 1] if self.ranges else g["qpos"][max(t - 1, 0):t + 1]
+        q = past[-2:]
         qpos = torch.from_numpy(q[-1].astype(np.float32))
         qvel = torch.from_numpy(velocity_of(q, len(q) - 1, self.fps))
-        qrange = torch.from_numpy(np.stack([past.min(0), past.max(0)]).astype(np.float32))
+        qrange = (torch.from_numpy(np.stack([past.min(0), past.max(0)]).astype(np.float32)) if self.ranges
+                  else torch.zeros(2, 0))
         if self.cameras:
             imgs = torch.from_numpy(np.stack([g[f"{cam}_image"][t] for cam in self.cameras])).permute(0, 3, 1, 2)
         else:

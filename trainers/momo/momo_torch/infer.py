@@ -115,7 +115,9 @@ class Momo:
         """One observation (arrays keyed as robomimic.hdf5's obs/: "qpos", "<camera>_image"
         H × W × 3 uint8, and with `velocity` "qvel" — as the rollout measures it,
         (qpos[t] − qpos[t−1]) · fps, `data.velocity_of`; a recording's obs/qvel may be
-        another estimate), a task (name or index) and s → the action chunk T × J (float32);
+        another estimate; with `elapsed` "frame", the frame index since the episode began; with
+        `qpos_range` "qpos_min" and "qpos_max" over the episode so far), a task (name or index)
+        and s → the action chunk T × J (float32);
         with return_codes, also the predicted codes (K × L_sp, K × L_te)."""
         out = self.act_many([observation], [task], [s], return_codes=return_codes)
         return tuple(x[0] for x in out) if return_codes else out[0]

@@ -356,12 +356,17 @@ ELAPSED_SPAN = 30.0
 class Policy(nn.Module):
     """Stage 2 (§III-D, Fig. 3b): a transformer encoder over one token per camera feature-map
     cell (with its camera's and, `image_pos`, its cell's embedding; with `keypoints`, one more
-    token a camera), the proprioception at the chunk's start (with `velocity`, a second token of
-    the joint velocities), a task embedding, an embedding of s, and K query tokens; at each
+    token a camera), the proprioception at the chunk's start (with `velocity`, a token of the
+    joint velocities; with `qpos_range`, one of each joint's range so far; with `elapsed`, one
+    of the time since the episode began), a task embedding, an embedding of s, and K query
+    tokens; at each
     query position one classification head per level of both stacks and an offset head: one
     J-vector of the continuous correction per position, upsampled to T frames as ψ upsamples
     the latent (linear interpolation), so the correction is as smooth as the decoder's output
-    (a head of T/K independent frames per position added white noise frame to frame)."""
+    (a head of T/K independent frames per position added white noise frame to frame). With
+    `image_aux`, an auxiliary head reads the keypoints, task and s alone (training only). The
+    time, range and auxiliary head are this project's, not the paper's (BENCHMARKS.md, issue
+    35, steps Q–U)."""
 
     def __init__(self, cfg):
         super().__init__()

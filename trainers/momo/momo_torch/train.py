@@ -187,7 +187,8 @@ def train_stage2(cfg, stage1, chunks, dataset, rng, device, progress, log_every,
     idle = D.idle_tail(chunks, cfg.idle_tail)
     train_rows = np.flatnonzero(~chunks.valid & ~idle)
     log(f"stage 2: {len(train_rows)} start frames ({int((idle & ~chunks.valid).sum())} in idle tails left out)")
-    items = D.StartFrames(dataset["robomimic"], D.demo_keys(dataset["momo_json"]), chunks, train_rows, cfg.cameras, cfg.fps)
+    items = D.StartFrames(dataset["robomimic"], D.demo_keys(dataset["momo_json"]), chunks, train_rows, cfg.cameras, cfg.fps,
+                          cfg.qpos_range)
     # proprioception statistics over the chunks' start frames (their first action frame
     # is the commanded pose at that frame; qpos is read per item)
     qs = torch.stack([items[i][1] for i in range(0, len(items), max(1, len(items) // 512))])
@@ -311,7 +312,8 @@ def conditioning(pol, stage1, chunks, dataset, cfg, device, limit=400):
     rows = np.array([r for r in np.flatnonzero(chunks.valid) if chunks.task[r] in both][:limit], dtype=np.int64)
     if len(rows) == 0:
         return None
-    items = D.StartFrames(dataset["robomimic"], D.demo_keys(dataset["momo_json"]), chunks, rows, cfg.cameras, cfg.fps)
+    items = D.StartFrames(dataset["robomimic"], D.demo_keys(dataset["momo_json"]), chunks, rows, cfg.cameras, cfg.fps,
+                          cfg.qpos_range)
     loader = torch.utils.data.DataLoader(items, batch_size=64, shuffle=False)
     faster = []
     for imgs, qpos, qvel, task, s, r, qrange in loader:

@@ -432,6 +432,15 @@ def test_the_image_auxiliary_head_reads_only_the_keypoints_task_and_s():
     a = torch.arange(cfg.T, dtype=torch.float32)[None, :, None].expand(1, -1, cfg.J)
     frames = cfg.T // cfg.K
     assert torch.allclose(pol.position_poses(a)[0, :, 0], torch.arange(cfg.K) * frames + (frames - 1) / 2)
+    # the loss adds image_aux × the L1 of the head against the position poses, and only with aux
+    logits, off, _, aux = pol(*args, aux=True)
+    acts = torch.randn(2, cfg.T, cfg.J, generator=torch.Generator().manual_seed(4))
+    codes = (torch.zeros(2, cfg.K, len(cfg.sp_levels), dtype=torch.long),
+             torch.zeros(2, cfg.K, len(cfg.te_levels), dtype=torch.long))
+    plain, _ = pol.loss(logits, off, *codes, torch.zeros_like(off))
+    total, terms = pol.loss(logits, off, *codes, torch.zeros_like(off), aux, acts)
+    want = (aux - pol.position_poses(acts)).abs().mean()
+    assert torch.allclose(terms["image_aux"], want) and torch.allclose(total - plain, cfg.image_aux * want)
 
 
 def test_the_time_token_tells_apart_one_pose_at_two_times():

@@ -209,7 +209,7 @@ def test_stage2_reads_the_velocity_the_rollout_sends(small):
                             "chunks": str(small / "features" / "chunks.parquet")})
     keys = D.demo_keys(man["momo_json"])
     rows = np.flatnonzero(~chunks.valid)[:40]
-    items = D.StartFrames(man["robomimic"], keys, chunks, rows, ["cam_high"], 50.0)
+    items = D.StartFrames(man["robomimic"], keys, chunks, rows, ["cam_high"], 50.0, ranges=True)
     starts = 0
     with h5py.File(man["robomimic"], "r") as f:
         for i, r in enumerate(rows):
