@@ -30,6 +30,13 @@ class MomoConfig:
     smooth_decoder: bool = False     # ψ's residual blocks all at K resolution, then the linear
                                      # upsampling and the output conv (better reconstruction, but
                                      # fewer rollout successes in one run: BENCHMARKS.md, issue 35)
+    decoder_lowpass: int = 0         # ψ's output (and the offset) projected onto the chunk's
+                                     # lowest n DCT-II frequencies (0: all T). The convs decode
+                                     # chunks with 4× the demonstrations' frame-to-frame jitter;
+                                     # n = 16 of T = 100 halves the executed jitter at
+                                     # --query-every 10, but querying every frame removes it
+                                     # anyway, so the presets leave it off (BENCHMARKS.md,
+                                     # issue 35, step W)
     sp_levels: list = field(default_factory=lambda: [64, 512, 512, 512])
     te_levels: list = field(default_factory=lambda: [256, 256, 256, 256])
     ema_decay: float = 0.99
@@ -112,6 +119,9 @@ class MomoConfig:
             raise ValueError(f"dct_norm {self.dct_norm!r}: expected paper or ortho")
         if self.C > self.T - 1:
             raise ValueError(f"C = {self.C} DCT coefficients from T − 1 = {self.T - 1} deltas")
+        if not 0 <= self.decoder_lowpass <= self.T:
+            raise ValueError(f"decoder_lowpass = {self.decoder_lowpass}: expected 0 (off) up to T = {self.T} "
+                             f"DCT frequencies of the chunk")
         if self.offset_target not in ("predicted", "true"):
             raise ValueError(f"offset_target {self.offset_target!r}: expected predicted or true")
         if self.image_aux and not (self.keypoints and self.cameras):

@@ -172,7 +172,7 @@ class Momo:
 # What a config saved before a field existed meant by leaving it out: the architecture it was
 # trained with (a new default describes new runs, not the weights of old ones).
 OLD_RUNS = dict(image_pos=False, keypoints=0, velocity=False, proprio_dropout=0.0, image_aux=0.0,
-                elapsed=False, qpos_range=False)
+                elapsed=False, qpos_range=False, decoder_lowpass=0)
 
 
 def load(run, device="cpu"):

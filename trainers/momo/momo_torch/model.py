@@ -40,6 +40,16 @@ def dct_matrix(T, C, norm="paper", device=None, dtype=torch.float32):
     return m.to(device=device, dtype=dtype)
 
 
+def lowpass_matrix(cfg):
+    """The orthogonal projection (T × T, symmetric) onto the lowest `cfg.decoder_lowpass` DCT-II
+    basis vectors of a T-frame chunk, or None when the option is off: what ψ's output and the
+    offset pass through, so every chunk the model gives is a sum of that many slow cosines."""
+    if not cfg.decoder_lowpass:
+        return None
+    basis = dct_matrix(cfg.T + 1, cfg.decoder_lowpass, "ortho")     # n × T, orthonormal rows
+    return basis.t() @ basis
+
+
 def delta_dct(actions, M):
     """DCT of joint deltas of N × T × J actions → N × C × J (coefficient-major, as features.hdf5)."""
     d = actions[:, 1:, :] - actions[:, :-1, :]
@@ -108,6 +118,8 @@ class Decoder(nn.Module):
         self.up = nn.Upsample(scale_factor=s, mode="linear", align_corners=False)
         self.post = nn.Sequential(*[ResBlock(d) for _ in range(cfg.enc_blocks)])
         self.out = nn.Conv1d(d, cfg.J, 3, padding=1)
+        # not saved, so runs from before the option load unchanged
+        self.register_buffer("lowpass", lowpass_matrix(cfg), persistent=False)
 
     def forward(self, z):                       # B × K × D → B × T × J
         x = self.pre(z.transpose(1, 2))
@@ -115,7 +127,12 @@ class Decoder(nn.Module):
         # fixed linear filter of an interpolation (residual blocks after the upsampling decoded
         # their own codes with 5× the demonstrations' frame-to-frame jitter)
         x = self.out(self.up(self.post(x)) if self.smooth else self.post(self.up(x)))
-        return x[:, :, :self.T].transpose(1, 2)
+        x = x[:, :, :self.T]
+        if self.lowpass is not None:
+            # every chunk ψ can decode is a sum of n slow cosines: the frame-to-frame jitter
+            # the convs add cannot reach the arm (BENCHMARKS.md, issue 35, step W)
+            x = x @ self.lowpass.to(x.dtype)
+        return x.transpose(1, 2)
 
 
 def grl_lambda(progress):
@@ -417,6 +434,9 @@ class Policy(nn.Module):
         # position's frames): it corrects a known base, as VQ-BeT's offset head is indexed by
         # the predicted code, instead of guessing which base the argmax will pick
         self.offset = nn.Sequential(nn.Linear(d + 2 * cfg.D + cfg.J, d), nn.GELU(), nn.Linear(d, cfg.J))
+        # the offset's upsampling bends at every knot; with decoder_lowpass it passes through
+        # ψ's projection too, so base + offset stays in the slow band
+        self.register_buffer("lowpass", lowpass_matrix(cfg), persistent=False)
         self.register_buffer("q_mean", torch.zeros(cfg.J))
         self.register_buffer("q_std", torch.ones(cfg.J))
 
@@ -512,14 +532,16 @@ class Policy(nn.Module):
     def offset_of(self, h, zq_sp, zq_te, base):
         """The continuous correction B × T × J (normalised units) of the chunk `base` (B × T × J,
         normalised) that codes with latents zq_sp, zq_te (B × K × D) decode to: one J-vector per
-        position, upsampled to T frames as ψ upsamples the latent (linear interpolation)."""
+        position, upsampled to T frames as ψ upsamples the latent (linear interpolation), then
+        with decoder_lowpass projected as ψ's output is."""
         cfg, B = self.cfg, h.shape[0]
         pad = self.frames * cfg.K - cfg.T
         b = torch.cat([base, base[:, -1:].expand(-1, pad, -1)], 1) if pad else base
         b = b.reshape(B, cfg.K, self.frames, cfg.J).mean(2)
         o = self.offset(torch.cat([h, zq_sp, zq_te, b], -1))
-        return F.interpolate(o.transpose(1, 2), scale_factor=self.frames, mode="linear",
-                             align_corners=False)[:, :, :cfg.T].transpose(1, 2)
+        o = F.interpolate(o.transpose(1, 2), scale_factor=self.frames, mode="linear",
+                          align_corners=False)[:, :, :cfg.T]
+        return (o if self.lowpass is None else o @ self.lowpass.to(o.dtype)).transpose(1, 2)
 
     def loss(self, logits, offset, codes_sp, codes_te, offset_target, aux=None, actions=None):
         """Eq. (5): mean CE over the K·(L_sp + L_te) heads + L1 offset, weighted w_ce and

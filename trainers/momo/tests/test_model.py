@@ -350,6 +350,38 @@ def test_the_smooth_decoder_is_a_fixed_filter_of_an_interpolation():
     assert bends[True] <= 0.65 and bends[False] > 0.9, bends
 
 
+def test_the_lowpass_decoder_decodes_only_slow_cosines():
+    """With decoder_lowpass = n, every chunk ψ decodes has no energy above the chunk's n-th
+    DCT-II frequency (the orthonormal DCT-II written out in numpy as the reference), its low band
+    is the full decode's, and its frame-to-frame jitter falls; off, the decode has energy at
+    every frequency. The projection is not saved: a state dict loads either way."""
+    def dct(x, axis):
+        n = x.shape[axis]
+        k, t = np.arange(n)[:, None], np.arange(n)[None, :]
+        basis = np.sqrt(2.0 / n) * np.cos(np.pi * k * (2 * t + 1) / (2 * n))
+        basis[0] /= np.sqrt(2.0)
+        return np.moveaxis(np.tensordot(basis, np.moveaxis(x, axis, 0), 1), 0, axis)
+    torch.manual_seed(0)
+    z = torch.randn(3, 8, 8)
+    cfg = small_cfg(T=40, K=8)
+    full = M.Decoder(cfg).eval()
+    low = M.Decoder(small_cfg(T=40, K=8, decoder_lowpass=6)).eval()
+    low.load_state_dict(full.state_dict())
+    full.load_state_dict(low.state_dict())
+    with torch.no_grad():
+        xf, xl = full(z).double().numpy(), low(z).double().numpy()
+    ef = np.abs(dct(xf, 1))
+    el = np.abs(dct(xl, 1))
+    assert el[:, 6:].max() < 1e-5 * el.max(), el[:, 6:].max()
+    assert ef[:, 6:].max() > 1e-2 * ef.max()
+    # the low band is the full decode's low band: a projection, not a re-weighting
+    np.testing.assert_allclose(el[:, :6], ef[:, :6], rtol=1e-4, atol=1e-6)
+    jitter = lambda x: np.abs(np.diff(x, 2, axis=1)).mean() / np.abs(np.diff(x, axis=1)).mean()
+    assert jitter(xl) < 0.5 * jitter(xf)
+    with pytest.raises(ValueError, match="decoder_lowpass = 41"):
+        small_cfg(T=40, K=8, decoder_lowpass=41).check()
+
+
 @pytest.mark.parametrize("image_pos", [True, False])
 def test_where_a_feature_is_in_the_image_reaches_the_prediction(image_pos):
     """The camera tokens carry their feature-map cell: the same features at other cells give

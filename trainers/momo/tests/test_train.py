@@ -254,3 +254,30 @@ def test_a_run_saved_before_the_new_fields_loads_as_it_was_trained(run, tmp_path
                                             torch.from_numpy(obs["qpos"])[None], torch.tensor([cfg.tasks.index("pick")]),
                                             torch.tensor([0.1]), torch.device("cpu"))
     assert np.abs(chunk - want[0].numpy()).max() < 1e-6
+
+
+def test_a_small_model_trained_on_one_scene_completes_look_in_the_simulation(tmp_path):
+    """The whole chain closes: synth's `look` demonstrations of one scene at s = 0.1 and 0.9,
+    a small MoMo trained on them (features, swap pairs, both stages), and `rollout` on that
+    scene (the rollout's episode 0 is synth's episode 0 of the same seed). The policy reaches
+    look's key poses in order within the simulation's tolerances. It cannot if training and
+    the simulation disagree about the observation (image, qpos, velocity, time), the actions'
+    alignment, the normalisation or the decode. Both cells succeed on seeds 5 and 7 here
+    (BENCHMARKS.md, issue 35); the test asks for one, as the issue does."""
+    args = ["--tasks", "look", "--mode-scaler", "0.1,0.9", "--episodes", "1", "--image-size", "32x32",
+            "--cameras", "cam_high", "--seed", "5"]
+    momo("synth", "--out", tmp_path / "rec", *args)
+    momo("ingest", tmp_path / "rec", "--annotations", tmp_path / "rec" / "annotations.csv", "--out", tmp_path / "ds",
+         "--formats", "robomimic")
+    momo("features", tmp_path / "ds")
+    momo("pair-swaps", tmp_path / "ds")
+    momo("train", tmp_path / "ds", "--trainer", "momo", "--encode", tmp_path / "ds", "--out", tmp_path / "run",
+         "--set", "steps=300", "--set", "s2_steps=1000", "--set", "D=32", "--set", "te_hidden=64",
+         "--set", "d_model=64", "--set", "threads=1", "--set", "log_every=100")
+    momo("rollout", "--policy", "momo", "--model", tmp_path / "run", *args, "--query-every", "10",
+         "--out", tmp_path / "r")
+    rows = pq.read_table(tmp_path / "r" / "rollouts.parquet").to_pylist()
+    assert [(r["task"], r["mode_scaler"]) for r in rows] == [("look", 0.1), ("look", 0.9)]
+    assert any(r["success"] for r in rows), [(r["mode_scaler"], r["completion"]) for r in rows]
+    for r in rows:
+        assert r["success"] == (r["completion"] == 1.0) and (r["success_frame"] is not None) == r["success"]
