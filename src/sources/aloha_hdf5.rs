@@ -310,29 +310,7 @@ pub fn read(
         None
     };
 
-    let wanted: Vec<&CameraInfo> = match &opts.cameras {
-        None => inf.cameras.iter().collect(),
-        Some(names) => names
-            .iter()
-            .map(|n| {
-                inf.cameras.iter().find(|c| &c.name == n).ok_or_else(|| {
-                    let have: Vec<&str> = inf.cameras.iter().map(|c| c.name.as_str()).collect();
-                    Error::input(
-                        path,
-                        format!("/observations/images/{n}"),
-                        format!(
-                            "camera not in this episode (it has: {})",
-                            if have.is_empty() {
-                                "none".to_string()
-                            } else {
-                                have.join(", ")
-                            }
-                        ),
-                    )
-                })
-            })
-            .collect::<Result<_>>()?,
-    };
+    let wanted = wanted_cameras(&inf, opts, path)?;
     // The decoded frames of every camera must fit the episode budget (JPEG sizes come from
     // each camera's first frame, read in read_camera).
     let raw_sizes: Vec<(usize, usize)> = wanted
@@ -360,6 +338,38 @@ pub fn read(
         cameras,
         recording: None,
     })
+}
+
+/// The cameras `opts` asks for (all of the episode's when it names none), or an error naming
+/// one the episode lacks and listing those it has.
+fn wanted_cameras<'a>(
+    inf: &'a AlohaInfo,
+    opts: &ReadOptions,
+    path: &Path,
+) -> Result<Vec<&'a CameraInfo>> {
+    let Some(names) = &opts.cameras else {
+        return Ok(inf.cameras.iter().collect());
+    };
+    names
+        .iter()
+        .map(|n| {
+            inf.cameras.iter().find(|c| &c.name == n).ok_or_else(|| {
+                let have: Vec<&str> = inf.cameras.iter().map(|c| c.name.as_str()).collect();
+                Error::input(
+                    path,
+                    format!("/observations/images/{n}"),
+                    format!(
+                        "camera not in this episode (it has: {})",
+                        if have.is_empty() {
+                            "none".to_string()
+                        } else {
+                            have.join(", ")
+                        }
+                    ),
+                )
+            })
+        })
+        .collect()
 }
 
 fn read_camera(

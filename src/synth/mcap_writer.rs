@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::Path;
 
-use super::motion::FPS;
+use super::motion::{ArmMotion, FPS};
 use super::render::{Renderer, View};
 use super::{Compress, Generated, Plan, SynthOptions, generate};
 use crate::error::{Error, IoContext, Result};
@@ -90,62 +90,117 @@ fn image_message(
     e.buf
 }
 
+type McapWriter = mcap::Writer<BufWriter<std::fs::File>>;
+
+/// An episode's MCAP file being written: the writer, the file (for errors) and the message
+/// sequence number shared by every channel.
+struct EpisodeFile<'a> {
+    w: McapWriter,
+    path: &'a Path,
+    seq: u32,
+}
+
+impl<'a> EpisodeFile<'a> {
+    fn create(path: &'a Path) -> Result<Self> {
+        let parent = path.parent().expect("episode paths have a parent");
+        std::fs::create_dir_all(parent).at(parent)?;
+        let file = std::fs::File::create(path).at(path)?;
+        let w = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(concat!("momo-data synth ", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .create(BufWriter::new(file))
+            .map_err(|e| Self::error(path, e))?;
+        Ok(EpisodeFile { w, path, seq: 0 })
+    }
+
+    fn error(path: &Path, e: mcap::McapError) -> Error {
+        Error::input(path, "write", crate::error::Invalid::from_error(e))
+    }
+
+    fn err(&self) -> impl Fn(mcap::McapError) -> Error + '_ {
+        |e| Self::error(self.path, e)
+    }
+
+    fn schema(&mut self, name: &str, def: &str) -> Result<u16> {
+        let r = self.w.add_schema(name, "ros2msg", def.as_bytes());
+        r.map_err(self.err())
+    }
+
+    fn channel(&mut self, schema: u16, topic: &str) -> Result<u16> {
+        let r = self.w.add_channel(schema, topic, "cdr", &BTreeMap::new());
+        r.map_err(self.err())
+    }
+
+    /// One message stamped `stamp` (published then, logged 0.3 ms later, as a recorder does).
+    fn write(&mut self, ch: u16, stamp: u64, data: &[u8]) -> Result<()> {
+        self.seq += 1;
+        let header = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: self.seq,
+            log_time: stamp + 300_000,
+            publish_time: stamp,
+        };
+        let r = self.w.write_to_known_channel(&header, data);
+        r.map_err(self.err())
+    }
+
+    /// The `momo` metadata record (task, mode, s), then the summary: the file is complete.
+    fn finish(mut self, p: &Plan) -> Result<()> {
+        let mut md = BTreeMap::new();
+        md.insert("task".to_string(), p.task.clone());
+        if let Some(m) = p.mode {
+            md.insert("mode".to_string(), m.as_str().to_string());
+        }
+        md.insert("mode_scaler".to_string(), p.s.to_string());
+        let record = mcap::records::Metadata {
+            name: "momo".into(),
+            metadata: md,
+        };
+        let r = self.w.write_metadata(&record);
+        r.map_err(self.err())?;
+        let r = self.w.finish();
+        r.map(|_summary| ()).map_err(self.err())
+    }
+}
+
 /// Write one episode as MCAP; returns its frame count at 50 Hz.
 pub(super) fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
-    let Generated { arms, n, states } = generate(opts, p);
+    let g = generate(opts, p);
     let mut rng = Rng::derive(opts.seed, &format!("mcap/{}", p.seed_label));
-    let parent = path.parent().expect("episode paths have a parent");
-    std::fs::create_dir_all(parent).at(parent)?;
-    let file = std::fs::File::create(path).at(path)?;
-    let err =
-        |e: mcap::McapError| Error::input(path, "write", crate::error::Invalid::from_error(e));
-    let mut w = mcap::WriteOptions::new()
-        .profile("ros2")
-        .library(concat!("momo-data synth ", env!("CARGO_PKG_VERSION")))
-        .compression(Some(mcap::Compression::Zstd))
-        .create(BufWriter::new(file))
-        .map_err(err)?;
-    let js = w
-        .add_schema(
-            "sensor_msgs/msg/JointState",
-            "ros2msg",
-            msg::defs::joint_state().as_bytes(),
-        )
-        .map_err(err)?;
-    let none = BTreeMap::new();
-    let sides: Vec<&str> = if arms.len() == 2 {
-        vec!["left", "right"]
-    } else {
-        vec!["left"]
-    };
-    let mut joint_channels = Vec::new();
-    for side in &sides {
-        let f = w
-            .add_channel(js, &format!("/follower_{side}/joint_states"), "cdr", &none)
-            .map_err(err)?;
-        let l = w
-            .add_channel(js, &format!("/leader_{side}/joint_states"), "cdr", &none)
-            .map_err(err)?;
-        joint_channels.push((f, l));
-    }
+    let mut f = EpisodeFile::create(path)?;
     let base: u64 = 1_700_000_000_000_000_000 + (rng.uniform() * 1e9) as u64;
-    let duration_ns = ((n - 1) as f64 / FPS * 1e9) as u64;
-    let mut seq = 0u32;
-    let mut write = |w: &mut mcap::Writer<_>, ch: u16, stamp: u64, data: &[u8]| {
-        seq += 1;
-        w.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id: ch,
-                sequence: seq,
-                log_time: stamp + 300_000,
-                publish_time: stamp,
-            },
-            data,
-        )
+    let duration_ns = ((g.n - 1) as f64 / FPS * 1e9) as u64;
+    write_joint_states(&mut f, &g.arms, base, duration_ns, &mut rng)?;
+    if let Some(size) = opts.images() {
+        write_cameras(&mut f, opts, p, &g, size, base, duration_ns, &mut rng)?;
+    }
+    f.finish(p)?;
+    Ok(g.n)
+}
+
+/// Follower and leader joint states of every arm at 100 Hz, each stamp jittered by up to
+/// ±1 ms (kept increasing).
+fn write_joint_states(
+    f: &mut EpisodeFile,
+    arms: &[ArmMotion],
+    base: u64,
+    duration_ns: u64,
+    rng: &mut Rng,
+) -> Result<()> {
+    let js = f.schema("sensor_msgs/msg/JointState", &msg::defs::joint_state())?;
+    let sides: &[&str] = if arms.len() == 2 {
+        &["left", "right"]
+    } else {
+        &["left"]
     };
-    // joint states at 100 Hz, each stamp jittered by up to ±1 ms (kept increasing)
+    let mut channels = Vec::new();
+    for side in sides {
+        let follower = f.channel(js, &format!("/follower_{side}/joint_states"))?;
+        let leader = f.channel(js, &format!("/leader_{side}/joint_states"))?;
+        channels.push((follower, leader));
+    }
     let steps = (duration_ns as f64 * 1e-9 * JOINT_HZ).floor() as u64;
-    let mut enc;
     for k in 0..=steps {
         let nominal = (k as f64 * 1e9 / JOINT_HZ) as u64;
         let jitter = if k == 0 || k == steps {
@@ -155,74 +210,65 @@ pub(super) fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Resul
         };
         let t = (nominal as i64 + jitter) as u64;
         let x = t as f64 * 1e-9 * FPS;
-        for (a, (fch, lch)) in arms.iter().zip(&joint_channels) {
+        for (a, (fch, lch)) in arms.iter().zip(&channels) {
             let (pos, vel, eff) =
                 follower_raw(at(&a.follower, x), at(&a.velocity, x), at(&a.effort, x));
-            enc = Encoder::new();
+            let mut enc = Encoder::new();
             joint_state(&mut enc, base + t, pos, vel, eff);
-            write(&mut w, *fch, base + t, &enc.buf).map_err(err)?;
-            enc = Encoder::new();
-            joint_state(
-                &mut enc,
-                base + t,
-                leader_raw(at(&a.leader, x)),
-                [0.0; 9],
-                [0.0; 9],
-            );
-            write(&mut w, *lch, base + t, &enc.buf).map_err(err)?;
+            f.write(*fch, base + t, &enc.buf)?;
+            let mut enc = Encoder::new();
+            let leader = leader_raw(at(&a.leader, x));
+            joint_state(&mut enc, base + t, leader, [0.0; 9], [0.0; 9]);
+            f.write(*lch, base + t, &enc.buf)?;
         }
     }
-    if let Some((h, wd)) = opts.images() {
-        let (name, def, suffix) = match opts.camera.compress {
-            Compress::Jpeg => (
-                "sensor_msgs/msg/CompressedImage",
-                msg::defs::compressed_image(),
-                "/compressed",
-            ),
-            Compress::None => ("sensor_msgs/msg/Image", msg::defs::image(), ""),
-        };
-        let schema = w.add_schema(name, "ros2msg", def.as_bytes()).map_err(err)?;
-        let cams = (duration_ns as f64 * 1e-9 * CAMERA_HZ).floor() as u64;
-        for (ci, cam) in opts.camera.cameras.iter().enumerate() {
-            let ch = w
-                .add_channel(
-                    schema,
-                    &format!("/{cam}/camera/color/image_rect_raw{suffix}"),
-                    "cdr",
-                    &none,
-                )
-                .map_err(err)?;
-            let view = View::for_camera(cam, opts.dof == 14);
-            let mut renderer =
-                Renderer::new(view, h, wd, &p.task, opts.seed ^ ((ci as u64 + 1) << 32));
-            let mut frame = Vec::with_capacity(h * wd * 3);
-            for m in 0..=cams {
-                let nominal = (m as f64 * 1e9 / CAMERA_HZ) as u64;
-                let jitter = if m == 0 {
-                    0
-                } else {
-                    (rng.range(-2.0, 2.0) * 1e6) as i64
-                };
-                let t = ((nominal as i64 + jitter) as u64).min(duration_ns);
-                let f = ((t as f64 * 1e-9 * FPS).round() as usize).min(n - 1);
-                frame.clear();
-                renderer.render(&states[f], &mut frame);
-                let msg = image_message(opts.camera.compress, base + t, cam, &frame, (h, wd));
-                write(&mut w, ch, base + t, &msg).map_err(err)?;
-            }
+    Ok(())
+}
+
+/// Every camera at 30 Hz, each stamp jittered by up to ±2 ms, showing the frame nearest it.
+#[allow(clippy::too_many_arguments)]
+fn write_cameras(
+    f: &mut EpisodeFile,
+    opts: &SynthOptions,
+    p: &Plan,
+    g: &Generated,
+    (h, wd): (usize, usize),
+    base: u64,
+    duration_ns: u64,
+    rng: &mut Rng,
+) -> Result<()> {
+    let (name, def, suffix) = match opts.camera.compress {
+        Compress::Jpeg => (
+            "sensor_msgs/msg/CompressedImage",
+            msg::defs::compressed_image(),
+            "/compressed",
+        ),
+        Compress::None => ("sensor_msgs/msg/Image", msg::defs::image(), ""),
+    };
+    let schema = f.schema(name, &def)?;
+    let cams = (duration_ns as f64 * 1e-9 * CAMERA_HZ).floor() as u64;
+    for (ci, cam) in opts.camera.cameras.iter().enumerate() {
+        let ch = f.channel(
+            schema,
+            &format!("/{cam}/camera/color/image_rect_raw{suffix}"),
+        )?;
+        let view = View::for_camera(cam, opts.dof == 14);
+        let mut renderer = Renderer::new(view, h, wd, &p.task, opts.seed ^ ((ci as u64 + 1) << 32));
+        let mut frame = Vec::with_capacity(h * wd * 3);
+        for m in 0..=cams {
+            let nominal = (m as f64 * 1e9 / CAMERA_HZ) as u64;
+            let jitter = if m == 0 {
+                0
+            } else {
+                (rng.range(-2.0, 2.0) * 1e6) as i64
+            };
+            let t = ((nominal as i64 + jitter) as u64).min(duration_ns);
+            let fr = ((t as f64 * 1e-9 * FPS).round() as usize).min(g.n - 1);
+            frame.clear();
+            renderer.render(&g.states[fr], &mut frame);
+            let msg = image_message(opts.camera.compress, base + t, cam, &frame, (h, wd));
+            f.write(ch, base + t, &msg)?;
         }
     }
-    let mut md = BTreeMap::new();
-    md.insert("task".to_string(), p.task.clone());
-    if let Some(m) = p.mode {
-        md.insert("mode".to_string(), m.as_str().to_string());
-    }
-    md.insert("mode_scaler".to_string(), p.s.to_string());
-    w.write_metadata(&mcap::records::Metadata {
-        name: "momo".into(),
-        metadata: md,
-    })
-    .map_err(err)?;
-    w.finish().map_err(err)?;
-    Ok(n)
+    Ok(())
 }

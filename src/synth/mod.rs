@@ -493,57 +493,9 @@ pub fn write_aloha(
         .with_shape(&shape);
 
     let mut compress_len: Vec<f32> = Vec::new();
-    if let Some((h, w)) = layout.images {
+    if let Some(size) = layout.images {
         let mut images = obs.create_group("images");
-        let mut jpegs: Vec<Vec<Vec<u8>>> = Vec::new();
-        for (ci, cam) in layout.cameras.iter().enumerate() {
-            let view = View::for_camera(cam, j == 14);
-            let mut renderer =
-                Renderer::new(view, h, w, task, layout.seed ^ ((ci as u64 + 1) << 32));
-            match layout.compress {
-                Compress::None => {
-                    let mut frames = Vec::with_capacity(n * h * w * 3);
-                    for s in states {
-                        renderer.render(s, &mut frames);
-                    }
-                    images
-                        .create_dataset(cam)
-                        .with_u8_data(&frames)
-                        .with_shape(&[n as u64, h as u64, w as u64, 3])
-                        .with_chunks(&[1, h as u64, w as u64, 3]);
-                }
-                Compress::Jpeg => {
-                    let mut frame = Vec::with_capacity(h * w * 3);
-                    let mut encoded = Vec::with_capacity(n);
-                    for s in states {
-                        frame.clear();
-                        renderer.render(s, &mut frame);
-                        encoded.push(imaging::encode_jpeg(
-                            &frame,
-                            h,
-                            w,
-                            imaging::ALOHA_JPEG_QUALITY,
-                        ));
-                    }
-                    jpegs.push(encoded);
-                }
-            }
-        }
-        if layout.compress == Compress::Jpeg {
-            let padded = jpegs.iter().flatten().map(Vec::len).max().unwrap_or(0);
-            for (cam, encoded) in layout.cameras.iter().zip(&jpegs) {
-                let mut buf = vec![0u8; n * padded];
-                for (f, e) in encoded.iter().enumerate() {
-                    buf[f * padded..f * padded + e.len()].copy_from_slice(e);
-                    compress_len.push(e.len() as f32);
-                }
-                images
-                    .create_dataset(cam)
-                    .with_u8_data(&buf)
-                    .with_shape(&[n as u64, padded as u64])
-                    .with_chunks(&[1, padded as u64]);
-            }
-        }
+        compress_len = write_cameras(&mut images, layout, task, states, size);
         obs.add_group(images.finish());
     }
     fb.add_group(obs.finish());
@@ -560,6 +512,69 @@ pub fn write_aloha(
     fb.write(path)
         .map_err(|e| Error::input(path, "write", crate::error::Invalid::from_error(e)))?;
     Ok(())
+}
+
+/// Every camera of `layout` rendered from `states` into the `images` group: raw frames, or
+/// JPEGs zero-padded to the longest as ALOHA stores them; returns `compress_len` (each
+/// camera's JPEG lengths, camera-major; empty when raw).
+fn write_cameras(
+    images: &mut hdf5_pure::GroupBuilder,
+    layout: &AlohaLayout,
+    task: &str,
+    states: &[FrameState],
+    (h, w): (usize, usize),
+) -> Vec<f32> {
+    let n = states.len();
+    let mut compress_len = Vec::new();
+    let mut jpegs: Vec<Vec<Vec<u8>>> = Vec::new();
+    for (ci, cam) in layout.cameras.iter().enumerate() {
+        let view = View::for_camera(cam, layout.dof == 14);
+        let mut renderer = Renderer::new(view, h, w, task, layout.seed ^ ((ci as u64 + 1) << 32));
+        match layout.compress {
+            Compress::None => {
+                let mut frames = Vec::with_capacity(n * h * w * 3);
+                for s in states {
+                    renderer.render(s, &mut frames);
+                }
+                images
+                    .create_dataset(cam)
+                    .with_u8_data(&frames)
+                    .with_shape(&[n as u64, h as u64, w as u64, 3])
+                    .with_chunks(&[1, h as u64, w as u64, 3]);
+            }
+            Compress::Jpeg => {
+                let mut frame = Vec::with_capacity(h * w * 3);
+                let mut encoded = Vec::with_capacity(n);
+                for s in states {
+                    frame.clear();
+                    renderer.render(s, &mut frame);
+                    encoded.push(imaging::encode_jpeg(
+                        &frame,
+                        h,
+                        w,
+                        imaging::ALOHA_JPEG_QUALITY,
+                    ));
+                }
+                jpegs.push(encoded);
+            }
+        }
+    }
+    if layout.compress == Compress::Jpeg {
+        let padded = jpegs.iter().flatten().map(Vec::len).max().unwrap_or(0);
+        for (cam, encoded) in layout.cameras.iter().zip(&jpegs) {
+            let mut buf = vec![0u8; n * padded];
+            for (f, e) in encoded.iter().enumerate() {
+                buf[f * padded..f * padded + e.len()].copy_from_slice(e);
+                compress_len.push(e.len() as f32);
+            }
+            images
+                .create_dataset(cam)
+                .with_u8_data(&buf)
+                .with_shape(&[n as u64, padded as u64])
+                .with_chunks(&[1, padded as u64]);
+        }
+    }
+    compress_len
 }
 
 /// Resample a motion to exactly `n` frames (linear in time), for fixed-length sets.

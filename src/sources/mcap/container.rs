@@ -402,69 +402,89 @@ pub(super) fn decode_message(
     let t = stamp(&v, m.log_time);
     Ok(Some(match &role {
         Role::Follower(_) | Role::Leader(_) => {
-            let (pos, vel, eff) = map_joints(&v, matches!(role, Role::Leader(_)))
-                .map_err(|e| Error::input(path, field("name"), e))?;
-            // NaN or ±inf would pass into every array and statistic downstream.
-            for (what, vals) in [("position", &pos), ("velocity", &vel), ("effort", &eff)] {
-                if let Some(k) = vals.iter().position(|x| !x.is_finite()) {
-                    return Err(Error::input(
-                        path,
-                        field(&format!("message stamped {t} ns")),
-                        format!(
-                            "non-finite {what} {} of joint {}",
-                            vals[k],
-                            crate::episode::ARM_JOINTS[k]
-                        ),
-                    ));
-                }
-            }
-            Decoded::Joint(role, topic.clone(), JointSample { t, pos, vel, eff })
+            let sample = joint_sample(path, topic, &v, t, matches!(role, Role::Leader(_)))?;
+            Decoded::Joint(role, topic.clone(), sample)
         }
         Role::Camera(_) => {
-            let text =
-                |v: &Value, k: &str| v.get(k).and_then(Value::as_str).unwrap_or("").to_string();
-            let kind = if v.get("format").is_some() {
-                ImageKind::Compressed {
-                    format: text(&v, "format"),
-                }
-            } else {
-                let n = |k: &str| v.get(k).and_then(Value::as_i64).unwrap_or(0) as usize;
-                ImageKind::Raw {
-                    height: n("height"),
-                    width: n("width"),
-                    encoding: text(&v, "encoding"),
-                    step: n("step"),
-                }
-            };
-            let data = match v.take("data") {
-                Some(Value::Bytes(b)) => b,
-                _ => {
-                    return Err(Error::input(
-                        path,
-                        field("data"),
-                        "no uint8[] data: not a sensor_msgs/Image or CompressedImage",
-                    ));
-                }
-            };
-            let mut sample = ImageSample {
-                t,
-                kind,
-                data,
-                resized: None,
-            };
-            let outside = opts.window.is_some_and(|(a, b)| t < a || t > b);
-            if opts.stamps_only || outside {
-                // not needed: keep the stamp only (outside the window it is dropped later)
-                sample.data = Vec::new();
-            } else if let Some(dst) = opts.resize_to {
-                let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
-                let (h, w) = decode_resampled(&sample, dst, &mut o).map_err(|e| {
-                    Error::input(path, field(&format!("message stamped {t} ns")), e)
-                })?;
-                sample.resized = Some((h, w, o));
-                sample.data = Vec::new();
-            }
+            let sample = image_sample(path, topic, &mut v, t, opts)?;
             Decoded::Image(role, topic.clone(), sample)
         }
     }))
+}
+
+/// A decoded JointState as a joint sample in the arm's joint order, all values finite.
+fn joint_sample(path: &Path, topic: &str, v: &Value, t: i64, leader: bool) -> Result<JointSample> {
+    let field = |what: &str| format!("topic {topic} {what}");
+    let (pos, vel, eff) =
+        map_joints(v, leader).map_err(|e| Error::input(path, field("name"), e))?;
+    // NaN or ±inf would pass into every array and statistic downstream.
+    for (what, vals) in [("position", &pos), ("velocity", &vel), ("effort", &eff)] {
+        if let Some(k) = vals.iter().position(|x| !x.is_finite()) {
+            return Err(Error::input(
+                path,
+                field(&format!("message stamped {t} ns")),
+                format!(
+                    "non-finite {what} {} of joint {}",
+                    vals[k],
+                    crate::episode::ARM_JOINTS[k]
+                ),
+            ));
+        }
+    }
+    Ok(JointSample { t, pos, vel, eff })
+}
+
+/// A decoded Image or CompressedImage as an image sample: its bytes, decoded and resampled
+/// now when `opts.resize_to` asks (so the raw frame is not kept), or dropped when only the
+/// stamp is needed.
+fn image_sample(
+    path: &Path,
+    topic: &str,
+    v: &mut Value,
+    t: i64,
+    opts: &McapOptions,
+) -> Result<ImageSample> {
+    let field = |what: &str| format!("topic {topic} {what}");
+    let text = |v: &Value, k: &str| v.get(k).and_then(Value::as_str).unwrap_or("").to_string();
+    let kind = if v.get("format").is_some() {
+        ImageKind::Compressed {
+            format: text(v, "format"),
+        }
+    } else {
+        let n = |k: &str| v.get(k).and_then(Value::as_i64).unwrap_or(0) as usize;
+        ImageKind::Raw {
+            height: n("height"),
+            width: n("width"),
+            encoding: text(v, "encoding"),
+            step: n("step"),
+        }
+    };
+    let data = match v.take("data") {
+        Some(Value::Bytes(b)) => b,
+        _ => {
+            return Err(Error::input(
+                path,
+                field("data"),
+                "no uint8[] data: not a sensor_msgs/Image or CompressedImage",
+            ));
+        }
+    };
+    let mut sample = ImageSample {
+        t,
+        kind,
+        data,
+        resized: None,
+    };
+    let outside = opts.window.is_some_and(|(a, b)| t < a || t > b);
+    if opts.stamps_only || outside {
+        // not needed: keep the stamp only (outside the window it is dropped later)
+        sample.data = Vec::new();
+    } else if let Some(dst) = opts.resize_to {
+        let mut o = Vec::with_capacity(dst.0 * dst.1 * 3);
+        let (h, w) = decode_resampled(&sample, dst, &mut o)
+            .map_err(|e| Error::input(path, field(&format!("message stamped {t} ns")), e))?;
+        sample.resized = Some((h, w, o));
+        sample.data = Vec::new();
+    }
+    Ok(sample)
 }
