@@ -169,19 +169,7 @@ pub fn run(opts: &MergeOptions) -> Result<MergeSummary> {
     // neither plan from those files nor move them under the first one's journal. Copying
     // merges only read PARTS and may run side by side. The lock is the kernel's, so a killed
     // merge never holds it; its journal is recovered below.
-    let _parts_lock = crate::fsutil::DirLock::try_new(&opts.parts, opts.adopt)?.ok_or_else(|| {
-        Error::io(
-            &opts.parts,
-            std::io::Error::new(
-                std::io::ErrorKind::ResourceBusy,
-                if opts.adopt {
-                    "another merge of these parts is running (merge --adopt needs them to itself); wait for it to end"
-                } else {
-                    "a merge --adopt of these parts is running (it moves their files); wait for it to end"
-                },
-            ),
-        )
-    })?;
+    let _parts_lock = lock_parts(opts)?;
     // A killed `--adopt` left PARTS half-moved: finish or undo it before looking at the parts
     // (or at the output, which it may have committed).
     let recovery = super::adopt::recover(&opts.parts)?;
@@ -223,44 +211,8 @@ pub fn run(opts: &MergeOptions) -> Result<MergeSummary> {
         planned: &plan.episodes,
     };
     let mut w = Writers::create(staged.path(), &ctx, 0, plan.episodes.len())?;
-    let layout = &plan.shape.layout;
     for (k, p) in partials.into_iter().enumerate() {
-        let dir = Dataset::at(part_dir(&opts.parts, k));
-        let demos = if p.formats.contains(&Format::Robomimic) {
-            Some(Demos::open(&dir.robomimic())?)
-        } else {
-            None
-        };
-        let mut rows = if p.formats.contains(&Format::Lerobot) {
-            Some(PartReader::open(
-                &dir.lerobot(),
-                layout,
-                plan.settings.lerobot_images,
-            )?)
-        } else {
-            None
-        };
-        let mut lerobot = p.lerobot.into_iter();
-        for entry in p.episodes {
-            let ep = demos
-                .as_ref()
-                .map(|d| d.read_episode(&entry, layout))
-                .transpose()?;
-            let prepared = match (rows.as_mut(), lerobot.next()) {
-                (Some(r), Some(row)) => Some(r.next_episode(row)?),
-                _ => None,
-            };
-            w.write(entry, ep, prepared)?;
-        }
-        if let Some(r) = rows.as_mut()
-            && r.has_more()?
-        {
-            return Err(Error::input(
-                dir.lerobot(),
-                "data",
-                "holds rows past the part's last episode",
-            ));
-        }
+        copy_part(&mut w, &Dataset::at(part_dir(&opts.parts, k)), p, &plan)?;
     }
     let dataset = w.finish_dataset(&ctx, opts.out.clone(), plan.notes.clone())?;
     staged.commit()?;
@@ -271,4 +223,64 @@ pub fn run(opts: &MergeOptions) -> Result<MergeSummary> {
         removed,
         recovered,
     })
+}
+
+/// The parts' lock: shared for a copying merge, exclusive for `--adopt` (see `run`).
+fn lock_parts(opts: &MergeOptions) -> Result<crate::fsutil::DirLock> {
+    crate::fsutil::DirLock::try_new(&opts.parts, opts.adopt)?.ok_or_else(|| {
+        Error::io(
+            &opts.parts,
+            std::io::Error::new(
+                std::io::ErrorKind::ResourceBusy,
+                if opts.adopt {
+                    "another merge of these parts is running (merge --adopt needs them to itself); wait for it to end"
+                } else {
+                    "a merge --adopt of these parts is running (it moves their files); wait for it to end"
+                },
+            ),
+        )
+    })
+}
+
+/// Copy one part's episodes, in order, through the writers: each from its robomimic demo
+/// and its LeRobot rows, whichever formats the part holds; rows past its last episode are an
+/// error.
+fn copy_part(w: &mut Writers, dir: &Dataset, p: Partial, plan: &PlanFile) -> Result<()> {
+    let layout = &plan.shape.layout;
+    let demos = if p.formats.contains(&Format::Robomimic) {
+        Some(Demos::open(&dir.robomimic())?)
+    } else {
+        None
+    };
+    let mut rows = if p.formats.contains(&Format::Lerobot) {
+        Some(PartReader::open(
+            &dir.lerobot(),
+            layout,
+            plan.settings.lerobot_images,
+        )?)
+    } else {
+        None
+    };
+    let mut lerobot = p.lerobot.into_iter();
+    for entry in p.episodes {
+        let ep = demos
+            .as_ref()
+            .map(|d| d.read_episode(&entry, layout))
+            .transpose()?;
+        let prepared = match (rows.as_mut(), lerobot.next()) {
+            (Some(r), Some(row)) => Some(r.next_episode(row)?),
+            _ => None,
+        };
+        w.write(entry, ep, prepared)?;
+    }
+    if let Some(r) = rows.as_mut()
+        && r.has_more()?
+    {
+        return Err(Error::input(
+            dir.lerobot(),
+            "data",
+            "holds rows past the part's last episode",
+        ));
+    }
+    Ok(())
 }

@@ -831,36 +831,58 @@ impl LeRobotWriter {
         }
         // Where each camera's video of the episode is, as LeRobot's writer lists it.
         if self.images == Images::Video {
-            for (ci, cam) in self.layout.cameras.iter().enumerate() {
-                let key = image_key(&cam.name);
-                let place = |r: &EpisodeRow| r.videos[ci];
-                for (name, col) in [
-                    ("chunk_index", int(&|r| place(r).chunk as i64)),
-                    ("file_index", int(&|r| place(r).file as i64)),
-                ] {
-                    fields.push(Field::new(
-                        format!("videos/{key}/{name}"),
-                        DataType::Int64,
-                        true,
-                    ));
-                    cols.push(col);
-                }
-                let times: [TimeColumn; 2] =
-                    [("from_timestamp", |p| p.from), ("to_timestamp", |p| p.to)];
-                for (name, f) in times {
-                    fields.push(Field::new(
-                        format!("videos/{key}/{name}"),
-                        DataType::Float64,
-                        true,
-                    ));
-                    cols.push(Arc::new(Float64Array::from_iter_values(
-                        self.rows.iter().map(|r| f(place(r))),
-                    )));
-                }
+            self.video_columns(&mut fields, &mut cols);
+        }
+        self.stats_columns(&mut fields, &mut cols);
+        for name in ["chunk_index", "file_index"].map(|c| format!("{}/{c}", files::EPISODES_PREFIX))
+        {
+            fields.push(Field::new(&name, DataType::Int64, true));
+            cols.push(int(&|_| 0));
+        }
+        let batch = RecordBatch::try_new(Arc::new(Schema::new(fields)), cols)
+            .map_err(|e| pq_err(path, e))?;
+        write_table(path, &batch)
+    }
+
+    /// Each camera's video columns: the file (`chunk_index`, `file_index`) and the span
+    /// (`from_timestamp`, `to_timestamp`) of every episode.
+    fn video_columns(&self, fields: &mut Vec<Field>, cols: &mut Vec<ArrayRef>) {
+        let int = |f: &dyn Fn(&EpisodeRow) -> i64| -> ArrayRef {
+            Arc::new(Int64Array::from_iter_values(self.rows.iter().map(f)))
+        };
+        for (ci, cam) in self.layout.cameras.iter().enumerate() {
+            let key = image_key(&cam.name);
+            let place = |r: &EpisodeRow| r.videos[ci];
+            for (name, col) in [
+                ("chunk_index", int(&|r| place(r).chunk as i64)),
+                ("file_index", int(&|r| place(r).file as i64)),
+            ] {
+                fields.push(Field::new(
+                    format!("videos/{key}/{name}"),
+                    DataType::Int64,
+                    true,
+                ));
+                cols.push(col);
+            }
+            let times: [TimeColumn; 2] =
+                [("from_timestamp", |p| p.from), ("to_timestamp", |p| p.to)];
+            for (name, f) in times {
+                fields.push(Field::new(
+                    format!("videos/{key}/{name}"),
+                    DataType::Float64,
+                    true,
+                ));
+                cols.push(Arc::new(Float64Array::from_iter_values(
+                    self.rows.iter().map(|r| f(place(r))),
+                )));
             }
         }
-        // Flattened per-episode statistics of every feature, in info.json order, as
-        // LeRobot's writer flattens them: `stats/<feature>/<stat>`, images as (C, 1, 1).
+    }
+
+    /// Flattened per-episode statistics of every feature, in info.json order, as LeRobot's
+    /// writer flattens them: `stats/<feature>/<stat>`, images as (C, 1, 1).
+    fn stats_columns(&self, fields: &mut Vec<Field>, cols: &mut Vec<ArrayRef>) {
+        let item = |t: DataType| Arc::new(Field::new(LIST_ITEM, t, true));
         for feature in &feature_keys(&self.layout) {
             let per_row: Vec<&FeatureStats> = self
                 .rows
@@ -903,14 +925,6 @@ impl LeRobotWriter {
                 push(sname, self.stat_column(&per_row, &get, image));
             }
         }
-        for name in ["chunk_index", "file_index"].map(|c| format!("{}/{c}", files::EPISODES_PREFIX))
-        {
-            fields.push(Field::new(&name, DataType::Int64, true));
-            cols.push(int(&|_| 0));
-        }
-        let batch = RecordBatch::try_new(Arc::new(Schema::new(fields)), cols)
-            .map_err(|e| pq_err(path, e))?;
-        write_table(path, &batch)
     }
 
     /// One per-episode statistic as a list column: `list<double>` (the int64 features' too,

@@ -190,50 +190,57 @@ pub fn check(
         }
         for ((chunk, file), episodes) in files {
             let path = root.join(video_path(&key, chunk as usize, file as usize));
-            let track = match crate::sinks::mp4::read(&path) {
-                Ok(t) => t,
-                Err(e) => {
-                    v.push(e.to_string());
-                    continue;
-                }
-            };
-            let p = path.display();
-            // Every frame must last 1/fps, or LeRobot's timestamps miss the frames.
-            let ts = track.timescale as f64;
-            if let Some(d) = track
-                .deltas
-                .iter()
-                .find(|d| (**d as f64 * fps - ts).abs() > 1e-6)
-            {
-                v.push(format!(
-                    "{p}: a frame lasts {d}/{} s, not 1/{fps} s",
-                    track.timescale
-                ));
-            }
-            let mut at = 0i64;
-            for (ei, first, n) in episodes {
-                if first != at {
-                    v.push(format!(
-                        "{p}: episode {ei} starts at frame {first}, expected {at}"
-                    ));
-                }
-                if !track
-                    .video
-                    .sync
-                    .get(first as usize)
-                    .copied()
-                    .unwrap_or(false)
-                {
-                    v.push(format!("{p}: episode {ei} does not start on a keyframe"));
-                }
-                at = first + n;
-            }
-            if at != track.video.samples.len() as i64 {
-                v.push(format!(
-                    "{p}: holds {} frames, its episodes {at}",
-                    track.video.samples.len()
-                ));
-            }
+            check_file(&path, fps, &episodes, v);
         }
+    }
+}
+
+/// One video file against the episodes the table puts in it (in table order): every frame
+/// lasts 1/fps, the episodes follow each other from frame 0 without gaps, each starts on a
+/// keyframe, and the file holds exactly their frames.
+fn check_file(path: &Path, fps: f64, episodes: &[Span], v: &mut Vec<String>) {
+    let track = match crate::sinks::mp4::read(path) {
+        Ok(t) => t,
+        Err(e) => {
+            v.push(e.to_string());
+            return;
+        }
+    };
+    let p = path.display();
+    // Every frame must last 1/fps, or LeRobot's timestamps miss the frames.
+    let ts = track.timescale as f64;
+    if let Some(d) = track
+        .deltas
+        .iter()
+        .find(|d| (**d as f64 * fps - ts).abs() > 1e-6)
+    {
+        v.push(format!(
+            "{p}: a frame lasts {d}/{} s, not 1/{fps} s",
+            track.timescale
+        ));
+    }
+    let mut at = 0i64;
+    for &(ei, first, n) in episodes {
+        if first != at {
+            v.push(format!(
+                "{p}: episode {ei} starts at frame {first}, expected {at}"
+            ));
+        }
+        if !track
+            .video
+            .sync
+            .get(first as usize)
+            .copied()
+            .unwrap_or(false)
+        {
+            v.push(format!("{p}: episode {ei} does not start on a keyframe"));
+        }
+        at = first + n;
+    }
+    if at != track.video.samples.len() as i64 {
+        v.push(format!(
+            "{p}: holds {} frames, its episodes {at}",
+            track.video.samples.len()
+        ));
     }
 }

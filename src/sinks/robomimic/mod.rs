@@ -54,6 +54,25 @@ fn matrix_ds(b: &mut hdf5_pure::DatasetBuilder, m: &Matrix) {
         .with_shape(&[m.rows as u64, m.cols as u64]);
 }
 
+/// Each camera's frames one frame later, the last frame repeated (next_obs of images).
+fn shifted_frames(
+    images: &[(String, [u64; 4], Vec<u8>)],
+    n: usize,
+) -> Vec<(String, [u64; 4], Vec<u8>)> {
+    images
+        .iter()
+        .map(|(name, shape, f)| {
+            let fb = (shape[1] * shape[2] * 3) as usize;
+            let mut v = Vec::with_capacity(f.len());
+            v.extend_from_slice(&f[fb.min(f.len())..]);
+            if n > 0 {
+                v.extend_from_slice(&f[(n - 1) * fb..n * fb]);
+            }
+            (name.clone(), *shape, v)
+        })
+        .collect()
+}
+
 fn shifted(m: &Matrix) -> Matrix {
     let mut data = m.data[m.cols.min(m.data.len())..].to_vec();
     if m.rows > 0 {
@@ -123,19 +142,8 @@ impl RobomimicWriter {
             *last = 1;
         }
         // next_obs is obs one frame later, the last frame repeated.
-        let next_images: Vec<(String, [u64; 4], Vec<u8>)> = if next_obs {
-            images
-                .iter()
-                .map(|(name, shape, f)| {
-                    let fb = (shape[1] * shape[2] * 3) as usize;
-                    let mut v = Vec::with_capacity(f.len());
-                    v.extend_from_slice(&f[fb.min(f.len())..]);
-                    if n > 0 {
-                        v.extend_from_slice(&f[(n - 1) * fb..n * fb]);
-                    }
-                    (name.clone(), *shape, v)
-                })
-                .collect()
+        let next_images = if next_obs {
+            shifted_frames(&images, n)
         } else {
             vec![]
         };
@@ -188,18 +196,25 @@ impl RobomimicWriter {
             })
             .map_err(|e| err(p, &key, e))?;
         let low_dim = (2 + obs.len()) * n * ep.qpos.cols * 4;
-        self.staged_bytes += (image_bytes + low_dim) * if next_obs { 2 } else { 1 };
+        self.staged((image_bytes + low_dim) * if next_obs { 2 } else { 1 }, &key)?;
+        self.total += n as u64;
+        self.demos += 1;
+        Ok(())
+    }
+
+    /// Count a demo of `bytes` as staged, and commit the staged demos to the file once they
+    /// reach [`COMMIT_BYTES`] or [`COMMIT_DEMOS`] (then ask the background sync to flush).
+    fn staged(&mut self, bytes: usize, key: &str) -> Result<()> {
+        self.staged_bytes += bytes;
         self.staged_demos += 1;
         if self.staged_bytes >= COMMIT_BYTES || self.staged_demos >= COMMIT_DEMOS {
-            self.file.commit().map_err(|e| err(p, &key, e))?;
+            self.file.commit().map_err(|e| err(&self.path, key, e))?;
             if let Some(f) = &self.background_sync {
                 f.request();
             }
             self.staged_bytes = 0;
             self.staged_demos = 0;
         }
-        self.total += n as u64;
-        self.demos += 1;
         Ok(())
     }
 
