@@ -62,8 +62,14 @@ impl CsvAnnotations {
                 "needs at least the columns episode,task",
             ));
         };
-        let (c_mode, c_s, c_split) = (col("mode"), col("mode_scaler"), col("split"));
-        let (c_seg0, c_seg1) = (col("segment_start"), col("segment_end"));
+        let cols = Columns {
+            episode: c_ep,
+            task: c_task,
+            mode: col("mode"),
+            mode_scaler: col("mode_scaler"),
+            split: col("split"),
+            segment: (col("segment_start"), col("segment_end")),
+        };
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         let dir = if dir.as_os_str().is_empty() {
             PathBuf::from(".")
@@ -72,93 +78,98 @@ impl CsvAnnotations {
         };
         let mut rows = BTreeMap::new();
         csv.rows("annotation", |line, rec, problems| {
-            let get = |c: Option<usize>| c.and_then(|c| rec.get(c)).filter(|s| !s.is_empty());
-            let episode = get(Some(c_ep)).unwrap_or("").to_string();
-            if episode.is_empty() {
-                problems.push(format!("line {line}: empty episode"));
-                return;
-            }
-            let mode = match get(c_mode) {
-                None => None,
-                Some(m) => {
-                    match Mode::parse(m) {
-                        Some(m) => Some(m),
-                        None => {
-                            problems.push(format!("line {line} ({episode}): mode: unknown mode {m:?} (expected A or B)"));
-                            return;
-                        }
-                    }
-                }
-            };
-            let mode_scaler = match get(c_s) {
-                None => None,
-                Some(s) => {
-                    match crate::episode::ModeScaler::parse(s) {
-                        Ok(v) => Some(v.get()),
-                        Err(e) => {
-                            problems.push(format!("line {line} ({episode}): mode_scaler: {e}"));
-                            return;
-                        }
-                    }
-                }
-            };
-            let split = match get(c_split) {
-                None => None,
-                Some(s) => match Split::parse(s) {
-                    Some(v) => Some(v),
-                    None => {
+            match cols.row(line, rec, &dir) {
+                Err(why) => problems.push(why),
+                Ok((key, row)) => {
+                    let episode = row.episode.clone();
+                    if let Some(prev) = rows.insert(key, row) {
                         problems.push(format!(
-                            "line {line} ({episode}): split: {s:?} is not train or valid"
+                            "line {line}: episode {episode} is annotated again (first on line {})",
+                            prev.line
                         ));
-                        return;
                     }
-                },
-            };
-            let segment = match parse_segment(get(c_seg0), get(c_seg1)) {
-                Ok(seg) => seg,
-                Err(why) => {
-                    problems.push(format!("line {line} ({episode}): {why}"));
-                    return;
                 }
-            };
-            let file = dir.join(&episode);
-            let key = match file.canonicalize() {
-                Ok(k) => k,
-                Err(_) => {
-                    problems.push(format!(
-                        "line {line}: episode file {} does not exist",
-                        file.display()
-                    ));
-                    return;
-                }
-            };
-            let task = get(Some(c_task)).map(str::to_string);
-            if let Some(t) = &task
-                && let Err(why) = crate::episode::check_name(t)
-            {
-                problems.push(format!("line {line} ({episode}): task: {why}"));
-                return;
-            }
-            let row = CsvRow {
-                line,
-                episode: episode.clone(),
-                task,
-                mode,
-                mode_scaler,
-                split,
-                segment,
-            };
-            if let Some(prev) = rows.insert(key, row) {
-                problems.push(format!(
-                    "line {line}: episode {episode} is annotated again (first on line {})",
-                    prev.line
-                ));
             }
         })?;
         Ok(CsvAnnotations {
             path: path.to_path_buf(),
             rows,
         })
+    }
+}
+
+/// Where each column of an annotations CSV is (the optional ones may be absent).
+struct Columns {
+    episode: usize,
+    task: usize,
+    mode: Option<usize>,
+    mode_scaler: Option<usize>,
+    split: Option<usize>,
+    segment: (Option<usize>, Option<usize>),
+}
+
+impl Columns {
+    /// One record as (the episode file's canonical path, its row), or the problem with it,
+    /// naming the line and the episode.
+    fn row(
+        &self,
+        line: usize,
+        rec: &csv::StringRecord,
+        dir: &Path,
+    ) -> std::result::Result<(PathBuf, CsvRow), String> {
+        let get = |c: Option<usize>| c.and_then(|c| rec.get(c)).filter(|s| !s.is_empty());
+        let episode = get(Some(self.episode)).unwrap_or("").to_string();
+        if episode.is_empty() {
+            return Err(format!("line {line}: empty episode"));
+        }
+        let at = |what: &str, why: String| format!("line {line} ({episode}): {what}: {why}");
+        let mode = match get(self.mode) {
+            None => None,
+            Some(m) => Some(
+                Mode::parse(m)
+                    .ok_or_else(|| at("mode", format!("unknown mode {m:?} (expected A or B)")))?,
+            ),
+        };
+        let mode_scaler = match get(self.mode_scaler) {
+            None => None,
+            Some(s) => Some(
+                crate::episode::ModeScaler::parse(s)
+                    .map_err(|e| at("mode_scaler", e.to_string()))?
+                    .get(),
+            ),
+        };
+        let split = match get(self.split) {
+            None => None,
+            Some(s) => Some(
+                Split::parse(s)
+                    .ok_or_else(|| at("split", format!("{s:?} is not train or valid")))?,
+            ),
+        };
+        let segment = parse_segment(get(self.segment.0), get(self.segment.1))
+            .map_err(|why| format!("line {line} ({episode}): {why}"))?;
+        let file = dir.join(&episode);
+        let key = file.canonicalize().map_err(|_| {
+            format!(
+                "line {line}: episode file {} does not exist",
+                file.display()
+            )
+        })?;
+        let task = get(Some(self.task)).map(str::to_string);
+        if let Some(t) = &task
+            && let Err(why) = crate::episode::check_name(t)
+        {
+            return Err(at("task", why.to_string()));
+        }
+        let row = CsvRow {
+            line,
+            episode,
+            task,
+            mode,
+            mode_scaler,
+            split,
+            segment,
+        };
+        Ok((key, row))
     }
 }
 

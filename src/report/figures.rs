@@ -195,6 +195,25 @@ pub struct BarPanel {
     pub y_range: Option<(f64, f64)>,
 }
 
+impl BarPanel {
+    /// The bars' extent with their SEM and a margin, always including 0.
+    fn fitted_range(&self) -> (f64, f64) {
+        let sem = |b: &Bar| if b.sem.is_finite() { b.sem } else { 0.0 };
+        let lo = self
+            .bars
+            .iter()
+            .map(|b| b.mean - sem(b))
+            .fold(0.0, f64::min);
+        let hi = self
+            .bars
+            .iter()
+            .map(|b| b.mean + sem(b))
+            .fold(0.0, f64::max);
+        let (lo, hi) = range_with_margin(lo, hi);
+        (if lo > 0.0 { 0.0 } else { lo }, hi)
+    }
+}
+
 /// Side-by-side bar panels sharing the task groups and scalers.
 pub struct Bars {
     pub groups: Vec<String>,
@@ -213,20 +232,7 @@ impl Plot for Bars {
         let ng = self.groups.len().max(1);
         let ns = self.scalers.len().max(1);
         for (panel, area) in self.panels.iter().zip(&areas) {
-            let (lo, hi) = panel.y_range.unwrap_or_else(|| {
-                let lo = panel
-                    .bars
-                    .iter()
-                    .map(|b| b.mean - if b.sem.is_finite() { b.sem } else { 0.0 })
-                    .fold(0.0, f64::min);
-                let hi = panel
-                    .bars
-                    .iter()
-                    .map(|b| b.mean + if b.sem.is_finite() { b.sem } else { 0.0 })
-                    .fold(0.0, f64::max);
-                let (lo, hi) = range_with_margin(lo, hi);
-                (if lo > 0.0 { 0.0 } else { lo }, hi)
-            });
+            let (lo, hi) = panel.y_range.unwrap_or_else(|| panel.fitted_range());
             let mut chart = ChartBuilder::on(area)
                 .caption(&panel.title, font(15))
                 .margin(8)
@@ -291,7 +297,17 @@ impl Plot for Bars {
                 .map_err(fe)?;
             }
         }
-        // legend: scaler colours, and what hatching means
+        self.legend(root, &legend)
+    }
+}
+
+impl Bars {
+    /// The scalers' colours, and what hatching means.
+    fn legend<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        legend: &DrawingArea<DB, Shift>,
+    ) -> Result<(), Invalid> {
         let mut x = 20;
         for s in &self.scalers {
             legend

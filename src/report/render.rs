@@ -148,97 +148,6 @@ struct View<'a> {
 }
 
 fn view<'a>(r: &'a Report, figures: &'a [(String, Figure)]) -> View<'a> {
-    let cells: Vec<CellRow> = r
-        .cells
-        .iter()
-        .map(|c| CellRow {
-            task: c.task.clone(),
-            s: trim_float(c.mode_scaler),
-            mode: c
-                .mode
-                .map(|m| m.as_str().to_string())
-                .unwrap_or_else(|| "–".into()),
-            n: c.n,
-            transfer: c.transfer,
-            values: CELL_METRICS
-                .iter()
-                .map(|m| {
-                    c.metrics
-                        .get(*m)
-                        .map(|v| pm(v.mean, v.sem))
-                        .unwrap_or_default()
-                })
-                .collect(),
-        })
-        .collect();
-    let spearman: Vec<SpRow> = r
-        .spearman
-        .iter()
-        .map(|s| SpRow {
-            task: s.task.clone(),
-            metric: s.metric.clone(),
-            rho: num(s.stat.rho),
-            p: p_value(s.stat.p),
-            n: s.stat.n,
-            negative: s.stat.rho < 0.0,
-            note: s.stat.note.clone().unwrap_or_default(),
-        })
-        .collect();
-    let pca: Vec<PcaView> = r
-        .pca
-        .iter()
-        .map(|p| PcaView {
-            stream: p.stream.clone(),
-            dim: p.dim,
-            n_train: p.n_train,
-            n_rollout: p.n_rollout,
-            solver: format!("{:?}", p.solver).to_lowercase(),
-            evr: p
-                .explained_variance_ratio
-                .iter()
-                .map(|v| format!("{:.2}%", 100.0 * v))
-                .collect::<Vec<_>>()
-                .join(", "),
-        })
-        .collect();
-    let ratings: Vec<RatingRow> = r
-        .ratings
-        .iter()
-        .map(|c| RatingRow {
-            task: c.task.clone(),
-            s: trim_float(c.mode_scaler),
-            n: c.n,
-            style: pm(c.style_adhesion.mean, c.style_adhesion.sem),
-            completion: pm(c.task_completion.mean, c.task_completion.sem),
-        })
-        .collect();
-    let completion: Vec<CompletionRow> = r
-        .completion
-        .iter()
-        .map(|c| CompletionRow {
-            task: c.task.clone(),
-            s: trim_float(c.mode_scaler),
-            n: c.n,
-            transfer: c.transfer,
-            completion: pm(c.completion.mean, c.completion.sem),
-            success: format!("{:.2}", c.success_rate),
-        })
-        .collect();
-    let mono: Vec<MonoRow> = r
-        .style_monotonic
-        .iter()
-        .map(|m| MonoRow {
-            task: m.task.clone(),
-            direction: m.direction.clone(),
-            means: m
-                .scalers
-                .iter()
-                .zip(&m.means)
-                .map(|(s, v)| format!("s={}: {}", trim_float(*s), num(*v)))
-                .collect::<Vec<_>>()
-                .join(", "),
-        })
-        .collect();
     let figs: Vec<FigView> = figures
         .iter()
         .map(|(section, f)| FigView {
@@ -261,15 +170,100 @@ fn view<'a>(r: &'a Report, figures: &'a [(String, Figure)]) -> View<'a> {
     View {
         r,
         metric_names: &CELL_METRICS,
-        cells,
-        spearman,
-        pca,
-        ratings,
-        mono,
-        completion,
+        cells: r.cells.iter().map(cell_row).collect(),
+        spearman: r.spearman.iter().map(spearman_row).collect(),
+        pca: r.pca.iter().map(pca_view).collect(),
+        ratings: r.ratings.iter().map(rating_row).collect(),
+        mono: r.style_monotonic.iter().map(mono_row).collect(),
+        completion: r.completion.iter().map(completion_row).collect(),
         figures: figs,
         training,
         scalers: r.scalers.iter().map(|s| trim_float(*s)).collect(),
+    }
+}
+
+fn cell_row(c: &super::Cell) -> CellRow {
+    CellRow {
+        task: c.task.clone(),
+        s: trim_float(c.mode_scaler),
+        mode: c
+            .mode
+            .map(|m| m.as_str().to_string())
+            .unwrap_or_else(|| "–".into()),
+        n: c.n,
+        transfer: c.transfer,
+        values: CELL_METRICS
+            .iter()
+            .map(|m| {
+                c.metrics
+                    .get(*m)
+                    .map(|v| pm(v.mean, v.sem))
+                    .unwrap_or_default()
+            })
+            .collect(),
+    }
+}
+
+fn spearman_row(s: &super::SpearmanRow) -> SpRow {
+    SpRow {
+        task: s.task.clone(),
+        metric: s.metric.clone(),
+        rho: num(s.stat.rho),
+        p: p_value(s.stat.p),
+        n: s.stat.n,
+        negative: s.stat.rho < 0.0,
+        note: s.stat.note.clone().unwrap_or_default(),
+    }
+}
+
+fn pca_view(p: &super::PcaStream) -> PcaView {
+    PcaView {
+        stream: p.stream.clone(),
+        dim: p.dim,
+        n_train: p.n_train,
+        n_rollout: p.n_rollout,
+        solver: format!("{:?}", p.solver).to_lowercase(),
+        evr: p
+            .explained_variance_ratio
+            .iter()
+            .map(|v| format!("{:.2}%", 100.0 * v))
+            .collect::<Vec<_>>()
+            .join(", "),
+    }
+}
+
+fn rating_row(c: &super::RatingCell) -> RatingRow {
+    RatingRow {
+        task: c.task.clone(),
+        s: trim_float(c.mode_scaler),
+        n: c.n,
+        style: pm(c.style_adhesion.mean, c.style_adhesion.sem),
+        completion: pm(c.task_completion.mean, c.task_completion.sem),
+    }
+}
+
+fn completion_row(c: &super::CompletionCell) -> CompletionRow {
+    CompletionRow {
+        task: c.task.clone(),
+        s: trim_float(c.mode_scaler),
+        n: c.n,
+        transfer: c.transfer,
+        completion: pm(c.completion.mean, c.completion.sem),
+        success: format!("{:.2}", c.success_rate),
+    }
+}
+
+fn mono_row(m: &super::Monotonic) -> MonoRow {
+    MonoRow {
+        task: m.task.clone(),
+        direction: m.direction.clone(),
+        means: m
+            .scalers
+            .iter()
+            .zip(&m.means)
+            .map(|(s, v)| format!("s={}: {}", trim_float(*s), num(*v)))
+            .collect::<Vec<_>>()
+            .join(", "),
     }
 }
 
