@@ -523,30 +523,10 @@ fn stage(
         ));
         return;
     };
-    let run = match t.get("run").map(|v| v.get_ref()) {
-        Some(DeValue::String(c)) => Some((c.to_string(), commands.spec(c))),
-        _ => None,
-    };
-    let spec = match run {
-        Some((_, Some(spec))) => spec,
-        Some((c, None)) => {
-            errors.push((
-                line,
-                format!(
-                    "stage {name:?}: run = {c:?} is not a stage command ({})",
-                    commands.names()
-                ),
-            ));
-            return;
-        }
-        None => {
-            errors.push((
-                line,
-                format!(
-                    "stage {name:?}: needs run = \"COMMAND\" ({})",
-                    commands.names()
-                ),
-            ));
+    let spec = match stage_command(&name, t, commands) {
+        Ok(spec) => spec,
+        Err(why) => {
+            errors.push((line, why));
             return;
         }
     };
@@ -603,6 +583,22 @@ fn stage(
         line,
         values,
     });
+}
+
+/// The stage command a stage table's `run` names, or why it names none.
+fn stage_command(name: &str, t: &DeTable, commands: &Commands) -> Result<StageSpec, String> {
+    match t.get("run").map(|v| v.get_ref()) {
+        Some(DeValue::String(c)) => commands.spec(c).ok_or_else(|| {
+            format!(
+                "stage {name:?}: run = {c:?} is not a stage command ({})",
+                commands.names()
+            )
+        }),
+        _ => Err(format!(
+            "stage {name:?}: needs run = \"COMMAND\" ({})",
+            commands.names()
+        )),
+    }
 }
 
 /// The argument of subcommand `sub` a stage key names (a positional by its id, an option by

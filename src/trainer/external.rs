@@ -87,14 +87,7 @@ pub fn run(
         String::new(),
         STDERR_TAIL_LINES,
     );
-    let tail_text = || {
-        let t = tail.lock().unwrap_or_else(|e| e.into_inner());
-        if t.is_empty() {
-            None
-        } else {
-            Some(t.iter().cloned().collect::<Vec<_>>().join("\n"))
-        }
-    };
+    let tail_text = || tail_of(&tail);
 
     let started = Instant::now();
     let deadline = timeout_s.map(|t| started + Duration::from_secs_f64(t));
@@ -103,21 +96,20 @@ pub fn run(
     let mut status = None;
     loop {
         if stdout_open {
-            match rx.recv_timeout(Duration::from_millis(20)) {
-                Ok(Line::Text(line)) => {
-                    if said.line(&line, log) {
+            match said.read(&rx, log) {
+                Read::Line { broken } => {
+                    if broken {
                         // The protocol is broken: stop the trainer rather than guess.
                         kill_tree(&child, Some(pid));
                     }
                     continue;
                 }
-                Ok(Line::TooLong) => {
-                    said.too_long();
+                Read::TooLong => {
                     kill_tree(&child, Some(pid));
                     stdout_open = false;
                 }
-                Ok(Line::End) | Err(mpsc::RecvTimeoutError::Disconnected) => stdout_open = false,
-                Err(mpsc::RecvTimeoutError::Timeout) => {}
+                Read::Closed => stdout_open = false,
+                Read::Nothing => {}
             }
         } else {
             std::thread::sleep(Duration::from_millis(20));
@@ -161,11 +153,50 @@ pub fn run(
     }
 }
 
+/// The stderr tail kept so far as one text, or `None` when the trainer wrote none.
+fn tail_of(tail: &Mutex<std::collections::VecDeque<String>>) -> Option<String> {
+    let t = tail.lock().unwrap_or_else(|e| e.into_inner());
+    if t.is_empty() {
+        None
+    } else {
+        Some(t.iter().cloned().collect::<Vec<_>>().join("\n"))
+    }
+}
+
 /// What the trainer's stdout has said so far: its lines counted, the first protocol error.
 #[derive(Default)]
 struct Said {
     lines: usize,
     error: Option<String>,
+}
+
+/// What one wait of up to 20 ms on the trainer's stdout brought.
+enum Read {
+    /// A line, recorded; `broken` when it broke the protocol (the first error is kept).
+    Line { broken: bool },
+    /// A line over [`MAX_LINE`]: recorded as the protocol error, nothing more is read.
+    TooLong,
+    /// Stdout closed.
+    Closed,
+    /// Nothing yet.
+    Nothing,
+}
+
+impl Said {
+    /// Wait up to 20 ms for the next stdout line and record it.
+    fn read(&mut self, rx: &mpsc::Receiver<Line>, log: &mut EventLog) -> Read {
+        match rx.recv_timeout(Duration::from_millis(20)) {
+            Ok(Line::Text(line)) => Read::Line {
+                broken: self.line(&line, log),
+            },
+            Ok(Line::TooLong) => {
+                self.too_long();
+                Read::TooLong
+            }
+            Ok(Line::End) | Err(mpsc::RecvTimeoutError::Disconnected) => Read::Closed,
+            Err(mpsc::RecvTimeoutError::Timeout) => Read::Nothing,
+        }
+    }
 }
 
 impl Said {

@@ -445,11 +445,6 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     let n_chunks = picked.len();
 
     let pairs = mode_pairs(rm, &p, n_chunks, log)?;
-    let mut needed: std::collections::HashMap<i64, Vec<f64>> = pairs
-        .iter()
-        .flat_map(|(a, b)| [(*a, Vec::new()), (*b, Vec::new())])
-        .collect();
-
     let total_steps = (p.spatial_levels.len() + p.temporal_levels.len() + 2) as u64;
     let mut step = 0u64;
     log.record(Event::Log {
@@ -459,37 +454,15 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
         ),
         stream: None,
     })?;
-    let mut fit_sp = Vec::new();
-    let mut fit_te = Vec::new();
-    for (g, first) in batches(&manifest, &cp) {
-        for r in batch_rows(&demos, g, joints, &cp, p.pool, first)? {
-            if let Some(slot) = needed.get_mut(&r.chunk_id) {
-                *slot = r.sp.clone();
-            }
-            if picked[r.chunk_id as usize] {
-                fit_sp.extend_from_slice(&r.sp);
-                fit_te.extend_from_slice(&r.te);
-            }
-        }
-    }
-    progress(log, &mut step, total_steps, BTreeMap::new())?;
-
+    let (fit_sp, fit_te, mode_dirs) = fit_vectors(
+        (&manifest, &demos),
+        &cp,
+        &p,
+        &picked,
+        &pairs,
+        (log, &mut step, total_steps),
+    )?;
     let dim_sp = p.pool * joints;
-    let mut diffs = Vec::with_capacity(pairs.len() * dim_sp);
-    for (a, b) in &pairs {
-        let (va, vb) = (&needed[a], &needed[b]);
-        diffs.extend(vb.iter().zip(va).map(|(y, x)| y - x));
-    }
-    drop(needed);
-    let mode_dirs =
-        super::quantize::principal_directions(&diffs, dim_sp, p.spatial_mode_directions)
-            .map_err(|e| Error::input(demos.path(), "swap-pair spatial differences", e))?;
-    drop(diffs);
-    if !mode_dirs.is_empty() {
-        fit_sp
-            .par_chunks_mut(dim_sp)
-            .for_each(|v| super::quantize::project_out(v, &mode_dirs));
-    }
     let dim_te = cp.dct_coeffs * joints;
     let mut fit_stream = |name: &str, x: &[f64], dim: usize, ks: &[usize], label: &str| {
         let (q, reps) = Quantizer::fit(
@@ -539,6 +512,56 @@ pub fn train(rm: &RunManifest, log: &mut EventLog) -> Result<RvqMetrics> {
     };
     write_outputs(&run, &p, &cp, &enc, &metrics, log)?;
     Ok(metrics)
+}
+
+/// The vectors the quantizers fit on — the picked chunks' spatial and temporal features — and
+/// the spatial stream's mode directions (the principal directions of the swap pairs' spatial
+/// differences, row-major), already projected out of the spatial vectors. One pass over the
+/// dataset, then one progress step.
+fn fit_vectors(
+    (manifest, demos): (&Manifest, &Demos),
+    cp: &ChunkParams,
+    p: &RvqParams,
+    picked: &[bool],
+    pairs: &[(i64, i64)],
+    (log, step, total_steps): (&mut EventLog, &mut u64, u64),
+) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let joints = manifest.joint_names.len();
+    let mut needed: std::collections::HashMap<i64, Vec<f64>> = pairs
+        .iter()
+        .flat_map(|(a, b)| [(*a, Vec::new()), (*b, Vec::new())])
+        .collect();
+    let mut fit_sp = Vec::new();
+    let mut fit_te = Vec::new();
+    for (g, first) in batches(manifest, cp) {
+        for r in batch_rows(demos, g, joints, cp, p.pool, first)? {
+            if let Some(slot) = needed.get_mut(&r.chunk_id) {
+                *slot = r.sp.clone();
+            }
+            if picked[r.chunk_id as usize] {
+                fit_sp.extend_from_slice(&r.sp);
+                fit_te.extend_from_slice(&r.te);
+            }
+        }
+    }
+    progress(log, step, total_steps, BTreeMap::new())?;
+    let dim_sp = p.pool * joints;
+    let mut diffs = Vec::with_capacity(pairs.len() * dim_sp);
+    for (a, b) in pairs {
+        let (va, vb) = (&needed[a], &needed[b]);
+        diffs.extend(vb.iter().zip(va).map(|(y, x)| y - x));
+    }
+    drop(needed);
+    let mode_dirs =
+        super::quantize::principal_directions(&diffs, dim_sp, p.spatial_mode_directions)
+            .map_err(|e| Error::input(demos.path(), "swap-pair spatial differences", e))?;
+    drop(diffs);
+    if !mode_dirs.is_empty() {
+        fit_sp
+            .par_chunks_mut(dim_sp)
+            .for_each(|v| super::quantize::project_out(v, &mode_dirs));
+    }
+    Ok((fit_sp, fit_te, mode_dirs))
 }
 
 /// Each stream's metrics: its levels' errors, and how well its first-level codes separate the
