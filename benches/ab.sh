@@ -9,7 +9,9 @@
 # Inputs (made once by OLD's synth): 10 JPEG ALOHA episodes of 480x640 (one per task-mode
 # cell), 10 s each, and the same as ROS 2 MCAP, for the two ingests (to 128x128); for the
 # later stages a 200-episode dataset without images (20 per cell, ~18 s each) and 90 rollouts.
-# Steps: ingest ALOHA, ingest MCAP, features, pair-swaps, train (built-in rvq), report.
+# Steps: synth (ALOHA JPEG and MCAP, as the inputs), ingest ALOHA, ingest MCAP, features,
+# pair-swaps, train (built-in rvq), report, merge (the 200 episodes' plan in 2 shards) and
+# rollout (the expert, 60 episodes at 64x64).
 set -euo pipefail
 [ $# -ge 2 ] || { echo "usage: $0 OLD_BINARY NEW_BINARY [ROUNDS] [WORKDIR]" >&2; exit 2; }
 A=$(realpath "$1"); B=$(realpath "$2"); ROUNDS=${3:-3}; W=${4:-$(mktemp -d)}
@@ -23,11 +25,17 @@ if [ ! -d rec ]; then
   "$A" synth --out roll --episodes 5 --no-images --mode-scaler 0.2,0.5,0.8 --seed 2 > /dev/null
   "$A" ingest roll --annotations roll/annotations.csv --out rollouts > /dev/null
   for t in A B; do cp -r bigds "ds_$t"; done
+  "$A" plan big --annotations big/annotations.csv --shards 2 --out plan.json > /dev/null
+  for k in 0 1; do "$A" ingest --plan plan.json --shard $k/2 --out parts/part-$k > /dev/null; done
 fi
-steps=(ingest mcap features pairs train report)
+steps=(synth synth-mcap ingest mcap features pairs train report merge rollout)
 run_step() { # binary tag step
   local bin=$1 t=$2 s=$3 d="ds_$2"
   case $s in
+    synth) "$bin" synth --out "syn_$t" --episodes 1 --duration 10 --image-size 480x640 --seed 1 --force ;;
+    synth-mcap) "$bin" synth --out "synm_$t" --episodes 1 --duration 10 --image-size 480x640 --format mcap --seed 1 --force ;;
+    merge) "$bin" merge plan.json parts --out "merged_$t" --force ;;
+    rollout) "$bin" rollout --policy expert --episodes 10 --mode-scaler 0.1,0.9 --tasks look,pick,pour --image-size 64x64 --out "roll_$t" --force ;;
     ingest) "$bin" ingest rec --annotations rec/annotations.csv --out "img_$t" --image-size 128x128 --force ;;
     mcap) "$bin" ingest bags --out "mcap_$t" --image-size 128x128 --force ;;
     features) "$bin" features "$d" --force ;;
