@@ -90,3 +90,4 @@ pub mod sinks;
 pub mod sources;
 pub mod synth;
 pub mod trainer;
+pub mod validate;

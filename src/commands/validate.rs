@@ -1,5 +1,5 @@
 //! `momo-data validate`: every violation of a dataset directory's contracts, not just the
-//! first (the checks live in [`crate::dataset::check`] and beside each writer); exit 1 when
+//! first (the checks live in [`crate::validate`] and beside each writer); exit 1 when
 //! there is one.
 
 use std::path::Path;
@@ -9,7 +9,7 @@ use crate::outcome::Outcome;
 
 /// Check the dataset and print the violations and warnings.
 pub fn execute(dataset: &Path) -> Result<Outcome> {
-    let r = crate::dataset::check::run(dataset)?;
+    let r = crate::validate::run(dataset)?;
     let json = serde_json::to_value(&r).expect("summaries serialize");
     let warnings: String = r
         .warnings

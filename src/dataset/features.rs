@@ -60,7 +60,7 @@ pub fn chunks_schema(dct_len: i32) -> SchemaRef {
 
 /// Parquet properties of the chunk table (dictionaries on the string columns, `dct` plain).
 pub fn props() -> WriterProperties {
-    crate::sinks::parquet_properties_with(Some(&["task", "mode", "split"]), &["dct.list.item"])
+    super::parquet::parquet_properties_with(Some(&["task", "mode", "split"]), &["dct.list.item"])
 }
 
 /// `features/chunks.parquet` and `features/features.hdf5`, written batch by batch.

@@ -15,9 +15,9 @@
 //!   .momo/                 pipeline stamps
 //! ```
 
-pub mod check;
 pub mod features;
 pub mod lerobot;
+pub mod parquet;
 pub mod robomimic;
 pub mod swap_pairs;
 pub mod tables;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use crate::episode::{Annotation, Camera, Episode, Matrix};
 use crate::error::{Error, Result};
 use crate::manifest::EpisodeEntry;
-use crate::sinks::Layout;
+use crate::manifest::Layout;
 
 /// The demos of a Robomimic file, each group resolved once: looking `data/demo_N` up by name
 /// scans `/data`'s whole link list, which for thousands of demos makes per-demo lookups

@@ -15,8 +15,38 @@ use serde::Serialize;
 use super::Dataset;
 use crate::episode::Mode;
 use crate::error::{Error, IoContext, Result};
-use crate::pairing::Strategy;
-use crate::pairing::donors::Pair;
+
+/// How donors are matched in task progress (the table's `strategy` column).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Strategy {
+    /// Nearest phase = start / (episode length − 1).
+    Phase,
+    /// The base chunk's centre mapped through the DTW warping path of the two episodes.
+    Dtw,
+}
+
+impl Strategy {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Strategy::Phase => "phase",
+            Strategy::Dtw => "dtw",
+        }
+    }
+}
+
+/// One pair (a row of the table): a base chunk and one of its donors, as `pairing` matches them.
+#[derive(Debug, Clone)]
+pub struct Pair {
+    pub base: i64,
+    pub donor: i64,
+    pub base_episode: usize,
+    pub donor_episode: usize,
+    pub base_phase: f64,
+    pub donor_phase: f64,
+    pub cost: f64,
+    pub rank: usize,
+}
 
 /// Arrow schema of `features/swap_pairs.parquet`.
 pub fn schema() -> SchemaRef {
@@ -38,7 +68,7 @@ pub fn schema() -> SchemaRef {
 
 /// Writer properties of `swap_pairs.parquet` (dictionary-encoded string columns).
 pub fn props() -> parquet::file::properties::WriterProperties {
-    crate::sinks::parquet_properties(Some(&["task", "base_mode", "donor_mode", "strategy"]))
+    super::parquet::parquet_properties(Some(&["task", "base_mode", "donor_mode", "strategy"]))
 }
 
 /// One task's pairs as rows of `swap_pairs.parquet` (`None` when it has none); `mode_of` gives

@@ -60,18 +60,8 @@ impl EpisodeChunks {
     }
 }
 
-/// One pair: a base chunk and one of its donors.
-#[derive(Debug, Clone)]
-pub struct Pair {
-    pub base: i64,
-    pub donor: i64,
-    pub base_episode: usize,
-    pub donor_episode: usize,
-    pub base_phase: f64,
-    pub donor_phase: f64,
-    pub cost: f64,
-    pub rank: usize,
-}
+// A pair is a row of the pair table, so the file layer defines it.
+pub use crate::dataset::swap_pairs::Pair;
 
 /// The pairs of one task's episodes (`actions[episode]` row-major, `joints` wide; chunks of
 /// `chunk_len` frames), sorted by base chunk then donor rank, and how many DTW alignments

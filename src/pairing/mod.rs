@@ -6,24 +6,8 @@
 pub mod donors;
 pub mod stage;
 
-/// How donors are matched in task progress.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Strategy {
-    /// Nearest phase = start / (episode length − 1).
-    Phase,
-    /// The base chunk's centre mapped through the DTW warping path of the two episodes.
-    Dtw,
-}
-
-impl Strategy {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Strategy::Phase => "phase",
-            Strategy::Dtw => "dtw",
-        }
-    }
-}
+// The strategy is a column of the pair table, so the file layer defines it.
+pub use crate::dataset::swap_pairs::Strategy;
 
 /// Index of the start in `starts` (sorted) whose phase is nearest `phase`; ties → earlier.
 pub fn nearest_phase(starts: &[usize], len: usize, phase: f64) -> usize {

@@ -120,8 +120,12 @@ pub fn spool_latents(root: &Path, index: usize, row: &RolloutRow, lat: &Latents)
     let batch = RecordBatch::try_new(schema.clone(), cols)
         .map_err(|e| Error::input(&path, "arrow", Invalid::from_error(e)))?;
     let f = File::create(&path).at(&path)?;
-    let mut w = ArrowWriter::try_new(f, schema, Some(crate::sinks::parquet_properties(None)))
-        .map_err(|e| Error::input(&path, "parquet", Invalid::from_error(e)))?;
+    let mut w = ArrowWriter::try_new(
+        f,
+        schema,
+        Some(crate::dataset::parquet::parquet_properties(None)),
+    )
+    .map_err(|e| Error::input(&path, "parquet", Invalid::from_error(e)))?;
     w.write(&batch)
         .map_err(|e| Error::input(&path, "parquet", Invalid::from_error(e)))?;
     w.close()
@@ -159,7 +163,7 @@ pub fn write_latents(root: &Path, path: &Path, episodes: usize) -> Result<bool> 
                 ArrowWriter::try_new(
                     f,
                     schema.clone(),
-                    Some(crate::sinks::parquet_properties(None)),
+                    Some(crate::dataset::parquet::parquet_properties(None)),
                 )
                 .map_err(parquet_err)?,
             );
@@ -284,7 +288,7 @@ pub fn write(path: &Path, rows: &[RolloutRow], latency: bool) -> Result<()> {
     let mut w = ArrowWriter::try_new(
         f,
         schema(),
-        Some(crate::sinks::parquet_properties(Some(&["task"]))),
+        Some(crate::dataset::parquet::parquet_properties(Some(&["task"]))),
     )
     .map_err(|e| Error::input(path, "parquet", Invalid::from_error(e)))?;
     w.write(&batch)

@@ -310,7 +310,7 @@ struct LatentsWriter {
 impl LatentsWriter {
     fn create(path: &Path) -> Result<LatentsWriter> {
         let file = File::create(path).at(path)?;
-        let props = crate::sinks::parquet_properties_with(
+        let props = crate::dataset::parquet::parquet_properties_with(
             Some(&["source", "task"]),
             &["z_sp.list.item", "z_te.list.item"],
         );

@@ -29,11 +29,11 @@ use parquet::file::properties::WriterProperties;
 use rayon::prelude::*;
 use serde_json::{Value, json};
 
-use super::Layout;
 use super::stats::{self, FeatureStats};
 use crate::episode::{Episode, Matrix};
 use crate::error::{Error, IoContext, Result};
 use crate::imaging;
+use crate::manifest::Layout;
 use crate::sinks::video::{self, EncodedVideo};
 use videos::{Placed, VideoFiles};
 
@@ -493,7 +493,7 @@ pub struct LeRobotWriter {
 }
 
 fn props() -> WriterProperties {
-    super::parquet_properties(None)
+    crate::dataset::parquet::parquet_properties(None)
 }
 
 fn pq_err(path: &Path, e: impl std::fmt::Display) -> Error {

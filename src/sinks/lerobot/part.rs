@@ -11,7 +11,7 @@ use arrow_schema::SchemaRef;
 use super::{Images, PartEpisode, PreparedEpisode, data_schema, image_key, read_err};
 use crate::dataset::lerobot as files;
 use crate::error::{Error, IoContext, Result};
-use crate::sinks::Layout;
+use crate::manifest::Layout;
 use crate::sinks::mp4;
 use crate::sinks::video::EncodedVideo;
 

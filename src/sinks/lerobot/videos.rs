@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use super::{CHUNKS_SIZE, image_key};
 use crate::dataset::lerobot::video_path;
 use crate::error::{IoContext, Result};
-use crate::sinks::Layout;
+use crate::manifest::Layout;
 use crate::sinks::mp4::Mp4Writer;
 use crate::sinks::video::EncodedVideo;
 

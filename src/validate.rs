@@ -1,6 +1,8 @@
 //! `momo-data validate`: checks a dataset directory against its contracts and lists every
-//! violation, not just the first: `momo.json` and the features tables here, each format by the
-//! check beside its writer (`sinks::robomimic::check`, `sinks::lerobot::check`).
+//! violation, not just the first: `momo.json` and the features tables here (held against the
+//! schemas `crate::dataset` writes them with), each format by the check beside its writer
+//! (`sinks::robomimic::check`, `sinks::lerobot::check`). It stands above the file layer and the
+//! sinks, so neither imports the other for it.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -114,7 +116,7 @@ fn check_features(m: &Manifest, ds: &crate::dataset::Dataset, v: &mut Vec<String
     if let Some(b) = chunks.first() {
         for problem in check_columns(
             "chunks.table.json",
-            &super::features::chunks_schema(1),
+            &crate::dataset::features::chunks_schema(1),
             &b.schema(),
         ) {
             v.push(format!("{}: {problem}", cp.display()));
@@ -166,7 +168,7 @@ fn check_features(m: &Manifest, ds: &crate::dataset::Dataset, v: &mut Vec<String
     if let Some(b) = pairs.first() {
         for problem in check_columns(
             "swap_pairs.table.json",
-            &super::swap_pairs::schema(),
+            &crate::dataset::swap_pairs::schema(),
             &b.schema(),
         ) {
             v.push(format!("{}: {problem}", pp.display()));
