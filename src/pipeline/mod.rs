@@ -47,7 +47,8 @@ pub struct StageReport {
     pub command: String,
     /// `ran`, `skipped` (up to date), `would-run`, `up-to-date` (dry run), `checked`.
     pub status: String,
-    /// Why it ran: `forced`, `new`, `changed`, `outputs missing`, `upstream ran`.
+    /// Why it ran: `forced`, `new`, `changed`, `outputs missing`, `interrupted last time`,
+    /// `upstream ran`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
     pub seconds: f64,
@@ -99,15 +100,19 @@ pub fn load_for<C: CommandLine>(o: &RunOptions) -> Result<Pipeline> {
     Ok(pipeline)
 }
 
-/// `<workdir>/.momo/pending/<stage>.json`: written before a stage runs and removed once its
-/// output, provenance and stamp are all in place. Outside every output on purpose, so it
-/// survives a `--force` replacement: after a kill at any point, the next run knows the output
-/// (if any) is the pipeline's own and runs the stage again.
-fn pending_marker(workdir: &Path, stage: &str) -> PathBuf {
+/// `<workdir>/.momo/pending/<stage>-<hash of its output>.json`: written before a stage runs and
+/// removed once its output, provenance and stamp are all in place. Outside every output on
+/// purpose, so it survives a `--force` replacement: after a kill at any point, the next run
+/// knows the output (if any) is the pipeline's own and runs the stage again. Keyed by the
+/// output the marker speaks for, not by the stage's name alone: two pipelines in one workdir
+/// (`momo.toml` and `expert.toml` both have a `rollouts` stage) must not take or clear each
+/// other's markers.
+fn pending_marker(workdir: &Path, s: &Stage) -> PathBuf {
+    let output = crate::fsutil::sha256_bytes(s.output.to_string_lossy().as_bytes());
     workdir
         .join(crate::dataset::STAMPS)
         .join("pending")
-        .join(format!("{stage}.json"))
+        .join(format!("{}-{}.json", s.name, &output[..12]))
 }
 
 fn decide(
@@ -241,7 +246,7 @@ pub fn run<C: CommandLine>(o: &RunOptions, runner: Runner<C>) -> Result<RunSumma
         }
         crate::interrupt::check()?;
         let t0 = Instant::now();
-        let pending = pending_marker(&workdir, &s.name);
+        let pending = pending_marker(&workdir, s);
         let (stamp, reason) = decide(s, stage_cmds[i], io, &mut cache, forced, pending.exists())?;
         let Some(reason) = reason else {
             eprintln!(
@@ -318,7 +323,7 @@ fn would_run(
     if upstream_ran {
         return ("would-run", Some("upstream would run".to_string()));
     }
-    let pending = pending_marker(workdir, &s.name).exists();
+    let pending = pending_marker(workdir, s).exists();
     match decide(s, cmd, io, cache, forced, pending) {
         Ok((_, Some(r))) => ("would-run", Some(r)),
         Ok((_, None)) => ("up-to-date", None),
@@ -340,7 +345,7 @@ fn refuse_unowned(
     let mut problems = Vec::new();
     for ((s, io), cmd) in pipeline.stages.iter().zip(ios).zip(cmds) {
         let failed_run = cmd.failed_attempt(io);
-        let pending = pending_marker(workdir, &s.name).exists();
+        let pending = pending_marker(workdir, s).exists();
         if io.owned.exists()
             && !io.stamp.exists()
             && !failed_run
@@ -387,7 +392,10 @@ fn execute<C: CommandLine>(
     std::fs::create_dir_all(marker_dir).at(marker_dir)?;
     crate::fsutil::write_atomic(
         pending,
-        (serde_json::json!({"stage": s.name, "stamp": stamp.key}).to_string() + "\n").as_bytes(),
+        (serde_json::json!({"stage": s.name, "output": s.output, "pipeline": pipeline.name, "stamp": stamp.key})
+            .to_string()
+            + "\n")
+            .as_bytes(),
     )?;
     if io.stamp.exists() {
         std::fs::remove_file(&io.stamp).at(&io.stamp)?;

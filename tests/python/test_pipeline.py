@@ -249,6 +249,55 @@ def test_a_failing_stage_stops_the_pipeline_and_a_fixed_one_resumes(demo, tmp_pa
     assert json.loads((w / "demo" / "run" / "status.json").read_text())["state"] == "succeeded"
 
 
+def test_two_pipelines_in_one_workdir_keep_their_own_interrupted_stages(tmp_path, bin_path):
+    """Two pipelines sharing a workdir and stage names (as momo.toml and expert.toml share
+    `rollouts`): one's failed stage stays marked interrupted while the other runs its
+    same-named stage from scratch, and the other's finishing does not clear the first's mark."""
+    script = tmp_path / "t.py"
+    script.write_text("import sys\nprint('no GPU here', file=sys.stderr)\nsys.exit(4)\n")
+    spec = tmp_path / "t.toml"
+    spec.write_text(f'command = ["{sys.executable}", "{script}"]\n')
+    # both start with a synth stage `rec` and an ingest of it; only `one` goes on to train
+    head = """
+[stage.rec]
+run = "synth"
+out = "{p}/rec"
+episodes = 1
+tasks = ["pick"]
+no_images = true
+duration = 3.0
+
+[stage.{ingest}]
+run = "ingest"
+inputs = ["@rec"]
+annotations = "@rec/annotations.csv"
+out = "{p}/{ingest}"
+formats = ["robomimic"]
+"""
+    one = tmp_path / "one.toml"
+    one.write_text(head.format(p="one", ingest="data") + f"""
+[stage.feat]
+run = "features"
+dataset = "@data"
+
+[stage.ds]
+run = "train"
+dataset = "@feat"
+trainer = "{spec}"
+out = "one/run"
+""")
+    two = tmp_path / "two.toml"
+    two.write_text(head.format(p="two", ingest="ds"))
+    wd = tmp_path / "wd"
+    p, _ = run_pipeline(one, wd, check=False)
+    assert p.returncode == 1 and "exited with code 4" in p.stderr
+    _, s = run_pipeline(two, wd)
+    assert {x["name"]: x["reason"] for x in s["stages"]} == {"rec": "new", "ds": "new"}
+    p, _ = run_pipeline(one, wd, check=False)
+    assert p.returncode == 1
+    assert "ds (train): running (interrupted last time)" in p.stderr, p.stderr
+
+
 def test_the_whole_demo_is_byte_identical_for_any_jobs(tmp_path, bin_path):
     for j in ("1", "2"):
         momo("run", DEMO, "--workdir", tmp_path / j, "--jobs", j)
