@@ -390,13 +390,10 @@ fn execute<C: CommandLine>(
     // finished, nor its output foreign.
     let marker_dir = pending.parent().expect("marker has a parent");
     std::fs::create_dir_all(marker_dir).at(marker_dir)?;
-    crate::fsutil::write_atomic(
-        pending,
-        (serde_json::json!({"stage": s.name, "output": s.output, "pipeline": pipeline.name, "stamp": stamp.key})
-            .to_string()
-            + "\n")
-            .as_bytes(),
-    )?;
+    let mark = serde_json::json!({
+        "stage": s.name, "output": s.output, "pipeline": pipeline.name, "stamp": stamp.key,
+    });
+    crate::fsutil::write_atomic(pending, (mark.to_string() + "\n").as_bytes())?;
     if io.stamp.exists() {
         std::fs::remove_file(&io.stamp).at(&io.stamp)?;
     }
