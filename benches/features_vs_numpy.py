@@ -43,6 +43,10 @@ def main():
     big = dataset(args.work, args.episodes_per_cell)
     small = dataset(args.work, max(1, args.episodes_per_cell // 10))
     rows = []
+    # Both sides write into an empty place: the reference's output directory is removed
+    # before it runs, and so is the previous run's features/ here (`--force` would otherwise
+    # time the deletion of 4 GB of old output, which the reference is spared).
+    shutil.rmtree(big / "features", ignore_errors=True)
     ft, fm = measure([BIN, "features", big, "--force"])
     pt, pm = measure([BIN, "pair-swaps", big, "--strategy", "phase", "--force"])
     info = json.loads(subprocess.run([BIN, "inspect", big, "--json"], capture_output=True, check=True).stdout)

@@ -110,14 +110,24 @@ impl FeatureWriter {
                 crate::error::Invalid::from_error(e),
             )
         };
-        // One row group per batch: the writer holds no more than a batch.
-        self.writer.write(batch).map_err(pq_err)?;
-        self.writer.flush().map_err(pq_err)?;
+        // Two files with nothing in common, written at once: the writer's turn per batch is
+        // the longer of the two, not their sum, and the computing of the next batch gets the
+        // time back. The Parquet error is reported first, as when they were written in turn.
+        let writer = &mut self.writer;
+        let (pq, h5) = rayon::join(
+            || {
+                // One row group per batch: the writer holds no more than a batch.
+                writer.write(batch)?;
+                writer.flush()
+            },
+            || self.arrays.append(arr),
+        );
+        pq.map_err(pq_err)?;
+        h5?;
         self.chunks += batch.num_rows();
-        self.arrays.append(arr)
+        Ok(())
     }
 
-    /// Close both files (`Err` when there is no chunk at all).
     /// Close both files (`Err`, naming `manifest`, when there is no chunk at all).
     pub fn close(self, manifest: &Path, chunk: usize) -> Result<usize> {
         if self.chunks == 0 {
@@ -233,17 +243,20 @@ pub struct ArraysBatch {
 }
 
 impl ArraysBatch {
-    /// The arrays of a batch of `chunks.parquet` rows (read from `path`): each row's action
-    /// window, cut from its episode's actions (`actions_of(episode)`, asked once per run of
-    /// rows of one episode), its DCT as float32, its id, episode, start, task index (its
-    /// position in `tasks`) and scaler. `shape` is (chunk length, joints, DCT width).
-    pub fn of_rows(
+    /// Fill these arrays (their old contents dropped, their memory kept: a batch is tens of
+    /// MB, and memory the process has not touched yet costs a page fault a page) from a batch
+    /// of `chunks.parquet` rows (read from `path`): each row's action window, cut from its
+    /// episode's actions (`actions_of(episode)`, asked once per run of rows of one episode),
+    /// its DCT as float32, its id, episode, start, task index (its position in `tasks`) and
+    /// scaler. `shape` is (chunk length, joints, DCT width).
+    pub fn fill(
+        &mut self,
         batch: &RecordBatch,
         path: &Path,
         tasks: &[String],
         shape: (usize, usize, usize),
         actions_of: &mut dyn FnMut(usize) -> Result<Vec<f32>>,
-    ) -> Result<ArraysBatch> {
+    ) -> Result<()> {
         let int = |name: &str| -> Result<Int64Array> {
             batch
                 .column_by_name(name)
@@ -269,24 +282,35 @@ impl ArraysBatch {
             .downcast_ref::<Float64Array>()
             .ok_or_else(|| Error::input(path, "dct", "not float64"))?
             .clone();
-        let mut arr = ArraysBatch::default();
-        let mut buf = Vec::new();
-        let mut current: Option<(usize, Vec<f32>)> = None;
+        let arr = self;
+        arr.clear();
         let (chunk, joints, width) = shape;
-        for r in 0..batch.num_rows() {
+        let rows = batch.num_rows();
+        arr.actions.reserve(rows * chunk * joints * 4);
+        arr.dct.reserve(rows * width * 4);
+        let mut current: Option<(usize, Vec<f32>)> = None;
+        for r in 0..rows {
             let ep = eps.value(r) as usize;
             if current.as_ref().is_none_or(|(i, _)| *i != ep) {
                 current = Some((ep, actions_of(ep)?));
             }
             let a: &[f32] = &current.as_ref().expect("read").1;
-            crate::features::window(a, joints, starts.value(r) as usize, chunk, &mut buf);
-            arr.actions
-                .extend(buf.iter().flat_map(|v| (*v as f32).to_le_bytes()));
-            arr.dct.extend(
-                dct_values.values()[r * width..(r + 1) * width]
-                    .iter()
-                    .flat_map(|v| (*v as f32).to_le_bytes()),
-            );
+            // The window straight from the recorded float32s (what `features::window` gives,
+            // as f64, converts back to the same bits), the frames past the end repeating the
+            // last one.
+            let len = a.len() / joints;
+            let start = starts.value(r) as usize;
+            let end = (start + chunk).min(len);
+            push_le(&mut arr.actions, &a[start.min(end) * joints..end * joints]);
+            for _ in end.max(start)..start + chunk {
+                push_le(&mut arr.actions, &a[(len - 1) * joints..]);
+            }
+            let at = arr.dct.len();
+            arr.dct.resize(at + width * 4, 0);
+            let dct = &dct_values.values()[r * width..(r + 1) * width];
+            for (out, v) in arr.dct[at..].chunks_exact_mut(4).zip(dct) {
+                out.copy_from_slice(&(*v as f32).to_le_bytes());
+            }
             arr.ids.push(ids.value(r));
             arr.episodes.push(ep as i64);
             arr.starts.push(starts.value(r));
@@ -297,7 +321,26 @@ impl ArraysBatch {
                 })? as i64);
             arr.scalers.push(scaler.value(r));
         }
-        Ok(arr)
+        Ok(())
+    }
+
+    fn clear(&mut self) {
+        self.actions.clear();
+        self.dct.clear();
+        self.ids.clear();
+        self.episodes.clear();
+        self.starts.clear();
+        self.tasks.clear();
+        self.scalers.clear();
+    }
+}
+
+/// Append `values` to `out` as little-endian bytes.
+fn push_le(out: &mut Vec<u8>, values: &[f32]) {
+    let at = out.len();
+    out.resize(at + values.len() * 4, 0);
+    for (o, v) in out[at..].chunks_exact_mut(4).zip(values) {
+        o.copy_from_slice(&v.to_le_bytes());
     }
 }
 

@@ -46,6 +46,13 @@ impl DeltaDct {
     /// Features of a row-major `chunk × joints` block: `coeffs × joints` values, row-major
     /// (coefficient-major, joints interleaved), appended to `out`.
     pub fn features(&mut self, q: &[f64], joints: usize, out: &mut Vec<f64>) {
+        self.features_of_deltas(&JointDeltas::of(q, joints), 0, out);
+    }
+
+    /// [`features`](Self::features) of the chunk starting at frame `start` of the trajectory
+    /// whose deltas are `deltas` (the chunk's T − 1 deltas from `start` must lie within them).
+    pub fn features_of_deltas(&mut self, deltas: &JointDeltas, start: usize, out: &mut Vec<f64>) {
+        let joints = deltas.joints;
         let base = out.len();
         out.resize(base + self.coeffs * joints, 0.0);
         let (s0, sk) = match self.norm {
@@ -53,9 +60,8 @@ impl DeltaDct {
             DctNorm::Ortho => ((1.0 / self.n as f64).sqrt(), (2.0 / self.n as f64).sqrt()),
         };
         for j in 0..joints {
-            for t in 0..self.n {
-                self.buf[t] = q[(t + 1) * joints + j] - q[t * joints + j];
-            }
+            self.buf
+                .copy_from_slice(&deltas.joint(j)[start..start + self.n]);
             // rustdct's DCT-II is unnormalized: X_k = Σ x_n cos(π k (2n + 1) / 2N), eq. (1).
             self.plan
                 .process_dct2_with_scratch(&mut self.buf, &mut self.scratch);
@@ -64,6 +70,36 @@ impl DeltaDct {
                 out[base + c * joints + j] = self.buf[c] * s;
             }
         }
+    }
+}
+
+/// Δq_t = q_{t+1} − q_t of a whole trajectory, joint by joint, computed once so that
+/// overlapping chunks each copy their slice instead of differencing it again.
+pub struct JointDeltas {
+    joints: usize,
+    /// Steps per joint (frames − 1).
+    steps: usize,
+    /// Joint-major: joint j's deltas are `values[j * steps..(j + 1) * steps]`.
+    values: Vec<f64>,
+}
+
+impl JointDeltas {
+    /// The deltas of `q`, row-major `frames × joints`.
+    pub fn of(q: &[f64], joints: usize) -> JointDeltas {
+        let steps = (q.len() / joints).saturating_sub(1);
+        let mut values = Vec::with_capacity(steps * joints);
+        for j in 0..joints {
+            values.extend((0..steps).map(|t| q[(t + 1) * joints + j] - q[t * joints + j]));
+        }
+        JointDeltas {
+            joints,
+            steps,
+            values,
+        }
+    }
+
+    fn joint(&self, j: usize) -> &[f64] {
+        &self.values[j * self.steps..(j + 1) * self.steps]
     }
 }
 

@@ -61,36 +61,59 @@ impl Pose {
     }
 }
 
-/// exp([S]θ) for a unit-rotation screw S = (ω; v) (Modern Robotics eq. 3.88).
-fn screw_exp(s: &[f64; 6], theta: f64) -> Pose {
-    let w = [s[0], s[1], s[2]];
-    let v = [s[3], s[4], s[5]];
-    let wx: Mat3 = [[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]];
-    let mut wx2 = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            wx2[i][j] = (0..3).map(|k| wx[i][k] * wx[k][j]).sum();
-        }
-    }
-    let (st, ct) = theta.sin_cos();
-    let mut rot = [[0.0; 3]; 3];
-    let mut g = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            let id = if i == j { 1.0 } else { 0.0 };
-            rot[i][j] = id + st * wx[i][j] + (1.0 - ct) * wx2[i][j];
-            g[i][j] = id * theta + (1.0 - ct) * wx[i][j] + (theta - st) * wx2[i][j];
-        }
-    }
-    let pos = [0, 1, 2].map(|i| (0..3).map(|k| g[i][k] * v[k]).sum());
-    Pose { rot, pos }
+/// A screw axis S = (ω; v) with its skew matrices [ω] and [ω]², which depend on the axis
+/// alone: computed once per axis rather than once per joint per frame (the kinematics run on
+/// every frame `features` reads).
+struct Screw {
+    v: [f64; 3],
+    wx: Mat3,
+    wx2: Mat3,
 }
+
+impl Screw {
+    fn new(s: &[f64; 6]) -> Screw {
+        let w = [s[0], s[1], s[2]];
+        let wx: Mat3 = [[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]];
+        let mut wx2 = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                wx2[i][j] = (0..3).map(|k| wx[i][k] * wx[k][j]).sum();
+            }
+        }
+        Screw {
+            v: [s[3], s[4], s[5]],
+            wx,
+            wx2,
+        }
+    }
+
+    /// exp([S]θ) for a unit-rotation screw (Modern Robotics eq. 3.88).
+    fn exp(&self, theta: f64) -> Pose {
+        let (wx, wx2, v) = (&self.wx, &self.wx2, self.v);
+        let (st, ct) = theta.sin_cos();
+        let mut rot = [[0.0; 3]; 3];
+        let mut g = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                let id = if i == j { 1.0 } else { 0.0 };
+                rot[i][j] = id + st * wx[i][j] + (1.0 - ct) * wx2[i][j];
+                g[i][j] = id * theta + (1.0 - ct) * wx[i][j] + (theta - st) * wx2[i][j];
+            }
+        }
+        let pos = [0, 1, 2].map(|i| (0..3).map(|k| g[i][k] * v[k]).sum());
+        Pose { rot, pos }
+    }
+}
+
+/// The vx300s's screw axes, prepared once.
+static VX300S_SCREWS: std::sync::LazyLock<[Screw; 6]> =
+    std::sync::LazyLock::new(|| VX300S_SLIST.each_ref().map(Screw::new));
 
 /// Forward kinematics of the vx300s: `T(q) = e^[S1]q1 ··· e^[S6]q6 · M`.
 pub fn vx300s_fk(q: &[f64; 6]) -> Pose {
     let mut t = Pose::IDENTITY;
-    for (s, &qi) in VX300S_SLIST.iter().zip(q) {
-        t = t.mul(&screw_exp(s, qi));
+    for (s, &qi) in VX300S_SCREWS.iter().zip(q) {
+        t = t.mul(&s.exp(qi));
     }
     t.mul(&Pose {
         rot: Pose::IDENTITY.rot,

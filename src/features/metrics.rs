@@ -55,67 +55,114 @@ pub fn metrics(q: &[f64], stride: usize, p: MetricParams) -> Metrics {
     metrics_with_poses(q, stride, p, &ee_poses(q, stride))
 }
 
-/// [`metrics`] with the frames' end-effector poses precomputed (`poses[t]` for row t), so
-/// overlapping chunks of one episode evaluate the kinematics once per frame.
+/// [`metrics`] with the frames' end-effector poses precomputed (`poses[t]` for row t).
 pub fn metrics_with_poses(
     q: &[f64],
     stride: usize,
     p: MetricParams,
     poses: &[(f64, [f64; 3])],
 ) -> Metrics {
-    debug_assert!(stride >= 6);
     let n = q.len() / stride;
-    debug_assert_eq!(poses.len(), n);
-    let row = |t: usize| &q[t * stride..t * stride + 6];
-    let fps = p.fps;
-    let mut speed_sum = 0.0;
-    let mut pauses = 0usize;
-    for t in 0..n.saturating_sub(1) {
-        let s = norm6(row(t + 1), row(t));
-        speed_sum += s;
-        if s * fps < p.pause_threshold {
-            pauses += 1;
+    StepTerms::of(q, stride, poses).window(0, n, p)
+}
+
+/// The per-frame terms every metric sums, computed once for a whole trajectory: overlapping
+/// chunks of one episode (T / stride of them cover each frame) then only add them up, in the
+/// order [`metrics_with_poses`] always did, so a chunk's metrics are the same bits either way.
+#[derive(Debug, Clone, Default)]
+pub struct StepTerms {
+    /// ‖q_{i+1} − q_i‖₂, for steps i.
+    speed: Vec<f64>,
+    /// ‖q_{i+2} − 2q_{i+1} + q_i‖₂.
+    accel: Vec<f64>,
+    /// ‖q_{i+3} − 3q_{i+2} + 3q_{i+1} − q_i‖₂.
+    jerk: Vec<f64>,
+    /// Approach pitch of frame i (degrees).
+    pitch: Vec<f64>,
+    /// End-effector displacement from frame i to i + 1 (m).
+    ee: Vec<f64>,
+}
+
+impl StepTerms {
+    /// The terms of `q` (row-major, `stride` ≥ 6, the arm joints first) with `poses[t]` the
+    /// end-effector pose of row t.
+    pub fn of(q: &[f64], stride: usize, poses: &[(f64, [f64; 3])]) -> StepTerms {
+        debug_assert!(stride >= 6);
+        let n = q.len() / stride;
+        debug_assert_eq!(poses.len(), n);
+        let row = |t: usize| &q[t * stride..t * stride + 6];
+        let speed = (0..n.saturating_sub(1))
+            .map(|t| norm6(row(t + 1), row(t)))
+            .collect();
+        let accel = (0..n.saturating_sub(2))
+            .map(|t| {
+                let (a, b, c) = (row(t), row(t + 1), row(t + 2));
+                (0..6)
+                    .map(|j| (c[j] - 2.0 * b[j] + a[j]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect();
+        let jerk = (0..n.saturating_sub(3))
+            .map(|t| {
+                let (a, b, c, d) = (row(t), row(t + 1), row(t + 2), row(t + 3));
+                (0..6)
+                    .map(|j| (d[j] - 3.0 * c[j] + 3.0 * b[j] - a[j]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect();
+        let ee = poses
+            .windows(2)
+            .map(|w| {
+                let (pp, pos) = (w[0].1, w[1].1);
+                (0..3).map(|i| (pos[i] - pp[i]).powi(2)).sum::<f64>().sqrt()
+            })
+            .collect();
+        StepTerms {
+            speed,
+            accel,
+            jerk,
+            pitch: poses.iter().map(|p| p.0).collect(),
+            ee,
         }
     }
-    let steps = n.saturating_sub(1);
-    let mut accel_sum = 0.0;
-    for t in 1..n.saturating_sub(1) {
-        let (a, b, c) = (row(t - 1), row(t), row(t + 1));
-        accel_sum += (0..6)
-            .map(|j| (c[j] - 2.0 * b[j] + a[j]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-    }
-    let mut jerk_sum = 0.0;
-    for t in 0..n.saturating_sub(3) {
-        let (a, b, c, d) = (row(t), row(t + 1), row(t + 2), row(t + 3));
-        jerk_sum += (0..6)
-            .map(|j| (d[j] - 3.0 * c[j] + 3.0 * b[j] - a[j]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-    }
-    let mut pitch_sum = 0.0;
-    let mut pitch_end = 0.0;
-    let mut ee_sum = 0.0;
-    let mut prev: Option<[f64; 3]> = None;
-    for &(pitch, pos) in poses {
-        pitch_sum += pitch;
-        pitch_end = pitch;
-        if let Some(pp) = prev {
-            ee_sum += (0..3).map(|i| (pos[i] - pp[i]).powi(2)).sum::<f64>().sqrt();
+
+    /// Metrics of the `n` frames from frame `start` (n ≥ 2; accel needs n ≥ 3, jerk n ≥ 4,
+    /// else 0), which must lie within the trajectory the terms were computed from.
+    pub fn window(&self, start: usize, n: usize, p: MetricParams) -> Metrics {
+        let fps = p.fps;
+        let steps = n.saturating_sub(1);
+        let mut speed_sum = 0.0;
+        let mut pauses = 0usize;
+        for &s in &self.speed[start..start + steps] {
+            speed_sum += s;
+            if s * fps < p.pause_threshold {
+                pauses += 1;
+            }
         }
-        prev = Some(pos);
-    }
-    let mean = |sum: f64, k: usize| if k == 0 { 0.0 } else { sum / k as f64 };
-    Metrics {
-        speed_mean: mean(speed_sum, steps) * fps,
-        accel_mean: mean(accel_sum, n.saturating_sub(2)) * fps * fps,
-        jerk_mean: mean(jerk_sum, n.saturating_sub(3)) * fps * fps * fps,
-        pause_fraction: mean(pauses as f64, steps),
-        path_length: speed_sum,
-        pitch_mean: mean(pitch_sum, n),
-        pitch_end,
-        ee_speed_mean: mean(ee_sum, steps) * fps,
+        // Each sum starts at 0.0 and adds in frame order, as the metrics always have.
+        let sum = |v: &[f64]| v.iter().fold(0.0, |acc, x| acc + x);
+        let accel_sum = sum(&self.accel[start..start + n.saturating_sub(2)]);
+        let jerk_sum = sum(&self.jerk[start..start + n.saturating_sub(3)]);
+        let pitch_sum = sum(&self.pitch[start..start + n]);
+        let pitch_end = if n == 0 {
+            0.0
+        } else {
+            self.pitch[start + n - 1]
+        };
+        let ee_sum = sum(&self.ee[start..start + steps]);
+        let mean = |sum: f64, k: usize| if k == 0 { 0.0 } else { sum / k as f64 };
+        Metrics {
+            speed_mean: mean(speed_sum, steps) * fps,
+            accel_mean: mean(accel_sum, n.saturating_sub(2)) * fps * fps,
+            jerk_mean: mean(jerk_sum, n.saturating_sub(3)) * fps * fps * fps,
+            pause_fraction: mean(pauses as f64, steps),
+            path_length: speed_sum,
+            pitch_mean: mean(pitch_sum, n),
+            pitch_end,
+            ee_speed_mean: mean(ee_sum, steps) * fps,
+        }
     }
 }
 

@@ -9,8 +9,8 @@ pub mod metrics;
 pub mod stage;
 
 use crate::error::{Error, Result};
-pub use dct::{DctNorm, DeltaDct};
-pub use metrics::{MetricParams, Metrics, ee_poses, metrics, metrics_with_poses};
+pub use dct::{DctNorm, DeltaDct, JointDeltas};
+pub use metrics::{MetricParams, Metrics, StepTerms, ee_poses, metrics, metrics_with_poses};
 
 /// How chunks are cut and described.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -171,29 +171,42 @@ pub fn episode_chunks(
     p: &ChunkParams,
     dct: &mut DeltaDct,
 ) -> Vec<ChunkFeatures> {
-    let mut buf = Vec::with_capacity(p.chunk * joints);
     let mp = MetricParams {
         fps: p.fps,
         pause_threshold: p.pause_threshold,
     };
     let len = actions.len() / joints;
-    // Kinematics once per frame (chunks overlap T / stride times); padded frames reuse the last.
+    let starts = p.starts(len);
+    let Some(&last) = starts.last() else {
+        return Vec::new();
+    };
+    // Chunks overlap T / stride times, so everything per frame is computed once, on the
+    // episode padded as far as its last chunk reaches (the padding repeats the last frame,
+    // as `window` does): the kinematics, the metrics' per-step terms, and the joint deltas the
+    // DCT transforms. Each chunk then reads its slice of them.
+    let frames = last + p.chunk;
     let q64: Vec<f64> = actions.iter().map(|v| *v as f64).collect();
-    let poses = ee_poses(&q64, joints);
-    let mut window_poses = Vec::with_capacity(p.chunk);
-    p.starts(len)
+    let mut padded_q = Vec::with_capacity(frames * joints);
+    let mut poses = ee_poses(&q64, joints);
+    padded_q.extend_from_slice(&q64);
+    for _ in len..frames {
+        padded_q.extend_from_slice(&q64[(len - 1) * joints..]);
+        poses.push(poses[len - 1]);
+    }
+    padded_q.truncate(frames * joints);
+    poses.truncate(frames);
+    let terms = StepTerms::of(&padded_q, joints, &poses);
+    let deltas = JointDeltas::of(&padded_q, joints);
+    starts
         .into_iter()
         .map(|start| {
-            let padded = window(actions, joints, start, p.chunk, &mut buf);
-            window_poses.clear();
-            window_poses.extend((start..start + p.chunk).map(|t| poses[t.min(len - 1)]));
             let mut d = Vec::with_capacity(p.dct_coeffs * joints);
-            dct.features(&buf, joints, &mut d);
+            dct.features_of_deltas(&deltas, start, &mut d);
             ChunkFeatures {
                 start,
-                padded,
+                padded: (start + p.chunk).saturating_sub(len),
                 dct: d,
-                metrics: metrics_with_poses(&buf, joints, mp, &window_poses),
+                metrics: terms.window(start, p.chunk, mp),
             }
         })
         .collect()
@@ -249,6 +262,47 @@ mod tests {
         let mut p = params(true);
         p.dct_coeffs = 100;
         assert!(p.check().unwrap_err().is_usage());
+    }
+
+    #[test]
+    fn each_chunk_is_the_same_bits_as_computed_from_its_own_window() {
+        // The per-frame terms are computed once per episode; every chunk, padded or not, must
+        // still equal what its window alone gives (DCT and every metric, exactly).
+        let joints = 7;
+        for (len, pad) in [
+            (137, true),
+            (137, false),
+            (100, true),
+            (3, true),
+            (250, false),
+        ] {
+            let mut p = params(pad);
+            p.pause_threshold = 0.4;
+            let actions: Vec<f32> = (0..len * joints)
+                .map(|i| ((i * 37 % 101) as f32 * 0.013).sin() + (i / joints) as f32 * 0.002)
+                .collect();
+            let mut dct = DeltaDct::new(p.chunk, p.dct_coeffs, p.dct_norm);
+            let chunks = episode_chunks(&actions, joints, &p, &mut dct);
+            assert_eq!(chunks.len(), p.starts(len).len());
+            let mp = MetricParams {
+                fps: p.fps,
+                pause_threshold: p.pause_threshold,
+            };
+            let mut w = Vec::new();
+            for c in &chunks {
+                let padded = window(&actions, joints, c.start, p.chunk, &mut w);
+                assert_eq!(c.padded, padded, "len {len} start {}", c.start);
+                let mut d = Vec::new();
+                dct.features(&w, joints, &mut d);
+                assert_eq!(c.dct, d, "len {len} start {}", c.start);
+                assert_eq!(
+                    c.metrics,
+                    metrics(&w, joints, mp),
+                    "len {len} start {}",
+                    c.start
+                );
+            }
+        }
     }
 
     #[test]

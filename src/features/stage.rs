@@ -168,18 +168,22 @@ impl Job {
         })
     }
 
-    /// `features.hdf5`'s arrays of a batch of `chunks.parquet` rows, the same whether the batch
+    /// Fill `arrays` with `features.hdf5`'s arrays of a batch of `chunks.parquet` rows, the same whether the batch
     /// was just computed (its episodes' `actions` at hand) or read back from a shard's part
     /// (the actions are read from the Robomimic file again).
     fn arrays(
         &self,
         batch: &RecordBatch,
-        actions: Option<&std::collections::HashMap<usize, Vec<f32>>>,
-    ) -> Result<ArraysBatch> {
+        actions: Option<std::collections::HashMap<usize, Vec<f32>>>,
+        arrays: &mut ArraysBatch,
+    ) -> Result<()> {
         let path = self.ds.chunks();
+        let mut actions = actions;
         let mut actions_of = |ep: usize| -> Result<Vec<f32>> {
-            if let Some(a) = actions.and_then(|m| m.get(&ep)) {
-                return Ok(a.clone());
+            // Each episode's rows are consecutive, so its actions are asked for once: taken,
+            // not copied.
+            if let Some(a) = actions.as_mut().and_then(|m| m.remove(&ep)) {
+                return Ok(a);
             }
             let e = (self.manifest.episodes.get(ep).filter(|e| e.index == ep))
                 .or_else(|| self.manifest.episodes.iter().find(|e| e.index == ep))
@@ -189,7 +193,7 @@ impl Job {
             Ok(self.demos.read_actions(e)?.0)
         };
         let shape = (self.p.chunk, self.joints, self.dct_len as usize);
-        ArraysBatch::of_rows(batch, &path, &self.tasks, shape, &mut actions_of)
+        arrays.fill(batch, &path, &self.tasks, shape, &mut actions_of)
     }
 }
 
@@ -230,6 +234,7 @@ pub fn run(dataset: &Path, o: &ChunkOptions, force: bool) -> Result<FeaturesSumm
     let progress = crate::progress::bar(groups.len() as u64, "features");
     // Batch k is written while batch k + 1 is computed.
     let mut pending: Option<Computed> = None;
+    let mut arrays = ArraysBatch::default();
     for k in 0..=groups.len() {
         let to_write = pending.take();
         let (next, written) = rayon::join(
@@ -240,8 +245,8 @@ pub fn run(dataset: &Path, o: &ChunkOptions, force: bool) -> Result<FeaturesSumm
                     actions,
                     ..
                 }) => {
-                    let arr = job.arrays(&b, Some(&actions))?;
-                    out.write(&b, &arr)
+                    job.arrays(&b, Some(actions), &mut arrays)?;
+                    out.write(&b, &arrays)
                 }
                 _ => Ok(()),
             },
@@ -315,11 +320,12 @@ pub fn run_merge(
     let staged = StagedDir::begin(&job.ds.features_dir(), force)?;
     let mut out = job.writer(staged.path())?;
     let mut skipped = Vec::new();
+    let mut arrays = ArraysBatch::default();
     for (dir, part) in &found {
         crate::interrupt::check()?;
         for b in crate::shards::read_units(dir, part)? {
-            let arr = job.arrays(&b, None)?;
-            out.write(&b, &arr)?;
+            job.arrays(&b, None, &mut arrays)?;
+            out.write(&b, &arrays)?;
         }
         let s: Vec<usize> = serde_json::from_value(part.extra["skipped_episodes"].clone())
             .map_err(|e| {
