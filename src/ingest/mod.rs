@@ -316,7 +316,9 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
     // Episodes are read + encoded in parallel and written in order while later ones are read;
     // one more in flight than there are workers keeps them all busy while one is written.
     let workers = rayon::current_num_threads().max(1);
-    let first_item = std::sync::Mutex::new(Some(ctx.prepare(0, first_ep)?));
+    // Episode 0 was read to learn the shape; its encoding (the costly part for LeRobot) runs
+    // in the stream, beside the reading of the episodes after it, not before them.
+    let first_ep = std::sync::Mutex::new(Some(first_ep));
     stream_in_order(
         0,
         planned.len(),
@@ -324,8 +326,8 @@ pub fn run(opts: &IngestOptions) -> Result<IngestSummary> {
         workers + 1,
         |idx| {
             if idx == 0 {
-                let mut first = first_item.lock().unwrap_or_else(|e| e.into_inner());
-                return Ok(first.take().expect("episode 0 is read once"));
+                let first = first_ep.lock().unwrap_or_else(|e| e.into_inner()).take();
+                return ctx.prepare(0, first.expect("episode 0 is read once"));
             }
             let p = &planned[idx];
             let ep = plan::read_one(p, &sopts)?;
