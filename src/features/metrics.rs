@@ -69,7 +69,7 @@ pub fn metrics_with_poses(
 /// The per-frame terms every metric sums, computed once for a whole trajectory: overlapping
 /// chunks of one episode (T / stride of them cover each frame) then only add them up, in the
 /// order [`metrics_with_poses`] always did, so a chunk's metrics are the same bits either way.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct StepTerms {
     /// ‖q_{i+1} − q_i‖₂, for steps i.
     speed: Vec<f64>,

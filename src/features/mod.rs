@@ -185,18 +185,17 @@ pub fn episode_chunks(
     // as `window` does): the kinematics, the metrics' per-step terms, and the joint deltas the
     // DCT transforms. Each chunk then reads its slice of them.
     let frames = last + p.chunk;
-    let q64: Vec<f64> = actions.iter().map(|v| *v as f64).collect();
-    let mut padded_q = Vec::with_capacity(frames * joints);
-    let mut poses = ee_poses(&q64, joints);
-    padded_q.extend_from_slice(&q64);
+    let mut q: Vec<f64> = Vec::with_capacity(frames.max(len) * joints);
+    q.extend(actions.iter().map(|v| *v as f64));
+    let mut poses = ee_poses(&q, joints);
     for _ in len..frames {
-        padded_q.extend_from_slice(&q64[(len - 1) * joints..]);
+        q.extend_from_within((len - 1) * joints..len * joints);
         poses.push(poses[len - 1]);
     }
-    padded_q.truncate(frames * joints);
+    q.truncate(frames * joints);
     poses.truncate(frames);
-    let terms = StepTerms::of(&padded_q, joints, &poses);
-    let deltas = JointDeltas::of(&padded_q, joints);
+    let terms = StepTerms::of(&q, joints, &poses);
+    let deltas = JointDeltas::of(&q, joints);
     starts
         .into_iter()
         .map(|start| {

@@ -168,17 +168,16 @@ impl Job {
         })
     }
 
-    /// Fill `arrays` with `features.hdf5`'s arrays of a batch of `chunks.parquet` rows, the same whether the batch
-    /// was just computed (its episodes' `actions` at hand) or read back from a shard's part
-    /// (the actions are read from the Robomimic file again).
+    /// Fill `arrays` with `features.hdf5`'s arrays of a batch of `chunks.parquet` rows, the
+    /// same whether the batch was just computed (its episodes' `actions` at hand) or read back
+    /// from a shard's part (the actions are read from the Robomimic file again).
     fn arrays(
         &self,
         batch: &RecordBatch,
-        actions: Option<std::collections::HashMap<usize, Vec<f32>>>,
+        mut actions: Option<std::collections::HashMap<usize, Vec<f32>>>,
         arrays: &mut ArraysBatch,
     ) -> Result<()> {
         let path = self.ds.chunks();
-        let mut actions = actions;
         let mut actions_of = |ep: usize| -> Result<Vec<f32>> {
             // Each episode's rows are consecutive, so its actions are asked for once: taken,
             // not copied.
