@@ -516,7 +516,7 @@ impl Ctx<'_> {
             }
             let mut due = Vec::new();
             for &i in &live {
-                if runs[i].observe(self)? {
+                if runs[i].observe(self, policy.looks())? {
                     due.push(i);
                 }
             }
@@ -580,6 +580,11 @@ struct EpisodeRun<'p> {
     world: World,
     shape: Option<[usize; 3]>,
     renderers: Vec<(String, Renderer)>,
+    /// Under JPEG storage, each camera's frames so far as the recording stores them (each
+    /// frame is rendered and encoded once, as it happens).
+    recorded: Vec<Vec<Vec<u8>>>,
+    /// A render's pixels, kept between frames.
+    scratch: Vec<u8>,
     ens: Ensembler,
     leader: Vec<[f64; 7]>,
     follower: Vec<[f64; 7]>,
@@ -657,6 +662,8 @@ impl<'p> EpisodeRun<'p> {
             noise: Rng::derive(o.seed, &format!("rollout/{}", p.label)),
             world: World::new(&p.task, scene),
             shape,
+            recorded: vec![Vec::with_capacity(n); renderers.len()],
+            scratch: Vec::new(),
             renderers,
             ens: Ensembler::new(ACT_M, o.ensemble),
             leader: Vec::with_capacity(n),
@@ -688,9 +695,9 @@ impl<'p> EpisodeRun<'p> {
         Error::input("", format!("episode {} (frame {frame})", self.p.rel), e)
     }
 
-    /// Measure this frame (the follower with sensor noise, before the command); render the
-    /// cameras when a query is due. Whether one is.
-    fn observe(&mut self, ctx: &Ctx) -> Result<bool> {
+    /// Measure this frame (the follower with sensor noise, before the command) and render its
+    /// cameras; whether a query is due (a policy that `looks` is then shown the images).
+    fn observe(&mut self, ctx: &Ctx, looks: bool) -> Result<bool> {
         let truth = self.world.follower();
         let mut q = truth;
         for v in q.iter_mut() {
@@ -703,15 +710,56 @@ impl<'p> EpisodeRun<'p> {
         self.prev = Some(q);
         let state = self.world.frame_state();
         let due = self.f.is_multiple_of(ctx.o.query_every);
-        if due {
-            self.images = self
-                .renderers
-                .iter_mut()
-                .map(|(cam, r)| Ok((cam.clone(), camera_frame(r, &state, ctx.o.camera.compress)?)))
-                .collect::<Result<_>>()?;
-        }
+        self.capture(&state, ctx.o.camera.compress, looks, due && looks)?;
         self.now = Some((q, qvel, truth, state));
         Ok(due)
+    }
+
+    /// Render this frame's cameras, each once: under JPEG storage the frame the recording
+    /// stores is kept, and `show` decodes it for the policy as `ingest` would (so the policy
+    /// sees exactly the recorded frame, at any query rate); raw frames are rendered again
+    /// when the episode is written (kept, a 480 × 640 episode would be a gigabyte), and here
+    /// for a policy that `looks` at every frame, so that each renderer's sensor noise stays
+    /// in step with the recording's.
+    fn capture(
+        &mut self,
+        state: &FrameState,
+        compress: Compress,
+        looks: bool,
+        show: bool,
+    ) -> Result<()> {
+        if show {
+            self.images.clear();
+        }
+        if compress == Compress::None && !looks {
+            return Ok(());
+        }
+        for (ci, (cam, r)) in self.renderers.iter_mut().enumerate() {
+            let (h, w) = (r.height, r.width);
+            self.scratch.clear();
+            r.render(state, &mut self.scratch);
+            match compress {
+                Compress::None => {
+                    if show {
+                        self.images.push((cam.clone(), self.scratch.clone()));
+                    }
+                }
+                Compress::Jpeg => {
+                    let jpeg =
+                        imaging::encode_jpeg(&self.scratch, h, w, imaging::ALOHA_JPEG_QUALITY);
+                    if show {
+                        let mut out = Vec::with_capacity(h * w * 3);
+                        imaging::with_resampler((h, w), true, |rs| {
+                            rs.jpeg(&jpeg, &mut out).map(|_| ())
+                        })
+                        .map_err(|e| Error::input("", "camera frame", e))?;
+                        self.images.push((cam.clone(), out));
+                    }
+                    self.recorded[ci].push(jpeg);
+                }
+            }
+        }
+        Ok(())
     }
 
     /// What the policy sees at this frame (after [`EpisodeRun::observe`]).
@@ -837,7 +885,8 @@ impl<'p> EpisodeRun<'p> {
         let states = std::mem::take(&mut self.states);
         self.renderers.clear();
         self.images.clear();
-        write_recording(o, p, &arm, &states, root)?;
+        let recorded = std::mem::take(&mut self.recorded);
+        write_recording(o, p, &arm, &states, &recorded, root)?;
         let (reached, keys, clamps) = self.world.outcome();
         let has_codes = self.has_codes && queries > 0;
         let row = RolloutRow {
@@ -867,31 +916,14 @@ impl<'p> EpisodeRun<'p> {
     }
 }
 
-/// What a camera shows the policy: the render, through the JPEG round trip the recordings
-/// (and so the training frames) go through when they are stored compressed — synth's encoder,
-/// then the decode the ALOHA reader of `ingest` makes (channels as the array was recorded).
-fn camera_frame(r: &mut Renderer, state: &FrameState, compress: Compress) -> Result<Vec<u8>> {
-    let mut buf = Vec::with_capacity(r.height * r.width * 3);
-    r.render(state, &mut buf);
-    Ok(match compress {
-        Compress::None => buf,
-        Compress::Jpeg => {
-            let (h, w) = (r.height, r.width);
-            let jpeg = imaging::encode_jpeg(&buf, h, w, imaging::ALOHA_JPEG_QUALITY);
-            let mut out = Vec::with_capacity(h * w * 3);
-            imaging::with_resampler((h, w), true, |rs| rs.jpeg(&jpeg, &mut out).map(|_| ()))
-                .map_err(|e| Error::input("", "camera frame", e))?;
-            out
-        }
-    })
-}
-
-/// The episode as an ALOHA file in synth's layout.
+/// The episode as an ALOHA file in synth's layout; `recorded`: its JPEG frames, one list per
+/// camera (empty under raw storage, whose frames are rendered here).
 fn write_recording(
     o: &RolloutOptions,
     p: &Planned,
     arm: &ArmMotion,
     states: &[FrameState],
+    recorded: &[Vec<Vec<u8>>],
     root: &std::path::Path,
 ) -> Result<()> {
     let layout = synth::AlohaLayout {
@@ -900,6 +932,7 @@ fn write_recording(
         images: o.camera.images(),
         compress: o.camera.compress,
         seed: o.seed,
+        encoded: (o.camera.compress == Compress::Jpeg).then_some(recorded),
     };
     synth::write_aloha(
         &layout,
@@ -919,6 +952,21 @@ mod tests {
     struct Args {
         #[command(flatten)]
         o: RolloutOptions,
+    }
+
+    /// `rollout`'s options from these flags (the output is never written: tests call `group`).
+    fn options(flags: &[&str]) -> RolloutOptions {
+        let args = ["x"].iter().chain(flags).chain(&["--out", "unused"]);
+        Args::parse_from(args).o
+    }
+
+    /// What `run` shares between episodes, for a policy with no model or parameters.
+    fn ctx(o: &RolloutOptions) -> Ctx<'_> {
+        Ctx {
+            o,
+            model: None,
+            params: Default::default(),
+        }
     }
 
     /// The expert as a batched policy: one plan per episode, served for a whole batch at once.
@@ -966,8 +1014,7 @@ mod tests {
     #[test]
     fn lockstep_batches_give_every_episode_what_it_gets_alone_and_drop_episodes_that_end() {
         let dir = tempfile::tempdir().unwrap();
-        let o = Args::parse_from([
-            "x",
+        let o = options(&[
             "--tasks",
             "pick,push",
             "--mode-scaler",
@@ -977,15 +1024,8 @@ mod tests {
             "--no-images",
             "--query-every",
             "5",
-            "--out",
-            "unused",
-        ])
-        .o;
-        let ctx = Ctx {
-            o: &o,
-            model: None,
-            params: Default::default(),
-        };
+        ]);
+        let ctx = ctx(&o);
         let plans = plan(&o).unwrap();
         let (alone, batched) = (dir.path().join("alone"), dir.path().join("batched"));
         let mut rows_alone = Vec::new();
@@ -1025,5 +1065,87 @@ mod tests {
         assert!(policy.batch_sizes.contains(&1) || policy.batch_sizes.contains(&2));
         let queries: usize = rows_batched.iter().map(|r| r.queries).sum();
         assert_eq!(policy.batch_sizes.iter().sum::<usize>(), queries);
+    }
+
+    /// Each camera's image, as a policy is shown it.
+    type Shown = Vec<(String, Vec<u8>)>;
+
+    /// The expert, keeping every image it is shown (by frame).
+    #[derive(Default)]
+    struct Watcher {
+        expert: Expert,
+        seen: Vec<(usize, Shown)>,
+    }
+
+    impl Policy for Watcher {
+        fn reset(&mut self, info: &ResetInfo, demo: &[[f64; 7]]) -> Result<(), Invalid> {
+            self.expert.reset(info, demo)
+        }
+        fn act(&mut self, obs: &Observation) -> Result<Chunk, Invalid> {
+            self.seen.push((obs.frame, obs.images.to_vec()));
+            self.expert.act(obs)
+        }
+    }
+
+    #[test]
+    fn the_policy_sees_the_frames_the_recording_stores_at_any_query_rate() {
+        use crate::sources::aloha_hdf5::{self, ReadOptions};
+        for compress in ["jpeg", "none"] {
+            let dir = tempfile::tempdir().unwrap();
+            let o = options(&[
+                "--tasks",
+                "pick",
+                "--mode-scaler",
+                "0.5",
+                "--episodes",
+                "1",
+                "--cameras",
+                "cam_high,cam_left_wrist",
+                "--image-size",
+                "24x32",
+                "--compress",
+                compress,
+                "--query-every",
+                "7",
+                "--duration",
+                "3",
+            ]);
+            let ctx = ctx(&o);
+            let plans = plan(&o).unwrap();
+            std::fs::create_dir_all(dir.path().join(&plans[0].rel).parent().unwrap()).unwrap();
+            let mut policy = Watcher::default();
+            ctx.group(&plans, &mut policy, dir.path()).unwrap();
+            let opts = ReadOptions {
+                arm: crate::sources::aloha_hdf5::ArmSelect::Both,
+                cameras: None,
+                image_size: None,
+                frames_per_read: 16,
+            };
+            let annotation = crate::episode::Annotation {
+                task: "pick".into(),
+                mode: None,
+                mode_scaler: 0.5,
+                split: None,
+                segment: None,
+            };
+            let path = dir.path().join(&plans[0].rel);
+            let ep =
+                aloha_hdf5::read(&path, &opts, String::new(), String::new(), annotation).unwrap();
+            assert!(
+                policy.seen.len() > 5,
+                "{compress}: {} queries",
+                policy.seen.len()
+            );
+            for (frame, images) in &policy.seen {
+                assert_eq!(frame % 7, 0);
+                for (cam, img) in images {
+                    let stored = ep.cameras.iter().find(|c| &c.name == cam).unwrap();
+                    assert!(
+                        stored.frame(*frame) == img.as_slice(),
+                        "{compress}: {cam} at frame {frame} is not the recorded frame"
+                    );
+                }
+            }
+        }
     }
 }

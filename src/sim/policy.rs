@@ -213,6 +213,11 @@ pub trait Policy {
     fn act_batch(&mut self, obs: &[Observation]) -> Result<Vec<Chunk>, Invalid> {
         obs.iter().map(|o| self.act(o)).collect()
     }
+    /// Whether it reads the camera images (when not, they are rendered for the recording
+    /// only, and never decoded for it).
+    fn looks(&self) -> bool {
+        true
+    }
 }
 
 /// Chunk length the expert serves (2 s at 50 Hz, the paper's T).
@@ -243,6 +248,9 @@ impl Policy for Expert {
             z_sp: None,
             z_te: None,
         })
+    }
+    fn looks(&self) -> bool {
+        false
     }
 }
 

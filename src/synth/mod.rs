@@ -432,6 +432,7 @@ fn write_episode(opts: &SynthOptions, p: &Plan, path: &Path) -> Result<usize> {
         images: opts.images(),
         compress: opts.camera.compress,
         seed: opts.seed,
+        encoded: None,
     };
     write_aloha(&layout, &p.task, &arms, &states, path)?;
     Ok(n)
@@ -446,11 +447,15 @@ pub struct AlohaLayout<'a> {
     pub compress: Compress,
     /// Seeds the renderers' sensor noise.
     pub seed: u64,
+    /// Each camera's JPEGs (in the order of `cameras`, one per state), when the caller has
+    /// rendered and encoded them already with these seeds (a rollout, as each frame happens):
+    /// stored as they are. `None` renders them from the states.
+    pub encoded: Option<&'a [Vec<Vec<u8>>]>,
 }
 
 /// Write one episode in the exact ALOHA layout: `arms` (one, or two for 14 dof) give
 /// `/action` (leader), `/observations/{qpos,qvel,effort}` (follower); the cameras are
-/// rendered from `states`, one per frame.
+/// rendered from `states`, one per frame (or taken as `layout.encoded` gives them).
 pub fn write_aloha(
     layout: &AlohaLayout,
     task: &str,
@@ -514,8 +519,8 @@ pub fn write_aloha(
     Ok(())
 }
 
-/// Every camera of `layout` rendered from `states` into the `images` group: raw frames, or
-/// JPEGs zero-padded to the longest as ALOHA stores them; returns `compress_len` (each
+/// Every camera of `layout` rendered from `states` (or its `encoded` JPEGs) into the `images`
+/// group: raw frames, or JPEGs zero-padded to the longest as ALOHA stores them; returns `compress_len` (each
 /// camera's JPEG lengths, camera-major; empty when raw).
 fn write_cameras(
     images: &mut hdf5_pure::GroupBuilder,
@@ -526,8 +531,15 @@ fn write_cameras(
 ) -> Vec<f32> {
     let n = states.len();
     let mut compress_len = Vec::new();
-    let mut jpegs: Vec<Vec<Vec<u8>>> = Vec::new();
-    for (ci, cam) in layout.cameras.iter().enumerate() {
+    let given = layout.encoded.filter(|_| layout.compress == Compress::Jpeg);
+    let mut rendered: Vec<Vec<Vec<u8>>> = Vec::new();
+    // the cameras still to render: all of them, unless the caller encoded them
+    let todo = if given.is_some() {
+        0
+    } else {
+        layout.cameras.len()
+    };
+    for (ci, cam) in layout.cameras.iter().enumerate().take(todo) {
         let view = View::for_camera(cam, layout.dof == 14);
         let mut renderer = Renderer::new(view, h, w, task, layout.seed ^ ((ci as u64 + 1) << 32));
         match layout.compress {
@@ -555,13 +567,14 @@ fn write_cameras(
                         imaging::ALOHA_JPEG_QUALITY,
                     ));
                 }
-                jpegs.push(encoded);
+                rendered.push(encoded);
             }
         }
     }
     if layout.compress == Compress::Jpeg {
+        let jpegs = given.unwrap_or(&rendered);
         let padded = jpegs.iter().flatten().map(Vec::len).max().unwrap_or(0);
-        for (cam, encoded) in layout.cameras.iter().zip(&jpegs) {
+        for (cam, encoded) in layout.cameras.iter().zip(jpegs) {
             let mut buf = vec![0u8; n * padded];
             for (f, e) in encoded.iter().enumerate() {
                 buf[f * padded..f * padded + e.len()].copy_from_slice(e);

@@ -57,6 +57,81 @@ pub struct Renderer {
     background: Vec<u8>,
     colour: [u8; 3],
     noise: u64,
+    /// The noise generator advanced by a quarter frame's bytes (see [`add_noise`]).
+    quarter: Gf2Map,
+}
+
+/// The sensor noise's generator, one xorshift64 (13, 7, 17) step per byte.
+fn xorshift(mut x: u64) -> u64 {
+    x ^= x << 13;
+    x ^= x >> 7;
+    x ^= x << 17;
+    x
+}
+
+/// A linear map on 64-bit words over GF(2), as its images of the 64 unit words: xorshift is
+/// one, and so is any number of its steps (a jump ahead).
+#[derive(Clone)]
+struct Gf2Map([u64; 64]);
+
+impl Gf2Map {
+    fn of(f: impl Fn(u64) -> u64) -> Gf2Map {
+        Gf2Map(std::array::from_fn(|i| f(1 << i)))
+    }
+
+    fn apply(&self, x: u64) -> u64 {
+        let mut y = 0;
+        for (i, col) in self.0.iter().enumerate() {
+            y ^= col & ((x >> i) & 1).wrapping_neg();
+        }
+        y
+    }
+
+    /// This map applied `n` times (by squaring).
+    fn pow(&self, mut n: usize) -> Gf2Map {
+        let mut out = Gf2Map::of(|x| x);
+        let mut sq = self.clone();
+        while n > 0 {
+            if n & 1 == 1 {
+                out = Gf2Map(out.0.map(|c| sq.apply(c)));
+            }
+            sq = Gf2Map(sq.0.map(|c| sq.apply(c)));
+            n >>= 1;
+        }
+        out
+    }
+}
+
+/// Add the sensor noise to a frame: byte j gets ±2 levels from the generator's (j + 1)-th
+/// step after `x`; returns the state after the last. The frame is cut in four quarters, each
+/// started from `x` advanced by `quarter` (xorshift stepped a quarter's bytes) and stepped in
+/// turn with the others, so the four chains of dependent shifts overlap; the bytes are those
+/// of one chain through the frame.
+fn add_noise(img: &mut [u8], x: u64, quarter: &Gf2Map) -> u64 {
+    fn noisy(px: &mut u8, x: u64) {
+        let n = (x >> 61) as i32 - 3; // -3..=4
+        *px = (*px as i32 + n / 2).clamp(0, 255) as u8;
+    }
+    let l = img.len() / 4;
+    let (a, rest) = img.split_at_mut(l);
+    let (b, rest) = rest.split_at_mut(l);
+    let (c, d) = rest.split_at_mut(l);
+    let mut s = [x; 4];
+    for k in 1..4 {
+        s[k] = quarter.apply(s[k - 1]);
+    }
+    for i in 0..l {
+        s = s.map(xorshift);
+        noisy(&mut a[i], s[0]);
+        noisy(&mut b[i], s[1]);
+        noisy(&mut c[i], s[2]);
+        noisy(&mut d[i], s[3]);
+    }
+    for px in &mut d[l..] {
+        s[3] = xorshift(s[3]);
+        noisy(px, s[3]);
+    }
+    s[3]
 }
 
 fn fill_disk(img: &mut [u8], h: usize, w: usize, cx: f64, cy: f64, r: f64, c: [u8; 3]) {
@@ -103,6 +178,7 @@ impl Renderer {
             background,
             colour: object_colour(task),
             noise: seed | 1,
+            quarter: Gf2Map::of(xorshift).pow(height * width * 3 / 4),
         }
     }
 
@@ -177,21 +253,60 @@ impl Renderer {
                 fill_disk(img, h, w, wf * 0.88, hf * 1.02, wf * 0.1, [40, 40, 45]);
             }
         }
-        // Sensor noise: a cheap xorshift per frame, ±2 levels.
-        let img = &mut out[start..];
-        let mut x = self.noise;
-        for px in img.iter_mut() {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            let n = (x >> 61) as i32 - 3; // -3..=4
-            *px = (*px as i32 + n / 2).clamp(0, 255) as u8;
-        }
-        self.noise = x;
+        // Sensor noise: a cheap xorshift per byte, ±2 levels.
+        self.noise = add_noise(&mut out[start..], self.noise, &self.quarter);
     }
 }
 
 /// The end-effector pose of arm joints `q` (first six of a 7-vector).
 pub fn ee_pose(q: &[f64; 7]) -> Pose {
     vx300s_fk(&[q[0], q[1], q[2], q[3], q[4], q[5]])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The noise as one chain through the frame (the definition `add_noise` must match).
+    fn serial(img: &mut [u8], mut x: u64) -> u64 {
+        for px in img.iter_mut() {
+            x = xorshift(x);
+            let n = (x >> 61) as i32 - 3;
+            *px = (*px as i32 + n / 2).clamp(0, 255) as u8;
+        }
+        x
+    }
+
+    #[test]
+    fn four_chains_give_the_bytes_and_state_of_one() {
+        for len in [0usize, 1, 3, 4, 5, 7, 64, 1001, 12288, 12291] {
+            let quarter = Gf2Map::of(xorshift).pow(len / 4);
+            let mut x = (0x9e37_79b9_7f4a_7c15u64 ^ len as u64) | 1;
+            let mut y = x;
+            for frame in 0..3u8 {
+                // values at both clamps, and in between
+                let base: Vec<u8> = (0..len)
+                    .map(|i| [0, 1, 128, 254, 255][(i + frame as usize) % 5])
+                    .collect();
+                let (mut a, mut b) = (base.clone(), base);
+                x = add_noise(&mut a, x, &quarter);
+                y = serial(&mut b, y);
+                assert_eq!(a, b, "{len} bytes, frame {frame}");
+                assert_eq!(
+                    x, y,
+                    "{len} bytes, frame {frame}: the state after the frame"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_jump_is_that_many_steps() {
+        let m = Gf2Map::of(xorshift);
+        let mut x = 12345u64;
+        for n in 0..40 {
+            assert_eq!(m.pow(n).apply(12345), x, "{n} steps");
+            x = xorshift(x);
+        }
+    }
 }
