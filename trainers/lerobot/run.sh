@@ -12,7 +12,9 @@ if ! command -v "$py" >/dev/null 2>&1; then
   echo "lerobot policy: no Python interpreter \"$py\". Set it up with: $setup (or set MOMO_LEROBOT_PYTHON)" >&2
   exit 3
 fi
-if ! "$py" -c "import lerobot, torch" 2>/dev/null; then
+# find_spec looks the packages up without importing them (importing torch alone takes 2 s,
+# paid again by the real start)
+if ! "$py" -c "import sys, importlib.util as u; sys.exit(any(u.find_spec(m) is None for m in sys.argv[1:]))" lerobot torch 2>/dev/null; then
   echo "lerobot policy: $py cannot import lerobot and torch. Set it up with: $setup (or set MOMO_LEROBOT_PYTHON to a Python that has them)" >&2
   exit 3
 fi

@@ -13,7 +13,9 @@ if ! command -v "$py" >/dev/null 2>&1; then
   echo "momo: no Python interpreter \"$py\". Set it up with: $setup (or set MOMO_PYTHON)" >&2
   exit 3
 fi
-if ! "$py" -c "import torch, numpy, h5py, pyarrow, safetensors" 2>/dev/null; then
+# find_spec looks the packages up without importing them (importing torch alone takes 2 s,
+# paid again by the real start)
+if ! "$py" -c "import sys, importlib.util as u; sys.exit(any(u.find_spec(m) is None for m in sys.argv[1:]))" torch numpy h5py pyarrow safetensors 2>/dev/null; then
   echo "momo: $py cannot import torch, numpy, h5py, pyarrow and safetensors. Set it up with: $setup (or set MOMO_PYTHON to a Python that has them)" >&2
   exit 3
 fi

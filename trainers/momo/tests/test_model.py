@@ -490,6 +490,30 @@ def test_the_time_token_tells_apart_one_pose_at_two_times():
         pol(*args)
 
 
+def test_the_policy_childs_numbers_read_back_as_the_float32s_it_computed():
+    """The answer's text (Arrow's shortest decimals): every action, latent and code reads back
+    as JSON to exactly the float32 (or integer) the model gave, at the extremes too; and the
+    latents kept by their codes (`LatentText`) are the same text as formatted afresh, across
+    its starting afresh at its limit."""
+    import json
+    from momo_torch.policy import LatentText, json_arrays
+    rng = np.random.default_rng(0)
+    a = (rng.normal(size=(3, 100, 7)) * np.array([1e-8, 1, 1e6, 3, 0, -0.0, 1e30])).astype(np.float32)
+    back = np.array([json.loads(t) for t in json_arrays(a, row=7)], dtype=np.float64)
+    assert back.shape == a.shape and np.array_equal(back.astype(np.float32), a)
+    codes = rng.integers(0, 512, size=(3, 20, 4))
+    assert [json.loads(t) for t in json_arrays(codes)] == codes.reshape(3, -1).tolist()
+    assert json_arrays(np.zeros((2, 0))) == ["[]", "[]"]
+    book = rng.normal(size=(4, 8, 5)).astype(np.float32)
+    for limit in (1000, 7):
+        kept = LatentText(limit=limit)
+        for _ in range(5):
+            c = rng.integers(0, 8, size=(3, 6, 4))
+            z = sum(book[l][c[..., l]] for l in range(4))
+            assert kept.arrays(c, z) == json_arrays(z)
+        assert len(kept.seen) <= max(limit, 18)
+
+
 def test_the_policy_child_tracks_each_episodes_qpos_range_from_its_reset():
     """`qpos_range`: the policy child sends each observation with its episode's per-joint
     minimum and maximum over the observations since that episode's reset (two episodes in one
