@@ -662,7 +662,7 @@ impl<'p> EpisodeRun<'p> {
             noise: Rng::derive(o.seed, &format!("rollout/{}", p.label)),
             world: World::new(&p.task, scene),
             shape,
-            recorded: vec![Vec::with_capacity(n); renderers.len()],
+            recorded: renderers.iter().map(|_| Vec::with_capacity(n)).collect(),
             scratch: Vec::new(),
             renderers,
             ens: Ensembler::new(ACT_M, o.ensemble),
@@ -1088,7 +1088,7 @@ mod tests {
     }
 
     #[test]
-    fn the_policy_sees_the_frames_the_recording_stores_at_any_query_rate() {
+    fn the_policy_sees_the_frames_the_recording_stores_when_queried_every_7th_frame() {
         use crate::sources::aloha_hdf5::{self, ReadOptions};
         for compress in ["jpeg", "none"] {
             let dir = tempfile::tempdir().unwrap();

@@ -520,8 +520,8 @@ pub fn write_aloha(
 }
 
 /// Every camera of `layout` rendered from `states` (or its `encoded` JPEGs) into the `images`
-/// group: raw frames, or JPEGs zero-padded to the longest as ALOHA stores them; returns `compress_len` (each
-/// camera's JPEG lengths, camera-major; empty when raw).
+/// group: raw frames, or JPEGs zero-padded to the longest as ALOHA stores them; returns
+/// `compress_len` (each camera's JPEG lengths, camera-major; empty when raw).
 fn write_cameras(
     images: &mut hdf5_pure::GroupBuilder,
     layout: &AlohaLayout,
@@ -533,13 +533,13 @@ fn write_cameras(
     let mut compress_len = Vec::new();
     let given = layout.encoded.filter(|_| layout.compress == Compress::Jpeg);
     let mut rendered: Vec<Vec<Vec<u8>>> = Vec::new();
-    // the cameras still to render: all of them, unless the caller encoded them
-    let todo = if given.is_some() {
-        0
+    // every camera is rendered here unless the caller encoded them
+    let to_render = if given.is_some() {
+        &[][..]
     } else {
-        layout.cameras.len()
+        layout.cameras
     };
-    for (ci, cam) in layout.cameras.iter().enumerate().take(todo) {
+    for (ci, cam) in to_render.iter().enumerate() {
         let view = View::for_camera(cam, layout.dof == 14);
         let mut renderer = Renderer::new(view, h, w, task, layout.seed ^ ((ci as u64 + 1) << 32));
         match layout.compress {

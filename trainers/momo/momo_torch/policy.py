@@ -115,19 +115,16 @@ def track_range(observations, resets):
         o["qpos_min"], o["qpos_max"] = r["_qpos_min"], r["_qpos_max"]
 
 
-def chunk_answers(model, observations, resets, latent_text=None):
+def chunk_answers(model, observations, resets, latent_text):
     """One forward for the batch → each chunk as a JSON object's text, in order: the actions,
-    the codes and the latents (through `latent_text`, a pair of LatentText for the two stacks,
-    when given), each float the shortest decimal of its float32."""
+    the codes and the latents (through `latent_text`, the two stacks' LatentText), each float
+    the shortest decimal of its float32."""
     if model.cfg.qpos_range:
         track_range(observations, resets)
     chunks, cs, ct = model.act_many(observations, [r["task"] for r in resets],
                                     [r["mode_scaler"] for r in resets], return_codes=True)
     zs, zt = model.latents(cs, ct)
-    if latent_text:
-        z = [t.arrays(c, v) for t, c, v in zip(latent_text, (cs, ct), (zs, zt))]
-    else:
-        z = [json_arrays(zs), json_arrays(zt)]
+    z = [t.arrays(c, v) for t, c, v in zip(latent_text, (cs, ct), (zs, zt))]
     fields = zip(json_arrays(chunks, row=chunks.shape[-1]), json_arrays(cs), json_arrays(ct), *z)
     return ['{"episode_index":%d,"actions":%s,"codes_sp":%s,"codes_te":%s,"z_sp":%s,"z_te":%s}' % (r["episode_index"], *f)
             for r, f in zip(resets, fields)]
